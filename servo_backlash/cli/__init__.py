@@ -1,0 +1,1 @@
+"""The ``servo-backlash`` command line: parsers here, work in ``command(...)`` functions."""

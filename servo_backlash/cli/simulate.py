@@ -1,0 +1,106 @@
+"""``servo-backlash simulate``: the exact step response, its extrema and half cycles."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+from typing import Any
+
+from servo_backlash.cli.common import (
+    add_plant_arguments, finite_float, nonnegative_float, plant_params_from_args, positive_float,
+    print_json,
+)
+from servo_backlash.cli.main import CliError
+from servo_backlash.core.halfcycles import half_cycles_from_events
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.plant import MotorMode
+from servo_backlash.core.simulate import SimulationResult, step_response
+
+__all__ = ['register', 'command', 'summary']
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        'simulate', help='exact step response (offline)',
+        description='Step θi at t = 0 with motor and load at rest at 0; print the motor extrema '
+        '(exact velocity zeros) and the half cycles (eq. 28 decrement, half period).')
+    add_plant_arguments(parser)
+    parser.add_argument('--step', type=finite_float, default=10.0,
+                        help='input step θi [rad] (default %(default)s)')
+    parser.add_argument('--duration', type=nonnegative_float, default=40.0,
+                        help='simulated time [s] (default %(default)s)')
+    parser.add_argument('--rate', type=positive_float, default=1000.0,
+                        help='samples per second for --output [Hz] (default %(default)s)')
+    parser.add_argument('--output', type=Path, metavar='FILE.csv',
+                        help='write the samples t, θi, θm, θm\', θo as CSV (never overwrites)')
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.set_defaults(handler=lambda args: command(
+        plant_params_from_args(args), step=args.step, duration=args.duration, rate=args.rate,
+        output=args.output, as_json=args.json))
+
+
+def summary(result: SimulationResult) -> dict[str, Any]:
+    """The JSON document of ``simulate --json``."""
+    alpha = result.params.backlash_half_width
+    final = result.final
+    return {
+        'params': result.params.as_dict(),
+        'extrema': [
+            {'t': e.time, 'motor': e.state.motor_angle, 'load': e.state.load_angle}
+            for e in result.extrema],
+        'final': {'t': final.time, 'motor': final.motor_angle, 'load': final.load_angle,
+                  'stuck': final.motor_mode is MotorMode.STUCK},
+        'half_cycles': [
+            {'t_start': c.t_start, 't_end': c.t_end, 'amplitude': c.amplitude,
+             'decrement': c.decrement, 'half_period': c.half_period}
+            for c in half_cycles_from_events(result.events, alpha)],
+    }
+
+
+def write_csv(result: SimulationResult, path: Path) -> None:
+    """Samples as CSV; refuses to overwrite an existing file."""
+    try:
+        handle = path.open('x', newline='')
+    except FileExistsError:
+        raise CliError(f'{path} exists; refusing to overwrite it') from None
+    except OSError as error:
+        raise CliError(f'cannot write {path}: {error.strerror}') from None
+    with handle:
+        writer = csv.writer(handle)
+        writer.writerow(['t_s', 'input_angle_rad', 'motor_angle_rad',
+                         'motor_velocity_rad_per_s', 'load_angle_rad'])
+        for row in zip(result.t, result.input_angle, result.motor_angle,
+                       result.motor_velocity, result.load_angle):
+            writer.writerow([repr(float(value)) for value in row])
+
+
+def _print_table(doc: dict[str, Any]) -> None:
+    p = doc['params']
+    print(f"K = {p['velocity_constant']:g} 1/s, T_m = {p['motor_time_constant']:g} s, "
+          f"C = {p['coulomb_friction']:g} rad/s, alpha = {p['backlash_half_width']:g} rad")
+    print(f"{'t_start [s]':>12} {'t_end [s]':>12} {'phi':>10} {'decrement':>11} "
+          f"{'T/2 [s]':>10}")
+    for c in doc['half_cycles']:
+        print(f"{c['t_start']:12.6f} {c['t_end']:12.6f} {c['amplitude']:10.5f} "
+              f"{c['decrement']:11.6f} {c['half_period']:10.6f}")
+    f = doc['final']
+    state = 'stuck' if f['stuck'] else 'moving'
+    print(f"final: t = {f['t']:.6f} s, motor = {f['motor']:.9f} rad, "
+          f"load = {f['load']:.9f} rad ({state})")
+
+
+def command(
+        params: PlantParams, *, step: float, duration: float, rate: float,
+        output: Path | None = None, as_json: bool = False) -> int:
+    if output is not None and output.exists():
+        raise CliError(f'{output} exists; refusing to overwrite it')
+    result = step_response(params, step, duration, rate)
+    if output is not None:
+        write_csv(result, output)
+    doc = summary(result)
+    if as_json:
+        print_json(doc)
+    else:
+        _print_table(doc)
+    return 0

@@ -1,0 +1,1 @@
+"""Physics and analyses of the servo; never imports rclpy (the core/glue split)."""

@@ -1,0 +1,291 @@
+"""Closed-form solutions of eq. (1) between events, and their next event.
+
+Between two events every quantity on the right of eq. (1) is constant, so the motor obeys one of
+three linear laws, solved here exactly:
+
+* ``StuckPiece``: the motor is held by stiction (eq. 4 with θm' = 0): nothing moves.
+* ``GapPiece``: the motor moves inside the play, the load is frozen (eq. 3), so
+  ``T_m*ω' + ω = K*(θi - θo) - s*C`` — first order in the velocity ω = θm'.
+* ``ContactPiece``: the motor drives the load, θo = θm - s*α, so
+  ``T_m*θm'' + θm' + K*θm = K*(θi + s*α) - s*C`` — a damped second-order system
+  (under-, critically or over-damped).
+
+``s`` is the direction of motion (+1 forward, -1 backward). Each piece knows the time of its next
+event from its own closed form: a velocity zero (closed form in every case) or, in the gap, the
+motor reaching the far side (a bracketed Newton iteration refined until the bracket is one ulp).
+Evaluation accepts floats or numpy arrays of elapsed time and uses the same formulas for both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Union
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ['Piece', 'StuckPiece', 'GapPiece', 'ContactPiece', 'VELOCITY_ZERO', 'CONTACT']
+
+Times = Union[float, npt.NDArray[np.float64]]
+
+VELOCITY_ZERO = 'velocity_zero'
+CONTACT = 'contact'
+
+# 1/k! for k = 2..18: Taylor coefficients of x - (1 - exp(-x)), alternating in sign.
+_PHI2_COEFFS = tuple((-1.0) ** k / math.factorial(k) for k in range(2, 19))
+_PHI2_SERIES_LIMIT = 0.5
+
+
+def _phi1(x: Times) -> Times:
+    """1 - exp(-x), without cancellation for small x."""
+    return -np.expm1(-x)  # type: ignore[no-any-return]
+
+
+def _phi2(x: Times) -> Times:
+    """x - (1 - exp(-x)) = x²/2 - x³/6 + ..., without cancellation for small x."""
+    x_arr = np.asarray(x, dtype=float)
+    small = np.abs(x_arr) < _PHI2_SERIES_LIMIT
+    xs = np.where(small, x_arr, 0.0)
+    series = np.zeros_like(xs)
+    for coeff in reversed(_PHI2_COEFFS):
+        series = series * xs + coeff
+    series = series * xs * xs
+    direct = x_arr + np.expm1(-x_arr)
+    result = np.where(small, series, direct)
+    return float(result) if np.ndim(x) == 0 else result
+
+
+def _ulp_bracket(lo: float, hi: float) -> bool:
+    return hi <= lo or math.nextafter(lo, math.inf) >= hi
+
+
+@dataclass(frozen=True)
+class Piece:
+    """A solution of eq. (1) from ``t0`` with a constant right-hand side.
+
+    Attributes:
+        t0: start time [s].
+        theta0: motor angle θm at t0 [rad].
+        omega0: motor velocity θm' at t0 [rad/s].
+        direction: s, +1 or -1 while moving, 0 when stuck.
+        event_tau: time from t0 to the next event [s] (inf if none).
+        event_kind: VELOCITY_ZERO, CONTACT or '' (none).
+    """
+
+    t0: float
+    theta0: float
+    omega0: float
+    direction: int
+
+    @property
+    def event_tau(self) -> float:
+        return math.inf
+
+    @property
+    def event_kind(self) -> str:
+        return ''
+
+    @property
+    def event_time(self) -> float:
+        return self.t0 + self.event_tau
+
+    def evaluate(self, tau: Times) -> tuple[Times, Times]:
+        """(θm, θm') after ``tau`` seconds from t0."""
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class StuckPiece(Piece):
+    """Motor at rest, held by stiction: θm = θ0, θm' = 0."""
+
+    def evaluate(self, tau: Times) -> tuple[Times, Times]:
+        if np.ndim(tau) == 0:
+            return self.theta0, 0.0
+        shape = np.shape(tau)
+        return np.full(shape, self.theta0), np.zeros(shape)
+
+
+@dataclass(frozen=True)
+class GapPiece(Piece):
+    """Motor inside the play with direction s; the load rests at ``load``.
+
+    Extra attributes:
+        time_constant: T_m [s].
+        terminal_velocity: w∞ = K*(θi - θo) - s*C [rad/s], the velocity approached as t -> inf.
+        contact_distance: |θm| travel to the far side of the gap [rad] (α + s*(θo - θ0) + ... ),
+            inf when there is no far side to reach (no backlash).
+    """
+
+    time_constant: float = 1.0
+    terminal_velocity: float = 0.0
+    contact_distance: float = math.inf
+
+    def __post_init__(self) -> None:
+        tau, kind = self._next_event()
+        object.__setattr__(self, '_event', (tau, kind))
+
+    @property
+    def event_tau(self) -> float:
+        return self.__dict__['_event'][0]  # type: ignore[no-any-return]
+
+    @property
+    def event_kind(self) -> str:
+        return self.__dict__['_event'][1]  # type: ignore[no-any-return]
+
+    def evaluate(self, tau: Times) -> tuple[Times, Times]:
+        T = self.time_constant
+        x = np.asarray(tau, dtype=float) / T
+        w_inf = self.terminal_velocity
+        theta = self.theta0 + T * (self.omega0 * _phi1(x) + w_inf * _phi2(x))
+        omega = self.omega0 * np.exp(-x) + w_inf * _phi1(x)
+        if np.ndim(tau) == 0:
+            return float(theta), float(omega)
+        return theta, omega
+
+    def _travel(self, tau: float) -> float:
+        """s*(θm(tau) - θ0): distance moved in the direction of motion [rad]."""
+        T = self.time_constant
+        x = tau / T
+        disp = T * (self.omega0 * float(_phi1(x)) + self.terminal_velocity * float(_phi2(x)))
+        return self.direction * disp
+
+    def _velocity_zero_tau(self) -> float:
+        s, w_inf, w0 = self.direction, self.terminal_velocity, self.omega0
+        if s * w_inf >= 0.0 or w0 == 0.0:
+            return math.inf
+        # ω(τ) = w∞ + (ω0 - w∞)·exp(-τ/T) = 0.
+        return self.time_constant * math.log1p(-w0 / w_inf)
+
+    def _next_event(self) -> tuple[float, str]:
+        tau_zero = self._velocity_zero_tau()
+        distance = self.contact_distance
+        if not math.isfinite(distance):
+            return tau_zero, VELOCITY_ZERO if math.isfinite(tau_zero) else ''
+        if distance <= 0.0:
+            return 0.0, CONTACT
+        if math.isfinite(tau_zero):
+            if self._travel(tau_zero) < distance:
+                return tau_zero, VELOCITY_ZERO
+            hi = tau_zero
+        else:
+            hi = self._grow_bracket(distance)
+            if not math.isfinite(hi):
+                return math.inf, ''
+        return self._solve_contact(distance, hi), CONTACT
+
+    def _grow_bracket(self, distance: float) -> float:
+        hi = self.time_constant
+        for _ in range(2100):
+            if self._travel(hi) >= distance:
+                return hi
+            hi *= 2.0
+            if not math.isfinite(hi):
+                break
+        return math.inf
+
+    def _solve_contact(self, distance: float, hi: float) -> float:
+        """Root of travel(τ) = distance in (0, hi]: safeguarded Newton to one ulp."""
+        lo = 0.0
+        tau = hi
+        for _ in range(400):
+            f = self._travel(tau) - distance
+            if f == 0.0:
+                return tau
+            if f < 0.0:
+                lo = tau
+            else:
+                hi = tau
+            if _ulp_bracket(lo, hi):
+                break
+            speed = self.direction * float(self.evaluate(tau)[1])
+            step = tau - f / speed if speed > 0.0 else math.nan
+            tau = step if lo < step < hi else 0.5 * (lo + hi)
+        return hi
+
+
+@dataclass(frozen=True)
+class ContactPiece(Piece):
+    """Motor driving the load with direction s: a damped oscillator about ``equilibrium``.
+
+    Extra attributes:
+        velocity_constant: K [1/s].
+        time_constant: T_m [s].
+        equilibrium: θ* = θi + s*α - s*C/K [rad], where the drive balances the friction.
+    """
+
+    velocity_constant: float = 1.0
+    time_constant: float = 1.0
+    equilibrium: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, '_event', self._next_event())
+
+    @property
+    def event_tau(self) -> float:
+        return self.__dict__['_event']  # type: ignore[no-any-return]
+
+    @property
+    def event_kind(self) -> str:
+        return VELOCITY_ZERO if math.isfinite(self.event_tau) else ''
+
+    @property
+    def _rho(self) -> float:
+        return 0.5 / self.time_constant
+
+    @property
+    def _natural_sq(self) -> float:
+        return self.velocity_constant / self.time_constant
+
+    @property
+    def _discriminant(self) -> float:
+        """4*K*T_m - 1: > 0 underdamped, 0 critical, < 0 overdamped."""
+        return 4.0 * self.velocity_constant * self.time_constant - 1.0
+
+    def evaluate(self, tau: Times) -> tuple[Times, Times]:
+        t = np.asarray(tau, dtype=float)
+        x0 = self.theta0 - self.equilibrium
+        v0 = self.omega0
+        rho, wn2, disc = self._rho, self._natural_sq, self._discriminant
+        if disc > 0.0:
+            lam = math.sqrt(disc) * rho
+            decay = np.exp(-rho * t)
+            cos, sin = np.cos(lam * t), np.sin(lam * t)
+            x = decay * (x0 * cos + (v0 + rho * x0) / lam * sin)
+            v = decay * (v0 * cos - (wn2 * x0 + rho * v0) / lam * sin)
+        elif disc == 0.0:
+            decay = np.exp(-rho * t)
+            x = decay * (x0 + (v0 + rho * x0) * t)
+            v = decay * (v0 - rho * (v0 + rho * x0) * t)
+        else:
+            mu = math.sqrt(-disc) * rho
+            slow, fast = np.exp((mu - rho) * t), np.exp(-(mu + rho) * t)
+            ch, sh = 0.5 * (slow + fast), 0.5 * (slow - fast)  # e^{-ρt}·cosh, e^{-ρt}·sinh
+            x = x0 * ch + (v0 + rho * x0) / mu * sh
+            v = v0 * ch - (wn2 * x0 + rho * v0) / mu * sh
+        theta = self.equilibrium + x
+        if np.ndim(tau) == 0:
+            return float(theta), float(v)
+        return theta, v
+
+    def _next_event(self) -> float:
+        x0 = self.theta0 - self.equilibrium
+        v0 = self.omega0
+        rho, wn2, disc = self._rho, self._natural_sq, self._discriminant
+        if disc > 0.0:
+            lam = math.sqrt(disc) * rho
+            if v0 == 0.0:
+                return math.pi / lam if x0 != 0.0 else math.inf
+            q = (wn2 * x0 + rho * v0) / lam
+            # v ∝ v0·cos(λτ) - q·sin(λτ): first zero with λτ in (0, π).
+            return math.atan2(abs(v0), math.copysign(1.0, v0) * q) / lam
+        if disc == 0.0:
+            b = rho * (v0 + rho * x0)
+            tau = v0 / b if b != 0.0 else math.inf
+            return tau if tau > 0.0 else math.inf
+        mu = math.sqrt(-disc) * rho
+        denom = wn2 * x0 + rho * v0
+        if v0 == 0.0 or denom == 0.0:
+            return math.inf
+        ratio = v0 * mu / denom
+        return math.atanh(ratio) / mu if 0.0 < ratio < 1.0 else math.inf

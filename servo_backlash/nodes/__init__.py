@@ -1,0 +1,1 @@
+"""rclpy nodes: thin glue between ROS 2 and the core."""

@@ -1,0 +1,1 @@
+"""MCAP recording and reading of ROS 2 messages (profile ros2, CDR)."""

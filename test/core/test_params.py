@@ -1,0 +1,45 @@
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from servo_backlash.core.params import PlantParams
+
+
+@pytest.mark.parametrize(('name', 'value', 'match'), [
+    ('velocity_constant', 0.0, r'velocity_constant \(K\) must be > 0, got 0\.0'),
+    ('velocity_constant', -1.0, r'velocity_constant \(K\) must be > 0'),
+    ('motor_time_constant', 0.0, r'motor_time_constant \(T_m\) must be > 0'),
+    ('coulomb_friction', -0.1, r'coulomb_friction \(C\) must be >= 0, got -0\.1'),
+    ('backlash_half_width', -1e-9, r'backlash_half_width \(alpha\) must be >= 0'),
+    ('velocity_constant', math.nan, r'velocity_constant must be finite, got nan'),
+    ('coulomb_friction', math.inf, r'coulomb_friction must be finite, got inf'),
+    ('backlash_half_width', -math.inf, r'backlash_half_width must be finite'),
+    ('motor_time_constant', 'abc', r"motor_time_constant must be a real number, got 'abc'"),
+])
+def test_invalid_parameter_is_named(name: str, value: object, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        PlantParams(**{name: value})  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(('friction', 'backlash'), [(0.0, 0.0), (0.0, 1.0), (1.0, 0.0)])
+def test_zero_limits_are_valid(friction: float, backlash: float) -> None:
+    params = PlantParams(4.0, 1.0, friction, backlash)
+    assert params.coulomb_friction == friction
+    assert params.backlash_half_width == backlash
+
+
+def test_derived_quantities() -> None:
+    params = PlantParams(4.0, 1.0, 2.5, 2.0)
+    assert params.dead_band == 2.5 / 4.0
+    assert params.friction_ratio == 1.25
+    assert PlantParams(4.0, 1.0, 1.0, 0.0).friction_ratio == math.inf
+    assert params.as_dict() == {
+        'velocity_constant': 4.0, 'motor_time_constant': 1.0,
+        'coulomb_friction': 2.5, 'backlash_half_width': 2.0}
+
+
+def test_integers_become_floats() -> None:
+    params = PlantParams(10, 1, 0, 1)  # type: ignore[arg-type]
+    assert isinstance(params.velocity_constant, float)

@@ -1,0 +1,188 @@
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.plant import Coupling, EventKind, MotorMode, Plant, PlantState
+from test.core.closed_form import paper_half_cycle
+
+EXTREMA = (EventKind.REVERSAL, EventKind.STICK)
+
+
+def peak_start(params: PlantParams, phi: float) -> Plant:
+    """At a motor peak θm = φα at rest, the load at θm - α, θi = 0 (the paper's t = 0)."""
+    alpha = params.backlash_half_width
+    return Plant(params, PlantState(motor_angle=phi * alpha, load_angle=phi * alpha - alpha))
+
+
+def rel(a: float, b: float) -> float:
+    return abs(a - b) / abs(b)
+
+
+PHI_MINUS_ONE = (0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 5.0, 7.5, 10.0)
+
+
+@pytest.mark.parametrize('gain', [2.0, 4.0, 10.0])
+@pytest.mark.parametrize('friction_ratio', [0.0, 1.0, 2.5, 4.0])
+@pytest.mark.parametrize('alpha', [1.0, 0.25])  # exact in binary: k = 0 stays 0
+def test_half_cycle_equals_paper_closed_form(
+        gain: float, friction_ratio: float, alpha: float) -> None:
+    for phi_minus_one in PHI_MINUS_ONE:
+        params = PlantParams(gain, 1.0, friction_ratio * alpha, alpha)
+        plant = peak_start(params, phi_minus_one + 1.0)
+        plant.advance(60.0)
+        expected = paper_half_cycle(gain, 1.0, friction_ratio * alpha, alpha,
+                                    phi_minus_one + 1.0)
+        if expected is None:  # k <= 0: the motor sticks at the peak, forever
+            assert plant.events == []
+            assert plant.state.motor_mode is MotorMode.STUCK
+            assert plant.state.motor_angle == (phi_minus_one + 1.0) * alpha
+            continue
+        t2, t3, theta3 = expected
+        contact = next(e for e in plant.events if e.kind is EventKind.CONTACT)
+        extremum = next(e for e in plant.events if e.kind in EXTREMA)
+        assert [e.kind for e in plant.events[:2]] == [EventKind.BREAKAWAY, EventKind.SEPARATION]
+        assert rel(contact.time, t2) <= 1e-12
+        assert rel(extremum.time, t2 + t3) <= 1e-12
+        assert rel(extremum.state.motor_angle, theta3) <= 1e-12
+        assert contact.state.coupling is Coupling.PUSHING_DOWN
+
+
+def test_friction_only_turning_points_and_true_stiction() -> None:
+    plant = Plant(PlantParams(10.0, 1.0, 1.0, 0.0),
+                  PlantState(motor_angle=1.0, load_angle=1.0))
+    plant.advance(100.0)
+    extrema = [e for e in plant.events if e.kind in EXTREMA]
+    assert [e.kind for e in extrema] == [EventKind.REVERSAL] * 2 + [EventKind.STICK]
+    assert [round(e.state.motor_angle, 6) for e in extrema] == [-0.444211, 0.108137, 0.095080]
+    assert round(extrema[-1].time, 6) == 3.018345
+    final = plant.state
+    assert final.time == 100.0
+    assert final.motor_angle == extrema[-1].state.motor_angle  # exactly still
+    assert final.motor_velocity == 0.0
+    assert final.motor_mode is MotorMode.STUCK
+    assert abs(10.0 * final.error) <= 1.0
+
+
+def test_cutting_independence() -> None:
+    params = PlantParams(10.0, 1.0, 0.5, 1.0)
+    start = PlantState(motor_angle=0.0, load_angle=0.0, input_angle=10.0)
+    whole = Plant(params, start)
+    whole.advance(10.0)
+    cut = Plant(params, start)
+    for t in np.linspace(0.0, 10.0, 10_001)[1:]:
+        cut.advance(float(t))
+    a, b = whole.state, cut.state
+    assert b.time == 10.0
+    for name in ('motor_angle', 'motor_velocity', 'load_angle'):
+        assert abs(getattr(a, name) - getattr(b, name)) <= 1e-12
+    assert [(e.time, e.kind) for e in whole.events] == [(e.time, e.kind) for e in cut.events]
+
+
+def test_sustained_oscillation_without_friction() -> None:
+    """K = 10, T_m = 1, C = 0, α = 1: the half cycles settle on a limit cycle."""
+    plant = Plant(PlantParams(10.0, 1.0, 0.0, 1.0))
+    plant.set_input(10.0)
+    plant.advance(400.0)
+    extrema = [e for e in plant.events if e.kind in EXTREMA]
+    assert all(e.kind is EventKind.REVERSAL for e in extrema)
+    amplitude = [abs(e.state.motor_angle - 10.0) for e in extrema]
+    half_period = np.diff([e.time for e in extrema])
+    early = abs(amplitude[11] - amplitude[10])
+    late = [abs(a - b) for a, b in zip(amplitude[-6:], amplitude[-5:])]
+    assert early > 1e-6  # it was still settling early on ...
+    assert max(late) <= 1e-9  # ... and has settled
+    assert max(abs(np.diff(half_period[-5:]))) <= 1e-9
+    assert amplitude[-1] > 2.0  # a true oscillation, not a decay to rest
+
+
+@pytest.mark.parametrize('gain', [0.1, 0.2, 0.25])  # over- and critically damped
+def test_contact_pieces_reach_the_equilibrium(gain: float) -> None:
+    """Without friction the motor ends at θi + α (pushing up), at any damping."""
+    params = PlantParams(gain, 1.0, 0.0, 1.0)
+    plant = Plant(params)
+    plant.set_input(1.0)
+    state = plant.advance(300.0)
+    assert abs(state.load_angle - 1.0) <= 1e-9
+    assert abs(state.motor_angle - 2.0) <= 1e-9
+
+
+def test_critical_damping_matches_a_neighbour() -> None:
+    near = Plant(PlantParams(0.25 * (1 + 1e-9), 1.0, 0.1, 0.2))
+    exact = Plant(PlantParams(0.25, 1.0, 0.1, 0.2))
+    for plant in (near, exact):
+        plant.set_input(3.0)
+        plant.advance(7.0)
+    assert abs(near.state.motor_angle - exact.state.motor_angle) <= 1e-7
+    assert abs(near.state.motor_velocity - exact.state.motor_velocity) <= 1e-7
+
+
+def test_breakaway_needs_more_than_the_dead_band() -> None:
+    plant = Plant(PlantParams(4.0, 1.0, 2.0, 0.0))  # dead band C/K = 0.5 rad
+    plant.set_input(0.5)
+    assert plant.state.motor_mode is MotorMode.STUCK
+    assert [e.kind for e in plant.events] == [EventKind.INPUT_CHANGE]
+    plant.advance(1.0)
+    plant.set_input(0.5000001)
+    assert plant.state.motor_mode is MotorMode.FORWARD
+    assert [e.kind for e in plant.events[1:]] == [EventKind.INPUT_CHANGE, EventKind.BREAKAWAY]
+    assert plant.events[-1].time == 1.0
+
+
+@pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
+def test_bad_calls_leave_the_state_unchanged(bad: float) -> None:
+    plant = Plant(PlantParams(4.0, 1.0, 0.5, 1.0))
+    plant.set_input(5.0)
+    plant.advance(1.0)
+    before, events = plant.state, list(plant.events)
+    with pytest.raises(ValueError, match='time must be finite'):
+        plant.advance(bad)
+    with pytest.raises(ValueError, match='input_angle must be finite'):
+        plant.set_input(bad)
+    with pytest.raises(ValueError, match='time must not go backwards'):
+        plant.advance(0.5)
+    assert plant.state == before
+    assert plant.events == events
+
+
+def test_initial_state_outside_the_gap_is_rejected() -> None:
+    with pytest.raises(ValueError, match='exceeds the backlash half-width'):
+        Plant(PlantParams(4.0, 1.0, 0.0, 1.0), PlantState(motor_angle=2.5, load_angle=0.0))
+
+
+def test_reset_returns_to_the_initial_state() -> None:
+    start = PlantState(motor_angle=3.0, load_angle=2.0)
+    plant = Plant(PlantParams(4.0, 1.0, 0.5, 1.0), start)
+    plant.advance(2.0)
+    plant.reset()
+    state = plant.state
+    assert (state.time, state.motor_angle, state.load_angle) == (2.0, 3.0, 2.0)
+    kinds = [e.kind for e in plant.events if e.time == 2.0]
+    assert kinds == [EventKind.RESET, EventKind.BREAKAWAY, EventKind.SEPARATION]
+
+
+def test_parameter_change_keeps_the_state_continuous() -> None:
+    plant = Plant(PlantParams(4.0, 1.0, 0.5, 1.0))
+    plant.set_input(10.0)
+    before = plant.advance(1.0)
+    plant.set_params(PlantParams(8.0, 0.5, 1.0, 1.0))
+    after = plant.state
+    assert (after.motor_angle, after.motor_velocity, after.load_angle) == (
+        before.motor_angle, before.motor_velocity, before.load_angle)
+    plant.set_params(PlantParams(8.0, 0.5, 1.0, 0.25))  # a narrower gap moves the load
+    narrowed = plant.state
+    assert narrowed.motor_angle == before.motor_angle
+    assert abs(narrowed.motor_angle - narrowed.load_angle) <= 0.25
+    assert plant.events[-1].kind is EventKind.PARAMETER_CHANGE
+
+
+def test_pop_events_drains_the_log() -> None:
+    plant = Plant(PlantParams(4.0, 1.0, 2.5, 1.0))
+    plant.set_input(10.0)
+    plant.advance(40.0)
+    events = plant.pop_events()
+    assert events and plant.events == []
+    assert all(a.time <= b.time for a, b in zip(events, events[1:]))

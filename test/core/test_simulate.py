@@ -1,0 +1,127 @@
+from __future__ import annotations
+
+import math
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+import numpy as np
+import pytest
+
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.plant import EventKind, MotorMode, Plant, PlantState
+from servo_backlash.core.simulate import simulate, step_response
+
+params_strategy = st.builds(
+    PlantParams,
+    velocity_constant=st.floats(0.05, 30.0),
+    motor_time_constant=st.floats(0.05, 5.0),
+    coulomb_friction=st.one_of(st.just(0.0), st.floats(0.0, 5.0)),
+    backlash_half_width=st.one_of(st.just(0.0), st.floats(0.0, 2.0)),
+)
+schedule_strategy = st.lists(
+    st.tuples(st.floats(0.0, 8.0), st.floats(-20.0, 20.0)), min_size=1, max_size=5,
+).map(sorted)
+
+
+def _contact_or_separation_between(events: tuple, t0: float, t1: float) -> bool:
+    return any(t0 <= e.time <= t1 and e.kind in (
+        EventKind.CONTACT, EventKind.SEPARATION, EventKind.RESET) for e in events)
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(params=params_strategy, schedule=schedule_strategy)
+def test_invariants_hold_for_random_runs(
+        params: PlantParams, schedule: list[tuple[float, float]]) -> None:
+    times, values = zip(*schedule)
+    result = simulate(params, times, values, duration=12.0, rate=50.0)
+    alpha = params.backlash_half_width
+    columns = (result.motor_angle, result.motor_velocity, result.load_angle, result.input_angle)
+    assert all(np.all(np.isfinite(c)) for c in columns)
+    scale = 1.0 + np.abs(result.motor_angle)
+    gap = np.abs(result.motor_angle - result.load_angle)
+    assert np.all(gap <= alpha + 1e-12 * scale)
+    # The load moves only in contact: inside the gap at two samples with no contact or
+    # separation between them, it has not moved at all.
+    inside = gap < alpha - 1e-9 * scale
+    for k in np.flatnonzero(inside[:-1] & inside[1:]):
+        if not _contact_or_separation_between(result.events, result.t[k], result.t[k + 1]):
+            assert result.load_angle[k] == result.load_angle[k + 1]
+    # A stuck motor has |K*θe| <= C, and stays exactly still until the next event.
+    for event in result.events:
+        if event.kind is EventKind.STICK:
+            drive = params.velocity_constant * event.state.error
+            assert abs(drive) <= params.coulomb_friction * (1 + 1e-12) + 1e-12
+    final = result.final
+    if final.motor_mode is MotorMode.STUCK:
+        assert abs(params.velocity_constant * final.error) <= (
+            params.coulomb_friction * (1 + 1e-12) + 1e-12)
+    # Cutting independence: the same run advanced in 997 uneven steps.
+    plant = Plant(params)
+    index = 0
+    for t in np.sort(np.random.default_rng(1).uniform(0.0, 12.0, 997)).tolist() + [12.0]:
+        while index < len(schedule) and schedule[index][0] <= t:
+            plant.advance(schedule[index][0])
+            plant.set_input(schedule[index][1])
+            index += 1
+        plant.advance(t)
+    cut = plant.state
+    for name in ('motor_angle', 'motor_velocity', 'load_angle'):
+        a, b = getattr(final, name), getattr(cut, name)
+        assert abs(a - b) <= 1e-12 * (1.0 + abs(a))
+
+
+@pytest.mark.parametrize(('gain', 'friction'), [(4.0, 0.0), (4.0, 2.5), (2.0, 4.0), (10.0, 1.0)])
+def test_samples_equal_the_plant_state_at_those_times(gain: float, friction: float) -> None:
+    params = PlantParams(gain, 1.0, friction, 1.0)
+    result = step_response(params, 10.0, 20.0, 100.0)
+    plant = Plant(params)
+    plant.set_input(10.0)
+    for k in range(0, result.t.size, 7):
+        state = plant.advance(float(result.t[k]))
+        assert abs(state.motor_angle - result.motor_angle[k]) <= 1e-12 * 20
+        assert abs(state.motor_velocity - result.motor_velocity[k]) <= 1e-12 * 20
+        assert abs(state.load_angle - result.load_angle[k]) <= 1e-12 * 20
+        assert state.input_angle == result.input_angle[k]
+
+
+def test_sample_grid_and_final_state() -> None:
+    result = step_response(PlantParams(4.0, 1.0, 2.5, 1.0), 10.0, 40.0, 1000.0)
+    assert result.t.size == 40_001
+    assert result.t[0] == 0.0 and result.t[-1] == 40.0
+    assert result.final.time == 40.0
+    assert result.final.motor_mode is MotorMode.STUCK
+    assert result.motor_angle[-1] == result.final.motor_angle
+    assert [e.kind for e in result.extrema][-1] is EventKind.STICK
+
+
+def test_schedule_with_several_steps() -> None:
+    result = simulate(PlantParams(4.0, 1.0, 1.0, 0.5), [0.0, 5.0, 5.0, 9.0],
+                      [3.0, -2.0, 1.0, 0.0], 12.0, 10.0)
+    changes = [e for e in result.events if e.kind is EventKind.INPUT_CHANGE]
+    assert [(e.time, e.state.input_angle) for e in changes] == [
+        (0.0, 3.0), (5.0, -2.0), (5.0, 1.0), (9.0, 0.0)]
+    assert result.input_angle[result.t < 5.0].tolist() == [3.0] * 50
+    assert set(result.input_angle[(result.t >= 5.0) & (result.t < 9.0)]) == {1.0}
+
+
+@pytest.mark.parametrize(('kwargs', 'match'), [
+    ({'duration': -1.0}, 'duration must be >= 0'),
+    ({'duration': math.nan}, 'duration must be finite'),
+    ({'rate': 0.0}, 'rate must be > 0'),
+    ({'input_times': [1.0, 0.5], 'input_values': [1.0, 2.0]}, 'input times must not decrease'),
+    ({'input_times': [0.0], 'input_values': [math.inf]}, 'input value must be finite'),
+    ({'input_times': [0.0, 1.0], 'input_values': [1.0]}, '2 times but 1 values'),
+    ({'input_times': [-1.0], 'input_values': [1.0]}, 'before the start'),
+])
+def test_bad_simulation_requests(kwargs: dict, match: str) -> None:
+    call = {'input_times': [0.0], 'input_values': [1.0], 'duration': 1.0, 'rate': 10.0}
+    call.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        simulate(PlantParams(), **call)
+
+
+def test_initial_state_with_velocity() -> None:
+    start = PlantState(motor_angle=0.0, motor_velocity=3.0, load_angle=-1.0)
+    result = simulate(PlantParams(4.0, 1.0, 0.0, 1.0), [], [], 5.0, 10.0, start)
+    assert result.motor_velocity[0] == 3.0
+    assert result.events == () or result.events[0].kind is not EventKind.BREAKAWAY
