@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
-import argparse
 import csv
 from pathlib import Path
 from typing import Any
 
 from servo_backlash.cli.common import (
-    add_plant_arguments, finite_float, nonnegative_float, plant_params_from_args, positive_float,
+    add_plant_arguments,
+    finite_float,
+    nonnegative_float,
+    plant_params_from_args,
+    positive_float,
     print_json,
 )
 from servo_backlash.cli.main import CliError
@@ -71,7 +74,7 @@ def write_csv(result: SimulationResult, path: Path) -> None:
         writer.writerow(['t_s', 'input_angle_rad', 'motor_angle_rad',
                          'motor_velocity_rad_per_s', 'load_angle_rad'])
         for row in zip(result.t, result.input_angle, result.motor_angle,
-                       result.motor_velocity, result.load_angle):
+                       result.motor_velocity, result.load_angle, strict=True):
             writer.writerow([repr(float(value)) for value in row])
 
 

@@ -20,14 +20,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Union
 
 import numpy as np
 import numpy.typing as npt
 
 __all__ = ['Piece', 'StuckPiece', 'GapPiece', 'ContactPiece', 'VELOCITY_ZERO', 'CONTACT']
 
-Times = Union[float, npt.NDArray[np.float64]]
+Times = float | npt.NDArray[np.float64]
 
 VELOCITY_ZERO = 'velocity_zero'
 CONTACT = 'contact'
@@ -39,7 +38,7 @@ _PHI2_SERIES_LIMIT = 0.5
 
 def _phi1(x: Times) -> Times:
     """1 - exp(-x), without cancellation for small x."""
-    return -np.expm1(-x)  # type: ignore[no-any-return]
+    return -np.expm1(-x)
 
 
 def _phi2(x: Times) -> Times:
@@ -127,11 +126,11 @@ class GapPiece(Piece):
 
     @property
     def event_tau(self) -> float:
-        return self.__dict__['_event'][0]  # type: ignore[no-any-return]
+        return self.__dict__['_event'][0]
 
     @property
     def event_kind(self) -> str:
-        return self.__dict__['_event'][1]  # type: ignore[no-any-return]
+        return self.__dict__['_event'][1]
 
     def evaluate(self, tau: Times) -> tuple[Times, Times]:
         T = self.time_constant
@@ -223,7 +222,7 @@ class ContactPiece(Piece):
 
     @property
     def event_tau(self) -> float:
-        return self.__dict__['_event']  # type: ignore[no-any-return]
+        return self.__dict__['_event']
 
     @property
     def event_kind(self) -> str:

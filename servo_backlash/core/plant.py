@@ -15,9 +15,15 @@ from dataclasses import dataclass, replace
 from enum import Enum
 import math
 
-from servo_backlash.core.params import PlantParams, check_finite
+from servo_backlash.core.params import check_finite, PlantParams
 from servo_backlash.core.pieces import (
-    CONTACT, ContactPiece, GapPiece, Piece, StuckPiece, Times, VELOCITY_ZERO,
+    CONTACT,
+    ContactPiece,
+    GapPiece,
+    Piece,
+    StuckPiece,
+    Times,
+    VELOCITY_ZERO,
 )
 
 __all__ = ['MotorMode', 'Coupling', 'EventKind', 'PlantState', 'Event', 'Plant']
@@ -129,6 +135,11 @@ class Plant:
         self._params = params
         self._initial = state if state is not None else PlantState()
         self.events: list[Event] = []
+        self._time = 0.0
+        self._input = 0.0
+        self._load = 0.0  # θo while in the gap (in contact it follows θm)
+        self._side = 0  # +1/-1: the side of the gap the motor touches, 0: inside the gap
+        self._piece: Piece = StuckPiece(0.0, 0.0, 0.0, 0)
         self._start(self._initial)
 
     # --- public interface -------------------------------------------------------------------
@@ -156,7 +167,7 @@ class Plant:
 
     def sample(self, times: Times) -> tuple[Times, Times, Times]:
         """(θm, θm', θo) at ``times`` inside the current piece, vectorised over an array."""
-        theta, omega = self._piece.evaluate(times - self._piece.t0)  # type: ignore[operator]
+        theta, omega = self._piece.evaluate(times - self._piece.t0)
         load = theta - self._side * self._params.backlash_half_width if self._side else (
             theta * 0.0 + self._load)
         return theta, omega, load

@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 import math
-from typing import Sequence
 
 import numpy as np
 import numpy.typing as npt
 
-from servo_backlash.core.params import PlantParams, check_finite
-from servo_backlash.core.plant import EXTREMUM_KINDS, Event, Plant, PlantState
+from servo_backlash.core.params import check_finite, PlantParams
+from servo_backlash.core.plant import Event, EXTREMUM_KINDS, Plant, PlantState
 
 __all__ = ['SimulationResult', 'simulate', 'step_response']
 
@@ -52,8 +52,8 @@ def _schedule(
         raise ValueError(
             f'input schedule: {len(times)} times but {len(values)} values')
     steps = [(check_finite('input time', t), check_finite('input value', v))
-             for t, v in zip(times, values)]
-    for (t_prev, _), (t_next, _) in zip(steps, steps[1:]):
+             for t, v in zip(times, values, strict=True)]
+    for (t_prev, _), (t_next, _) in zip(steps, steps[1:], strict=False):
         if t_next < t_prev:
             raise ValueError(f'input times must not decrease: {t_next!r} after {t_prev!r}')
     if steps and steps[0][0] < start:

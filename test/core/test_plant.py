@@ -1,13 +1,13 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
 
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Coupling, EventKind, MotorMode, Plant, PlantState
-from test.core.closed_form import paper_half_cycle
 
 EXTREMA = (EventKind.REVERSAL, EventKind.STICK)
 
@@ -29,7 +29,7 @@ PHI_MINUS_ONE = (0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 5.0, 7.5, 10.0)
 @pytest.mark.parametrize('friction_ratio', [0.0, 1.0, 2.5, 4.0])
 @pytest.mark.parametrize('alpha', [1.0, 0.25])  # exact in binary: k = 0 stays 0
 def test_half_cycle_equals_paper_closed_form(
-        gain: float, friction_ratio: float, alpha: float) -> None:
+        gain: float, friction_ratio: float, alpha: float, paper_half_cycle: Any) -> None:
     for phi_minus_one in PHI_MINUS_ONE:
         params = PlantParams(gain, 1.0, friction_ratio * alpha, alpha)
         plant = peak_start(params, phi_minus_one + 1.0)
@@ -92,7 +92,7 @@ def test_sustained_oscillation_without_friction() -> None:
     amplitude = [abs(e.state.motor_angle - 10.0) for e in extrema]
     half_period = np.diff([e.time for e in extrema])
     early = abs(amplitude[11] - amplitude[10])
-    late = [abs(a - b) for a, b in zip(amplitude[-6:], amplitude[-5:])]
+    late = [abs(a - b) for a, b in zip(amplitude[-6:-1], amplitude[-5:], strict=True)]
     assert early > 1e-6  # it was still settling early on ...
     assert max(late) <= 1e-9  # ... and has settled
     assert max(abs(np.diff(half_period[-5:]))) <= 1e-9
@@ -185,4 +185,4 @@ def test_pop_events_drains_the_log() -> None:
     plant.advance(40.0)
     events = plant.pop_events()
     assert events and plant.events == []
-    assert all(a.time <= b.time for a, b in zip(events, events[1:]))
+    assert all(a.time <= b.time for a, b in zip(events, events[1:], strict=False))

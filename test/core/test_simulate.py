@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import math
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
@@ -32,7 +32,7 @@ def _contact_or_separation_between(events: tuple, t0: float, t1: float) -> bool:
 @given(params=params_strategy, schedule=schedule_strategy)
 def test_invariants_hold_for_random_runs(
         params: PlantParams, schedule: list[tuple[float, float]]) -> None:
-    times, values = zip(*schedule)
+    times, values = zip(*schedule, strict=True)
     result = simulate(params, times, values, duration=12.0, rate=50.0)
     alpha = params.backlash_half_width
     columns = (result.motor_angle, result.motor_velocity, result.load_angle, result.input_angle)

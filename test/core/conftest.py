@@ -1,13 +1,18 @@
-"""An oracle for the tests: the paper's closed-form half cycle, eqs. (19)-(28), coded directly
+"""Fixtures of the core tests.
+
+``paper_half_cycle``, an oracle: the paper's closed-form half cycle, eqs. (19)-(28), coded directly
 from the printed formulas (t2 from eqs. 21-22 by bisection to one ulp, t3 from eq. 25, θm3 from
 eq. 26), independent of the simulator's generic piece solutions."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 import math
 
+import pytest
 
-def paper_half_cycle(
+
+def _paper_half_cycle(
         gain: float, time_constant: float, friction: float, alpha: float,
         phi: float) -> tuple[float, float, float] | None:
     """(t2, t3, θm3) for a start at a motor peak θm = φα, or None if k <= 0 (eq. 20)."""
@@ -39,3 +44,13 @@ def paper_half_cycle(
     theta3 = dead - alpha + (peak - alpha - dead) * (1.0 - d + d * d * gain * time_constant) / (
         1.0 - d / 2.0) * math.exp(-rho * t3) * math.cos(lam * t3)  # eq. (26)
     return t2, t3, theta3
+
+
+HalfCycleOracle = Callable[
+    [float, float, float, float, float], 'tuple[float, float, float] | None']
+
+
+@pytest.fixture
+def paper_half_cycle() -> HalfCycleOracle:
+    """The closed-form half cycle of the paper: f(K, T_m, C, α, φ) -> (t2, t3, θm3) or None."""
+    return _paper_half_cycle
