@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 import json
 import math
 import sys
-from typing import Any, Callable
+from typing import Any
 
 from servo_backlash.core.params import PlantParams
 

@@ -9,9 +9,10 @@ call directly.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 import importlib
 import sys
-from typing import NoReturn, Sequence
+from typing import NoReturn
 
 from servo_backlash import __version__
 

@@ -17,11 +17,11 @@ the replay command); ``half_cycles_from_events`` runs it over an exact event log
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 import math
-from typing import Iterable
 
-from servo_backlash.core.plant import EXTREMUM_KINDS, Event, EventKind
+from servo_backlash.core.plant import Event, EventKind, EXTREMUM_KINDS
 
 __all__ = ['Extremum', 'HalfCycle', 'HalfCycleTracker', 'half_cycles_from_events']
 
