@@ -1,0 +1,19 @@
+# Parameters of the servo_backlash nodes, in ROS 2 params-file form:
+#   ros2 run servo_backlash plant_node --ros-args --params-file config/servo.yaml
+# '/**/' matches the nodes in any namespace (e.g. under -r __ns:=/servo).
+# Names, types and defaults equal the declarations in servo_backlash/nodes/parameters.py
+# (a test holds them equal).
+/**/servo_plant:
+  ros__parameters:
+    velocity_constant: 4.0        # K [1/s], eq. (1), > 0
+    motor_time_constant: 1.0      # T_m [s], eq. (1), > 0
+    coulomb_friction: 2.5         # C [rad/s], eq. (4), >= 0
+    backlash_half_width: 1.0      # alpha [rad], eq. (3), >= 0
+    publish_rate: 500.0           # joint_states samples per second [Hz]
+    initial_motor_angle: 0.0      # theta_m(0) [rad]
+    initial_load_angle: 0.0       # theta_o(0) [rad], |theta_m - theta_o| <= alpha
+    initial_input_angle: 0.0      # theta_i(0) [rad]
+    input_limit: 1000.0           # largest |theta_i| accepted [rad]
+    publish_clock: false          # the plant owns time and publishes /clock
+    time_scale: 1.0               # simulated s per wall s with publish_clock
+    joint_states_qos: reliable    # reliable | sensor_data

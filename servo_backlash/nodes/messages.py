@@ -1,0 +1,105 @@
+"""Translation between core objects and standard ROS 2 messages (imports the message packages).
+
+* joint_states: ``sensor_msgs/JointState``, name ['motor', 'load'], position [θm, θo] rad,
+  velocity [θm', θo'] rad/s, effort [K*θe, F] rad/s (drive and friction of eq. 1, in the paper's
+  normalised torque units), header.stamp = the time of the sample.
+* events: ``diagnostic_msgs/DiagnosticStatus``, name = the event kind, message = a readable
+  line, values = key/value strings (floats in ``repr`` form, so they parse back exactly):
+  time (s since the time origin), stamp_ns, motor_angle, motor_velocity, load_angle,
+  input_angle, motor_mode, coupling.
+* plant_description (latched): ``diagnostic_msgs/DiagnosticStatus`` named 'servo_plant', values
+  = the four model parameters, time_origin_ns (the stamp of t = 0 of the core), software
+  version and a parameter-set counter.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from sensor_msgs.msg import JointState
+
+from servo_backlash import __version__
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.plant import Coupling, Event, EventKind, MotorMode, PlantState
+
+__all__ = [
+    'stamp', 'stamp_ns', 'joint_state', 'event_status', 'event_from_status',
+    'description_status', 'description_from_status', 'key_values', 'JOINT_NAMES',
+]
+
+JOINT_NAMES = ('motor', 'load')
+_NS = 1_000_000_000
+
+
+def stamp(ns: int) -> TimeMsg:
+    return TimeMsg(sec=ns // _NS, nanosec=ns % _NS)
+
+
+def stamp_ns(msg: TimeMsg) -> int:
+    return int(msg.sec) * _NS + int(msg.nanosec)
+
+
+def joint_state(
+        state: PlantState, ns: int, drive: float, friction: float) -> JointState:
+    msg = JointState()
+    msg.header.stamp = stamp(ns)
+    msg.name = list(JOINT_NAMES)
+    msg.position = [state.motor_angle, state.load_angle]
+    msg.velocity = [state.motor_velocity, state.load_velocity]
+    msg.effort = [drive, friction]
+    return msg
+
+
+def key_values(pairs: Mapping[str, object]) -> list[KeyValue]:
+    return [KeyValue(key=key, value=value if isinstance(value, str) else repr(value))
+            for key, value in pairs.items()]
+
+
+def _values(msg: DiagnosticStatus) -> dict[str, str]:
+    return {item.key: item.value for item in msg.values}
+
+
+def event_status(event: Event, origin_ns: int) -> DiagnosticStatus:
+    s = event.state
+    ns = origin_ns + round(event.time * _NS)
+    return DiagnosticStatus(
+        level=DiagnosticStatus.OK, name=event.kind.value, hardware_id='servo_plant',
+        message=f'{event.kind.value} at t = {event.time:.9f} s: motor {s.motor_angle:.6f} rad, '
+        f'load {s.load_angle:.6f} rad',
+        values=key_values({
+            'time': event.time, 'stamp_ns': str(ns), 'motor_angle': s.motor_angle,
+            'motor_velocity': s.motor_velocity, 'load_angle': s.load_angle,
+            'input_angle': s.input_angle, 'motor_mode': s.motor_mode.value,
+            'coupling': s.coupling.value}))
+
+
+def event_from_status(msg: DiagnosticStatus) -> Event:
+    """The core Event carried by an events message (raises ValueError/KeyError if malformed)."""
+    v = _values(msg)
+    time = float(v['time'])
+    state = PlantState(
+        time, float(v['motor_angle']), float(v['motor_velocity']), float(v['load_angle']),
+        float(v['input_angle']), MotorMode(v['motor_mode']), Coupling(v['coupling']))
+    return Event(time, EventKind(msg.name), state)
+
+
+def description_status(
+        params: PlantParams, origin_ns: int, parameter_set: int) -> DiagnosticStatus:
+    return DiagnosticStatus(
+        level=DiagnosticStatus.OK, name='servo_plant', hardware_id='servo_plant',
+        message=f'K = {params.velocity_constant:g} 1/s, T_m = {params.motor_time_constant:g} s, '
+        f'C = {params.coulomb_friction:g} rad/s, alpha = {params.backlash_half_width:g} rad',
+        values=key_values({
+            **params.as_dict(), 'time_origin_ns': str(origin_ns),
+            'parameter_set': str(parameter_set), 'software_version': __version__}))
+
+
+def description_from_status(msg: DiagnosticStatus) -> tuple[PlantParams, int, int]:
+    """(params, time_origin_ns, parameter_set) from a plant_description message."""
+    v = _values(msg)
+    params = PlantParams(
+        float(v['velocity_constant']), float(v['motor_time_constant']),
+        float(v['coulomb_friction']), float(v['backlash_half_width']))
+    return params, int(v['time_origin_ns']), int(v['parameter_set'])
