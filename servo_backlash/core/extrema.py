@@ -1,0 +1,136 @@
+"""Motor extrema from samples alone (no event log): for recordings and foreign plants.
+
+Fed one sample at a time, ``SampleExtremumFinder`` reports each extremum of θm between samples:
+
+* with velocities (JointState.velocity): a sign change of θm' between two samples; the extremum
+  is found from both samples' angles and velocities with a model whose acceleration may jump
+  at the extremum (``_kinked_extremum``);
+* without velocities: a sign change of the differences of θm; the extremum is the vertex of the
+  parabola through the three samples around it.
+
+A motor that stops (stiction) holds exactly the same angle from sample to sample: the first
+repeated value (or a velocity of exactly 0 after motion) is reported as the final stop, at the
+angle held and at the time the velocity extrapolates to zero.
+
+Accuracy: the README gives the error measured against the exact event log at 500 Hz and 100 Hz.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+from servo_backlash.core.halfcycles import Extremum
+
+__all__ = ['SampleExtremumFinder']
+
+
+def _kinked_extremum(
+        t0: float, x0: float, v0: float, t1: float, x1: float, v1: float,
+) -> tuple[float, float]:
+    """The velocity zero between two samples whose velocities have opposite signs.
+
+    Model: the velocity is linear on each side of the extremum t*, with a different slope on
+    each side — at a reversal the acceleration jumps, because the friction of eq. (4) changes
+    sign. Matching both positions gives t* - t0 = (2(x1 - x0) - v1 h)/(v0 - v1), exact for
+    piecewise-constant acceleration with or without a jump at t*.
+    """
+    h = t1 - t0
+    tau = (2.0 * (x1 - x0) - v1 * h) / (v0 - v1)
+    tau = min(max(tau, 0.0), h)
+    return t0 + tau, x0 + 0.5 * v0 * tau
+
+
+def _parabola_vertex(
+        ts: tuple[float, float, float], xs: tuple[float, float, float]) -> tuple[float, float]:
+    (ta, tb, tc), (xa, xb, xc) = ts, xs
+    d1 = (xb - xa) / (tb - ta)
+    d2 = (xc - xb) / (tc - tb)
+    curvature = (d2 - d1) / (tc - ta)  # half the second derivative
+    if curvature == 0.0:
+        return tb, xb
+    t_star = 0.5 * (ta + tb) - d1 / (2.0 * curvature)
+    t_star = min(max(t_star, ta), tc)
+    return t_star, xb + d1 * (t_star - tb) + curvature * (t_star - ta) * (t_star - tb)
+
+
+class SampleExtremumFinder:
+    """Online detection of motor extrema in a stream of samples."""
+
+    def __init__(self) -> None:
+        self._samples: deque[tuple[float, float, float, float | None]] = deque(maxlen=3)
+        self._direction = 0
+        self._stopped = False
+
+    def restart(self) -> None:
+        """Forget the history (after an input change or a gap in the data)."""
+        self._samples.clear()
+        self._direction = 0
+        self._stopped = False
+
+    def feed(
+            self, time: float, motor_angle: float, load_angle: float, input_angle: float,
+            motor_velocity: float | None = None) -> Extremum | None:
+        """Add a sample; returns the extremum found between the last samples, if any."""
+        previous = self._samples[-1] if self._samples else None
+        if previous is not None and time <= previous[0]:
+            return None  # duplicate or out-of-order sample
+        self._samples.append((time, motor_angle, load_angle, motor_velocity))
+        if previous is None:
+            return None
+        t0, x0, _, v0 = previous
+        if motor_velocity is not None and v0 is not None:
+            return self._with_velocity(
+                t0, x0, v0, time, motor_angle, motor_velocity, load_angle, input_angle)
+        return self._from_positions(time, motor_angle, load_angle, input_angle, x0)
+
+    def _with_velocity(
+            self, t0: float, x0: float, v0: float, t1: float, x1: float, v1: float,
+            load: float, input_angle: float) -> Extremum | None:
+        if v1 == 0.0:
+            if self._stopped or self._direction == 0:
+                self._stopped = True
+                return None
+            self._stopped = True
+            self._direction = 0
+            return Extremum(self._stop_time(t0, v0, t1), x1, load, input_angle, final=True)
+        self._stopped = False
+        direction = 1 if v1 > 0.0 else -1 if v1 < 0.0 else 0
+        if direction == 0:
+            return None
+        turned = self._direction != 0 and direction != self._direction and v0 != 0.0
+        self._direction = direction
+        if not turned:
+            return None
+        t_star, x_star = _kinked_extremum(t0, x0, v0, t1, x1, v1)
+        return Extremum(t_star, x_star, load, input_angle)
+
+    def _stop_time(self, t0: float, v0: float, t1: float) -> float:
+        """Where the velocity, decelerating as over the last interval, reaches zero."""
+        if len(self._samples) == 3:
+            tp, _, _, vp = self._samples[0]
+            if vp is not None and vp != v0:
+                accel = (v0 - vp) / (t0 - tp)
+                if accel * v0 < 0.0:
+                    return min(max(t0 - v0 / accel, t0), t1)
+        return t1
+
+    def _from_positions(
+            self, t1: float, x1: float, load: float, input_angle: float,
+            x0: float) -> Extremum | None:
+        step = x1 - x0
+        if step == 0.0:
+            if self._stopped or self._direction == 0:
+                self._stopped = True
+                return None
+            self._stopped = True
+            self._direction = 0
+            return Extremum(self._samples[-2][0], x1, load, input_angle, final=True)
+        self._stopped = False
+        direction = 1 if step > 0.0 else -1
+        turned = self._direction != 0 and direction != self._direction
+        self._direction = direction
+        if not turned or len(self._samples) < 3:
+            return None
+        (ta, xa, _, _), (tb, xb, _, _), _ = self._samples
+        t_star, x_star = _parabola_vertex((ta, tb, t1), (xa, xb, x1))
+        return Extremum(t_star, x_star, load, input_angle)
