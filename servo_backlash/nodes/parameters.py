@@ -11,9 +11,12 @@ from dataclasses import dataclass
 import math
 from typing import Any
 
-__all__ = ['ParamSpec', 'PLANT_PHYSICS', 'PLANT_PARAMETERS', 'declare_all', 'values_of']
+__all__ = [
+    'ParamSpec', 'PLANT_PHYSICS', 'PLANT_PARAMETERS', 'ANALYSIS_PARAMETERS', 'RECORDED_TOPICS',
+    'declare_all', 'values_of',
+]
 
-Value = float | int | bool | str
+Value = float | int | bool | str | tuple[str, ...]
 
 
 @dataclass(frozen=True)
@@ -43,8 +46,8 @@ class ParamSpec:
 
     @property
     def type_name(self) -> str:
-        return {bool: 'bool', int: 'integer', float: 'double', str: 'string'}[
-            type(self.default)]
+        return {bool: 'bool', int: 'integer', float: 'double', str: 'string',
+                tuple: 'string_array'}[type(self.default)]
 
     def full_description(self) -> str:
         parts = [self.description]
@@ -107,6 +110,43 @@ PLANT_PARAMETERS = PLANT_PHYSICS + (
 )
 
 
+RECORDED_TOPICS = (
+    'input_angle', 'joint_states', 'events', 'plant_description', 'half_cycle', 'decrement',
+    'half_period', 'predictions', '/diagnostics',
+)
+
+ANALYSIS_PARAMETERS = (
+    ParamSpec('source', 'auto', '', '',
+              'Where half cycles come from: events (exact), samples (joint_states alone) or '
+              'auto (events while the plant publishes them).',
+              choices=('auto', 'events', 'samples')),
+    ParamSpec('model_override', False, '', '',
+              'Use this node\'s model parameters instead of the plant\'s plant_description '
+              '(for a foreign plant).'),
+) + PLANT_PHYSICS + (
+    ParamSpec('motor_joint', 'motor', '', '', 'JointState name of the motor angle.'),
+    ParamSpec('load_joint', 'load', '', '', 'JointState name of the load angle.'),
+    ParamSpec('record', True, '', '', 'Record the topics in record_topics to MCAP.',
+              read_only=True),
+    ParamSpec('output_dir', 'recordings', '', '',
+              'Directory of the recordings (created if missing).', read_only=True),
+    ParamSpec('file_name', '', '', '',
+              'File name of the recording; empty: servo_<date>_<time>.mcap. An existing file '
+              'is never overwritten (start-up fails).', read_only=True),
+    ParamSpec('flush_interval', 1.0, 's', '',
+              'Recorded data older than this is on disk (a SIGKILL loses at most this).',
+              minimum=0.05, maximum=60.0, read_only=True),
+    ParamSpec('max_file_size', 0, 'byte', '',
+              'Rotate to a new file past this size; 0: never.', minimum=0,
+              maximum=2**62, read_only=True),
+    ParamSpec('max_file_duration', 0.0, 's', '',
+              'Rotate to a new file after this long; 0: never.', minimum=0.0, read_only=True),
+    ParamSpec('record_topics', RECORDED_TOPICS, '', '',
+              'Topics recorded (relative names resolve in the node namespace).',
+              read_only=True),
+)
+
+
 def declare_all(node: Any, specs: Sequence[ParamSpec]) -> None:
     """Declare ``specs`` on an rclpy node with full descriptors (ranges, read-only)."""
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -121,10 +161,11 @@ def declare_all(node: Any, specs: Sequence[ParamSpec]) -> None:
                 to_value=math.inf if spec.maximum is None else spec.maximum, step=0.0)]
         elif isinstance(spec.default, int) and not isinstance(spec.default, bool):
             descriptor.integer_range = [IntegerRange(
-                from_value=int(spec.minimum or 0), to_value=int(spec.maximum or 2**31), step=1)]
+                from_value=int(spec.minimum or 0), to_value=int(spec.maximum or 2**62), step=1)]
         if spec.choices:
             descriptor.additional_constraints = 'one of: ' + ', '.join(spec.choices)
-        declarations.append((spec.name, spec.default, descriptor))
+        default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
+        declarations.append((spec.name, default, descriptor))
     node.declare_parameters('', declarations)
 
 

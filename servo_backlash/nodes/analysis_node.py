@@ -1,0 +1,397 @@
+"""``analysis_node`` (node ``servo_analysis``): online half cycles, recorded to MCAP.
+
+Glue only: messages -> ``HalfCycleAnalyzer`` (servo_backlash/core/online.py, the same code the
+replay command runs) -> result messages; raw CDR of the recorded topics -> ``McapRecorder``.
+
+Model: from the plant's latched ``plant_description`` (so plant and analysis cannot silently
+disagree), unless ``model_override`` is true (a foreign plant: this node's own parameters).
+
+Outputs:
+* ``half_cycle`` (sensor_msgs/JointState, one message per half cycle, stamped at its end):
+  ``name`` lists the quantities and ``position`` holds their values — amplitude (φ),
+  decrement, predicted_decrement, decrement_error, half_period [s], predicted_half_period [s],
+  half_period_error [s], t_start [s], t_end [s], input_angle [rad]. A typed record whose
+  fields Foxglove and PlotJuggler plot by name.
+* ``decrement`` and ``half_period`` (std_msgs/Float64): the measured values alone.
+* ``predictions`` (diagnostic_msgs/DiagnosticStatus, latched, once per parameter set): the
+  describing-function and exact limit cycles for the current model.
+* ``/diagnostics``: half cycles found, source in use, plant restarts, recording state.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from datetime import datetime
+import functools
+import math
+from pathlib import Path
+import sys
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+from servo_backlash import __version__
+from servo_backlash.core.online import AnalysedHalfCycle, HalfCycleAnalyzer
+from servo_backlash.core.params import PlantParams
+from servo_backlash.nodes import messages
+from servo_backlash.nodes.parameters import (
+    ANALYSIS_PARAMETERS,
+    declare_all,
+    PLANT_PHYSICS,
+    values_of,
+)
+from servo_backlash.nodes.predictions import predictions_status
+from servo_backlash.recording.errors import RecordingError
+from servo_backlash.recording.qos import qos_yaml_from_rclpy
+from servo_backlash.recording.writer import McapRecorder
+
+__all__ = ['ServoAnalysisNode', 'main', 'run', 'HALF_CYCLE_FIELDS']
+
+_NS = 1_000_000_000
+_SPECS = {spec.name: spec for spec in ANALYSIS_PARAMETERS}
+RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+HALF_CYCLE_FIELDS = (
+    'amplitude', 'decrement', 'predicted_decrement', 'decrement_error', 'half_period',
+    'predicted_half_period', 'half_period_error', 't_start', 't_end', 'input_angle')
+# Types of the topics this package knows; others are looked up in the ROS graph.
+KNOWN_TYPES = {
+    'input_angle': 'std_msgs/msg/Float64', 'joint_states': 'sensor_msgs/msg/JointState',
+    'events': 'diagnostic_msgs/msg/DiagnosticStatus',
+    'plant_description': 'diagnostic_msgs/msg/DiagnosticStatus',
+    'half_cycle': 'sensor_msgs/msg/JointState', 'decrement': 'std_msgs/msg/Float64',
+    'half_period': 'std_msgs/msg/Float64', 'predictions': 'diagnostic_msgs/msg/DiagnosticStatus',
+    'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', 'clock': 'rosgraph_msgs/msg/Clock',
+}
+LATCHED_TOPICS = frozenset({'plant_description', 'predictions'})
+
+
+class StartupError(Exception):
+    """A bad parameter or an unusable output file at start-up."""
+
+
+def _type_name(msg_class: Any) -> str:
+    module = msg_class.__module__.split('.')[0]
+    return f'{module}/msg/{msg_class.__name__}'
+
+
+def _message_class(msgtype: str) -> Any:
+    package, _, name = msgtype.split('/')
+    module = __import__(f'{package}.msg', fromlist=[name])
+    return getattr(module, name)
+
+
+class ServoAnalysisNode(Node):
+    """Online half-cycle analysis and MCAP recording (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('servo_analysis', **kwargs)
+        try:
+            declare_all(self, ANALYSIS_PARAMETERS)
+        except Exception as error:
+            raise StartupError(str(error)) from None
+        values = values_of(self, ANALYSIS_PARAMETERS)
+        for name, value in values.items():
+            reason = _SPECS[name].check(value) if not isinstance(value, list) else None
+            if reason:
+                raise StartupError(reason)
+        self._values = values
+        self._override: PlantParams | None = None
+        if values['model_override']:
+            try:
+                self._override = PlantParams(
+                    *(float(values[spec.name]) for spec in PLANT_PHYSICS))
+            except ValueError as error:
+                raise StartupError(str(error)) from None
+        self._analyzer: HalfCycleAnalyzer | None = (
+            HalfCycleAnalyzer(self._override) if self._override else None)
+        self._origin_ns: int | None = None
+        self._parameter_set: int | None = None
+        self._events_seen = False
+        self._mode = 'samples' if values['source'] == 'samples' else 'events'
+        self._stats = {'half_cycles': 0, 'plant_restarts': 0, 'recorded': 0}
+        self._recording_error = ''
+        self._recorder = self._open_recorder() if values['record'] else None
+        self._raw_topics: dict[str, str] = {}
+
+        self._half_cycle_pub = self.create_publisher(JointState, 'half_cycle', RELIABLE)
+        self._decrement_pub = self.create_publisher(Float64, 'decrement', RELIABLE)
+        self._half_period_pub = self.create_publisher(Float64, 'half_period', RELIABLE)
+        self._predictions_pub = self.create_publisher(DiagnosticStatus, 'predictions', LATCHED)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
+        # One raw subscription per topic: recorded as received (no decode/re-encode) and
+        # decoded only where the analysis needs it (joint_states only in the samples mode).
+        self._handlers = {
+            self.resolve_topic_name('plant_description'): (DiagnosticStatus, self._on_description),
+            self.resolve_topic_name('events'): (DiagnosticStatus, self._on_event),
+            self.resolve_topic_name('joint_states'): (JointState, self._on_joint_state),
+            self.resolve_topic_name('input_angle'): (Float64, self._on_input),
+        }
+        self._recorded: set[str] = set()
+        for topic, (msg_class, _) in self._handlers.items():
+            self._subscribe(topic, _type_name(msg_class))
+        if self._override is not None:
+            self._publish_predictions(self._override)
+        if self._recorder is not None:
+            self._subscribe_recorded()
+            self.create_timer(1.0, self._subscribe_recorded)
+            self.create_timer(0.25, self._flush)
+        self._events_publisher = False
+        self._refresh_source()
+        self.create_timer(1.0, self._refresh_source)
+        self.create_timer(1.0, self._on_diagnostics)
+
+    def _refresh_source(self) -> None:
+        """In 'auto', events are used while some node publishes them (checked at 1 Hz)."""
+        self._events_publisher = self.count_publishers(self.resolve_topic_name('events')) > 0
+
+    # --- recording --------------------------------------------------------------------------
+    def _open_recorder(self) -> McapRecorder:
+        directory = Path(str(self._values['output_dir'])).expanduser()
+        name = str(self._values['file_name']) or datetime.now().strftime(
+            'servo_%Y%m%d_%H%M%S.mcap')
+        size = int(self._values['max_file_size'])
+        duration = float(self._values['max_file_duration'])
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+            recorder = McapRecorder(
+                directory / name, flush_interval=float(self._values['flush_interval']),
+                max_bytes=size or None, max_seconds=duration or None, background_flush=True)
+        except FileExistsError:
+            raise StartupError(
+                f'{directory / name} exists; a recording is never overwritten '
+                '(choose another file_name)') from None
+        except (OSError, RecordingError, ValueError) as error:
+            raise StartupError(f'cannot record to {directory / name}: {error}') from None
+        self.get_logger().info(f'recording to {directory / name}')
+        return recorder
+
+    def _subscribe(self, topic: str, msgtype: str) -> None:
+        if topic in self._raw_topics:
+            return
+        self._raw_topics[topic] = msgtype
+        qos = LATCHED if topic.rsplit('/', 1)[-1] in LATCHED_TOPICS else RELIABLE
+        self.create_subscription(
+            _message_class(msgtype), topic, functools.partial(self._on_raw, topic), qos,
+            raw=True)
+
+    def _subscribe_recorded(self) -> None:
+        """Record the topics of record_topics whose type is known (retried at 1 Hz)."""
+        graph = dict(self.get_topic_names_and_types())
+        for name in self._values['record_topics']:
+            topic = self.resolve_topic_name(name)
+            if topic in self._recorded or self._recorder is None:
+                continue
+            types = graph.get(topic) or []
+            msgtype = self._raw_topics.get(topic) or (
+                types[0] if types else KNOWN_TYPES.get(topic.rsplit('/', 1)[-1]))
+            if msgtype is None:
+                continue
+            qos = LATCHED if topic.rsplit('/', 1)[-1] in LATCHED_TOPICS else RELIABLE
+            self._recorded.add(topic)
+            try:
+                self._recorder.add_channel(topic, msgtype, qos_yaml_from_rclpy(qos))
+            except RecordingError as error:
+                self._recording_failed(error)
+                return
+            except (KeyError, ValueError, OSError) as error:  # no definition for that type
+                self.get_logger().warning(f'cannot record {topic} ({msgtype}): {error}')
+                continue
+            self._subscribe(topic, msgtype)
+
+    def _on_raw(self, topic: str, data: bytes) -> None:
+        if self._recorder is not None and topic in self._recorded:
+            try:
+                self._recorder.write(topic, data, self._log_time_ns())
+                self._stats['recorded'] += 1
+            except RecordingError as error:
+                self._recording_failed(error)
+        handler = self._handlers.get(topic)
+        if handler is None:
+            return
+        msg_class, callback = handler
+        if callback == self._on_joint_state and (
+                self._analyzer is None or not self._use_samples()):
+            return
+        callback(deserialize_message(data, msg_class))
+
+    def _log_time_ns(self) -> int:
+        now = self.get_clock().now().nanoseconds
+        return int(now) if now > 0 else int(rclpy.clock.Clock().now().nanoseconds)
+
+    def _flush(self) -> None:
+        if self._recorder is not None:
+            try:
+                self._recorder.flush_if_due()
+            except RecordingError as error:
+                self._recording_failed(error)
+
+    def _recording_failed(self, error: RecordingError) -> None:
+        self._recording_error = str(error)
+        self.get_logger().error(f'recording stopped: {error} (analysis goes on)')
+        recorder, self._recorder = self._recorder, None
+        if recorder is not None:
+            try:
+                recorder.close()
+            except Exception:  # noqa: BLE001 - the recorder already reported its failure
+                pass
+
+    def finish_recording(self) -> list[Path]:
+        """Finish the MCAP file(s) (summary, index); idempotent. Returns the files."""
+        if self._recorder is None:
+            return []
+        try:
+            return self._recorder.finish()
+        except RecordingError as error:
+            self._recording_failed(error)
+            return []
+
+    # --- analysis ---------------------------------------------------------------------------
+    def _on_description(self, msg: DiagnosticStatus) -> None:
+        try:
+            params, origin_ns, parameter_set = messages.description_from_status(msg)
+        except (KeyError, ValueError) as error:
+            self.get_logger().warning(f'ignored a malformed plant_description: {error}')
+            return
+        if self._origin_ns is not None and origin_ns != self._origin_ns:
+            self._stats['plant_restarts'] += 1
+            self.get_logger().warning('the plant restarted: the half-cycle chain restarts')
+            if self._analyzer is not None:
+                self._analyzer.break_chain()
+        self._origin_ns = origin_ns
+        if self._override is not None or parameter_set == self._parameter_set:
+            return
+        self._parameter_set = parameter_set
+        if self._analyzer is None:
+            self._analyzer = HalfCycleAnalyzer(params)
+        else:
+            self._analyzer.set_params(params)
+        self._publish_predictions(params)
+        if self._recorder is not None:
+            self._recorder.add_metadata('servo_backlash', {
+                **{k: repr(v) for k, v in params.as_dict().items()},
+                'software_version': __version__, 'parameter_set': str(parameter_set),
+                'time_origin_ns': str(origin_ns)})
+
+    def _on_event(self, msg: DiagnosticStatus) -> None:
+        if self._values['source'] == 'samples':
+            return
+        self._events_seen = True
+        self._mode = 'events'
+        if self._analyzer is None:
+            return
+        try:
+            event = messages.event_from_status(msg)
+        except (KeyError, ValueError) as error:
+            self.get_logger().warning(f'ignored a malformed event: {error}')
+            return
+        self._publish(self._analyzer.on_event(event))
+
+    def _use_samples(self) -> bool:
+        source = self._values['source']
+        if source != 'auto':
+            return bool(source == 'samples')
+        return not self._events_seen and not self._events_publisher
+
+    def _on_joint_state(self, msg: JointState) -> None:
+        if self._analyzer is None:
+            return
+        self._mode = 'samples'
+        names = list(msg.name)
+        try:
+            motor = names.index(str(self._values['motor_joint']))
+            load = names.index(str(self._values['load_joint']))
+        except ValueError:
+            self.get_logger().warning(
+                f'joint_states lacks the joints {self._values["motor_joint"]!r} / '
+                f'{self._values["load_joint"]!r}', throttle_duration_sec=5.0)
+            return
+        ns = messages.stamp_ns(msg.header.stamp)
+        if self._origin_ns is None:
+            self._origin_ns = ns
+        velocity = float(msg.velocity[motor]) if len(msg.velocity) > motor else None
+        self._publish(self._analyzer.on_sample(
+            (ns - self._origin_ns) / _NS, float(msg.position[motor]), float(msg.position[load]),
+            velocity))
+
+    def _on_input(self, msg: Float64) -> None:
+        if self._analyzer is not None and math.isfinite(msg.data) and self._use_samples():
+            self._analyzer.set_input(float(msg.data))
+
+    def _publish(self, analysed: AnalysedHalfCycle | None) -> None:
+        if analysed is None:
+            return
+        self._stats['half_cycles'] += 1
+        doc = analysed.as_dict()
+        record = JointState()
+        end_ns = (self._origin_ns or 0) + round(analysed.measured.t_end * _NS)
+        record.header.stamp = messages.stamp(end_ns)
+        record.name = list(HALF_CYCLE_FIELDS)
+        record.position = [float(doc[name]) for name in HALF_CYCLE_FIELDS]  # type: ignore[arg-type]
+        self._half_cycle_pub.publish(record)
+        self._decrement_pub.publish(Float64(data=analysed.measured.decrement))
+        self._half_period_pub.publish(Float64(data=analysed.measured.half_period))
+
+    def _publish_predictions(self, params: PlantParams) -> None:
+        self._predictions_pub.publish(predictions_status(params))
+
+    def _on_diagnostics(self) -> None:
+        level = DiagnosticStatus.OK
+        message = f'{self._stats["half_cycles"]} half cycles from {self._mode}'
+        if self._recording_error:
+            level, message = DiagnosticStatus.ERROR, f'recording failed: {self._recording_error}'
+        elif self._analyzer is None:
+            level, message = DiagnosticStatus.WARN, 'waiting for plant_description'
+        files = self._recorder.files if self._recorder is not None else []
+        status = DiagnosticStatus(
+            level=level, name='servo_analysis: half cycles', hardware_id='servo_analysis',
+            message=message, values=messages.key_values({
+                'half_cycles': str(self._stats['half_cycles']), 'source': self._mode,
+                'plant_restarts': str(self._stats['plant_restarts']),
+                'recording': str(files[-1]) if files else '',
+                'messages_recorded': str(self._stats['recorded']),
+                'recording_error': self._recording_error}))
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
+
+
+def run(args: Sequence[str] | None = None) -> int:
+    """Run the node until SIGINT/SIGTERM, then finish the recording; returns the exit status."""
+    try:
+        rclpy.init(args=list(args) if args is not None else None)
+    except Exception as error:
+        print(f'analysis_node: error: {error}'.splitlines()[0], file=sys.stderr)
+        return 2
+    try:
+        node = ServoAnalysisNode()
+    except StartupError as error:
+        print(f'analysis_node: error: {error}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        files = node.finish_recording()
+        for path in files:
+            print(f'analysis_node: recorded {path}', file=sys.stderr)
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def main() -> None:
+    sys.exit(run())
