@@ -17,3 +17,21 @@
     publish_clock: false          # the plant owns time and publishes /clock
     time_scale: 1.0               # simulated s per wall s with publish_clock
     joint_states_qos: reliable    # reliable | sensor_data
+
+/**/servo_analysis:
+  ros__parameters:
+    source: auto                  # auto | events | samples
+    model_override: false         # true: use the four model parameters below, not the plant's
+    velocity_constant: 4.0        # K [1/s] (only with model_override)
+    motor_time_constant: 1.0      # T_m [s] (only with model_override)
+    coulomb_friction: 2.5         # C [rad/s] (only with model_override)
+    backlash_half_width: 1.0      # alpha [rad] (only with model_override)
+    motor_joint: motor            # JointState name of theta_m
+    load_joint: load              # JointState name of theta_o
+    record: true                  # record to MCAP
+    output_dir: recordings        # created if missing
+    file_name: ''                 # '' -> servo_<date>_<time>.mcap; never overwritten
+    flush_interval: 1.0           # [s] a SIGKILL loses at most this much
+    max_file_size: 0              # [byte] rotate past this size; 0: never
+    max_file_duration: 0.0        # [s] rotate after this long; 0: never
+    record_topics: [input_angle, joint_states, events, plant_description, half_cycle, decrement, half_period, predictions, /diagnostics]
