@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -34,25 +35,34 @@ CONTACT = 'contact'
 # 1/k! for k = 2..18: Taylor coefficients of x - (1 - exp(-x)), alternating in sign.
 _PHI2_COEFFS = tuple((-1.0) ** k / math.factorial(k) for k in range(2, 19))
 _PHI2_SERIES_LIMIT = 0.5
+_PHI2_REVERSED = tuple(reversed(_PHI2_COEFFS))
 
 
-def _phi1(x: Times) -> Times:
-    """1 - exp(-x), without cancellation for small x."""
-    return -np.expm1(-x)
-
-
-def _phi2(x: Times) -> Times:
+def _phi2_scalar(x: float) -> float:
     """x - (1 - exp(-x)) = x²/2 - x³/6 + ..., without cancellation for small x."""
-    x_arr = np.asarray(x, dtype=float)
-    small = np.abs(x_arr) < _PHI2_SERIES_LIMIT
-    xs = np.where(small, x_arr, 0.0)
-    series = np.zeros_like(xs)
-    for coeff in reversed(_PHI2_COEFFS):
-        series = series * xs + coeff
-    series = series * xs * xs
-    direct = x_arr + np.expm1(-x_arr)
-    result = np.where(small, series, direct)
-    return float(result) if np.ndim(x) == 0 else result
+    if abs(x) >= _PHI2_SERIES_LIMIT:
+        return x + math.expm1(-x)
+    series = 0.0
+    for coeff in _PHI2_REVERSED:
+        series = series * x + coeff
+    return series * x * x
+
+
+def _phi2_array(x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """``_phi2_scalar`` over an array (the series only where it is needed)."""
+    result = x + np.expm1(-x)
+    small = np.abs(x) < _PHI2_SERIES_LIMIT
+    if np.any(small):
+        xs = x[small]
+        series = np.zeros_like(xs)
+        for coeff in _PHI2_REVERSED:
+            series = series * xs + coeff
+        result[small] = series * xs * xs
+    return result
+
+
+def _is_scalar(tau: Times) -> bool:
+    return isinstance(tau, float | int) or np.ndim(tau) == 0
 
 
 def _ulp_bracket(lo: float, hi: float) -> bool:
@@ -99,7 +109,7 @@ class StuckPiece(Piece):
     """Motor at rest, held by stiction: θm = θ0, θm' = 0."""
 
     def evaluate(self, tau: Times) -> tuple[Times, Times]:
-        if np.ndim(tau) == 0:
+        if _is_scalar(tau):
             return self.theta0, 0.0
         shape = np.shape(tau)
         return np.full(shape, self.theta0), np.zeros(shape)
@@ -133,20 +143,22 @@ class GapPiece(Piece):
         return self.__dict__['_event'][1]
 
     def evaluate(self, tau: Times) -> tuple[Times, Times]:
-        T = self.time_constant
-        x = np.asarray(tau, dtype=float) / T
-        w_inf = self.terminal_velocity
-        theta = self.theta0 + T * (self.omega0 * _phi1(x) + w_inf * _phi2(x))
-        omega = self.omega0 * np.exp(-x) + w_inf * _phi1(x)
-        if np.ndim(tau) == 0:
-            return float(theta), float(omega)
-        return theta, omega
+        T, w0, w_inf = self.time_constant, self.omega0, self.terminal_velocity
+        if _is_scalar(tau):
+            x = float(tau) / T
+            phi1 = -math.expm1(-x)
+            return (self.theta0 + T * (w0 * phi1 + w_inf * _phi2_scalar(x)),
+                    w0 * math.exp(-x) + w_inf * phi1)
+        xa = np.asarray(tau, dtype=float) / T
+        phi1a = -np.expm1(-xa)
+        return (self.theta0 + T * (w0 * phi1a + w_inf * _phi2_array(xa)),
+                w0 * np.exp(-xa) + w_inf * phi1a)
 
     def _travel(self, tau: float) -> float:
         """s*(θm(tau) - θ0): distance moved in the direction of motion [rad]."""
         T = self.time_constant
         x = tau / T
-        disp = T * (self.omega0 * float(_phi1(x)) + self.terminal_velocity * float(_phi2(x)))
+        disp = T * (self.omega0 * -math.expm1(-x) + self.terminal_velocity * _phi2_scalar(x))
         return self.direction * disp
 
     def _velocity_zero_tau(self) -> float:
@@ -242,30 +254,28 @@ class ContactPiece(Piece):
         return 4.0 * self.velocity_constant * self.time_constant - 1.0
 
     def evaluate(self, tau: Times) -> tuple[Times, Times]:
-        t = np.asarray(tau, dtype=float)
         x0 = self.theta0 - self.equilibrium
         v0 = self.omega0
         rho, wn2, disc = self._rho, self._natural_sq, self._discriminant
+        lib: Any = math if _is_scalar(tau) else np
+        t = float(tau) if lib is math else np.asarray(tau, dtype=float)
         if disc > 0.0:
             lam = math.sqrt(disc) * rho
-            decay = np.exp(-rho * t)
-            cos, sin = np.cos(lam * t), np.sin(lam * t)
+            decay = lib.exp(-rho * t)
+            cos, sin = lib.cos(lam * t), lib.sin(lam * t)
             x = decay * (x0 * cos + (v0 + rho * x0) / lam * sin)
             v = decay * (v0 * cos - (wn2 * x0 + rho * v0) / lam * sin)
         elif disc == 0.0:
-            decay = np.exp(-rho * t)
+            decay = lib.exp(-rho * t)
             x = decay * (x0 + (v0 + rho * x0) * t)
             v = decay * (v0 - rho * (v0 + rho * x0) * t)
         else:
             mu = math.sqrt(-disc) * rho
-            slow, fast = np.exp((mu - rho) * t), np.exp(-(mu + rho) * t)
+            slow, fast = lib.exp((mu - rho) * t), lib.exp(-(mu + rho) * t)
             ch, sh = 0.5 * (slow + fast), 0.5 * (slow - fast)  # e^{-ρt}·cosh, e^{-ρt}·sinh
             x = x0 * ch + (v0 + rho * x0) / mu * sh
             v = v0 * ch - (wn2 * x0 + rho * v0) / mu * sh
-        theta = self.equilibrium + x
-        if np.ndim(tau) == 0:
-            return float(theta), float(v)
-        return theta, v
+        return self.equilibrium + x, v
 
     def _next_event(self) -> float:
         x0 = self.theta0 - self.equilibrium
