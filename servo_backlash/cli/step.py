@@ -65,7 +65,8 @@ def command_step(value: float, namespace: str = '', timeout: float = 15.0,
             commander.wait_for_subscriber(timeout)
         except NoSubscriber as error:
             raise CliError(str(error)) from None
-        acked = commander.send(value)
+        commander.send(value)
+        acked = commander.wait_acknowledged()
         print(f'sent input_angle = {value!r} rad on {commander.topic}'
               f'{"" if acked else " (not acknowledged)"}')
     return 0 if acked else 1
@@ -84,12 +85,14 @@ def command_steps(schedule: Sequence[tuple[float, float]], namespace: str = '',
         except (NoSubscriber, TimeoutError) as error:
             raise CliError(str(error)) from None
         start = commander.now()
-        acked = True
         for at, value in schedule:
             try:
                 commander.wait_until(start + at, timeout + at)
             except TimeoutError as error:
                 raise CliError(str(error)) from None
-            acked = commander.send(value) and acked
+            commander.send(value)
             print(f't = {commander.now() - start:.3f} s: sent input_angle = {value!r} rad')
+        acked = commander.wait_acknowledged()
+        if not acked:
+            print('not every command was acknowledged')
     return 0 if acked else 1

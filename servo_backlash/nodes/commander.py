@@ -86,10 +86,14 @@ class Commander:
                     'ROS_DOMAIN_ID and namespace?')
             self.spin_for(0.05)
 
-    def send(self, value: float, ack_timeout: float = 5.0) -> bool:
-        """Publish θi = ``value`` [rad]; True once every subscriber acknowledged it."""
+    def send(self, value: float) -> None:
+        """Publish θi = ``value`` [rad] (reliable; see ``wait_acknowledged``)."""
         self.publisher.publish(Float64(data=float(value)))
-        return bool(self.publisher.wait_for_all_acked(Duration(seconds=ack_timeout)))
+
+    def wait_acknowledged(self, timeout: float = 5.0) -> bool:
+        """True once every subscriber acknowledged everything sent (DDS heartbeats make this
+        take up to a few seconds)."""
+        return bool(self.publisher.wait_for_all_acked(Duration(seconds=timeout)))
 
     def now(self) -> float:
         """The node clock's time [s] (sim time with use_sim_time)."""
