@@ -1,0 +1,248 @@
+"""``servo-backlash analyze FILE.mcap``: half cycles of a recording, measured vs eq. (28).
+
+Exit status: 0 done; 1 no half cycle in the window; 2 a bad argument or file, or a damaged
+file (what was readable is analysed and printed, with a warning).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from pathlib import Path
+import sys
+from typing import Any
+
+import numpy as np
+
+from servo_backlash.cli.common import finite_float, nonnegative_float, positive_float, print_json
+from servo_backlash.cli.main import CliError
+from servo_backlash.core.params import PlantParams
+
+__all__ = ['register', 'command']
+
+_MODEL_FLAGS = (('velocity_constant', 'gain'), ('motor_time_constant', 'time_constant'),
+                ('coulomb_friction', 'friction'), ('backlash_half_width', 'backlash'))
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        'analyze', help='half cycles of an MCAP recording',
+        description='Half cycles of a recording (ours, ros2 bag record -s mcap, or any MCAP '
+        'with ROS 2 messages): measured Δ and T/2 beside eq. (28); a summary of the ending.')
+    parser.add_argument('file', type=Path, help='the .mcap file')
+    topics = parser.add_argument_group('topics')
+    topics.add_argument('--joint-topic', help='sensor_msgs/JointState topic (default '
+                        'joint_states, found under a namespace when unambiguous)')
+    topics.add_argument('--joint-names', nargs=2, default=('motor', 'load'),
+                        metavar=('MOTOR', 'LOAD'), help='JointState names (default motor load)')
+    topics.add_argument('--motor-topic', help='std_msgs/Float64 motor angle topic '
+                        '(with --load-topic, instead of a JointState)')
+    topics.add_argument('--load-topic', help='std_msgs/Float64 load angle topic')
+    topics.add_argument('--input-topic', help='std_msgs/Float64 input topic (default '
+                        'input_angle)')
+    topics.add_argument('--events-topic', default='events',
+                        help='the plant\'s exact events (default events)')
+    topics.add_argument('--source', choices=('auto', 'events', 'samples'), default='auto',
+                        help='half cycles from exact events or from samples (default auto: '
+                        'events when the file has them)')
+    model = parser.add_argument_group(
+        'model (default: from the file\'s servo_backlash metadata)')
+    model.add_argument('--gain', type=positive_float, help='velocity constant K [1/s]')
+    model.add_argument('--time-constant', type=positive_float,
+                       help='motor time constant T_m [s]')
+    model.add_argument('--friction', type=nonnegative_float, help='Coulomb friction C [rad/s]')
+    model.add_argument('--backlash', type=nonnegative_float,
+                       help='backlash half-width alpha [rad]')
+    parser.add_argument('--start', type=finite_float, help='window start [s of log time]')
+    parser.add_argument('--end', type=finite_float, help='window end [s of log time]')
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.add_argument('--csv', type=Path, metavar='FILE', help='write the half cycles as CSV')
+    parser.add_argument('--plot', type=Path, metavar='FILE.png', help='write the replay plot')
+    parser.add_argument('--quiet', action='store_true', help='no progress bar')
+    parser.set_defaults(handler=lambda args: command(args))
+
+
+def _progress_bar(enabled: bool) -> Any:
+    if not enabled:
+        return None
+    last = [-1]
+
+    def show(done: int, total: int) -> None:
+        percent = int(100 * done / total) if total else 100
+        if percent != last[0]:
+            last[0] = percent
+            filled = percent // 4
+            sys.stderr.write(f'\rreading [{"#" * filled}{"." * (25 - filled)}] {percent:3d}%')
+            if percent >= 100:
+                sys.stderr.write('\n')
+            sys.stderr.flush()
+    return show
+
+
+def _model(args: argparse.Namespace, metadata: Any) -> PlantParams:
+    stored = dict(metadata.get('servo_backlash', {}))
+    values: dict[str, float] = {}
+    for name, flag in _MODEL_FLAGS:
+        given = getattr(args, flag)
+        if given is not None:
+            values[name] = given
+        elif name in stored:
+            values[name] = float(stored[name])
+    missing = [f'--{flag.replace("_", "-")}' for name, flag in _MODEL_FLAGS
+               if name not in values]
+    if missing:
+        raise CliError(
+            f'{args.file} has no servo_backlash metadata with the model; pass '
+            f'{", ".join(missing)}')
+    try:
+        return PlantParams(**values)
+    except ValueError as error:
+        raise CliError(str(error)) from None
+
+
+def command(args: argparse.Namespace) -> int:
+    from servo_backlash.recording.errors import RecordingError
+    from servo_backlash.recording.reader import read_series
+
+    path: Path = args.file
+    if not path.is_file():
+        raise CliError(f'{path}: no such file')
+    for out in (args.csv, args.plot):
+        if out is not None and out.exists():
+            raise CliError(f'{out} exists; refusing to overwrite it')
+    show = _progress_bar(sys.stderr.isatty() and not args.quiet and not args.json)
+    try:
+        series = read_series(
+            path, joint_topic=args.joint_topic, joint_names=tuple(args.joint_names),
+            motor_topic=args.motor_topic, load_topic=args.load_topic,
+            input_topic=args.input_topic, start=args.start, end=args.end, progress=show)
+    except (RecordingError, ValueError) as error:
+        raise CliError(f'{path}: {error}') from None
+    params = _model(args, series.metadata)
+    analysis, time = _analyse(args, path, series, params)
+    if not analysis.half_cycles:
+        window = '' if args.start is None and args.end is None else (
+            f' between {args.start} s and {args.end} s')
+        print(f'servo-backlash: error: {path}: no half cycle{window} '
+              f'({series.motor_angle.size} samples read)', file=sys.stderr)
+        return 1
+    rows = [_row(c) for c in analysis.half_cycles]
+    doc = {'half_cycles': rows,
+           'summary': {**analysis.summary_dict(), 'file': str(path),
+                       'truncated': series.truncated}}
+    if args.json:
+        print_json(doc)
+    elif not args.quiet:
+        _print_table(doc)
+    if args.csv is not None:
+        _write_csv(args.csv, rows)
+    if args.plot is not None:
+        from servo_backlash.plotting.replay import plot_replay
+        plot_replay(args.plot, params, time, series.motor_angle, series.load_angle,
+                    series.input_time, series.input_value, analysis.half_cycles,
+                    f'{path.name}: K = {params.velocity_constant:g}, '
+                    f'C/α = {params.friction_ratio:g}, α = {params.backlash_half_width:g}')
+    if series.truncated:
+        problems = '; '.join(series.problems) or 'damaged'
+        print(f'servo-backlash: warning: {path} is truncated ({problems}); analysed what '
+              'was readable', file=sys.stderr)
+        return 2
+    return 0
+
+
+def _sample_times(series: Any) -> Any:
+    """Header stamps on the log-time axis when they rise strictly, else log times."""
+    stamps = series.sample_time
+    if stamps.size > 1 and np.all(np.isfinite(stamps)) and np.all(np.diff(stamps) > 0):
+        return stamps + (series.stamp_origin_ns - series.time_origin_ns) * 1e-9
+    return series.log_time
+
+
+def _analyse(args: argparse.Namespace, path: Path, series: Any, params: PlantParams) -> Any:
+    from servo_backlash.core.replay import analyze_events, analyze_samples, summarize
+    from servo_backlash.recording.events import read_events
+    from servo_backlash.recording.reader import resolve_topic
+
+    time = _sample_times(series)
+    present = dict(series.topics)
+    events_topic = None
+    if args.source != 'samples':
+        try:
+            events_topic = resolve_topic(args.events_topic, present)
+        except Exception as error:  # an ambiguous name
+            raise CliError(f'{path}: {error}') from None
+        if events_topic is None and args.source == 'events':
+            raise CliError(f'{path}: no {args.events_topic} topic; topics: '
+                           f'{", ".join(sorted(present))}')
+    found: list[Any] = []
+    source = 'samples'
+    if events_topic is not None:
+        description = resolve_topic('plant_description', present)
+        recorded = read_events(path, events_topic, description)
+        origin = recorded.descriptions[0][1].time_origin_ns if recorded.descriptions else None
+        if recorded.events and origin is not None:
+            offset = (origin - series.time_origin_ns) * 1e-9
+            lo = -math.inf if args.start is None else args.start
+            hi = math.inf if args.end is None else args.end
+            timed = [(offset, e) for _, e in recorded.events if lo <= e.time + offset < hi]
+            found = analyze_events(params, timed)
+            source = 'events'
+    if source == 'samples':
+        found = analyze_samples(
+            params, time, series.motor_angle, series.load_angle, series.motor_velocity,
+            series.input_time, series.input_value)
+    final_input = float(series.input_value[-1]) if series.input_value.size else 0.0
+    if series.motor_angle.size:
+        motor = series.motor_angle
+        at_rest = bool(motor.size >= 2 and motor[-1] == motor[-2] and (
+            series.motor_velocity is None or series.motor_velocity[-1] == 0.0))
+        analysis = summarize(params, source, found, float(time[-1]), float(motor[-1]),
+                             float(series.load_angle[-1]), final_input, at_rest)
+    else:
+        analysis = summarize(params, source, found, math.nan, math.nan, math.nan,
+                             final_input, False)
+    return analysis, time
+
+
+def _row(cycle: Any) -> dict[str, Any]:
+    doc = cycle.as_dict()
+    return {key: doc[key] for key in (
+        't_start', 't_end', 'amplitude', 'decrement', 'half_period', 'predicted_decrement',
+        'predicted_half_period', 'input_angle', 'outcome')}
+
+
+def _print_table(doc: dict[str, Any]) -> None:
+    print(f"{'t_start [s]':>12} {'phi-1':>9} {'Δ meas':>10} {'Δ eq.28':>10} "
+          f"{'T/2 meas':>10} {'T/2 pred':>10}")
+    for c in doc['half_cycles']:
+        print(f"{c['t_start']:12.4f} {c['amplitude'] - 1:9.4f} {c['decrement']:10.6f} "
+              f"{c['predicted_decrement']:10.6f} {c['half_period']:10.5f} "
+              f"{c['predicted_half_period']:10.5f}")
+    s = doc['summary']
+    print(f"{s['half_cycle_count']} half cycles (from {s['source']})")
+    lc = s['limit_cycle']
+    if lc:
+        print(f"sustained oscillation: amplitude {lc['amplitude']:.5f} rad, T/2 "
+              f"{lc['half_period']:.5f} s; exact limit cycle {lc['exact_amplitude']:.5f} rad, "
+              f"{lc['exact_half_period']:.5f} s; describing function "
+              f"{lc['df_amplitude']:.5f} rad, {lc['df_half_period']:.5f} s")
+    else:
+        print('no sustained oscillation')
+    rest = s['rest']
+    if rest:
+        inside = 'inside' if rest['within_dead_band'] else 'outside'
+        print(f"at rest from t = {rest['time']:.4f} s: motor {rest['motor_angle']:.6f} rad, "
+              f"load {rest['load_angle']:.6f} rad; steady-state error "
+              f"{rest['steady_state_error']:.6f} rad, {inside} the dead band "
+              f"C/K = {rest['dead_band']:.6f} rad")
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    try:
+        with path.open('x', newline='') as handle:
+            writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    except OSError as error:
+        raise CliError(f'cannot write {path}: {error}') from None

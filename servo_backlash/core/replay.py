@@ -1,0 +1,178 @@
+"""Half-cycle analysis of a recorded run (the ``analyze`` command's core, no I/O).
+
+The recorded samples (or the plant's exact events, when the recording has them) go through
+the same ``HalfCycleAnalyzer`` as the analysis node. The summary says whether the run ends in
+a sustained oscillation (a limit cycle: the last half cycles repeat with Δ ≈ 1) and compares it
+with the exact limit cycle of the half-cycle map and with the describing-function prediction,
+or else where the motor came to rest and how its steady-state error compares with the
+stiction dead band |θe| <= C/K of eq. (4).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from servo_backlash.core.online import AnalysedHalfCycle, HalfCycleAnalyzer
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.plant import Event
+
+__all__ = [
+    'ReplayAnalysis', 'LimitCycleSummary', 'RestSummary', 'analyze_samples', 'analyze_events',
+    'summarize',
+]
+
+FloatArray = npt.NDArray[np.float64]
+SUSTAINED_TOLERANCE = 1e-2  # |Δ - 1| of the last half cycles for "sustained"
+SUSTAINED_COUNT = 4
+
+
+@dataclass(frozen=True)
+class LimitCycleSummary:
+    """A sustained oscillation at the end of the run.
+
+    Attributes:
+        amplitude: mean |θm - θi| at the last extrema [rad].
+        half_period: mean T/2 of the last half cycles [s].
+        exact_amplitude, exact_half_period: the stable fixed point of the half-cycle map
+            (eqs. 21-28) [rad], [s]; NaN if there is none.
+        df_amplitude, df_half_period: the stable describing-function limit cycle
+            (θ̂m = α/n, π/ω) [rad], [s]; NaN if there is none.
+    """
+
+    amplitude: float
+    half_period: float
+    exact_amplitude: float
+    exact_half_period: float
+    df_amplitude: float
+    df_half_period: float
+
+
+@dataclass(frozen=True)
+class RestSummary:
+    """Where the motor stopped.
+
+    Attributes:
+        time: when it stopped [s]; motor_angle, load_angle: θm, θo at rest [rad];
+        input_angle: θi [rad]; steady_state_error: θe = θi - θo [rad];
+        dead_band: C/K [rad]; within_dead_band: |θe| <= C/K (eq. 4 holds it still).
+    """
+
+    time: float
+    motor_angle: float
+    load_angle: float
+    input_angle: float
+    steady_state_error: float
+    dead_band: float
+    within_dead_band: bool
+
+
+@dataclass(frozen=True)
+class ReplayAnalysis:
+    """Half cycles of a recording and what the run ended in."""
+
+    params: PlantParams
+    source: str
+    half_cycles: tuple[AnalysedHalfCycle, ...]
+    limit_cycle: LimitCycleSummary | None
+    rest: RestSummary | None
+
+    def summary_dict(self) -> dict[str, object]:
+        lc, rest = self.limit_cycle, self.rest
+        return {
+            'source': self.source, 'params': self.params.as_dict(),
+            'half_cycle_count': len(self.half_cycles),
+            'sustained_oscillation': lc is not None,
+            'limit_cycle': None if lc is None else dict(lc.__dict__),
+            'rest': None if rest is None else dict(rest.__dict__),
+        }
+
+
+def analyze_events(
+        params: PlantParams, events: Sequence[tuple[float, Event]]) -> list[AnalysedHalfCycle]:
+    """Half cycles from exact events, each given with the offset [s] that moves its (core)
+    time onto the reported time axis."""
+    analyzer = HalfCycleAnalyzer(params)
+    found = []
+    for offset, event in events:
+        analysed = analyzer.on_event(event)
+        if analysed is not None:
+            found.append(_shift(analysed, offset))
+    return found
+
+
+def _shift(analysed: AnalysedHalfCycle, offset: float) -> AnalysedHalfCycle:
+    if offset == 0.0:
+        return analysed
+    m = analysed.measured
+    return replace(analysed, measured=replace(
+        m, t_start=m.t_start + offset, t_end=m.t_end + offset))
+
+
+def analyze_samples(
+        params: PlantParams, time: FloatArray, motor_angle: FloatArray, load_angle: FloatArray,
+        motor_velocity: FloatArray | None, input_time: FloatArray, input_value: FloatArray,
+        initial_input: float = 0.0) -> list[AnalysedHalfCycle]:
+    """Half cycles from samples; input changes take effect at their (log) times."""
+    analyzer = HalfCycleAnalyzer(params, initial_input)
+    found = []
+    k_input = 0
+    velocity = motor_velocity if motor_velocity is not None and not np.all(
+        np.isnan(motor_velocity)) else None
+    for k in range(time.size):
+        t = float(time[k])
+        while k_input < input_time.size and input_time[k_input] <= t:
+            value = float(input_value[k_input])
+            if math.isfinite(value):
+                analyzer.set_input(value)
+            k_input += 1
+        v = None if velocity is None else float(velocity[k])
+        analysed = analyzer.on_sample(
+            t, float(motor_angle[k]), float(load_angle[k]),
+            v if v is not None and math.isfinite(v) else None)
+        if analysed is not None:
+            found.append(analysed)
+    return found
+
+
+def summarize(
+        params: PlantParams, source: str, half_cycles: Sequence[AnalysedHalfCycle],
+        final_time: float, final_motor: float, final_load: float, final_input: float,
+        at_rest: bool) -> ReplayAnalysis:
+    """The run's ending: a sustained oscillation, a rest position, or neither."""
+    cycles = tuple(half_cycles)
+    limit = _sustained(params, cycles) if not at_rest else None
+    rest = None
+    if at_rest or (cycles and cycles[-1].measured.final):
+        error = final_input - final_load
+        dead_band = params.dead_band
+        rest = RestSummary(
+            final_time, final_motor, final_load, final_input, error, dead_band,
+            abs(error) <= dead_band * (1.0 + 1e-9) + 1e-12)
+    return ReplayAnalysis(params, source, cycles, limit, rest)
+
+
+def _sustained(
+        params: PlantParams, cycles: tuple[AnalysedHalfCycle, ...]) -> LimitCycleSummary | None:
+    last = [c.measured for c in cycles[-SUSTAINED_COUNT:]]
+    if len(last) < SUSTAINED_COUNT or any(
+            c.final or abs(c.decrement - 1.0) > SUSTAINED_TOLERANCE for c in last):
+        return None
+    amplitude = float(np.mean([abs(c.motor_end - c.input_angle) for c in last]))
+    half_period = float(np.mean([c.half_period for c in last]))
+    exact_a = exact_t = df_a = df_t = math.nan
+    if params.backlash_half_width > 0.0:
+        from servo_backlash.core.describing import describing_limit_cycles
+        from servo_backlash.core.limit_cycle import exact_limit_cycles
+
+        stable = [c for c in exact_limit_cycles(params).cycles if c.stable]
+        if stable:
+            exact_a, exact_t = stable[0].motor_amplitude, stable[0].half_period
+        df = [c for c in describing_limit_cycles(params).cycles if c.stable]
+        if df:
+            df_a, df_t = df[0].motor_amplitude, math.pi / df[0].frequency
+    return LimitCycleSummary(amplitude, half_period, exact_a, exact_t, df_a, df_t)

@@ -1,0 +1,87 @@
+"""The replay plot: angles against time with the half cycles marked, and Δ, T/2 against φ - 1
+over the eq. (28) curves (as in the paper's Fig. 10). Imports matplotlib lazily ('Agg')."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from servo_backlash.core.online import AnalysedHalfCycle
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.transient import half_cycle
+
+__all__ = ['plot_replay', 'eq28_curves']
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def eq28_curves(params: PlantParams, phi_minus_one: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(Δ, T/2) of eqs. (21)-(28) over φ - 1 (NaN where there is no next peak)."""
+    decrement, period = [], []
+    for excess in phi_minus_one:
+        solution = half_cycle(params, 1.0 + float(excess))
+        decrement.append(np.nan if solution.decrement is None else solution.decrement)
+        period.append(np.nan if solution.half_period is None else solution.half_period)
+    return np.array(decrement), np.array(period)
+
+
+def plot_replay(
+        path: Path, params: PlantParams, time: FloatArray, motor_angle: FloatArray,
+        load_angle: FloatArray, input_time: FloatArray, input_value: FloatArray,
+        half_cycles: Sequence[AnalysedHalfCycle], title: str) -> None:
+    """Write the replay figure as a PNG (110 dpi)."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    from matplotlib import pyplot as plt
+
+    figure = plt.figure(figsize=(9.0, 7.0), dpi=110)
+    grid = figure.add_gridspec(2, 2, height_ratios=(1.2, 1.0))
+    angles = figure.add_subplot(grid[0, :])
+    dec_axes = figure.add_subplot(grid[1, 0])
+    per_axes = figure.add_subplot(grid[1, 1])
+    try:
+        if input_time.size:
+            end = max(float(time[-1]) if time.size else 0.0, float(input_time[-1]))
+            angles.step(np.append(input_time, end), np.append(input_value, input_value[-1]),
+                        where='post', color='0.4', linewidth=1.0, label='θi (input)')
+        angles.plot(time, motor_angle, linewidth=1.2, label='θm (motor)')
+        angles.plot(time, load_angle, linewidth=1.2, label='θo (load)')
+        for cycle in half_cycles:
+            angles.axvline(cycle.measured.t_start, color='0.75', linewidth=0.7, linestyle=':')
+        angles.set_xlabel('t [s]')
+        angles.set_ylabel('angle [rad]')
+        angles.set_title(title)
+        angles.legend(loc='best', fontsize=8)
+        angles.grid(alpha=0.3)
+
+        if params.backlash_half_width > 0.0 and half_cycles:
+            measured = np.array([c.measured.amplitude - 1.0 for c in half_cycles])
+            top = max(float(np.max(measured)) * 1.3, 1.0)
+            grid_x = np.linspace(max(params.dead_band / params.backlash_half_width, 0.0) + 1e-3,
+                                 top, 200)
+            curve_d, curve_t = eq28_curves(params, grid_x)
+            dec_axes.plot(grid_x, curve_d, '-', label='eq. (28)')
+            per_axes.plot(grid_x, curve_t, '-', label='eqs. (21)-(25)')
+        for axes, values, label in (
+                (dec_axes, [c.measured.decrement for c in half_cycles], 'Δ measured'),
+                (per_axes, [c.measured.half_period for c in half_cycles], 'T/2 measured')):
+            x = [c.measured.amplitude - 1.0 for c in half_cycles]
+            axes.plot(x, values, 'o', markersize=5, label=label)
+            axes.set_xlabel('φ - 1 = (θ̂m0 - α)/α')
+            axes.grid(alpha=0.3)
+            axes.legend(loc='best', fontsize=8)
+        periods = [c.measured.half_period for c in half_cycles]
+        if periods:  # T/2 of eq. (21) grows without bound at the sticking amplitude
+            per_axes.set_ylim(0.0, 2.0 * max(periods))
+        dec_axes.set_ylabel('half-period decrement Δ')
+        per_axes.set_ylabel('half period T/2 [s]')
+        dec_axes.set_title('Δ against φ - 1 (Fig. 10a style)', fontsize=9)
+        per_axes.set_title('T/2 against φ - 1 (Fig. 10b style)', fontsize=9)
+        figure.tight_layout()
+        figure.savefig(path)
+    finally:
+        plt.close(figure)
