@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+from dataclasses import dataclass
 import math
 from pathlib import Path
 import sys
@@ -19,13 +20,13 @@ from servo_backlash.cli.common import finite_float, nonnegative_float, positive_
 from servo_backlash.cli.main import CliError
 from servo_backlash.core.params import PlantParams
 
-__all__ = ['register', 'command']
+__all__ = ['register', 'command', 'analyze_file', 'plot_report', 'print_table', 'ReplayReport']
 
 _MODEL_FLAGS = (('velocity_constant', 'gain'), ('motor_time_constant', 'time_constant'),
                 ('coulomb_friction', 'friction'), ('backlash_half_width', 'backlash'))
 
 
-def register(subparsers: Any) -> None:
+def register(subparsers: Any) -> argparse.ArgumentParser:
     parser = subparsers.add_parser(
         'analyze', help='half cycles of an MCAP recording',
         description='Half cycles of a recording (ours, ros2 bag record -s mcap, or any MCAP '
@@ -60,7 +61,8 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--csv', type=Path, metavar='FILE', help='write the half cycles as CSV')
     parser.add_argument('--plot', type=Path, metavar='FILE.png', help='write the replay plot')
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
-    parser.set_defaults(handler=lambda args: command(args))
+    parser.set_defaults(handler=command)
+    return parser
 
 
 def _progress_bar(enabled: bool) -> Any:
@@ -101,16 +103,27 @@ def _model(args: argparse.Namespace, metadata: Any) -> PlantParams:
         raise CliError(str(error)) from None
 
 
-def command(args: argparse.Namespace) -> int:
+@dataclass(frozen=True)
+class ReplayReport:
+    """What ``analyze`` found in one file: the JSON document and the objects behind it."""
+
+    doc: dict[str, Any]
+    analysis: Any  # core.replay.ReplayAnalysis
+    series: Any  # recording.reader.ReplaySeries
+    time: Any  # sample times on the log-time axis [s]
+    params: PlantParams
+    input_time: Any  # θi changes [s], same axis (exact, from events, when the file has them)
+    input_value: Any
+
+
+def analyze_file(args: argparse.Namespace) -> ReplayReport:
+    """Read and analyse ``args.file`` with the options of the ``analyze`` parser."""
     from servo_backlash.recording.errors import RecordingError
     from servo_backlash.recording.reader import read_series
 
     path: Path = args.file
     if not path.is_file():
         raise CliError(f'{path}: no such file')
-    for out in (args.csv, args.plot):
-        if out is not None and out.exists():
-            raise CliError(f'{out} exists; refusing to overwrite it')
     show = _progress_bar(sys.stderr.isatty() and not args.quiet and not args.json)
     try:
         series = read_series(
@@ -120,29 +133,43 @@ def command(args: argparse.Namespace) -> int:
     except (RecordingError, ValueError) as error:
         raise CliError(f'{path}: {error}') from None
     params = _model(args, series.metadata)
-    analysis, time = _analyse(args, path, series, params)
-    if not analysis.half_cycles:
+    analysis, time, inputs = _analyse(args, path, series, params)
+    doc = {'half_cycles': [_row(c) for c in analysis.half_cycles],
+           'summary': {**analysis.summary_dict(), 'file': str(path),
+                       'truncated': series.truncated}}
+    return ReplayReport(doc, analysis, series, time, params, *inputs)
+
+
+def plot_report(report: ReplayReport, path: Path) -> None:
+    from servo_backlash.plotting.replay import plot_replay
+
+    series, params = report.series, report.params
+    plot_replay(path, params, report.time, series.motor_angle, series.load_angle,
+                report.input_time, report.input_value, report.analysis.half_cycles,
+                f'{Path(series.path).name}: K = {params.velocity_constant:g}, '
+                f'C/α = {params.friction_ratio:g}, α = {params.backlash_half_width:g}')
+
+
+def command(args: argparse.Namespace) -> int:
+    for out in (args.csv, args.plot):
+        if out is not None and out.exists():
+            raise CliError(f'{out} exists; refusing to overwrite it')
+    report = analyze_file(args)
+    series, path = report.series, args.file
+    if not report.analysis.half_cycles:
         window = '' if args.start is None and args.end is None else (
             f' between {args.start} s and {args.end} s')
         print(f'servo-backlash: error: {path}: no half cycle{window} '
               f'({series.motor_angle.size} samples read)', file=sys.stderr)
         return 1
-    rows = [_row(c) for c in analysis.half_cycles]
-    doc = {'half_cycles': rows,
-           'summary': {**analysis.summary_dict(), 'file': str(path),
-                       'truncated': series.truncated}}
     if args.json:
-        print_json(doc)
+        print_json(report.doc)
     elif not args.quiet:
-        _print_table(doc)
+        print_table(report.doc)
     if args.csv is not None:
-        _write_csv(args.csv, rows)
+        _write_csv(args.csv, report.doc['half_cycles'])
     if args.plot is not None:
-        from servo_backlash.plotting.replay import plot_replay
-        plot_replay(args.plot, params, time, series.motor_angle, series.load_angle,
-                    series.input_time, series.input_value, analysis.half_cycles,
-                    f'{path.name}: K = {params.velocity_constant:g}, '
-                    f'C/α = {params.friction_ratio:g}, α = {params.backlash_half_width:g}')
+        plot_report(report, args.plot)
     if series.truncated:
         problems = '; '.join(series.problems) or 'damaged'
         print(f'servo-backlash: warning: {path} is truncated ({problems}); analysed what '
@@ -160,6 +187,7 @@ def _sample_times(series: Any) -> Any:
 
 
 def _analyse(args: argparse.Namespace, path: Path, series: Any, params: PlantParams) -> Any:
+    from servo_backlash.core.plant import EventKind
     from servo_backlash.core.replay import analyze_events, analyze_samples, summarize
     from servo_backlash.recording.events import read_events
     from servo_backlash.recording.reader import resolve_topic
@@ -177,6 +205,7 @@ def _analyse(args: argparse.Namespace, path: Path, series: Any, params: PlantPar
                            f'{", ".join(sorted(present))}')
     found: list[Any] = []
     source = 'samples'
+    inputs = (series.input_time, series.input_value)
     if events_topic is not None:
         description = resolve_topic('plant_description', present)
         recorded = read_events(path, events_topic, description)
@@ -188,6 +217,10 @@ def _analyse(args: argparse.Namespace, path: Path, series: Any, params: PlantPar
             timed = [(offset, e) for _, e in recorded.events if lo <= e.time + offset < hi]
             found = analyze_events(params, timed)
             source = 'events'
+            changes = [(e.time + offset, e.state.input_angle) for _, e in recorded.events
+                       if e.kind is EventKind.INPUT_CHANGE]
+            if changes:
+                inputs = (np.array([t for t, _ in changes]), np.array([v for _, v in changes]))
     if source == 'samples':
         found = analyze_samples(
             params, time, series.motor_angle, series.load_angle, series.motor_velocity,
@@ -202,7 +235,7 @@ def _analyse(args: argparse.Namespace, path: Path, series: Any, params: PlantPar
     else:
         analysis = summarize(params, source, found, math.nan, math.nan, math.nan,
                              final_input, False)
-    return analysis, time
+    return analysis, time, inputs
 
 
 def _row(cycle: Any) -> dict[str, Any]:
@@ -212,7 +245,7 @@ def _row(cycle: Any) -> dict[str, Any]:
         'predicted_half_period', 'input_angle', 'outcome')}
 
 
-def _print_table(doc: dict[str, Any]) -> None:
+def print_table(doc: dict[str, Any]) -> None:
     print(f"{'t_start [s]':>12} {'phi-1':>9} {'Δ meas':>10} {'Δ eq.28':>10} "
           f"{'T/2 meas':>10} {'T/2 pred':>10}")
     for c in doc['half_cycles']:

@@ -21,6 +21,13 @@ __all__ = ['CliError', 'main', 'build_parser', 'SUBCOMMANDS']
 # Module names under servo_backlash.cli, in the order of the help text.
 SUBCOMMANDS = (
     'simulate',
+    'describe',
+    'transient',
+    'figures',
+    'nodes',
+    'step',
+    'analyze',
+    'demo',
 )
 
 PROG = 'servo-backlash'

@@ -73,7 +73,11 @@ def predict(params: PlantParams, measured: HalfCycle) -> AnalysedHalfCycle:
     if params.backlash_half_width <= 0.0 or not measured.amplitude > 1.0:
         return AnalysedHalfCycle(measured, nan, nan, 'not_applicable')
     solution = half_cycle(params, measured.amplitude)
-    decrement = nan if solution.decrement is None else solution.decrement
+    alpha = params.backlash_half_width
+    # The measured definition, (|θm3| - α)/(φα - α); it equals eq. (28)'s right-hand side
+    # whenever θm3 < 0, i.e. whenever the load overshoots (transient.py documents the rest).
+    decrement = nan if solution.next_peak is None else (
+        (abs(solution.next_peak) - alpha) / (measured.amplitude * alpha - alpha))
     period = nan if solution.half_period is None else solution.half_period
     return AnalysedHalfCycle(measured, decrement, period, solution.outcome)
 

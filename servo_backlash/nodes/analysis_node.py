@@ -30,7 +30,8 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -151,7 +152,12 @@ class ServoAnalysisNode(Node):
 
     def _refresh_source(self) -> None:
         """In 'auto', events are used while some node publishes them (checked at 1 Hz)."""
-        self._events_publisher = self.count_publishers(self.resolve_topic_name('events')) > 0
+        publisher = self.count_publishers(self.resolve_topic_name('events')) > 0
+        if publisher and not self._events_publisher and self._analyzer is not None:
+            self._analyzer.break_chain()  # samples -> events: never mix the two in a chain
+        self._events_publisher = publisher
+        if self._values['source'] == 'auto':
+            self._mode = 'events' if publisher or self._events_seen else 'samples'
 
     # --- recording --------------------------------------------------------------------------
     def _open_recorder(self) -> McapRecorder:
@@ -377,7 +383,7 @@ def run(args: Sequence[str] | None = None) -> int:
         print(f'analysis_node: error: {error}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = SingleThreadedExecutor()
+    executor = EventsExecutor()
     executor.add_node(node)
     try:
         executor.spin()

@@ -45,9 +45,10 @@ class Commander:
     """
 
     def __init__(self, namespace: str = '', *, use_sim_time: bool = False,
-                 args: Sequence[str] | None = None) -> None:
+                 args: Sequence[str] | None = None, domain_id: int | None = None) -> None:
         self.context = Context()
-        rclpy.init(context=self.context, args=list(args) if args else None)
+        rclpy.init(context=self.context, args=list(args) if args else None,
+                   domain_id=domain_id)
         self.node = Node('servo_commander', context=self.context,
                          parameter_overrides=[rclpy.parameter.Parameter(
                              'use_sim_time', value=use_sim_time)],
@@ -75,10 +76,11 @@ class Commander:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=min(0.05, max(end - time.monotonic(), 0.0)))
 
-    def wait_for_subscriber(self, timeout: float) -> None:
-        """Block until ``input_angle`` has a subscriber; raise NoSubscriber after ``timeout``."""
+    def wait_for_subscriber(self, timeout: float, count: int = 1) -> None:
+        """Block until ``input_angle`` has ``count`` subscribers; NoSubscriber after
+        ``timeout`` s."""
         end = time.monotonic() + timeout
-        while self.publisher.get_subscription_count() == 0:
+        while self.publisher.get_subscription_count() < count:
             if time.monotonic() >= end:
                 raise NoSubscriber(
                     f'no subscriber on {self.topic} after {timeout:g} s: is the plant running '

@@ -1,0 +1,187 @@
+"""``servo-backlash demo``: the paper's point on your screen in under a minute.
+
+For each friction level (default C/α = 0, then 2.5; K = 4, T_m = 1, α = 1: the paper's
+Fig. 12a cases) the demo starts the plant and the analysis node as two child processes (as
+``ros2 run`` would; two processes also use both cores and exercise real DDS discovery), waits
+until the analysis receives the plant, commands a step of θi, lets the run go on for
+``--duration`` simulated seconds (by default in the plant-owns-time mode, ``time_scale``× faster
+than real time), stops the analysis with SIGINT (it finishes its MCAP file), replays the
+recording with ``analyze`` and prints its half-cycle table (measured vs eq. 28), and writes a
+plot per case plus a comparison plot. Every file goes into a new run directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from datetime import datetime
+import os
+from pathlib import Path
+import time
+from typing import Any
+
+from servo_backlash.cli.common import finite_float, nonnegative_float, positive_float
+from servo_backlash.cli.main import CliError
+from servo_backlash.core.params import PlantParams
+
+__all__ = ['register', 'command', 'DemoCase']
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        'demo', help='run plant + analysis, step, record, replay, plot',
+        description=__doc__.split('\n\n')[1] if __doc__ else None)
+    parser.add_argument('--gain', type=positive_float, default=4.0,
+                        help='velocity constant K [1/s] (default 4)')
+    parser.add_argument('--time-constant', type=positive_float, default=1.0,
+                        help='motor time constant T_m [s] (default 1)')
+    parser.add_argument('--backlash', type=positive_float, default=1.0,
+                        help='backlash half-width alpha [rad] (default 1)')
+    parser.add_argument('--friction-ratios', type=nonnegative_float, nargs='+',
+                        default=[0.0, 2.5], metavar='C_OVER_ALPHA',
+                        help='C/alpha of each case (default 0 2.5)')
+    parser.add_argument('--step', type=finite_float, default=10.0,
+                        help='input step θi [rad] (default 10 = 10 alpha)')
+    parser.add_argument('--duration', type=positive_float, default=25.0,
+                        help='simulated seconds after the step (default 25)')
+    parser.add_argument('--time-scale', type=positive_float, default=10.0,
+                        help='simulated seconds per wall second (default 10)')
+    parser.add_argument('--real-time', action='store_true',
+                        help='run in real time on the system clock (no /clock)')
+    parser.add_argument('--publish-rate', type=positive_float, default=100.0,
+                        help='joint_states samples per simulated second (default 100)')
+    parser.add_argument('--out', type=Path, default=Path('demo_output'),
+                        help='parent directory of the run directory (default demo_output)')
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS_DOMAIN_ID (default: a private one from the process id)')
+    parser.add_argument('--timeout', type=positive_float, default=60.0,
+                        help='seconds to wait for the nodes (default 60)')
+    parser.set_defaults(handler=command)
+
+
+@dataclass(frozen=True)
+class DemoCase:
+    """One run of the demo: its model, files and replay report."""
+
+    params: PlantParams
+    recording: Path
+    plot: Path
+    report: Any  # cli.analyze.ReplayReport
+
+
+def _node_args(args: argparse.Namespace, params: PlantParams) -> tuple[list[str], list[str]]:
+    plant = [f'{name}:={value!r}' for name, value in params.as_dict().items()]
+    plant.append(f'publish_rate:={args.publish_rate!r}')
+    analysis = []
+    if not args.real_time:
+        plant += ['publish_clock:=true', f'time_scale:={args.time_scale!r}']
+        analysis.append('use_sim_time:=true')
+    return plant, analysis
+
+
+def _with_p(values: list[str]) -> list[str]:
+    return [item for value in values for item in ('-p', value)]
+
+
+def _wait_for_analysis(commander: Any, timeout: float) -> None:
+    """Until the analysis node reports (on /diagnostics) that it has the plant's model and
+    records its messages."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    ready = []
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            values = {item.key: item.value for item in status.values}
+            level = int.from_bytes(status.level) if isinstance(status.level, bytes) else int(
+                status.level)
+            if status.name.startswith('servo_analysis') and level == 0 and int(
+                    values.get('messages_recorded', '0')) > 0:
+                ready.append(True)
+
+    subscription = commander.node.create_subscription(
+        DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+    end = time.monotonic() + timeout
+    try:
+        while not ready:
+            if time.monotonic() > end:
+                raise CliError(f'the analysis node did not get ready within {timeout:g} s')
+            commander.spin_for(0.05)
+    finally:
+        commander.node.destroy_subscription(subscription)
+
+
+def run_case(args: argparse.Namespace, ratio: float, run_dir: Path, domain_id: int) -> DemoCase:
+    from servo_backlash.cli.analyze import analyze_file, plot_report
+    from servo_backlash.cli.main import build_parser
+    from servo_backlash.nodes.commander import Commander, NoSubscriber
+    from servo_backlash.nodes.launch import NodeProcess, ros_environment
+
+    alpha = args.backlash
+    params = PlantParams(args.gain, args.time_constant, ratio * alpha, alpha)
+    name = f'K{args.gain:g}_C{ratio:g}'
+    recording = run_dir / f'{name}.mcap'
+    plant_args, analysis_args = _node_args(args, params)
+    analysis_args += [f'output_dir:={run_dir}', f'file_name:={recording.name}']
+    env = ros_environment(domain_id)
+    print(f'--- K = {args.gain:g}, C/alpha = {ratio:g}: starting plant and analysis '
+          f'(ROS_DOMAIN_ID {domain_id})', flush=True)
+    with NodeProcess('plant', _with_p(plant_args), env, str(run_dir / f'{name}_plant.log')) \
+            as plant, NodeProcess('analysis', _with_p(analysis_args), env,
+                                  str(run_dir / f'{name}_analysis.log')) as analysis, \
+            Commander(use_sim_time=not args.real_time, domain_id=domain_id) as commander:
+        try:
+            commander.wait_for_subscriber(args.timeout, count=2)
+        except NoSubscriber as error:
+            raise CliError(str(error)) from None
+        _wait_for_analysis(commander, args.timeout)
+        if not (plant.running() and analysis.running()):
+            raise CliError(f'a node exited early; see the logs in {run_dir}')
+        start = commander.now()
+        commander.send(args.step)
+        print(f'step theta_i = {args.step:g} rad at t = {start:.3f} s; running '
+              f'{args.duration:g} s', flush=True)
+        wall_budget = args.duration / (1.0 if args.real_time else args.time_scale) * 3 + 30
+        try:
+            commander.wait_until(start + args.duration, wall_budget)
+        except TimeoutError as error:
+            raise CliError(str(error)) from None
+        if analysis.stop() != 0:
+            raise CliError(f'the analysis node failed; see {run_dir / (name + "_analysis.log")}')
+    parsed = build_parser().parse_args(['analyze', str(recording), '--quiet'])
+    report = analyze_file(parsed)
+    plot = run_dir / f'{name}.png'
+    plot_report(report, plot)
+    return DemoCase(params, recording, plot, report)
+
+
+def command(args: argparse.Namespace) -> int:
+    from servo_backlash.cli.analyze import print_table
+
+    domain_id = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 100
+    if not 0 <= domain_id <= 101:
+        raise CliError(f'--domain-id must be in 0..101, got {domain_id}')
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    run_dir = args.out / datetime.now().strftime('run_%Y%m%d_%H%M%S')
+    suffix = 1
+    while run_dir.exists():
+        run_dir = run_dir.with_name(f'{run_dir.name.split("-")[0]}-{suffix}')
+        suffix += 1
+    run_dir.mkdir(parents=True)
+    cases = [run_case(args, ratio, run_dir, domain_id) for ratio in args.friction_ratios]
+    for case in cases:
+        print(f'\n=== K = {case.params.velocity_constant:g}, C/alpha = '
+              f'{case.params.friction_ratio:g} (recording {case.recording})')
+        print_table(case.report.doc)
+    comparison = run_dir / 'comparison.png'
+    from servo_backlash.plotting.demo import plot_comparison
+    plot_comparison(comparison, [(c.params, c.report) for c in cases], args.step)
+    print('\nWhat it shows: backlash alone lets the servo ring (each half cycle keeps most of '
+          'its amplitude); Coulomb friction damps it and stops it inside the dead band C/K.')
+    print(f'\nfiles in {run_dir}:')
+    for case in cases:
+        print(f'  {case.recording}  (MCAP: servo-backlash analyze {case.recording})')
+        print(f'  {case.plot}')
+    print(f'  {comparison}')
+    print(f'  logs: {run_dir}/*.log')
+    return 0

@@ -1,0 +1,43 @@
+"""``servo-backlash figures``: the paper's Figs. 5, 6a-c, 7a-b, 10a-b, 12a-b and a limit cycle."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from servo_backlash.cli.main import CliError
+from servo_backlash.plotting.figure_data import all_figures, write_csv
+
+__all__ = ['register', 'command']
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        'figures', help="write the paper's figures (PNG) and their data (CSV)",
+        description='Compute and draw Figs. 5, 6a-c, 7a-b, 10a-b, 12a-b of the paper and a '
+        'comparison of the describing-function, exact and simulated limit cycle; each as '
+        'NAME.png and NAME.csv (the plotted points, header with units) in DIR.')
+    parser.add_argument('--out', type=Path, required=True, metavar='DIR',
+                        help='output directory (created if missing; files are overwritten)')
+    parser.set_defaults(handler=lambda args: command(args.out))
+
+
+def command(out: Path) -> int:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise CliError(f'cannot create {out}: {error.strerror}') from None
+    if not out.is_dir():
+        raise CliError(f'{out} is not a directory')
+    from servo_backlash.plotting.paper_figures import plot_panel
+
+    for panel in all_figures():
+        png, csv_path = out / f'{panel.name}.png', out / f'{panel.name}.csv'
+        try:
+            write_csv(panel, csv_path)
+            plot_panel(panel, png)
+        except OSError as error:
+            raise CliError(f'cannot write {csv_path.parent}: {error.strerror}') from None
+        print(png)
+        print(csv_path)
+    return 0
