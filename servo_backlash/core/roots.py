@@ -10,8 +10,6 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 import math
 
-from scipy.optimize import brentq
-
 __all__ = ['refine_root', 'sign_change_brackets']
 
 _RTOL = 4.0 * 2.0 ** -52 + 2.0 ** -60  # brentq refuses rtol < 4*eps
@@ -33,6 +31,8 @@ def refine_root(function: Callable[[float], float], lo: float, hi: float) -> flo
         return hi
     if _sign(f_lo) == _sign(f_hi):
         raise ValueError(f'no sign change on [{lo!r}, {hi!r}]: f = {f_lo!r}, {f_hi!r}')
+    from scipy.optimize import brentq  # here: importing scipy costs ~1 s at CLI start-up
+
     guess = float(brentq(function, lo, hi, xtol=1e-300, rtol=_RTOL, maxiter=200))
     # Shrink [lo, hi] to a few ulps around the estimate, keeping the sign change.
     width = 4.0 * math.ulp(guess) if guess != 0.0 else 4.0 * math.ulp(max(abs(lo), abs(hi)))
