@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from servo_backlash.nodes.parameters import ANALYSIS_PARAMETERS, PLANT_PARAMETERS, ParamSpec
+from servo_backlash.nodes.parameters import ANALYSIS_PARAMETERS, ParamSpec, PLANT_PARAMETERS
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'servo.yaml'
 

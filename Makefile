@@ -1,0 +1,91 @@
+# servo_backlash developer targets (GNU make, recipes for /bin/sh).
+#
+# `make demo` and `make test` work on a fresh clone: they create .venv, install the pinned
+# dependencies (requirements-dev.txt) and the package itself (editable), then run. The install is
+# redone only when a requirements file, setup.py or setup.cfg changes (stamp file in .venv).
+# On Debian the venv needs the python3-venv package (apt-get install python3-venv).
+
+SHELL := /bin/sh
+
+ifeq ($(origin PYTHON),undefined)
+PYTHON := $(if $(shell command -v python3.11 2>/dev/null),python3.11,python3)
+endif
+
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.servo_backlash-installed
+PIP_PIN := pip==26.3
+# Extra arguments for pytest, e.g. make test PYTEST_ARGS='-k plant -x'
+PYTEST_ARGS ?=
+PYTEST := $(BIN)/pytest -p no:cacheprovider
+
+# Every ROS 2 process a target starts stays on this machine; the tests also pick a private
+# ROS_DOMAIN_ID per test (test/conftest.py).
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+
+.DEFAULT_GOAL := help
+.PHONY: help venv install demo test lint typecheck bench soak figures clean distclean
+
+help:
+	@echo 'make venv       create .venv and install requirements-dev.txt + the package (editable)'
+	@echo 'make demo       run servo-backlash demo'
+	@echo 'make test       ruff check, mypy servo_backlash, pytest (all three run; any failure fails)'
+	@echo 'make lint       ruff check'
+	@echo 'make typecheck  mypy servo_backlash'
+	@echo 'make bench      run every bench/bench_*.py in turn'
+	@echo 'make soak       pytest -m soak (the long tests left out of make test)'
+	@echo 'make figures    servo-backlash figures --out figures'
+	@echo 'make clean      remove build, cache and colcon output (keeps .venv and figures/)'
+	@echo 'make distclean  clean, and remove .venv too'
+
+$(VENV)/pyvenv.cfg:
+	@$(PYTHON) -m venv $(VENV) || { rm -rf $(VENV); \
+	  echo "make: '$(PYTHON) -m venv' failed (on Debian: apt-get install python3-venv)" >&2; \
+	  exit 1; }
+
+$(STAMP): $(VENV)/pyvenv.cfg requirements.txt requirements-dev.txt setup.py setup.cfg
+	$(BIN)/python -m pip install --upgrade '$(PIP_PIN)'
+	$(BIN)/python -m pip install -r requirements-dev.txt
+	$(BIN)/python -m pip install --no-deps --no-build-isolation -e .
+	@touch $@
+
+venv install: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/servo-backlash demo
+
+test: $(STAMP)
+	@failed=''; \
+	echo '== ruff check'; $(BIN)/ruff check . || failed="$$failed ruff"; \
+	echo '== mypy servo_backlash'; $(BIN)/mypy servo_backlash || failed="$$failed mypy"; \
+	echo '== pytest'; $(PYTEST) $(PYTEST_ARGS) || failed="$$failed pytest(exit $$?)"; \
+	if [ -n "$$failed" ]; then echo "make test: FAILED:$$failed" >&2; exit 1; fi; \
+	echo 'make test: ruff, mypy and pytest passed'
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+typecheck: $(STAMP)
+	$(BIN)/mypy servo_backlash
+
+bench: $(STAMP)
+	@found=''; for script in bench/bench_*.py; do \
+	  [ -f "$$script" ] || continue; found=yes; \
+	  module=bench.$$(basename "$$script" .py); \
+	  echo "== $(BIN)/python -m $$module"; \
+	  $(BIN)/python -m "$$module" || exit 1; \
+	done; \
+	if [ -z "$$found" ]; then echo 'make bench: no bench/bench_*.py to run' >&2; exit 1; fi
+
+soak: $(STAMP)
+	$(PYTEST) -m soak $(PYTEST_ARGS)
+
+figures: $(STAMP)
+	$(BIN)/servo-backlash figures --out figures
+
+clean:
+	rm -rf build install log *.egg-info .pytest_cache .mypy_cache .ruff_cache .hypothesis
+	find . -path ./$(VENV) -prune -o -type d -name __pycache__ -exec rm -rf {} +
+
+distclean: clean
+	rm -rf $(VENV)
