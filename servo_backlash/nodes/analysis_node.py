@@ -29,10 +29,12 @@ import sys
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -145,10 +147,47 @@ class ServoAnalysisNode(Node):
             self._subscribe_recorded()
             self.create_timer(1.0, self._subscribe_recorded)
             self.create_timer(0.25, self._flush)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self._events_publisher = False
         self._refresh_source()
         self.create_timer(1.0, self._refresh_source)
         self.create_timer(1.0, self._on_diagnostics)
+
+    def _validate_parameters(self, parameters: Sequence[Parameter]) -> SetParametersResult:
+        """Veto a bad value or batch with the reason; nothing changes then."""
+        merged = dict(self._values)
+        for parameter in parameters:
+            spec = _SPECS.get(parameter.name)
+            if spec is None:
+                continue
+            reason = spec.check(parameter.value) if not isinstance(
+                parameter.value, list) else None
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+            merged[parameter.name] = parameter.value
+        try:
+            PlantParams(*(float(merged[spec.name]) for spec in PLANT_PHYSICS))
+        except (TypeError, ValueError) as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: Sequence[Parameter]) -> None:
+        for parameter in parameters:
+            if parameter.name in _SPECS:
+                self._values[parameter.name] = parameter.value
+        if self._values['model_override']:
+            params = PlantParams(*(float(self._values[spec.name]) for spec in PLANT_PHYSICS))
+            if params != self._override:
+                self._override = params
+                if self._analyzer is None:
+                    self._analyzer = HalfCycleAnalyzer(params)
+                else:
+                    self._analyzer.set_params(params)
+                self._publish_predictions(params)
+        else:
+            self._override = None  # the next plant_description sets the model
+            self._parameter_set = None
 
     def _refresh_source(self) -> None:
         """In 'auto', events are used while some node publishes them (checked at 1 Hz)."""
