@@ -1,0 +1,92 @@
+"""``recover_file``: rewrite a killed or damaged recording as a complete MCAP file.
+
+A recorder killed by SIGKILL (or power loss) leaves a file with every chunk flushed before
+the kill but no summary or footer. rosbags and ``ros2 bag`` refuse such a file; mcap's
+streaming readers and ``read_series`` read it. ``recover_file(src, dst)`` copies every
+readable message (raw CDR, log and publish times, sequence numbers), the schemas as stored,
+the channels with their QoS metadata and the Metadata records into a new complete file,
+plus a Metadata record ``recovered_from`` saying what was lost. ``src`` is not modified.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import os
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from servo_backlash.recording.cdr import record_fields, rows
+from servo_backlash.recording.mcap_scan import ChannelInfo, scan
+from servo_backlash.recording.schemas import canonical_type, MessageDefinition
+from servo_backlash.recording.writer import McapRecorder
+
+__all__ = ['RecoveryReport', 'recover_file']
+
+
+@dataclass(frozen=True)
+class RecoveryReport:
+    """What ``recover_file`` copied: messages, topics, and the source's problems."""
+
+    destination: Path
+    messages: int
+    topics: tuple[str, ...]
+    source_complete: bool
+    problems: tuple[str, ...]
+
+
+class _Copier:
+    def __init__(self, recorder: McapRecorder) -> None:
+        self.recorder = recorder
+        self.batch: list[tuple[int, int, str, bytes, int, int]] = []
+        self.known: set[int] = set()
+        self.messages = 0
+
+    def sink(self, info: ChannelInfo, buffer: NDArray[np.uint8],
+             offsets: NDArray[np.int64]) -> None:
+        if info.channel_id not in self.known:
+            definition = MessageDefinition(canonical_type(info.schema_name),
+                                           info.schema_encoding, info.schema_data.decode())
+            self.recorder.add_channel(info.topic, info.schema_name,
+                                      info.metadata.get('offered_qos_profiles'),
+                                      definition=definition)
+            self.known.add(info.channel_id)
+        log_ns, starts, sizes = record_fields(buffer, offsets)
+        header = rows(buffer, offsets, 31)
+        sequence = np.ascontiguousarray(header[:, 11:15]).view('<u4').reshape(-1)
+        publish = np.ascontiguousarray(header[:, 23:31]).view('<u8').reshape(-1)
+        for index in range(len(offsets)):
+            start = int(starts[index])
+            data = buffer[start:start + int(sizes[index])].tobytes()
+            self.batch.append((int(log_ns[index]), int(offsets[index]), info.topic, data,
+                               int(publish[index]), int(sequence[index])))
+
+    def batch_end(self) -> None:
+        self.batch.sort(key=lambda item: (item[0], item[1]))
+        for log_ns, _, topic, data, publish_ns, sequence in self.batch:
+            self.recorder.write(topic, data, log_ns, publish_ns, sequence=sequence)
+        self.messages += len(self.batch)
+        self.batch = []
+
+
+def recover_file(source: str | os.PathLike[str],
+                 destination: str | os.PathLike[str]) -> RecoveryReport:
+    """Copy what is readable of ``source`` into the new complete file ``destination``.
+
+    Raises RecordingError if ``source`` is not MCAP, FileExistsError if ``destination``
+    exists.
+    """
+    target = Path(destination)
+    with McapRecorder(target, fsync=True) as recorder:
+        copier = _Copier(recorder)
+        result = scan(source, copier.sink, batch_end=copier.batch_end)
+        for name, values in result.metadata.items():
+            recorder.add_metadata(name, values)
+        recorder.add_metadata('recovered_from', {
+            'path': str(source), 'library': result.library or '',
+            'complete': str(result.complete).lower(), 'problems': '; '.join(result.problems),
+            'messages': str(copier.messages)})
+    topics = tuple(sorted({info.topic for info in result.channels.values()}))
+    return RecoveryReport(target, copier.messages, topics, result.complete,
+                          tuple(result.problems))

@@ -1,0 +1,83 @@
+"""Message factories shared by the recording tests (imported by name: conftest.py puts
+this folder on sys.path).
+
+The CDR bytes come from rclpy's serializer (the bytes a ROS 2 subscription hands over) or
+from rosbags' serializer; the expected values are the formulas below, never read back from
+the code under test.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from pathlib import Path
+
+from rclpy.serialization import serialize_message
+
+T0_NS = 1_700_000_000_123_456_789
+PERIOD_NS = 2_000_000  # 500 Hz
+INPUT_EVERY = 5
+
+
+def motor_angle(index: int) -> float:
+    return 0.001 * index + math.sin(0.01 * index)
+
+
+def load_angle(index: int) -> float:
+    return 0.5 - 0.002 * index
+
+
+def motor_velocity(index: int) -> float:
+    return 0.1 * (index % 7) - 0.3
+
+
+def load_velocity(index: int) -> float:
+    return -0.05 * (index % 3)
+
+
+def input_value(index: int) -> float:
+    return math.cos(0.02 * index)
+
+
+def log_time_ns(index: int) -> int:
+    return T0_NS + index * PERIOD_NS
+
+
+def stamp_ns(index: int) -> int:
+    return 42_000_000_000 + index * PERIOD_NS
+
+
+def joint_state_cdr(index: int, *, names: tuple[str, ...] = ('motor', 'load'),
+                    frame_id: str = 'servo', velocity: bool = True) -> bytes:
+    """rclpy-serialized JointState of sample ``index`` (effort filled: see note below).
+
+    Note: rclpy's serialize_message pads a JointState with an empty effort array by 4-8
+    uninitialised bytes, which rosbags' deserializer rejects (it allows 3); the wire
+    payload has no such padding. test_reader checks that our reader ignores it.
+    """
+    from sensor_msgs.msg import JointState
+    values = {'motor': (motor_angle(index), motor_velocity(index)),
+              'load': (load_angle(index), load_velocity(index))}
+    message = JointState()
+    message.header.stamp.sec = stamp_ns(index) // 1_000_000_000
+    message.header.stamp.nanosec = stamp_ns(index) % 1_000_000_000
+    message.header.frame_id = frame_id
+    message.name = list(names)
+    message.position = [values.get(n, (7.0, 0.0))[0] for n in names]
+    message.velocity = [values.get(n, (0.0, 7.0))[1] for n in names] if velocity else []
+    message.effort = [1.5] * len(names)
+    return bytes(serialize_message(message))
+
+
+def float64_cdr(value: float) -> bytes:
+    from std_msgs.msg import Float64
+    return bytes(serialize_message(Float64(data=value)))
+
+
+@dataclass(frozen=True)
+class Standard:
+    """What ``write_standard`` wrote: counts per topic and the file."""
+
+    path: Path
+    samples: int
+    inputs: int
