@@ -38,8 +38,13 @@ help:
 	@echo 'make clean      remove build, cache and colcon output (keeps .venv and figures/)'
 	@echo 'make distclean  clean, and remove .venv too'
 
+# A fresh Debian has Python 3.11 without ensurepip: as root, install python3-venv and retry.
 $(VENV)/pyvenv.cfg:
 	@$(PYTHON) -m venv $(VENV) || { rm -rf $(VENV); \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "make: '$(PYTHON) -m venv' failed; installing python3-venv with apt-get" >&2; \
+	    apt-get update -qq && apt-get install -y -qq python3-venv && $(PYTHON) -m venv $(VENV); \
+	  else false; fi; } || { rm -rf $(VENV); \
 	  echo "make: '$(PYTHON) -m venv' failed (on Debian: apt-get install python3-venv)" >&2; \
 	  exit 1; }
 
