@@ -32,9 +32,11 @@ Times = float | npt.NDArray[np.float64]
 VELOCITY_ZERO = 'velocity_zero'
 CONTACT = 'contact'
 
-# 1/k! for k = 2..18: Taylor coefficients of x - (1 - exp(-x)), alternating in sign.
-_PHI2_COEFFS = tuple((-1.0) ** k / math.factorial(k) for k in range(2, 19))
-_PHI2_SERIES_LIMIT = 0.5
+# 1/k! for k = 2..12: Taylor coefficients of x - (1 - exp(-x)), alternating in sign. Below
+# x = 0.125 the truncation error is under 1e-17 relative; above it the direct formula loses at
+# most 2·eps/x = 16 ulp of the (then large) value.
+_PHI2_COEFFS = tuple((-1.0) ** k / math.factorial(k) for k in range(2, 13))
+_PHI2_SERIES_LIMIT = 0.125
 _PHI2_REVERSED = tuple(reversed(_PHI2_COEFFS))
 
 
@@ -48,9 +50,11 @@ def _phi2_scalar(x: float) -> float:
     return series * x * x
 
 
-def _phi2_array(x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """``_phi2_scalar`` over an array (the series only where it is needed)."""
-    result = x + np.expm1(-x)
+def _phi2_array(
+        x: npt.NDArray[np.float64], expm1_minus_x: npt.NDArray[np.float64],
+) -> npt.NDArray[np.float64]:
+    """``_phi2_scalar`` over an array, given expm1(-x) (the series only where needed)."""
+    result = x + expm1_minus_x
     small = np.abs(x) < _PHI2_SERIES_LIMIT
     if np.any(small):
         xs = x[small]
@@ -150,9 +154,9 @@ class GapPiece(Piece):
             return (self.theta0 + T * (w0 * phi1 + w_inf * _phi2_scalar(x)),
                     w0 * math.exp(-x) + w_inf * phi1)
         xa = np.asarray(tau, dtype=float) / T
-        phi1a = -np.expm1(-xa)
-        return (self.theta0 + T * (w0 * phi1a + w_inf * _phi2_array(xa)),
-                w0 * np.exp(-xa) + w_inf * phi1a)
+        m = np.expm1(-xa)  # one transcendental: 1 - φ1 = e^{-x} = 1 + m
+        return (self.theta0 + T * (w_inf * _phi2_array(xa, m) - w0 * m),
+                w0 + (w0 - w_inf) * m)
 
     def _travel(self, tau: float) -> float:
         """s*(θm(tau) - θ0): distance moved in the direction of motion [rad]."""

@@ -15,6 +15,8 @@ from dataclasses import dataclass, replace
 from enum import Enum
 import math
 
+import numpy as np
+
 from servo_backlash.core.params import check_finite, PlantParams
 from servo_backlash.core.pieces import (
     CONTACT,
@@ -31,6 +33,7 @@ __all__ = ['MotorMode', 'Coupling', 'EventKind', 'PlantState', 'Event', 'Plant']
 # Relative tolerance for "the motor is at the side of the gap" in a user-given state.
 _SIDE_RTOL = 64 * 2.0 ** -52
 _MAX_EVENTS_AT_ONE_INSTANT = 64
+_SCALAR_SAMPLES = 16
 
 
 class MotorMode(str, Enum):
@@ -167,9 +170,18 @@ class Plant:
 
     def sample(self, times: Times) -> tuple[Times, Times, Times]:
         """(θm, θm', θo) at ``times`` inside the current piece, vectorised over an array."""
-        theta, omega = self._piece.evaluate(times - self._piece.t0)
-        load = theta - self._side * self._params.backlash_half_width if self._side else (
-            theta * 0.0 + self._load)
+        piece = self._piece
+        offset = self._side * self._params.backlash_half_width
+        theta: Times
+        omega: Times
+        if isinstance(times, np.ndarray) and times.size <= _SCALAR_SAMPLES:
+            # numpy's per-call overhead dominates for a few samples: evaluate one by one.
+            pairs = [piece.evaluate(float(t) - piece.t0) for t in times]
+            theta = np.array([p[0] for p in pairs], dtype=float)
+            omega = np.array([p[1] for p in pairs], dtype=float)
+        else:
+            theta, omega = piece.evaluate(times - piece.t0)
+        load = theta - offset if self._side else theta * 0.0 + self._load
         return theta, omega, load
 
     def advance(self, to_time: float) -> PlantState:
