@@ -22,6 +22,7 @@ from servo_backlash.core.params import PlantParams
 
 __all__ = ['register', 'command', 'analyze_file', 'plot_report', 'print_table', 'ReplayReport']
 
+_STATUS = 'diagnostic_msgs/msg/DiagnosticStatus'
 _MODEL_FLAGS = (('velocity_constant', 'gain'), ('motor_time_constant', 'time_constant'),
                 ('coulomb_friction', 'friction'), ('backlash_half_width', 'backlash'))
 
@@ -60,7 +61,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.add_argument('--csv', type=Path, metavar='FILE', help='write the half cycles as CSV')
     parser.add_argument('--plot', type=Path, metavar='FILE.png', help='write the replay plot')
-    parser.add_argument('--quiet', action='store_true', help='no progress bar')
+    parser.add_argument('--quiet', action='store_true',
+                        help='print neither the table nor the progress bar (errors and '
+                        'warnings still go to stderr)')
     parser.set_defaults(handler=command)
     return parser
 
@@ -90,7 +93,12 @@ def _model(args: argparse.Namespace, metadata: Any) -> PlantParams:
         if given is not None:
             values[name] = given
         elif name in stored:
-            values[name] = float(stored[name])
+            try:
+                values[name] = float(stored[name])
+            except ValueError:
+                raise CliError(
+                    f'{args.file}: servo_backlash metadata {name} = {stored[name]!r} is not a '
+                    f'number; pass --{flag.replace("_", "-")}') from None
     missing = [f'--{flag.replace("_", "-")}' for name, flag in _MODEL_FLAGS
                if name not in values]
     if missing:
@@ -122,18 +130,29 @@ def analyze_file(args: argparse.Namespace) -> ReplayReport:
     from servo_backlash.recording.reader import read_series
 
     path: Path = args.file
+    if path.is_dir():
+        inside = ', '.join(sorted(p.name for p in path.glob('*.mcap'))) or 'none'
+        raise CliError(f'{path} is a directory; give an .mcap file (.mcap files in it: '
+                       f'{inside})')
     if not path.is_file():
         raise CliError(f'{path}: no such file')
+    if path.stat().st_size == 0:
+        raise CliError(f'{path} is empty (0 bytes): not an MCAP recording')
+    if args.start is not None and args.end is not None and not args.start < args.end:
+        raise CliError(f'--start ({args.start:g} s) must be before --end ({args.end:g} s)')
     show = _progress_bar(sys.stderr.isatty() and not args.quiet and not args.json)
     try:
+        # The whole file, windowed here: the input in force at --start is needed.
         series = read_series(
             path, joint_topic=args.joint_topic, joint_names=tuple(args.joint_names),
             motor_topic=args.motor_topic, load_topic=args.load_topic,
-            input_topic=args.input_topic, start=args.start, end=args.end, progress=show)
+            input_topic=args.input_topic, progress=show)
     except (RecordingError, ValueError) as error:
-        raise CliError(f'{path}: {error}') from None
+        text = str(error)
+        raise CliError(text if text.startswith(str(path)) else f'{path}: {text}') from None
     params = _model(args, series.metadata)
-    analysis, time, inputs = _analyse(args, path, series, params)
+    series, initial_input = _window(series, args.start, args.end)
+    analysis, time, inputs = _analyse(args, path, series, params, initial_input)
     doc = {'half_cycles': [_row(c) for c in analysis.half_cycles],
            'summary': {**analysis.summary_dict(), 'file': str(path),
                        'truncated': series.truncated}}
@@ -159,9 +178,11 @@ def command(args: argparse.Namespace) -> int:
     if not report.analysis.half_cycles:
         window = '' if args.start is None and args.end is None else (
             f' between {args.start} s and {args.end} s')
+        damage = f'; the file is truncated: {"; ".join(series.problems)}' if (
+            series.truncated) else ''
         print(f'servo-backlash: error: {path}: no half cycle{window} '
-              f'({series.motor_angle.size} samples read)', file=sys.stderr)
-        return 1
+              f'({series.motor_angle.size} samples read{damage})', file=sys.stderr)
+        return 2 if series.truncated else 1
     if args.json:
         print_json(report.doc)
     elif not args.quiet:
@@ -169,7 +190,10 @@ def command(args: argparse.Namespace) -> int:
     if args.csv is not None:
         _write_csv(args.csv, report.doc['half_cycles'])
     if args.plot is not None:
-        plot_report(report, args.plot)
+        try:
+            plot_report(report, args.plot)
+        except OSError as error:
+            raise CliError(f'cannot write {args.plot}: {error.strerror or error}') from None
     if series.truncated:
         problems = '; '.join(series.problems) or 'damaged'
         print(f'servo-backlash: warning: {path} is truncated ({problems}); analysed what '
@@ -186,7 +210,39 @@ def _sample_times(series: Any) -> Any:
     return series.log_time
 
 
-def _analyse(args: argparse.Namespace, path: Path, series: Any, params: PlantParams) -> Any:
+def _window(series: Any, start: float | None, end: float | None) -> tuple[Any, float]:
+    """The samples and inputs logged in [start, end) [s], and θi in force at ``start`` (the
+    last finite input logged before it; 0 if none)."""
+    from dataclasses import replace
+
+    if start is None and end is None:
+        return series, 0.0
+    low = -math.inf if start is None else start
+    high = math.inf if end is None else end
+    keep = (series.log_time >= low) & (series.log_time < high)
+    used = (series.input_time >= low) & (series.input_time < high)
+    before = series.input_value[(series.input_time < low) & np.isfinite(series.input_value)]
+    initial = float(before[-1]) if before.size else 0.0
+
+    def cut(values: Any) -> Any:
+        return None if values is None else values[keep]
+
+    windowed = replace(
+        series, log_time=series.log_time[keep], sample_time=series.sample_time[keep],
+        motor_angle=series.motor_angle[keep], load_angle=series.load_angle[keep],
+        motor_velocity=cut(series.motor_velocity), load_velocity=cut(series.load_velocity),
+        input_time=series.input_time[used], input_value=series.input_value[used])
+    return windowed, initial
+
+
+def _rest_onset(time: Any, motor: Any) -> float:
+    """The time of the first sample of the run of equal motor angles that ends the series."""
+    moved = np.flatnonzero(motor != motor[-1])
+    return float(time[moved[-1] + 1] if moved.size else time[0])
+
+
+def _analyse(args: argparse.Namespace, path: Path, series: Any, params: PlantParams,
+             initial_input: float = 0.0) -> Any:
     from servo_backlash.core.plant import EventKind
     from servo_backlash.core.replay import analyze_events, analyze_samples, summarize
     from servo_backlash.recording.events import read_events
@@ -203,6 +259,11 @@ def _analyse(args: argparse.Namespace, path: Path, series: Any, params: PlantPar
         if events_topic is None and args.source == 'events':
             raise CliError(f'{path}: no {args.events_topic} topic; topics: '
                            f'{", ".join(sorted(present))}')
+        if events_topic is not None and present[events_topic] != _STATUS:
+            if args.source == 'events':
+                raise CliError(f'{path}: topic {events_topic} has type '
+                               f'{present[events_topic]}, expected {_STATUS}')
+            events_topic = None
     found: list[Any] = []
     source = 'samples'
     inputs = (series.input_time, series.input_value)
@@ -218,19 +279,24 @@ def _analyse(args: argparse.Namespace, path: Path, series: Any, params: PlantPar
             found = analyze_events(params, timed)
             source = 'events'
             changes = [(e.time + offset, e.state.input_angle) for _, e in recorded.events
-                       if e.kind is EventKind.INPUT_CHANGE]
+                       if e.kind is EventKind.INPUT_CHANGE and lo <= e.time + offset < hi]
             if changes:
                 inputs = (np.array([t for t, _ in changes]), np.array([v for _, v in changes]))
+    if args.source == 'events' and source != 'events':
+        raise CliError(f'{path}: no usable events on {events_topic} (they need the '
+                       'plant_description for their time origin); try --source samples')
     if source == 'samples':
         found = analyze_samples(
             params, time, series.motor_angle, series.load_angle, series.motor_velocity,
-            series.input_time, series.input_value)
-    final_input = float(series.input_value[-1]) if series.input_value.size else 0.0
+            series.input_time, series.input_value, initial_input)
+    finite_inputs = series.input_value[np.isfinite(series.input_value)]
+    final_input = float(finite_inputs[-1]) if finite_inputs.size else initial_input
     if series.motor_angle.size:
         motor = series.motor_angle
         at_rest = bool(motor.size >= 2 and motor[-1] == motor[-2] and (
             series.motor_velocity is None or series.motor_velocity[-1] == 0.0))
-        analysis = summarize(params, source, found, float(time[-1]), float(motor[-1]),
+        stopped = _rest_onset(time, motor) if at_rest else float(time[-1])
+        analysis = summarize(params, source, found, stopped, float(motor[-1]),
                              float(series.load_angle[-1]), final_input, at_rest)
     else:
         analysis = summarize(params, source, found, math.nan, math.nan, math.nan,

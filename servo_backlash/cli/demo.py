@@ -5,7 +5,8 @@ Fig. 12a cases) the demo starts the plant and the analysis node as two child pro
 ``ros2 run`` would; two processes also use both cores and exercise real DDS discovery), waits
 until the analysis receives the plant, commands a step of θi, lets the run go on for
 ``--duration`` simulated seconds (by default in the plant-owns-time mode, ``time_scale``× faster
-than real time), stops the analysis with SIGINT (it finishes its MCAP file), replays the
+than real time), waits until the analysis node has caught up with that time (its /diagnostics
+stamps), stops the analysis with SIGINT (it finishes its MCAP file), replays the
 recording with ``analyze`` and prints its half-cycle table (measured vs eq. 28), and writes a
 plot per case plus a comparison plot. Every file goes into a new run directory.
 """
@@ -13,10 +14,13 @@ plot per case plus a comparison plot. Every file goes into a new run directory.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime
+import math
 import os
 from pathlib import Path
+import sys
 import time
 from typing import Any
 
@@ -83,32 +87,44 @@ def _with_p(values: list[str]) -> list[str]:
     return [item for value in values for item in ('-p', value)]
 
 
-def _wait_for_analysis(commander: Any, timeout: float) -> None:
-    """Until the analysis node reports (on /diagnostics) that it has the plant's model and
-    records its messages."""
-    from diagnostic_msgs.msg import DiagnosticArray
+class _AnalysisWatch:
+    """What the analysis node reports on /diagnostics: whether it has the plant's model and
+    records (``ready``), and how far its clock got (``clock`` [s], the reports' header stamp:
+    sim time with use_sim_time). Messages are handled in arrival order, so once its clock has
+    passed a time it has recorded what the plant published before that time."""
 
-    ready = []
+    def __init__(self, commander: Any) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
 
-    def on_diagnostics(msg: DiagnosticArray) -> None:
+        self.commander = commander
+        self.ready = False
+        self.clock = -math.inf
+        self._subscription = commander.node.create_subscription(
+            DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
+
+    def _on_diagnostics(self, msg: Any) -> None:
         for status in msg.status:
+            if not status.name.startswith('servo_analysis'):
+                continue
+            stamp = msg.header.stamp
+            self.clock = max(self.clock, stamp.sec + stamp.nanosec * 1e-9)
             values = {item.key: item.value for item in status.values}
             level = int.from_bytes(status.level) if isinstance(status.level, bytes) else int(
                 status.level)
-            if status.name.startswith('servo_analysis') and level == 0 and int(
-                    values.get('messages_recorded', '0')) > 0:
-                ready.append(True)
+            if level == 0 and int(values.get('messages_recorded', '0')) > 0:
+                self.ready = True
 
-    subscription = commander.node.create_subscription(
-        DiagnosticArray, '/diagnostics', on_diagnostics, 10)
-    end = time.monotonic() + timeout
-    try:
-        while not ready:
+    def wait(self, condition: Callable[[], bool], timeout: float) -> bool:
+        """Spin until ``condition()``; False after ``timeout`` s of wall time."""
+        end = time.monotonic() + timeout
+        while not condition():
             if time.monotonic() > end:
-                raise CliError(f'the analysis node did not get ready within {timeout:g} s')
-            commander.spin_for(0.05)
-    finally:
-        commander.node.destroy_subscription(subscription)
+                return False
+            self.commander.spin_for(0.05)
+        return True
+
+    def close(self) -> None:
+        self.commander.node.destroy_subscription(self._subscription)
 
 
 def run_case(args: argparse.Namespace, ratio: float, run_dir: Path, domain_id: int) -> DemoCase:
@@ -134,18 +150,11 @@ def run_case(args: argparse.Namespace, ratio: float, run_dir: Path, domain_id: i
             commander.wait_for_subscriber(args.timeout, count=2)
         except NoSubscriber as error:
             raise CliError(str(error)) from None
-        _wait_for_analysis(commander, args.timeout)
-        if not (plant.running() and analysis.running()):
-            raise CliError(f'a node exited early; see the logs in {run_dir}')
-        start = commander.now()
-        commander.send(args.step)
-        print(f'step theta_i = {args.step:g} rad at t = {start:.3f} s; running '
-              f'{args.duration:g} s', flush=True)
-        wall_budget = args.duration / (1.0 if args.real_time else args.time_scale) * 3 + 30
+        watch = _AnalysisWatch(commander)
         try:
-            commander.wait_until(start + args.duration, wall_budget)
-        except TimeoutError as error:
-            raise CliError(str(error)) from None
+            _run_step(args, commander, watch, plant, analysis, run_dir)
+        finally:
+            watch.close()
         if analysis.stop() != 0:
             raise CliError(f'the analysis node failed; see {run_dir / (name + "_analysis.log")}')
     parsed = build_parser().parse_args(['analyze', str(recording), '--quiet'])
@@ -153,6 +162,31 @@ def run_case(args: argparse.Namespace, ratio: float, run_dir: Path, domain_id: i
     plot = run_dir / f'{name}.png'
     plot_report(report, plot)
     return DemoCase(params, recording, plot, report)
+
+
+def _run_step(args: argparse.Namespace, commander: Any, watch: _AnalysisWatch, plant: Any,
+              analysis: Any, run_dir: Path) -> None:
+    """Once the analysis is ready: step θi, run ``--duration`` s, and wait until the analysis
+    node has caught up with the end (a loaded machine can leave it seconds behind the plant;
+    stopping it then would cut that backlog off its recording)."""
+    if not watch.wait(lambda: watch.ready, args.timeout):
+        raise CliError(f'the analysis node did not get ready within {args.timeout:g} s')
+    if not (plant.running() and analysis.running()):
+        raise CliError(f'a node exited early; see the logs in {run_dir}')
+    start = commander.now()
+    commander.send(args.step)
+    print(f'step theta_i = {args.step:g} rad at t = {start:.3f} s; running '
+          f'{args.duration:g} s', flush=True)
+    run_wall = args.duration / (1.0 if args.real_time else args.time_scale)
+    end = start + args.duration
+    try:
+        commander.wait_until(end, run_wall * 3 + 30)
+    except TimeoutError as error:
+        raise CliError(str(error)) from None
+    if not watch.wait(lambda: watch.clock >= end, run_wall + 10.0):
+        print(f'warning: the analysis node is {end - watch.clock:.2f} s behind the plant; its '
+              'recording ends early (a lower --time-scale gives it time)', file=sys.stderr,
+              flush=True)
 
 
 def command(args: argparse.Namespace) -> int:

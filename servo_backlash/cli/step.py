@@ -80,10 +80,15 @@ def command_steps(schedule: Sequence[tuple[float, float]], namespace: str = '',
     with Commander(namespace, use_sim_time=use_sim_time, args=ros_args) as commander:
         try:
             commander.wait_for_subscriber(timeout)
-            if use_sim_time:
-                commander.wait_until(1e-9, timeout)  # the first /clock message
-        except (NoSubscriber, TimeoutError) as error:
+        except NoSubscriber as error:
             raise CliError(str(error)) from None
+        if use_sim_time:
+            try:
+                commander.wait_until(1e-9, timeout)  # the first /clock message
+            except TimeoutError:
+                raise CliError(
+                    f'no /clock message within {timeout:g} s (--use-sim-time): is the plant '
+                    'running with publish_clock:=true?') from None
         start = commander.now()
         for at, value in schedule:
             try:

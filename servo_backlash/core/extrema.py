@@ -40,6 +40,14 @@ def _kinked_extremum(
     return t0 + tau, x0 + 0.5 * v0 * tau
 
 
+def _stop_time(t0: float, x0: float, v0: float, t1: float, x1: float) -> float:
+    """When a motor moving at v0 at t0 came to rest at x1 (seen at t1): the velocity falls
+    linearly to zero, so x1 - x0 = v0·(t* - t0)/2."""
+    if v0 == 0.0:
+        return t1
+    return min(max(t0 + 2.0 * (x1 - x0) / v0, t0), t1)
+
+
 def _parabola_vertex(
         ts: tuple[float, float, float], xs: tuple[float, float, float]) -> tuple[float, float]:
     (ta, tb, tc), (xa, xb, xc) = ts, xs
@@ -92,7 +100,7 @@ class SampleExtremumFinder:
                 return None
             self._stopped = True
             self._direction = 0
-            return Extremum(self._stop_time(t0, v0, t1), x1, load, input_angle, final=True)
+            return Extremum(_stop_time(t0, x0, v0, t1, x1), x1, load, input_angle, final=True)
         self._stopped = False
         direction = 1 if v1 > 0.0 else -1 if v1 < 0.0 else 0
         if direction == 0:
@@ -103,16 +111,6 @@ class SampleExtremumFinder:
             return None
         t_star, x_star = _kinked_extremum(t0, x0, v0, t1, x1, v1)
         return Extremum(t_star, x_star, load, input_angle)
-
-    def _stop_time(self, t0: float, v0: float, t1: float) -> float:
-        """Where the velocity, decelerating as over the last interval, reaches zero."""
-        if len(self._samples) == 3:
-            tp, _, _, vp = self._samples[0]
-            if vp is not None and vp != v0:
-                accel = (v0 - vp) / (t0 - tp)
-                if accel * v0 < 0.0:
-                    return min(max(t0 - v0 / accel, t0), t1)
-        return t1
 
     def _from_positions(
             self, t1: float, x1: float, load: float, input_angle: float,

@@ -143,15 +143,24 @@ def summarize(
         params: PlantParams, source: str, half_cycles: Sequence[AnalysedHalfCycle],
         final_time: float, final_motor: float, final_load: float, final_input: float,
         at_rest: bool) -> ReplayAnalysis:
-    """The run's ending: a sustained oscillation, a rest position, or neither."""
+    """The run's ending: a sustained oscillation, a rest position, or neither.
+
+    ``final_time`` [s]: when the motor came to rest if ``at_rest`` (e.g. the first sample of
+    the constant tail), else the last sample's time. The rest time reported is the end of the
+    final half cycle instead when that half cycle ended in this stop (same θm and θi).
+    """
     cycles = tuple(half_cycles)
     limit = _sustained(params, cycles) if not at_rest else None
     rest = None
     if at_rest or (cycles and cycles[-1].measured.final):
+        last = cycles[-1].measured if cycles else None
+        stopped = last.t_end if (
+            last is not None and last.final and last.motor_end == final_motor
+            and last.input_angle == final_input) else final_time
         error = final_input - final_load
         dead_band = params.dead_band
         rest = RestSummary(
-            final_time, final_motor, final_load, final_input, error, dead_band,
+            stopped, final_motor, final_load, final_input, error, dead_band,
             abs(error) <= dead_band * (1.0 + 1e-9) + 1e-12)
     return ReplayAnalysis(params, source, cycles, limit, rest)
 

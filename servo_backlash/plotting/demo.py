@@ -20,15 +20,19 @@ def plot_comparison(
 
     matplotlib.use('Agg')
     from matplotlib import pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     figure, (top, bottom) = plt.subplots(2, 1, figsize=(9.0, 7.0), dpi=110)
     try:
+        after_step = 0.0
         for params, report in cases:
             label = f'C/α = {params.friction_ratio:g}'
             series = report.series
             start = float(report.input_time[-1]) if report.input_time.size else 0.0
             top.plot(report.time - start, series.load_angle, linewidth=1.2,
                      label=f'θo, {label}')
+            if report.time.size:
+                after_step = max(after_step, float(report.time[-1]) - start)
             cycles = report.analysis.half_cycles
             index = np.arange(1, len(cycles) + 1)
             line = bottom.plot(index, [c.measured.decrement for c in cycles], 'o',
@@ -40,12 +44,15 @@ def plot_comparison(
         top.set_title(f'Step response, K = {params0.velocity_constant:g}, '
                       f'T_m = {params0.motor_time_constant:g} s, '
                       f'α = {params0.backlash_half_width:g} rad (cf. paper Fig. 12a)')
+        if after_step > 0.0:  # from just before the step: the wait for the nodes is flat
+            top.set_xlim(-0.05 * after_step, 1.02 * after_step)
         top.set_xlabel('t - t_step [s]')
         top.set_ylabel('load angle θo [rad]')
         top.legend(fontsize=8)
         top.grid(alpha=0.3)
         bottom.axhline(1.0, color='0.6', linewidth=0.8, linestyle=':')
         bottom.set_xlabel('half cycle number')
+        bottom.xaxis.set_major_locator(MaxNLocator(integer=True))
         bottom.set_ylabel('half-period decrement Δ')
         bottom.set_title('Friction lowers Δ: measured online/replayed vs closed form',
                          fontsize=9)
