@@ -14,18 +14,22 @@ Outputs:
   fields Foxglove and PlotJuggler plot by name.
 * ``decrement`` and ``half_period`` (std_msgs/Float64): the measured values alone.
 * ``predictions`` (diagnostic_msgs/DiagnosticStatus, latched, once per parameter set): the
-  describing-function and exact limit cycles for the current model.
+  describing-function and exact limit cycles for the current model (computed by a worker
+  thread: they take up to a second, which the executor must not spend).
 * ``/diagnostics``: half cycles found, source in use, plant restarts, recording state.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from datetime import datetime
 import functools
 import math
 from pathlib import Path
+import signal
 import sys
+import threading
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -37,12 +41,14 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from servo_backlash import __version__
 from servo_backlash.core.online import AnalysedHalfCycle, HalfCycleAnalyzer
 from servo_backlash.core.params import PlantParams
+from servo_backlash.core.roots import refine_root
 from servo_backlash.nodes import messages
 from servo_backlash.nodes.parameters import (
     ANALYSIS_PARAMETERS,
@@ -117,12 +123,21 @@ class ServoAnalysisNode(Node):
         self._analyzer: HalfCycleAnalyzer | None = (
             HalfCycleAnalyzer(self._override) if self._override else None)
         self._origin_ns: int | None = None
-        self._parameter_set: int | None = None
+        # plant_description as (params, time_origin_ns, parameter_set): the latest one, and
+        # the one whose model is in use (None while model_override rules).
+        self._plant_model: tuple[PlantParams, int, int] | None = None
+        self._model_in_use: tuple[PlantParams, int, int] | None = None
         self._events_seen = False
         self._mode = 'samples' if values['source'] == 'samples' else 'events'
         self._stats = {'half_cycles': 0, 'plant_restarts': 0, 'recorded': 0}
         self._recording_error = ''
         self._recorder = self._open_recorder() if values['record'] else None
+        # The predictions take 0.1 s to over 1 s of CPU (the core's root finder imports scipy
+        # on first use): a worker thread computes and publishes them, in order, so that the
+        # executor goes on taking messages (a stall that long overflowed the subscription
+        # queues at 1000 messages/s: samples were lost, from the analysis and the recording).
+        self._predictor = ThreadPoolExecutor(max_workers=1, thread_name_prefix='predictions')
+        self._predictor.submit(refine_root, lambda x: x, -1.0, 1.0)  # that import, now
         self._raw_topics: dict[str, str] = {}
 
         self._half_cycle_pub = self.create_publisher(JointState, 'half_cycle', RELIABLE)
@@ -143,6 +158,7 @@ class ServoAnalysisNode(Node):
             self._subscribe(topic, _type_name(msg_class))
         if self._override is not None:
             self._publish_predictions(self._override)
+            self._record_model(self._override, {'model_source': 'model_override'})
         if self._recorder is not None:
             self._subscribe_recorded()
             self.create_timer(1.0, self._subscribe_recorded)
@@ -185,9 +201,12 @@ class ServoAnalysisNode(Node):
                 else:
                     self._analyzer.set_params(params)
                 self._publish_predictions(params)
-        else:
-            self._override = None  # the next plant_description sets the model
-            self._parameter_set = None
+                self._record_model(params, {'model_source': 'model_override'})
+        elif self._override is not None:
+            # Back to the plant's model, at once: its latched description came long ago.
+            self._override = None
+            if self._plant_model is not None:
+                self._use_plant_model(*self._plant_model)
 
     def _refresh_source(self) -> None:
         """In 'auto', events are used while some node publishes them (checked at 1 Hz)."""
@@ -269,8 +288,10 @@ class ServoAnalysisNode(Node):
         callback(deserialize_message(data, msg_class))
 
     def _log_time_ns(self) -> int:
-        now = self.get_clock().now().nanoseconds
-        return int(now) if now > 0 else int(rclpy.clock.Clock().now().nanoseconds)
+        """The receive time recorded: the node's clock, as rosbag2 records it (with
+        use_sim_time: sim time, 0 until the first /clock message; a wall-clock stand-in there
+        put the first messages decades after the rest and out of order in a replay)."""
+        return max(0, int(self.get_clock().now().nanoseconds))
 
     def _flush(self) -> None:
         if self._recorder is not None:
@@ -312,19 +333,35 @@ class ServoAnalysisNode(Node):
             if self._analyzer is not None:
                 self._analyzer.break_chain()
         self._origin_ns = origin_ns
-        if self._override is not None or parameter_set == self._parameter_set:
+        self._plant_model = (params, origin_ns, parameter_set)
+        # A description is new unless it is the one in use (latched ones come again on
+        # rematching); a restarted plant counts its parameter sets from 0 again.
+        if self._override is not None or self._plant_model == self._model_in_use:
             return
-        self._parameter_set = parameter_set
+        self._use_plant_model(params, origin_ns, parameter_set)
+
+    def _use_plant_model(self, params: PlantParams, origin_ns: int, parameter_set: int) -> None:
+        self._model_in_use = (params, origin_ns, parameter_set)
         if self._analyzer is None:
             self._analyzer = HalfCycleAnalyzer(params)
         else:
             self._analyzer.set_params(params)
         self._publish_predictions(params)
-        if self._recorder is not None:
+        self._record_model(params, {
+            'model_source': 'plant_description', 'parameter_set': str(parameter_set),
+            'time_origin_ns': str(origin_ns)})
+
+    def _record_model(self, params: PlantParams, extra: dict[str, str]) -> None:
+        """The model in use as the recording's 'servo_backlash' metadata (the analyze command
+        reads it), whether it came from plant_description or from model_override."""
+        if self._recorder is None:
+            return
+        try:
             self._recorder.add_metadata('servo_backlash', {
                 **{k: repr(v) for k, v in params.as_dict().items()},
-                'software_version': __version__, 'parameter_set': str(parameter_set),
-                'time_origin_ns': str(origin_ns)})
+                'software_version': __version__, **extra})
+        except RecordingError as error:
+            self._recording_failed(error)
 
     def _on_event(self, msg: DiagnosticStatus) -> None:
         if self._values['source'] == 'samples':
@@ -386,7 +423,23 @@ class ServoAnalysisNode(Node):
         self._half_period_pub.publish(Float64(data=analysed.measured.half_period))
 
     def _publish_predictions(self, params: PlantParams) -> None:
-        self._predictions_pub.publish(predictions_status(params))
+        self._predictor.submit(self._predict, params)
+
+    def _predict(self, params: PlantParams) -> None:
+        """Worker thread: compute and publish the predictions for ``params``."""
+        try:
+            status = predictions_status(params)
+        except Exception as error:  # noqa: BLE001 - the analysis goes on without them
+            self.get_logger().error(f'no predictions for {params}: {error}')
+            return
+        self._predictions_pub.publish(status)
+
+    def destroy_node(self) -> None:
+        """Let a prediction being computed finish (drop queued ones), then destroy the node."""
+        predictor = getattr(self, '_predictor', None)
+        if predictor is not None:
+            predictor.shutdown(wait=True, cancel_futures=True)
+        super().destroy_node()
 
     def _on_diagnostics(self) -> None:
         level = DiagnosticStatus.OK
@@ -410,9 +463,37 @@ class ServoAnalysisNode(Node):
 
 
 def run(args: Sequence[str] | None = None) -> int:
-    """Run the node until SIGINT/SIGTERM, then finish the recording; returns the exit status."""
+    """Run the node until SIGINT/SIGTERM, then finish the recording; returns the exit status.
+
+    The signals are handled here, not by rclpy's handlers, and the executor is spun in steps
+    of at most 0.1 s: under ``EventsExecutor.spin()`` a SIGINT/SIGTERM never ended the process
+    (rclpy's signal thread blocked on a lock the spinning executor held, so the file was never
+    finished), and with use_sim_time spin() stopped dispatching anything after a second or
+    two. A signal only asks the loop to stop (a second one interrupts); the recording is
+    finished after the loop.
+    """
+    stop = threading.Event()
+
+    def request_stop(signum: int, frame: object) -> None:
+        if stop.is_set():
+            raise KeyboardInterrupt
+        stop.set()
+
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        previous = {number: signal.signal(number, request_stop)
+                    for number in (signal.SIGINT, signal.SIGTERM)}
     try:
-        rclpy.init(args=list(args) if args is not None else None)
+        return _run(args, stop)
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
+def _run(args: Sequence[str] | None, stop: threading.Event) -> int:
+    try:
+        rclpy.init(args=list(args) if args is not None else None,
+                   signal_handler_options=SignalHandlerOptions.NO)
     except Exception as error:
         print(f'analysis_node: error: {error}'.splitlines()[0], file=sys.stderr)
         return 2
@@ -425,7 +506,8 @@ def run(args: Sequence[str] | None = None) -> int:
     executor = EventsExecutor()
     executor.add_node(node)
     try:
-        executor.spin()
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

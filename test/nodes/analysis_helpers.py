@@ -1,0 +1,355 @@
+"""Helpers of the analysis-node tests: the node in a child process, a watcher node, references.
+
+``AnalysisProcess`` runs ``analysis_node``'s ``main()`` in a child Python (stderr to a file) and
+can send it any signal. ``Watcher`` is a node in a private ``rclpy.Context`` that records what
+the plant and the analysis publish, publishes input_angle and calls the plant's and the
+analysis's parameter services. It is spun by an ``EventsExecutor`` (one FIFO queue of events, so
+``barrier()`` returns only once everything that arrived before it was taken) from a background
+thread; every wait is a wait for a condition with a timeout. Each test puts its nodes and the
+watcher in a namespace of its own (``isolation_args``).
+
+Messages are parsed here from the message fields the analysis node's docstring documents,
+independently of servo_backlash.nodes.messages.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+from typing import Any, TypeVar
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import pytest
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.srv import GetParameters, SetParameters
+import rclpy
+from rclpy.client import Client
+from rclpy.context import Context
+from rclpy.experimental import EventsExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, String
+
+from servo_backlash.core.halfcycles import half_cycles_from_events
+from servo_backlash.core.online import predict
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.plant import Event
+
+__all__ = [
+    'AnalysisProcess', 'Watcher', 'isolation_args', 'node_env', 'stamp_ns', 'values',
+    'record_of', 'expected_half_cycles', 'finite_close', 'HALF_CYCLE_FIELDS', 'NODE_CODE', 'NS',
+    'READY_TIMEOUT_S',
+]
+
+REPO = Path(__file__).resolve().parents[2]
+NODE_CODE = 'from servo_backlash.nodes.analysis_node import main; main()'
+NS = 1_000_000_000
+READY_TIMEOUT_S = 40.0  # two node start-ups, DDS discovery, the latched messages
+WAIT_TIMEOUT_S = 30.0
+STOP_TIMEOUT_S = 20.0
+ANALYSIS_STATUS = 'servo_analysis: half cycles'
+# The half_cycle record as the analysis node's docstring lists it (name[i] -> position[i]).
+HALF_CYCLE_FIELDS = (
+    'amplitude', 'decrement', 'predicted_decrement', 'decrement_error', 'half_period',
+    'predicted_half_period', 'half_period_error', 't_start', 't_end', 'input_angle')
+
+RELIABLE = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(
+    depth=10, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+T = TypeVar('T')
+
+
+def stamp_ns(msg: Any) -> int:
+    """A builtin_interfaces/Time in ns."""
+    return int(msg.sec) * NS + int(msg.nanosec)
+
+
+def values(status: DiagnosticStatus) -> dict[str, str]:
+    return {item.key: item.value for item in status.values}
+
+
+def record_of(msg: JointState) -> dict[str, float]:
+    """A half_cycle message as {quantity: value}; its names must be HALF_CYCLE_FIELDS."""
+    assert tuple(msg.name) == HALF_CYCLE_FIELDS, msg.name
+    assert len(msg.position) == len(HALF_CYCLE_FIELDS)
+    return dict(zip(HALF_CYCLE_FIELDS, (float(v) for v in msg.position), strict=True))
+
+
+def expected_half_cycles(
+        events: Sequence[Event], backlash_half_width: float,
+        params_at: Callable[[float], PlantParams]) -> list[dict[str, float]]:
+    """The offline core's half cycles of an exact event log, each predicted with the model in
+    force at its start (``params_at(t_start)``), as {quantity: value} like ``record_of``."""
+    rows = []
+    for cycle in half_cycles_from_events(events, backlash_half_width):
+        doc = predict(params_at(cycle.t_start), cycle).as_dict()
+        rows.append({name: float(doc[name]) for name in HALF_CYCLE_FIELDS})  # type: ignore[arg-type]
+    return rows
+
+
+def node_env(ros_env: Mapping[str, str], log_dir: Path) -> dict[str, str]:
+    """``ros_env`` plus the repo root on PYTHONPATH and ROS logs under ``log_dir``."""
+    env = dict(ros_env)
+    env['PYTHONPATH'] = os.pathsep.join(
+        [str(REPO), *filter(None, [env.get('PYTHONPATH', '')])])
+    env['ROS_LOG_DIR'] = str(log_dir / 'ros_log')
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+class AnalysisProcess:
+    """analysis_node in a child process; stdout+stderr go to a file (``stderr()``)."""
+
+    def __init__(self, ros_args: Sequence[str], env: Mapping[str, str], log_dir: Path) -> None:
+        log_dir.mkdir(parents=True, exist_ok=True)
+        self.stderr_path = log_dir / 'analysis_node.stderr'
+        command = [sys.executable, '-c', NODE_CODE, '--ros-args', *ros_args]
+        with self.stderr_path.open('wb') as stderr:
+            self.popen = subprocess.Popen(
+                command, env=dict(env), cwd=REPO, stdin=subprocess.DEVNULL,
+                stdout=stderr, stderr=subprocess.STDOUT)
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def stderr(self) -> str:
+        return self.stderr_path.read_text(errors='replace')
+
+    def send(self, number: signal.Signals) -> None:
+        self.popen.send_signal(number)
+
+    def wait(self, timeout: float = STOP_TIMEOUT_S) -> int:
+        """Wait for the exit; its status (fails the test if it does not come in time)."""
+        try:
+            return int(self.popen.wait(timeout))
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+            self.popen.wait(timeout)
+            pytest.fail(f'analysis_node did not exit within {timeout:g} s:\n{self.stderr()}')
+
+    def stop(self, number: signal.Signals = signal.SIGINT) -> int:
+        """Send ``number`` (if it still runs) and wait; SIGKILL after STOP_TIMEOUT_S."""
+        if self.alive():
+            self.send(number)
+            try:
+                self.popen.wait(STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait(STOP_TIMEOUT_S)
+        return int(self.popen.returncode)
+
+
+class _Process:
+    """What Watcher needs of a process: a name, alive(), stderr()."""
+
+    def __init__(self, name: str, alive: Callable[[], bool], stderr: Callable[[], str]) -> None:
+        self.name, self.alive, self.stderr = name, alive, stderr
+
+
+def _parameter_msgs(parameters: Mapping[str, Any]) -> list[ParameterMsg]:
+    return [Parameter(name, value=value).to_parameter_msg()
+            for name, value in parameters.items()]
+
+
+def isolation_args(namespace: str) -> list[str]:
+    """ROS arguments putting a node and its absolute /clock and /diagnostics under
+    ``namespace``: test runs of other engineers on this machine may share the ROS_DOMAIN_ID
+    (test/conftest.py picks ids per run, not per machine), but not the namespace."""
+    return ['-r', f'__ns:={namespace}', '-r', f'/clock:={namespace}/clock',
+            '-r', f'/diagnostics:={namespace}/diagnostics']
+
+
+class Watcher:
+    """Records joint_states, events, plant_description, half_cycle, decrement, half_period,
+    predictions and diagnostics under ``namespace`` (see isolation_args); publishes
+    input_angle; calls the parameter services."""
+
+    def __init__(self, namespace: str) -> None:
+        self.namespace = namespace
+        self.context = Context()
+        rclpy.init(context=self.context)  # ROS_DOMAIN_ID from the environment (ros_env)
+        self.node = rclpy.create_node('analysis_test_watcher', context=self.context)
+        self._condition = threading.Condition()
+        self._processes: list[_Process] = []
+        self.joint_states: list[JointState] = []
+        self.received_ns: list[int] = []  # time.monotonic_ns of each joint_states receipt
+        self.events: list[DiagnosticStatus] = []
+        self.descriptions: list[DiagnosticStatus] = []
+        self.half_cycles: list[JointState] = []
+        self.decrements: list[float] = []
+        self.half_periods: list[float] = []
+        self.predictions: list[DiagnosticStatus] = []
+        self.diagnostics: list[DiagnosticArray] = []
+        self._tokens: list[str] = []
+        node = self.node
+        name = self.name
+        node.create_subscription(JointState, name('joint_states'), self._on_joint, RELIABLE)
+        self._subscribe(DiagnosticStatus, name('events'), self.events, RELIABLE)
+        self._subscribe(DiagnosticStatus, name('plant_description'), self.descriptions, LATCHED)
+        self._subscribe(JointState, name('half_cycle'), self.half_cycles, RELIABLE)
+        self._subscribe(DiagnosticStatus, name('predictions'), self.predictions, LATCHED)
+        node.create_subscription(
+            Float64, name('decrement'), self._scalar(self.decrements), RELIABLE)
+        node.create_subscription(
+            Float64, name('half_period'), self._scalar(self.half_periods), RELIABLE)
+        self._subscribe(DiagnosticArray, name('diagnostics'), self.diagnostics, RELIABLE)
+        node.create_subscription(String, name('test_barrier'), self._on_token, RELIABLE)
+        self.input_pub = node.create_publisher(Float64, name('input_angle'), RELIABLE)
+        self._barrier_pub = node.create_publisher(String, name('test_barrier'), RELIABLE)
+        self._plant_set = node.create_client(
+            SetParameters, name('servo_plant/set_parameters'))
+        self._analysis_get = node.create_client(
+            GetParameters, name('servo_analysis/get_parameters'))
+        self._analysis_set = node.create_client(
+            SetParameters, name('servo_analysis/set_parameters'))
+        self._executor = EventsExecutor(context=self.context)
+        self._executor.add_node(node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def name(self, relative: str) -> str:
+        """``relative`` under the namespace."""
+        return f'{self.namespace}/{relative}'
+
+    def _subscribe(self, msg_class: Any, topic: str, target: list[Any],
+                   qos: QoSProfile) -> None:
+        self.node.create_subscription(msg_class, topic, lambda m: self._record(target, m), qos)
+
+    def _spin(self) -> None:
+        while not self._stop.is_set() and self.context.ok():
+            self._executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(10.0)
+        self._executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def watch(self, name: str, process: Any) -> None:
+        """Fail waits at once (with its output) if ``process`` (alive(), stderr()) exits."""
+        self._processes.append(_Process(name, process.alive, process.stderr))
+
+    def forget(self, name: str) -> None:
+        """Stop watching the process ``name`` (the test ends it itself)."""
+        self._processes = [process for process in self._processes if process.name != name]
+
+    # --- recording --------------------------------------------------------------------------
+    def _record(self, target: list[T], item: T) -> None:
+        with self._condition:
+            target.append(item)
+            self._condition.notify_all()
+
+    def _scalar(self, target: list[float]) -> Callable[[Float64], None]:
+        return lambda msg: self._record(target, float(msg.data))
+
+    def _on_token(self, msg: String) -> None:
+        self._record(self._tokens, str(msg.data))
+
+    def _on_joint(self, msg: JointState) -> None:
+        with self._condition:
+            self.joint_states.append(msg)
+            self.received_ns.append(time.monotonic_ns())
+            self._condition.notify_all()
+
+    # --- queries ----------------------------------------------------------------------------
+    def events_of(self, kind: str) -> list[DiagnosticStatus]:
+        return [event for event in list(self.events) if event.name == kind]
+
+    def analysis_status(self) -> dict[str, str] | None:
+        """The values of the latest analysis diagnostics status (None before the first)."""
+        found = [s for array in list(self.diagnostics) for s in array.status
+                 if s.name == ANALYSIS_STATUS]
+        return values(found[-1]) if found else None
+
+    def stamps(self) -> list[int]:
+        return [stamp_ns(msg.header.stamp) for msg in list(self.joint_states)]
+
+    # --- waiting ----------------------------------------------------------------------------
+    def wait_for(self, predicate: Callable[[], bool], what: str,
+                 timeout: float = WAIT_TIMEOUT_S) -> None:
+        """Wait until ``predicate()`` holds (checked under the recording lock); fail the test
+        after ``timeout`` [s], or at once if a watched process has exited."""
+        deadline = time.monotonic() + timeout
+        with self._condition:
+            while not predicate():
+                for process in self._processes:
+                    if not process.alive():
+                        pytest.fail(f'{process.name} exited while waiting for {what}:\n'
+                                    f'{process.stderr()}')
+                left = deadline - time.monotonic()
+                if left <= 0.0:
+                    pytest.fail(f'timed out after {timeout:g} s waiting for {what}')
+                self._condition.wait(min(left, 0.1))
+
+    def wait_ready(self, source: str) -> None:
+        """Wait until the plant and the analysis subscribe to input_angle, the plant's
+        description and the analysis's predictions have arrived and the analysis reports
+        ``source`` in its diagnostics."""
+        def ready() -> bool:
+            status = self.analysis_status()
+            return (self.input_pub.get_subscription_count() >= 2 and bool(self.descriptions)
+                    and bool(self.predictions) and len(self.joint_states) >= 3
+                    and status is not None and status['source'] == source)
+        self.wait_for(ready, f'plant and analysis to be ready (source {source})',
+                      READY_TIMEOUT_S)
+        crowd = {topic: self.node.count_publishers(topic)
+                 for topic in (self.name('joint_states'), self.name('half_cycle'))}
+        if any(count > 1 for count in crowd.values()):
+            pytest.fail(f'publishers: {crowd}: another node in this namespace?')
+
+    def wait_for_event(self, kind: str, count: int = 1) -> DiagnosticStatus:
+        self.wait_for(lambda: len(self.events_of(kind)) >= count, f'{count} {kind} event(s)')
+        return self.events_of(kind)[count - 1]
+
+    def barrier(self) -> None:
+        """Return once this node has taken every message that arrived before the call."""
+        token = f'{time.monotonic_ns()}'
+        self._barrier_pub.publish(String(data=token))
+        self.wait_for(lambda: token in self._tokens, 'the watcher barrier')
+
+    # --- services ---------------------------------------------------------------------------
+    def call(self, client: Client, request: Any, timeout: float = WAIT_TIMEOUT_S) -> Any:
+        if not client.wait_for_service(timeout_sec=timeout):
+            pytest.fail(f'service {client.srv_name} not available after {timeout:g} s')
+        done = threading.Event()
+        future: Future = client.call_async(request)
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(timeout):
+            pytest.fail(f'no response from {client.srv_name} after {timeout:g} s')
+        return future.result()
+
+    def set_plant_parameters(self, parameters: Mapping[str, Any]) -> list[SetParametersResult]:
+        request = SetParameters.Request(parameters=_parameter_msgs(parameters))
+        return list(self.call(self._plant_set, request).results)
+
+    def set_analysis_parameters(
+            self, parameters: Mapping[str, Any]) -> list[SetParametersResult]:
+        request = SetParameters.Request(parameters=_parameter_msgs(parameters))
+        return list(self.call(self._analysis_set, request).results)
+
+    def analysis_barrier(self) -> None:
+        """Return once the analysis (an EventsExecutor: one FIFO queue) has handled every
+        message that reached it before this service request did."""
+        self.call(self._analysis_get, GetParameters.Request(names=['source']))
+
+
+def finite_close(a: float, b: float, tolerance: float) -> bool:
+    """|a - b| <= tolerance, or both NaN."""
+    if math.isnan(a) or math.isnan(b):
+        return math.isnan(a) and math.isnan(b)
+    return abs(a - b) <= tolerance
+
