@@ -218,25 +218,40 @@ class ServoAnalysisNode(Node):
             self._mode = 'events' if publisher or self._events_seen else 'samples'
 
     # --- recording --------------------------------------------------------------------------
-    def _open_recorder(self) -> McapRecorder:
+    def _open_recorder(self) -> McapRecorder | None:
+        """The recorder; None (the node analyses without recording, the error on /diagnostics)
+        when the directory cannot be written. An existing file stops the start-up."""
         directory = Path(str(self._values['output_dir'])).expanduser()
         name = str(self._values['file_name']) or datetime.now().strftime(
             'servo_%Y%m%d_%H%M%S.mcap')
         size = int(self._values['max_file_size'])
         duration = float(self._values['max_file_duration'])
+        path = directory / name
         try:
             directory.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            self._cannot_record(path, error)
+            return None
+        try:
             recorder = McapRecorder(
-                directory / name, flush_interval=float(self._values['flush_interval']),
+                path, flush_interval=float(self._values['flush_interval']),
                 max_bytes=size or None, max_seconds=duration or None, background_flush=True)
         except FileExistsError:
             raise StartupError(
-                f'{directory / name} exists; a recording is never overwritten '
+                f'{path} exists; a recording is never overwritten '
                 '(choose another file_name)') from None
-        except (OSError, RecordingError, ValueError) as error:
-            raise StartupError(f'cannot record to {directory / name}: {error}') from None
-        self.get_logger().info(f'recording to {directory / name}')
+        except ValueError as error:
+            raise StartupError(f'cannot record to {path}: {error}') from None
+        except (OSError, RecordingError) as error:
+            self._cannot_record(path, error)
+            return None
+        self.get_logger().info(f'recording to {path}')
         return recorder
+
+    def _cannot_record(self, path: Path, error: Exception) -> None:
+        reason = error.strerror if isinstance(error, OSError) and error.strerror else str(error)
+        self._recording_error = f'cannot record to {path}: {reason}'
+        self.get_logger().error(f'{self._recording_error} (analysis goes on without recording)')
 
     def _subscribe(self, topic: str, msgtype: str) -> None:
         if topic in self._raw_topics:
