@@ -25,7 +25,7 @@ from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Coupling, Event, EventKind, MotorMode, PlantState
 
 __all__ = [
-    'stamp', 'stamp_ns', 'joint_state', 'event_status', 'event_from_status',
+    'stamp', 'stamp_ns', 'joint_state', 'fill_joint_state', 'event_status', 'event_from_status',
     'description_status', 'description_from_status', 'key_values', 'JOINT_NAMES',
 ]
 
@@ -44,8 +44,16 @@ def stamp_ns(msg: TimeMsg) -> int:
 def joint_state(
         state: PlantState, ns: int, drive: float, friction: float) -> JointState:
     msg = JointState()
-    msg.header.stamp = stamp(ns)
     msg.name = list(JOINT_NAMES)
+    return fill_joint_state(msg, state, ns, drive, friction)
+
+
+def fill_joint_state(
+        msg: JointState, state: PlantState, ns: int, drive: float,
+        friction: float) -> JointState:
+    """Refill a message made by ``joint_state`` in place (the plant reuses one per sample:
+    ``publish`` serialises at once, and a new message per tick costs more than the physics)."""
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, _NS)
     msg.position = [state.motor_angle, state.load_angle]
     msg.velocity = [state.motor_velocity, state.load_velocity]
     msg.effort = [drive, friction]

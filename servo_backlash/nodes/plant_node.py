@@ -9,13 +9,24 @@ from integer nanoseconds as ``(now_ns - origin_ns) * 1e-9``, so late ticks lose 
 the simulation never drifts from the clock. With ``publish_clock`` the plant owns time: it
 publishes /clock, runs ``time_scale`` times faster than real time and publishes its samples on a
 fixed grid of 1/publish_rate simulated seconds.
+
+Pacing: one sample per timer tick, stamped with the tick's clock reading; a tick delayed by
+more than a period (the process not scheduled) is not repeated: rcl timers skip missed periods,
+so the next sample simply covers the longer interval (``late_ticks`` in /diagnostics counts
+intervals over 1.5 periods). The node spins rclpy's EventsExecutor when the installed rclpy has
+it (``SERVO_BACKLASH_EXECUTOR=single`` selects the SingleThreadedExecutor), in a
+``spin_once`` loop in the main thread. SIGINT/SIGTERM are handled by the node, not by rclpy:
+the first stops the loop and shuts down cleanly (exit status 0), a second one interrupts.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 import math
+import os
+import signal
 import sys
+import threading
 import time as wall
 from typing import Any
 
@@ -23,10 +34,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -73,12 +85,16 @@ class ServoPlantNode(Node):
                 raise StartupError(reason)
         try:
             params = physics_from(values)
-            self._plant = Plant(params, PlantState(
-                motor_angle=values['initial_motor_angle'],
-                load_angle=values['initial_load_angle'],
-                input_angle=values['initial_input_angle']))
-        except ValueError as error:
+        except ValueError as error:  # names the parameter
             raise StartupError(str(error)) from None
+        motor, load = values['initial_motor_angle'], values['initial_load_angle']
+        try:
+            self._plant = Plant(params, PlantState(
+                motor_angle=motor, load_angle=load, input_angle=values['initial_input_angle']))
+        except ValueError as error:  # the only check left: the load outside the gap
+            raise StartupError(
+                f'initial_load_angle = {load!r} rad does not fit initial_motor_angle = '
+                f'{motor!r} rad: {error}') from None
         self._input_limit = float(values['input_limit'])
         self._owns_time = bool(values['publish_clock'])
         self._time_scale = float(values['time_scale'])
@@ -96,6 +112,7 @@ class ServoPlantNode(Node):
         qos = qos_profile_sensor_data if values['joint_states_qos'] == 'sensor_data' else (
             RELIABLE)
         self._joint_pub = self.create_publisher(JointState, 'joint_states', qos)
+        self._joint_msg = messages.joint_state(self._plant.state, 0, 0.0, 0.0)
         self._event_pub = self.create_publisher(DiagnosticStatus, 'events', RELIABLE)
         self._description_pub = self.create_publisher(
             DiagnosticStatus, 'plant_description', LATCHED)
@@ -148,7 +165,8 @@ class ServoPlantNode(Node):
         self._advance(ns)
         plant = self._plant
         state = plant.state
-        self._joint_pub.publish(messages.joint_state(state, ns, plant.drive(), plant.friction()))
+        self._joint_pub.publish(messages.fill_joint_state(
+            self._joint_msg, state, ns, plant.drive(), plant.friction()))
 
     def _catch_up_grid(self, now: int) -> None:
         """publish_clock mode: every grid sample up to ``now``."""
@@ -290,10 +308,50 @@ class ServoPlantNode(Node):
         self._diag_pub.publish(array)
 
 
+def _executor() -> Executor:
+    """rclpy's EventsExecutor (C++; about 2.5x less CPU per tick and fewer late ticks than the
+    SingleThreadedExecutor, which rebuilds its wait set in Python on every wake-up), unless
+    SERVO_BACKLASH_EXECUTOR=single or this rclpy has none."""
+    if os.environ.get('SERVO_BACKLASH_EXECUTOR', 'events') != 'single':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:  # rclpy before 7.1.x (Jazzy without the backport)
+            pass
+        else:
+            return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
 def run(args: Sequence[str] | None = None) -> int:
-    """Run the node until shutdown (SIGINT/SIGTERM); returns the exit status."""
+    """Run the node until SIGINT/SIGTERM (or an rclpy shutdown); returns the exit status.
+
+    The signals are handled here rather than by rclpy's handlers: a signal only asks the spin
+    loop to stop (a second one interrupts), so the context is never shut down under the
+    executor's wait (with rclpy's handlers that races: RCLError and a traceback, or a late
+    KeyboardInterrupt and exit by SIGINT).
+    """
+    stop = threading.Event()
+
+    def request_stop(signum: int, frame: object) -> None:
+        if stop.is_set():
+            raise KeyboardInterrupt
+        stop.set()
+
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        previous = {number: signal.signal(number, request_stop)
+                    for number in (signal.SIGINT, signal.SIGTERM)}
     try:
-        rclpy.init(args=list(args) if args is not None else None)
+        return _run(args, stop)
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
+def _run(args: Sequence[str] | None, stop: threading.Event) -> int:
+    try:
+        rclpy.init(args=list(args) if args is not None else None,
+                   signal_handler_options=SignalHandlerOptions.NO)
     except Exception as error:  # a malformed --ros-args or params file
         print(f'plant_node: error: {error}'.splitlines()[0], file=sys.stderr)
         return 2
@@ -303,11 +361,12 @@ def run(args: Sequence[str] | None = None) -> int:
         print(f'plant_node: error: {error}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = SingleThreadedExecutor()
+    executor = _executor()
     executor.add_node(node)
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except ExternalShutdownException:
         pass
     finally:
         executor.shutdown()

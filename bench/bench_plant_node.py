@@ -1,0 +1,413 @@
+"""Real-time figures of ``plant_node`` (a child process), seen over DDS from this process.
+
+Phase 1, real time (``--duration`` s, default 60, at ``--rate`` Hz, default 500): every
+``PROBE_INTERVAL`` s this process publishes a new input_angle (alternately about +10 and -10 rad,
+so the servo keeps moving) and measures
+
+* ticks delivered: joint_states samples received / (window x rate), and the node's own tick
+  counter (/diagnostics) / (window x rate); late ticks as the node counts them;
+* tick interval p50/p99/max: differences of consecutive sample stamps;
+* drift: every sample is compared with the offline core (``Plant``) driven by the node's own
+  input_change events; the largest |θm error| / |θm'| over the moving samples is the time by
+  which the simulation is off its clock (the end of the run included), target < 1 ms;
+* CPU: (utime + stime) of the node process from /proc/<pid>/stat over the window, in % of one
+  core;
+* command -> first reacting sample: from publishing θi (at a random phase of its interval) to
+  receiving the first sample whose input reflects it (θi recovered as θo + drive/K from the
+  sample's effort), p50/p99; target p50 <= one tick (1/rate). Also command -> applied: the
+  node's input_change stamp (system clock) minus the publishing time.
+
+Context lines: the share of the machine's CPU time the hypervisor stole during the window
+(/proc/stat) and the load; on a VM both explain lost ticks better than the node does (with
+SCHED_FIFO and little steal the node delivers 100 % of its ticks). The number of
+joint_states publishers must be 1 (else another run shares the ROS_DOMAIN_ID: pass
+--domain-id).
+
+Phase 2, publish_clock (``--clock-duration`` s of wall time, default 10, samples at 200 Hz,
+``--time-scale`` default 20): the achieved time scale from /clock and from the samples received
+(simulated seconds covered / wall seconds), the share of grid samples received, the node's CPU.
+Target: >= 20x real time.
+
+Every figure is printed as measured vs target with PASS/FAIL; the exit status is 0 either way
+(a report, not a test). The node runs in a private ROS_DOMAIN_ID on localhost discovery.
+
+Run: ``.venv/bin/python -m bench.bench_plant_node [--duration 60]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+import math
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import Executor, SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64  # noqa: E402
+
+from servo_backlash.core.params import PlantParams  # noqa: E402
+from servo_backlash.core.plant import Plant  # noqa: E402
+
+NODE_CODE = 'from servo_backlash.nodes.plant_node import main; main()'
+NS = 1_000_000_000
+PROBE_INTERVAL = 0.25  # [s] between input_angle commands
+PROBE_AMPLITUDE = 10.0  # [rad]
+CLOCK_RATE = 200.0  # [Hz] samples in the publish_clock phase
+READY_TIMEOUT = 30.0  # [s]
+MOVING = 0.5  # [rad/s]: samples slower than this do not measure the drift
+
+DRIFT_TARGET = 1e-3  # [s]
+TICKS_TARGET = 95.0  # [%]
+TIME_SCALE_TARGET = 20.0
+
+RELIABLE = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+PLANT_DIAGNOSTIC = 'servo_plant: simulation'
+
+
+@dataclass
+class Recorder:
+    """What the node publishes, with time.monotonic_ns() of receipt; publishes input_angle."""
+
+    samples: list[tuple[int, int, float, float, float, float]] = field(default_factory=list)
+    inputs: list[tuple[float, float]] = field(default_factory=list)  # (time [s], θi [rad])
+    input_stamps: dict[float, int] = field(default_factory=dict)  # θi -> stamp_ns
+    description: dict[str, str] = field(default_factory=dict)
+    diagnostics: list[tuple[int, dict[str, str]]] = field(default_factory=list)
+    clock: list[tuple[int, int]] = field(default_factory=list)  # (/clock [ns], receipt)
+
+    def start(self) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        node = self.node = rclpy.create_node('bench_listener', context=self.context)
+        node.create_subscription(JointState, '/joint_states', self._on_joint, RELIABLE)
+        node.create_subscription(DiagnosticStatus, '/events', self._on_event, RELIABLE)
+        node.create_subscription(
+            DiagnosticStatus, '/plant_description', self._on_description, LATCHED)
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, RELIABLE)
+        node.create_subscription(Clock, '/clock', self._on_clock, RELIABLE)
+        self.input_pub = node.create_publisher(Float64, '/input_angle', RELIABLE)
+        self.executor = make_executor(self.context)
+        self.executor.add_node(node)
+        self.stopping = threading.Event()
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        # spin_once in a loop: EventsExecutor.spin() keeps the GIL from this process's main
+        # thread (rclpy 7.1.6) and cannot be shut down from it.
+        try:
+            while not self.stopping.is_set():
+                self.executor.spin_once(timeout_sec=0.05)
+        except Exception:
+            if self.context.ok():
+                raise
+
+    def stop(self) -> None:
+        self.stopping.set()
+        self.thread.join(10.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def _on_joint(self, msg: JointState) -> None:
+        stamp = msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+        self.samples.append((stamp, time.monotonic_ns(), msg.position[0], msg.position[1],
+                             msg.velocity[0], msg.effort[0]))
+
+    def _on_event(self, msg: DiagnosticStatus) -> None:
+        if msg.name == 'input_change':
+            values = {item.key: item.value for item in msg.values}
+            self.inputs.append((float(values['time']), float(values['input_angle'])))
+            self.input_stamps[float(values['input_angle'])] = int(values['stamp_ns'])
+
+    def _on_description(self, msg: DiagnosticStatus) -> None:
+        self.description = {item.key: item.value for item in msg.values}
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == PLANT_DIAGNOSTIC:
+                stamp = msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+                self.diagnostics.append((stamp, {item.key: item.value for item in status.values}))
+
+    def _on_clock(self, msg: Clock) -> None:
+        self.clock.append((msg.clock.sec * NS + msg.clock.nanosec, time.monotonic_ns()))
+
+    def wait(self, what: str, predicate: Callable[[], bool],
+             timeout: float = READY_TIMEOUT) -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise SystemExit(f'bench_plant_node: timed out waiting for {what}')
+            time.sleep(0.01)
+
+
+def make_executor(context: Context) -> Executor:
+    """rclpy's EventsExecutor where it exists (much less overhead per message), else the
+    SingleThreadedExecutor."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
+
+
+def start_node(ros_args: Sequence[str], env: dict[str, str], log: Path) -> subprocess.Popen[bytes]:
+    with log.open('wb') as stderr:
+        return subprocess.Popen([sys.executable, '-c', NODE_CODE, '--ros-args', *ros_args],
+                                env=env, cwd=REPO, stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=stderr)
+
+
+def stop_node(process: subprocess.Popen[bytes]) -> int:
+    process.send_signal(signal.SIGINT)
+    try:
+        return process.wait(15.0)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        return process.wait(15.0)
+
+
+def cpu_seconds(pid: int) -> float:
+    """utime + stime of a process [s] (fields 14 and 15 of /proc/<pid>/stat)."""
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def cpu_times() -> tuple[int, int]:
+    """(steal, total) jiffies of the machine so far (the first line of /proc/stat)."""
+    fields = [int(value) for value in Path('/proc/stat').read_text().split('\n')[0].split()[1:]]
+    return fields[7], sum(fields[:8])
+
+
+def steal_percent(start: tuple[int, int], end: tuple[int, int]) -> float:
+    """Share of the machine's CPU time the hypervisor took between two ``cpu_times``."""
+    return 100.0 * (end[0] - start[0]) / max(1, end[1] - start[1])
+
+
+def percentile(values: Sequence[float], q: float) -> float:
+    ordered = sorted(values)
+    if not ordered:
+        return math.nan
+    return ordered[min(len(ordered) - 1, max(0, math.ceil(q / 100.0 * len(ordered)) - 1))]
+
+
+def ready(recorder: Recorder, process: subprocess.Popen[bytes], samples: int = 3) -> bool:
+    if process.poll() is not None:
+        raise SystemExit(f'bench_plant_node: the node exited with status {process.returncode}')
+    return (bool(recorder.description) and recorder.input_pub.get_subscription_count() > 0
+            and len(recorder.samples) >= samples and bool(recorder.diagnostics))
+
+
+Row = tuple[str, str, str, bool | None]
+
+
+def realtime_phase(duration: float, rate: float, env: dict[str, str], log: Path) -> list[Row]:
+    recorder = Recorder()
+    recorder.start()
+    process = start_node(['-p', f'publish_rate:={rate!r}'], env, log)
+    try:
+        recorder.wait('the plant', lambda: ready(recorder, process))
+        diag_start = len(recorder.diagnostics)
+        recorder.wait('diagnostics', lambda: len(recorder.diagnostics) > diag_start)
+        first_diag = recorder.diagnostics[-1]
+        publishers = recorder.node.count_publishers('/joint_states')
+        wall0, cpu0, machine0 = time.monotonic_ns(), cpu_seconds(process.pid), cpu_times()
+        probes: list[tuple[float, int]] = []
+        sent: list[tuple[float, int]] = []  # (θi, time.time_ns() at publishing)
+        phases = random.Random(0)
+        for index in range(int(duration / PROBE_INTERVAL)):
+            value = (-1.0) ** index * (PROBE_AMPLITUDE + 1e-3 * index)
+            # A random phase within the interval: a fixed one would lock onto the tick phase.
+            due = wall0 + round((index + phases.uniform(0.1, 0.9)) * PROBE_INTERVAL * NS)
+            time.sleep(max(0.0, (due - time.monotonic_ns()) / NS))
+            probes.append((value, time.monotonic_ns()))
+            sent.append((value, time.time_ns()))
+            recorder.input_pub.publish(Float64(data=value))
+        time.sleep(max(0.0, (wall0 + duration * NS - time.monotonic_ns()) / NS))
+        wall1, cpu1, machine1 = time.monotonic_ns(), cpu_seconds(process.pid), cpu_times()
+        diag_end = len(recorder.diagnostics)
+        recorder.wait('the last diagnostics', lambda: len(recorder.diagnostics) > diag_end)
+        recorder.wait('every input_change event',
+                      lambda: len(recorder.inputs) >= len(probes), 10.0)
+    finally:
+        status = stop_node(process)
+        recorder.stop()
+    last_diag = recorder.diagnostics[-1]
+    window = (wall1 - wall0) / NS
+    params = PlantParams(*(float(recorder.description[name]) for name in (
+        'velocity_constant', 'motor_time_constant', 'coulomb_friction',
+        'backlash_half_width')))
+    origin = int(recorder.description['time_origin_ns'])
+    in_window = [s for s in recorder.samples if wall0 <= s[1] <= wall1]
+    delivered = 100.0 * len(in_window) / (window * rate)
+    ticks = int(last_diag[1]['ticks']) - int(first_diag[1]['ticks'])
+    late = int(last_diag[1]['late_ticks']) - int(first_diag[1]['late_ticks'])
+    node_window = (last_diag[0] - first_diag[0]) / NS
+    node_ticks = 100.0 * ticks / (node_window * rate)
+    stamps = [s[0] for s in recorder.samples]
+    intervals = [(b - a) / 1e6 for a, b in zip(stamps, stamps[1:], strict=False)]
+    drift, worst_angle = replay_drift(params, origin, recorder)
+    latencies = probe_latencies(params, probes, recorder.samples)
+    # The node's ROS clock is the system clock: its input_change stamp - the publishing time.
+    applied = [(recorder.input_stamps[value] - wall) / 1e6 for value, wall in sent
+               if value in recorder.input_stamps]
+    tick_ms = 1e3 / rate
+    cpu = 100.0 * (cpu1 - cpu0) / window
+    lag_ms = 1e3 * float(last_diag[1]['time_since_last_sample'])
+    p50 = percentile(latencies, 50)
+    return [
+        ('node exit status', str(status), '0', status == 0),
+        ('joint_states publishers', str(publishers), '1 (this domain is ours)', publishers == 1),
+        ('machine: steal, load', f'{steal_percent(machine0, machine1):.1f} % stolen by the '
+         f'hypervisor, load {os.getloadavg()[0]:.2f}', 'info', None),
+        ('samples received', f'{delivered:.1f} % ({len(in_window)} in {window:.1f} s)',
+         f'>= {TICKS_TARGET:g} %', delivered >= TICKS_TARGET),
+        ('ticks (node counter)', f'{node_ticks:.1f} %, late {100.0 * late / max(ticks, 1):.1f} %',
+         f'>= {TICKS_TARGET:g} %', node_ticks >= TICKS_TARGET),
+        ('tick interval p50/p99/max', f'{percentile(intervals, 50):.2f} / '
+         f'{percentile(intervals, 99):.2f} / {max(intervals):.1f} ms', f'{tick_ms:g} ms', None),
+        ('drift |sim time - clock|', f'{drift:.2e} s (max |dθm| {worst_angle:.1e} rad)',
+         f'< {DRIFT_TARGET:g} s', drift < DRIFT_TARGET),
+        ('sim lag at the end', f'{lag_ms:.2f} ms (time since the last sample)', 'info', None),
+        ('node CPU', f'{cpu:.1f} % of one core', 'info', None),
+        ('command -> applied p50/p99', f'{percentile(applied, 50):.2f} / '
+         f'{percentile(applied, 99):.2f} ms (input_change stamp)', 'info', None),
+        ('command -> sample p50/p99', f'{p50:.2f} / {percentile(latencies, 99):.2f} ms '
+         f'({len(latencies)}/{len(probes)} probes)', f'p50 <= {tick_ms:g} ms', p50 <= tick_ms),
+    ]
+
+
+def replay_drift(params: PlantParams, origin: int, recorder: Recorder) -> tuple[float, float]:
+    """Largest |θm error| / |θm'| over moving samples vs the core replay, and |θm error|."""
+    plant = Plant(params)
+    inputs = sorted(recorder.inputs)
+    drift = worst = 0.0
+    for stamp, _, motor, _, _, _ in sorted(recorder.samples):
+        t = (stamp - origin) * 1e-9
+        while inputs and inputs[0][0] <= t:
+            at, value = inputs.pop(0)
+            plant.advance(at)
+            plant.set_input(value)
+        state = plant.advance(t)
+        error = abs(motor - state.motor_angle)
+        worst = max(worst, error)
+        if abs(state.motor_velocity) >= MOVING:
+            drift = max(drift, error / abs(state.motor_velocity))
+    return drift, worst
+
+
+def probe_latencies(params: PlantParams, probes: Sequence[tuple[float, int]],
+                    samples: Sequence[tuple[int, int, float, float, float, float]]) -> list[float]:
+    """[ms] from each command to the first received sample whose θi = θo + drive/K is it."""
+    latencies = []
+    start = 0
+    for value, published in probes:
+        for index in range(start, len(samples)):
+            _, received, _, load, _, drive = samples[index]
+            if received < published:
+                start = index
+                continue
+            recovered = load + drive / params.velocity_constant
+            if abs(recovered - value) <= 1e-9 * max(1.0, abs(value)):
+                latencies.append((received - published) / 1e6)
+                start = index
+                break
+    return latencies
+
+
+def clock_phase(duration: float, time_scale: float, env: dict[str, str],
+                log: Path) -> list[Row]:
+    recorder = Recorder()
+    recorder.start()
+    process = start_node(['-p', 'publish_clock:=true', '-p', f'time_scale:={time_scale!r}',
+                          '-p', f'publish_rate:={CLOCK_RATE!r}'], env, log)
+    try:
+        recorder.wait('the plant', lambda: ready(recorder, process) and bool(recorder.clock))
+        wall0, cpu0, machine0 = time.monotonic_ns(), cpu_seconds(process.pid), cpu_times()
+        time.sleep(duration)
+        wall1, cpu1, machine1 = time.monotonic_ns(), cpu_seconds(process.pid), cpu_times()
+    finally:
+        status = stop_node(process)
+        recorder.stop()
+    window = (wall1 - wall0) / NS
+    clock = [c for c in recorder.clock if wall0 <= c[1] <= wall1]
+    samples = [s for s in recorder.samples if wall0 <= s[1] <= wall1]
+    by_clock = (clock[-1][0] - clock[0][0]) / (clock[-1][1] - clock[0][1])
+    by_samples = (samples[-1][0] - samples[0][0]) / (samples[-1][1] - samples[0][1])
+    period = round(NS / CLOCK_RATE)
+    spanned = (samples[-1][0] - samples[0][0]) // period + 1
+    received = 100.0 * len(samples) / spanned
+    lag = (clock[-1][0] - samples[-1][0]) / NS
+    cpu = 100.0 * (cpu1 - cpu0) / window
+    return [
+        ('node exit status', str(status), '0', status == 0),
+        ('time scale from /clock', f'{by_clock:.2f} (asked {time_scale:g})',
+         f'>= {TIME_SCALE_TARGET:g}', by_clock >= TIME_SCALE_TARGET * 0.99),
+        ('time scale from samples', f'{by_samples:.2f}', f'>= {TIME_SCALE_TARGET:g}',
+         by_samples >= TIME_SCALE_TARGET * 0.99),
+        ('machine: steal, load', f'{steal_percent(machine0, machine1):.1f} % stolen by the '
+         f'hypervisor, load {os.getloadavg()[0]:.2f}', 'info', None),
+        ('grid samples received', f'{received:.1f} % of {spanned}', '100 %', None),
+        ('/clock - last sample at the end', f'{lag:.3f} sim s', 'info', None),
+        ('node CPU', f'{cpu:.1f} % of one core', 'info', None),
+    ]
+
+
+def print_rows(title: str, rows: Sequence[Row]) -> None:
+    print(title)
+    for name, measured, target, ok in rows:
+        verdict = '' if ok is None else ('PASS' if ok else 'FAIL')
+        print(f'  {name:<28} {measured:<44} {target:<16} {verdict}')
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--duration', type=float, default=60.0, help='real-time phase [s]')
+    parser.add_argument('--rate', type=float, default=500.0, help='publish_rate [Hz]')
+    parser.add_argument('--clock-duration', type=float, default=10.0,
+                        help='publish_clock phase, wall time [s] (0: skip)')
+    parser.add_argument('--time-scale', type=float, default=20.0, help='publish_clock phase')
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS_DOMAIN_ID (default: 1 + pid %% 101)')
+    args = parser.parse_args(argv)
+    domain = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 101
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(filter(None, [str(REPO), env.get('PYTHONPATH')]))
+    with tempfile.TemporaryDirectory(prefix='bench_plant_node_') as folder:
+        env['ROS_LOG_DIR'] = folder
+        print(f'plant_node bench: ROS_DOMAIN_ID {domain}, {os.cpu_count()} CPUs, load '
+              f'{os.getloadavg()[0]:.2f}')
+        rows = realtime_phase(args.duration, args.rate, env, Path(folder) / 'realtime.log')
+        print_rows(f'real time, {args.rate:g} Hz, {args.duration:g} s:', rows)
+        if args.clock_duration > 0.0:
+            rows = clock_phase(args.clock_duration, args.time_scale, env,
+                               Path(folder) / 'clock.log')
+            print_rows(f'publish_clock, {CLOCK_RATE:g} Hz samples, time_scale '
+                       f'{args.time_scale:g}, {args.clock_duration:g} s:', rows)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,418 @@
+"""Fixtures of the node tests: the plant node as a child process, and a listener in this process.
+
+``plant_node(*ros_args)`` (fixture ``plant_node``) starts ``plant_node``'s ``main()`` in a child
+Python with the test's ROS_DOMAIN_ID (``ros_env``), stops it with SIGINT when the ``with`` block
+ends and checks that it exited 0 without a traceback.
+
+``make_listener(namespace)`` (fixture) returns a ``Listener``: a node in a private
+``rclpy.Context`` spun by a background thread, which records joint_states, events,
+plant_description, /diagnostics and /clock as they arrive (with the monotonic receipt time),
+publishes input_angle (and /clock), and calls the reset and parameter services. Messages are
+parsed here, independently of servo_backlash.nodes.messages.
+
+Every wait is a wait for a condition, with a timeout; none is a fixed sleep.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import AbstractContextManager, contextmanager
+from dataclasses import dataclass
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+from typing import Any, TypeVar
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import pytest
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
+import rclpy
+from rclpy.client import Client
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+REPO = Path(__file__).resolve().parents[2]
+NODE_CODE = 'from servo_backlash.nodes.plant_node import main; main()'
+NODE_NAME = 'servo_plant'
+READY_TIMEOUT_S = 30.0  # start-up, DDS discovery and the latched description
+WAIT_TIMEOUT_S = 20.0  # any other condition
+STOP_TIMEOUT_S = 15.0
+_NS = 1_000_000_000
+PLANT_DIAGNOSTIC = 'servo_plant: simulation'
+
+RELIABLE = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(
+    depth=10, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+T = TypeVar('T')
+
+
+def stamp_ns(sec: int, nanosec: int) -> int:
+    return int(sec) * _NS + int(nanosec)
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One joint_states message: stamp [ns], receipt [time.monotonic_ns], the three arrays."""
+
+    stamp_ns: int
+    received_ns: int
+    name: tuple[str, ...]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    effort: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class EventRecord:
+    """One events message: kind (status name) and its key/value pairs."""
+
+    kind: str
+    values: dict[str, str]
+
+    @property
+    def time(self) -> float:
+        return float(self.values['time'])
+
+    def number(self, key: str) -> float:
+        return float(self.values[key])
+
+
+@dataclass(frozen=True)
+class Description:
+    """One plant_description message: the key/value pairs and the readable message."""
+
+    values: dict[str, str]
+    message: str
+
+    @property
+    def time_origin_ns(self) -> int:
+        return int(self.values['time_origin_ns'])
+
+    @property
+    def parameter_set(self) -> int:
+        return int(self.values['parameter_set'])
+
+    def number(self, key: str) -> float:
+        return float(self.values[key])
+
+
+class NodeProcess:
+    """The plant node in a child process; stderr goes to a file (read with ``stderr()``)."""
+
+    def __init__(self, args: Sequence[str], env: dict[str, str], log_dir: Path) -> None:
+        log_dir.mkdir(parents=True, exist_ok=True)
+        self.stderr_path = log_dir / 'plant_node.stderr'
+        self.command = [sys.executable, '-c', NODE_CODE, *args]
+        with self.stderr_path.open('wb') as stderr:
+            self.popen = subprocess.Popen(
+                self.command, env=env, cwd=REPO, stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL, stderr=stderr)
+        self.returncode: int | None = None
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def stderr(self) -> str:
+        return self.stderr_path.read_text(errors='replace')
+
+    def wait(self, timeout: float = STOP_TIMEOUT_S) -> int:
+        """Wait for the process to exit by itself; its exit status."""
+        self.returncode = self.popen.wait(timeout)
+        return self.returncode
+
+    def stop(self) -> int:
+        """SIGINT, then wait; SIGKILL (and return -9) if it does not exit in time."""
+        if self.popen.poll() is None:
+            self.popen.send_signal(signal.SIGINT)
+            try:
+                self.popen.wait(STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait(STOP_TIMEOUT_S)
+        self.returncode = self.popen.returncode
+        return self.returncode
+
+
+def node_env(ros_env: dict[str, str], log_dir: Path) -> dict[str, str]:
+    """``ros_env`` plus the repo root on PYTHONPATH and ROS logs under ``log_dir``."""
+    env = dict(ros_env)
+    env['PYTHONPATH'] = os.pathsep.join(
+        [str(REPO), *filter(None, [env.get('PYTHONPATH', '')])])
+    env['ROS_LOG_DIR'] = str(log_dir / 'ros_log')
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+StartNode = Callable[..., AbstractContextManager[NodeProcess]]
+
+
+@pytest.fixture
+def plant_node(ros_env: dict[str, str], tmp_path: Path) -> StartNode:
+    """``with plant_node('-p', 'x:=1') as process:`` runs the node with those ROS arguments.
+
+    On leaving the block (body without error) it asserts exit status 0 and no traceback."""
+    count = 0
+
+    @contextmanager
+    def start(*ros_args: str) -> Iterator[NodeProcess]:
+        nonlocal count
+        count += 1
+        log_dir = tmp_path / f'node{count}'
+        args = ['--ros-args', *ros_args] if ros_args else []
+        process = NodeProcess(args, node_env(ros_env, log_dir), log_dir)
+        try:
+            yield process
+        finally:
+            process.stop()
+        assert process.returncode == 0, (
+            f'plant_node exited {process.returncode}:\n{process.stderr()}')
+        assert 'Traceback' not in process.stderr(), process.stderr()
+
+    return start
+
+
+def _values(status: DiagnosticStatus) -> dict[str, str]:
+    return {item.key: item.value for item in status.values}
+
+
+def _parameter_msgs(parameters: dict[str, Any]) -> list[ParameterMsg]:
+    return [Parameter(name, value=value).to_parameter_msg()
+            for name, value in parameters.items()]
+
+
+class Listener:
+    """Records what the plant publishes; publishes input_angle; calls its services.
+
+    Args:
+        namespace: the plant's namespace ('' or e.g. '/servo').
+        process: the plant process; waits fail at once (with its stderr) if it has exited.
+        record_clock: subscribe to /clock too (else this node only publishes it, so that a
+            /clock subscription count is the plant's).
+    """
+
+    def __init__(self, namespace: str = '', process: NodeProcess | None = None,
+                 record_clock: bool = False) -> None:
+        self.namespace = namespace
+        self.process = process
+        self.context = Context()
+        rclpy.init(context=self.context)  # ROS_DOMAIN_ID from the environment (ros_env)
+        self.node = rclpy.create_node('plant_test_listener', context=self.context)
+        self._condition = threading.Condition()
+        self.samples: list[Sample] = []
+        self.events: list[EventRecord] = []
+        self.descriptions: list[Description] = []
+        self.diagnostics: list[dict[str, str]] = []
+        self.clock: list[tuple[int, int]] = []  # (/clock [ns], receipt [time.monotonic_ns])
+        node = self.node
+        node.create_subscription(JointState, self.name('joint_states'), self._on_joint, RELIABLE)
+        node.create_subscription(
+            DiagnosticStatus, self.name('events'), self._on_event, RELIABLE)
+        node.create_subscription(
+            DiagnosticStatus, self.name('plant_description'), self._on_description, LATCHED)
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, RELIABLE)
+        if record_clock:
+            node.create_subscription(Clock, '/clock', self._on_clock, RELIABLE)
+        self.input_pub = node.create_publisher(Float64, self.name('input_angle'), RELIABLE)
+        self.clock_pub = node.create_publisher(Clock, '/clock', RELIABLE)
+        plant = self.name(NODE_NAME)
+        self._reset = node.create_client(Trigger, self.name('reset'))
+        self._set = node.create_client(SetParameters, f'{plant}/set_parameters')
+        self._set_atomically = node.create_client(
+            SetParametersAtomically, f'{plant}/set_parameters_atomically')
+        self._get = node.create_client(GetParameters, f'{plant}/get_parameters')
+        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor.add_node(node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def name(self, relative: str) -> str:
+        return f'{self.namespace}/{relative}'
+
+    def _spin(self) -> None:
+        try:
+            self._executor.spin()
+        except Exception:  # the context was shut down under the wait
+            if self.context.ok():
+                raise
+
+    def close(self) -> None:
+        self._executor.shutdown(timeout_sec=5.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(10.0)
+
+    # --- recording --------------------------------------------------------------------------
+    def _record(self, target: list[T], item: T) -> None:
+        with self._condition:
+            target.append(item)
+            self._condition.notify_all()
+
+    def _on_joint(self, msg: JointState) -> None:
+        self._record(self.samples, Sample(
+            stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec), time.monotonic_ns(),
+            tuple(msg.name), tuple(msg.position), tuple(msg.velocity), tuple(msg.effort)))
+
+    def _on_event(self, msg: DiagnosticStatus) -> None:
+        self._record(self.events, EventRecord(msg.name, _values(msg)))
+
+    def _on_description(self, msg: DiagnosticStatus) -> None:
+        self._record(self.descriptions, Description(_values(msg), msg.message))
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == PLANT_DIAGNOSTIC:
+                self._record(self.diagnostics, _values(status))
+
+    def _on_clock(self, msg: Clock) -> None:
+        self._record(self.clock, (
+            stamp_ns(msg.clock.sec, msg.clock.nanosec), time.monotonic_ns()))
+
+    # --- waiting ----------------------------------------------------------------------------
+    def wait_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        """Wait until ``predicate()`` (evaluated under the recording lock) holds: True, or
+        False after ``timeout`` [s]; fails at once if the plant process has exited."""
+        deadline = time.monotonic() + timeout
+        with self._condition:
+            while not predicate():
+                if self.process is not None and not self.process.alive():
+                    pytest.fail(f'plant_node exited ({self.process.popen.returncode}):\n'
+                                f'{self.process.stderr()}')
+                left = deadline - time.monotonic()
+                if left <= 0.0:
+                    return False
+                self._condition.wait(min(left, 0.1))
+        return True
+
+    def wait_for(
+            self, predicate: Callable[[], bool], what: str,
+            timeout: float = WAIT_TIMEOUT_S) -> None:
+        """Wait until ``predicate()`` holds; fail the test after ``timeout`` [s]."""
+        if not self.wait_until(predicate, timeout):
+            pytest.fail(f'timed out after {timeout:g} s waiting for {what}')
+
+    def wait_ready(self, samples: bool = True, timeout: float = READY_TIMEOUT_S) -> Description:
+        """Wait for the latched description, input_angle matched and (if ``samples``) three
+        joint_states samples; the latest description."""
+        self.wait_for(
+            lambda: bool(self.descriptions) and self.input_pub.get_subscription_count() > 0
+            and (not samples or len(self.samples) >= 3),
+            'the plant to be discovered', timeout)
+        publishers = self.node.count_publishers(self.name('plant_description'))
+        if publishers != 1:  # a foreign plant would mix its messages into ours
+            pytest.fail(f'{publishers} plant_description publishers in ROS_DOMAIN_ID '
+                        f'{os.environ.get("ROS_DOMAIN_ID")}: the domain is not private')
+        return self.descriptions[-1]
+
+    def wait_for_event(self, kind: str, count: int = 1) -> EventRecord:
+        """Wait for the ``count``-th event of ``kind``; that event."""
+        self.wait_for(lambda: len(self.events_of(kind)) >= count, f'{count} {kind} event(s)')
+        return self.events_of(kind)[count - 1]
+
+    def events_of(self, kind: str) -> list[EventRecord]:
+        return [event for event in list(self.events) if event.kind == kind]
+
+    def wait_for_sample_after(self, stamp: int) -> Sample:
+        """Wait for a joint_states sample stamped after ``stamp`` [ns]; the first such."""
+        self.wait_for(lambda: bool(self.samples) and self.samples[-1].stamp_ns > stamp,
+                      f'a sample stamped after {stamp} ns')
+        return next(sample for sample in list(self.samples) if sample.stamp_ns > stamp)
+
+    def wait_for_diagnostics(self, predicate: Callable[[dict[str, str]], bool],
+                             what: str) -> dict[str, str]:
+        self.wait_for(lambda: any(predicate(d) for d in self.diagnostics), what, 15.0)
+        return next(d for d in list(self.diagnostics) if predicate(d))
+
+    # --- commands ---------------------------------------------------------------------------
+    def publish_input(self, value: float) -> None:
+        self.input_pub.publish(Float64(data=value))
+
+    def publish_clock(self, ns: int) -> None:
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(ns, _NS)
+        self.clock_pub.publish(msg)
+
+    def call(self, client: Client, request: Any, timeout: float = WAIT_TIMEOUT_S) -> Any:
+        """Call a service (spun by the background thread); its response."""
+        if not client.wait_for_service(timeout_sec=timeout):
+            pytest.fail(f'service {client.srv_name} not available after {timeout:g} s')
+        done = threading.Event()
+        future: Future = client.call_async(request)
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(timeout):
+            pytest.fail(f'no response from {client.srv_name} after {timeout:g} s')
+        return future.result()
+
+    def reset(self) -> Any:
+        return self.call(self._reset, Trigger.Request())
+
+    def set_parameters(self, parameters: dict[str, Any]) -> list[SetParametersResult]:
+        request = SetParameters.Request(parameters=_parameter_msgs(parameters))
+        return list(self.call(self._set, request).results)
+
+    def set_parameters_atomically(self, parameters: dict[str, Any]) -> SetParametersResult:
+        request = SetParametersAtomically.Request(parameters=_parameter_msgs(parameters))
+        return self.call(self._set_atomically, request).result
+
+    def get_parameters(self, names: Sequence[str]) -> dict[str, Any]:
+        response = self.call(self._get, GetParameters.Request(names=list(names)))
+        return {name: parameter_value_to_python(value)
+                for name, value in zip(names, response.values, strict=True)}
+
+
+MakeListener = Callable[..., Listener]
+
+
+@pytest.fixture
+def make_listener(ros_domain_id: int) -> Iterator[MakeListener]:
+    """``make_listener(namespace='', process=None, record_clock=False)``: a Listener, closed at
+    teardown."""
+    del ros_domain_id  # requested for its environment (the private ROS_DOMAIN_ID)
+    listeners: list[Listener] = []
+
+    def make(namespace: str = '', process: NodeProcess | None = None,
+             record_clock: bool = False) -> Listener:
+        listener = Listener(namespace, process, record_clock)
+        listeners.append(listener)
+        return listener
+
+    yield make
+    for listener in listeners:
+        listener.close()
+
+
+RunNode = Callable[..., subprocess.CompletedProcess[str]]
+
+
+@pytest.fixture
+def run_plant_node(ros_env: dict[str, str], tmp_path: Path) -> RunNode:
+    """``run_plant_node(*ros_args)``: run the node to its exit (for start-up errors); the
+    completed process with its stderr."""
+
+    def run(*ros_args: str) -> subprocess.CompletedProcess[str]:
+        log_dir = tmp_path / 'run'
+        log_dir.mkdir(exist_ok=True)
+        return subprocess.run(
+            [sys.executable, '-c', NODE_CODE, '--ros-args', *ros_args],
+            env=node_env(ros_env, log_dir), cwd=REPO, stdin=subprocess.DEVNULL,
+            capture_output=True, text=True, timeout=60)
+
+    return run
