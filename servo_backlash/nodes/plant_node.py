@@ -55,7 +55,7 @@ _NS = 1_000_000_000
 _SPECS = {spec.name: spec for spec in PLANT_PARAMETERS}
 _PHYSICS = tuple(spec.name for spec in PLANT_PHYSICS)
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-COMMANDS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+COMMANDS = QoSProfile(depth=100_000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL)
