@@ -27,21 +27,15 @@ from datetime import datetime
 import functools
 import math
 from pathlib import Path
-import signal
 import sys
-import threading
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
@@ -57,6 +51,7 @@ from servo_backlash.nodes.parameters import (
     values_of,
 )
 from servo_backlash.nodes.predictions import predictions_status
+from servo_backlash.nodes.runner import run_node, StartupError
 from servo_backlash.recording.errors import RecordingError
 from servo_backlash.recording.qos import qos_yaml_from_rclpy
 from servo_backlash.recording.writer import McapRecorder
@@ -81,10 +76,6 @@ KNOWN_TYPES = {
     'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', 'clock': 'rosgraph_msgs/msg/Clock',
 }
 LATCHED_TOPICS = frozenset({'plant_description', 'predictions'})
-
-
-class StartupError(Exception):
-    """A bad parameter or an unusable output file at start-up."""
 
 
 def _type_name(msg_class: Any) -> str:
@@ -477,62 +468,15 @@ class ServoAnalysisNode(Node):
         self._diag_pub.publish(array)
 
 
+def _finish(node: ServoAnalysisNode) -> None:
+    for path in node.finish_recording():
+        print(f'analysis_node: recorded {path}', file=sys.stderr)
+
+
 def run(args: Sequence[str] | None = None) -> int:
-    """Run the node until SIGINT/SIGTERM, then finish the recording; returns the exit status.
-
-    The signals are handled here, not by rclpy's handlers, and the executor is spun in steps
-    of at most 0.1 s: under ``EventsExecutor.spin()`` a SIGINT/SIGTERM never ended the process
-    (rclpy's signal thread blocked on a lock the spinning executor held, so the file was never
-    finished), and with use_sim_time spin() stopped dispatching anything after a second or
-    two. A signal only asks the loop to stop (a second one interrupts); the recording is
-    finished after the loop.
-    """
-    stop = threading.Event()
-
-    def request_stop(signum: int, frame: object) -> None:
-        if stop.is_set():
-            raise KeyboardInterrupt
-        stop.set()
-
-    previous = {}
-    if threading.current_thread() is threading.main_thread():
-        previous = {number: signal.signal(number, request_stop)
-                    for number in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        return _run(args, stop)
-    finally:
-        for number, handler in previous.items():
-            signal.signal(number, handler)
-
-
-def _run(args: Sequence[str] | None, stop: threading.Event) -> int:
-    try:
-        rclpy.init(args=list(args) if args is not None else None,
-                   signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as error:
-        print(f'analysis_node: error: {error}'.splitlines()[0], file=sys.stderr)
-        return 2
-    try:
-        node = ServoAnalysisNode()
-    except StartupError as error:
-        print(f'analysis_node: error: {error}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = EventsExecutor()
-    executor.add_node(node)
-    try:
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        files = node.finish_recording()
-        for path in files:
-            print(f'analysis_node: recorded {path}', file=sys.stderr)
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    """Run the node until SIGINT/SIGTERM, then finish the recording; returns the exit status
+    (see servo_backlash/nodes/runner.py for the signal handling)."""
+    return run_node('analysis_node', ServoAnalysisNode, args, _finish)
 
 
 def main() -> None:

@@ -22,7 +22,8 @@ from sensor_msgs.msg import JointState
 
 from servo_backlash import __version__
 from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Coupling, Event, EventKind, MotorMode, PlantState
+from servo_backlash.core.plant import Event, PlantState
+from servo_backlash.recording.events import description_from_values, event_from_values
 
 __all__ = [
     'stamp', 'stamp_ns', 'joint_state', 'fill_joint_state', 'event_status', 'event_from_status',
@@ -85,12 +86,7 @@ def event_status(event: Event, origin_ns: int) -> DiagnosticStatus:
 
 def event_from_status(msg: DiagnosticStatus) -> Event:
     """The core Event carried by an events message (raises ValueError/KeyError if malformed)."""
-    v = _values(msg)
-    time = float(v['time'])
-    state = PlantState(
-        time, float(v['motor_angle']), float(v['motor_velocity']), float(v['load_angle']),
-        float(v['input_angle']), MotorMode(v['motor_mode']), Coupling(v['coupling']))
-    return Event(time, EventKind(msg.name), state)
+    return event_from_values(msg.name, _values(msg))
 
 
 def description_status(
@@ -106,8 +102,5 @@ def description_status(
 
 def description_from_status(msg: DiagnosticStatus) -> tuple[PlantParams, int, int]:
     """(params, time_origin_ns, parameter_set) from a plant_description message."""
-    v = _values(msg)
-    params = PlantParams(
-        float(v['velocity_constant']), float(v['motor_time_constant']),
-        float(v['coulomb_friction']), float(v['backlash_half_width']))
-    return params, int(v['time_origin_ns']), int(v['parameter_set'])
+    description = description_from_values(_values(msg))
+    return description.params, description.time_origin_ns, description.parameter_set

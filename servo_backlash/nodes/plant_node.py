@@ -23,22 +23,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 import math
-import os
-import signal
 import sys
-import threading
 import time as wall
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -48,6 +42,7 @@ from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Plant, PlantState
 from servo_backlash.nodes import messages
 from servo_backlash.nodes.parameters import declare_all, PLANT_PARAMETERS, PLANT_PHYSICS, values_of
+from servo_backlash.nodes.runner import run_node, StartupError
 
 __all__ = ['ServoPlantNode', 'StartupError', 'main', 'run']
 
@@ -59,10 +54,6 @@ COMMANDS = QoSProfile(depth=100_000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-class StartupError(Exception):
-    """A bad parameter at start-up: one line naming it."""
 
 
 def physics_from(values: dict[str, Any]) -> PlantParams:
@@ -308,71 +299,10 @@ class ServoPlantNode(Node):
         self._diag_pub.publish(array)
 
 
-def _executor() -> Executor:
-    """rclpy's EventsExecutor (C++; about 2.5x less CPU per tick and fewer late ticks than the
-    SingleThreadedExecutor, which rebuilds its wait set in Python on every wake-up), unless
-    SERVO_BACKLASH_EXECUTOR=single or this rclpy has none."""
-    if os.environ.get('SERVO_BACKLASH_EXECUTOR', 'events') != 'single':
-        try:
-            from rclpy.experimental import EventsExecutor
-        except ImportError:  # rclpy before 7.1.x (Jazzy without the backport)
-            pass
-        else:
-            return EventsExecutor()
-    return SingleThreadedExecutor()
-
-
 def run(args: Sequence[str] | None = None) -> int:
-    """Run the node until SIGINT/SIGTERM (or an rclpy shutdown); returns the exit status.
-
-    The signals are handled here rather than by rclpy's handlers: a signal only asks the spin
-    loop to stop (a second one interrupts), so the context is never shut down under the
-    executor's wait (with rclpy's handlers that races: RCLError and a traceback, or a late
-    KeyboardInterrupt and exit by SIGINT).
-    """
-    stop = threading.Event()
-
-    def request_stop(signum: int, frame: object) -> None:
-        if stop.is_set():
-            raise KeyboardInterrupt
-        stop.set()
-
-    previous = {}
-    if threading.current_thread() is threading.main_thread():
-        previous = {number: signal.signal(number, request_stop)
-                    for number in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        return _run(args, stop)
-    finally:
-        for number, handler in previous.items():
-            signal.signal(number, handler)
-
-
-def _run(args: Sequence[str] | None, stop: threading.Event) -> int:
-    try:
-        rclpy.init(args=list(args) if args is not None else None,
-                   signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as error:  # a malformed --ros-args or params file
-        print(f'plant_node: error: {error}'.splitlines()[0], file=sys.stderr)
-        return 2
-    try:
-        node = ServoPlantNode()
-    except StartupError as error:
-        print(f'plant_node: error: {error}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = _executor()
-    executor.add_node(node)
-    try:
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except ExternalShutdownException:
-        pass
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    """Run the node until SIGINT/SIGTERM (or an rclpy shutdown); returns the exit status (see
+    servo_backlash/nodes/runner.py for the signal handling)."""
+    return run_node('plant_node', ServoPlantNode, args)
 
 
 def main() -> None:
