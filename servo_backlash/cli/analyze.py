@@ -85,8 +85,28 @@ def _progress_bar(enabled: bool) -> Any:
     return show
 
 
-def _model(args: argparse.Namespace, metadata: Any) -> PlantParams:
-    stored = dict(metadata.get('servo_backlash', {}))
+def _stored_model(path: Path, series: Any) -> dict[str, str]:
+    """The model the file holds: its servo_backlash metadata, else (e.g. a ``ros2 bag
+    record`` of our topics) the first recorded plant_description."""
+    stored = dict(series.metadata.get('servo_backlash', {}))
+    if stored:
+        return stored
+    from servo_backlash.recording.events import read_events
+    from servo_backlash.recording.reader import resolve_topic
+
+    try:
+        topic = resolve_topic('plant_description', dict(series.topics))
+    except Exception:  # noqa: BLE001 - ambiguous: leave the model to the flags
+        return {}
+    if topic is None:
+        return {}
+    descriptions = read_events(path, None, topic).descriptions
+    if not descriptions:
+        return {}
+    return {k: repr(v) for k, v in descriptions[0][1].params.as_dict().items()}
+
+
+def _model(args: argparse.Namespace, stored: dict[str, str]) -> PlantParams:
     values: dict[str, float] = {}
     for name, flag in _MODEL_FLAGS:
         given = getattr(args, flag)
@@ -103,7 +123,8 @@ def _model(args: argparse.Namespace, metadata: Any) -> PlantParams:
                if name not in values]
     if missing:
         raise CliError(
-            f'{args.file} has no servo_backlash metadata with the model; pass '
+            f'{args.file} has no servo_backlash metadata nor plant_description with the '
+            'model; pass '
             f'{", ".join(missing)}')
     try:
         return PlantParams(**values)
@@ -150,7 +171,7 @@ def analyze_file(args: argparse.Namespace) -> ReplayReport:
     except (RecordingError, ValueError) as error:
         text = str(error)
         raise CliError(text if text.startswith(str(path)) else f'{path}: {text}') from None
-    params = _model(args, series.metadata)
+    params = _model(args, _stored_model(path, series))
     series, initial_input = _window(series, args.start, args.end)
     analysis, time, inputs = _analyse(args, path, series, params, initial_input)
     doc = {'half_cycles': [_row(c) for c in analysis.half_cycles],

@@ -78,18 +78,19 @@ def _decoded(path: str | os.PathLike[str], topics: set[str]) -> Iterator[tuple[s
 
 
 def read_events(
-        path: str | os.PathLike[str], events_topic: str, description_topic: str | None,
+        path: str | os.PathLike[str], events_topic: str | None, description_topic: str | None,
 ) -> RecordedEvents:
     """Read the events and plant descriptions of a recording (streaming: a file without
     summary or cut short is read up to the damage)."""
     events: list[tuple[int, Event]] = []
     descriptions: list[tuple[int, PlantDescription]] = []
-    topics = {events_topic} | ({description_topic} if description_topic else set())
+    topics = ({events_topic} if events_topic else set()) | (
+        {description_topic} if description_topic else set())
     truncated = False
     try:
         for topic, log_ns, msg in _decoded(path, topics):
             try:
-                if topic == events_topic:
+                if events_topic is not None and topic == events_topic:
                     events.append((log_ns, event_from_values(str(msg.name), _pairs(msg))))
                 else:
                     descriptions.append((log_ns, description_from_values(_pairs(msg))))

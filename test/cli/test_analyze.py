@@ -673,3 +673,16 @@ def test_progress_bar_only_on_a_terminal(ours: dict[str, Path]) -> None:
     out, err = process.communicate(timeout=60)
     assert process.returncode == 0
     assert err == b'' and b'half cycles (from events)' in out
+
+
+def test_model_from_a_recorded_plant_description(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path,
+        runs: dict[str, SimulationResult]) -> None:
+    """A recording without servo_backlash metadata (as `ros2 bag record` of our topics gives)
+    takes the model from its plant_description message."""
+    result = runs['friction']
+    path = write_recording(tmp_path / 'bag.mcap', result, lead_s=LEAD_S)
+    doc = run_json(capsys, path)
+    assert doc['summary']['params'] == result.params.as_dict()
+    other = run_json(capsys, path, '--friction', '0.5')  # a flag still wins
+    assert other['summary']['params']['coulomb_friction'] == 0.5
