@@ -34,6 +34,7 @@ def rss_kib(pid: int) -> int:
     raise AssertionError(f'no VmRSS for {pid}')
 
 
+@pytest.mark.timeout(SOAK_SECONDS + 300)
 def test_soak(tmp_path: Path, ros_domain_id: int) -> None:
     from rosbags.highlevel import AnyReader
 
