@@ -21,6 +21,7 @@ the first stops the loop and shuts down cleanly (exit status 0), a second one in
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 import math
 import sys
@@ -39,7 +40,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Plant, PlantState
+from servo_backlash.core.plant import Event, Plant, PlantState
 from servo_backlash.nodes import messages
 from servo_backlash.nodes.parameters import declare_all, PLANT_PARAMETERS, PLANT_PHYSICS, values_of
 from servo_backlash.nodes.runner import run_node, StartupError
@@ -48,6 +49,8 @@ __all__ = ['ServoPlantNode', 'StartupError', 'main', 'run']
 
 _NS = 1_000_000_000
 _SPECS = {spec.name: spec for spec in PLANT_PARAMETERS}
+_EVENT_BUDGET_S = 0.0008  # per tick, for events queued by a burst of commands
+_EVENT_BACKLOG = 8  # queued events beyond which a command leaves publishing to the ticks
 _PHYSICS = tuple(spec.name for spec in PLANT_PHYSICS)
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 COMMANDS = QoSProfile(depth=100_000, reliability=ReliabilityPolicy.RELIABLE)
@@ -94,6 +97,7 @@ class ServoPlantNode(Node):
         self._origin_ns: int | None = None
         self._parameter_set = 0
         self._next_sample = 0  # grid index (publish_clock mode)
+        self._pending: deque[Event] = deque()  # events not yet published, in order
         self._stats = {'ticks': 0, 'late_ticks': 0, 'accepted': 0, 'rejected': 0}
         self._last_tick_wall: float | None = None
         self._max_interval = 0.0
@@ -143,17 +147,23 @@ class ServoPlantNode(Node):
         assert self._origin_ns is not None
         return (ns - self._origin_ns) / _NS
 
-    def _advance(self, ns: int) -> None:
-        """Advance the core to ``ns`` (never backwards) and publish its events."""
+    def _advance(self, ns: int, budget: float | None = None) -> None:
+        """Advance the core to ``ns`` (never backwards) and publish its events, in order:
+        all of them, or (``budget`` [s]) for at most that long, keeping the rest queued."""
         t = self._seconds(ns)
         if t > self._plant.time:
             self._plant.advance(t)
+        self._pending.extend(self._plant.pop_events())
         assert self._origin_ns is not None
-        for event in self._plant.pop_events():
-            self._event_pub.publish(messages.event_status(event, self._origin_ns))
+        deadline = None if budget is None else wall.perf_counter() + budget
+        while self._pending:
+            self._event_pub.publish(messages.event_status(self._pending[0], self._origin_ns))
+            self._pending.popleft()
+            if deadline is not None and wall.perf_counter() > deadline:
+                break
 
     def _publish_sample(self, ns: int) -> None:
-        self._advance(ns)
+        self._advance(ns, _EVENT_BUDGET_S)
         plant = self._plant
         state = plant.state
         self._joint_pub.publish(messages.fill_joint_state(
@@ -181,7 +191,7 @@ class ServoPlantNode(Node):
         self._stats['ticks'] += 1
         if self._owns_time:
             self._catch_up_grid(now)
-            self._advance(now)
+            self._advance(now, _EVENT_BUDGET_S)
             assert self._clock_pub is not None
             self._clock_pub.publish(ClockMsg(clock=messages.stamp(now)))
         else:
@@ -204,10 +214,13 @@ class ServoPlantNode(Node):
             return
         if self._owns_time:
             self._catch_up_grid(now)
-        self._advance(now)
+        # During a burst of commands the events queue up and the ticks publish them within a
+        # time budget, so the samples keep their rate; normally they go out at once.
+        budget = 0.0 if len(self._pending) >= _EVENT_BACKLOG else None
+        self._advance(now, budget)
         self._plant.set_input(value)
         self._stats['accepted'] += 1
-        self._advance(now)
+        self._advance(now, budget)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         now = self._now_ns()
@@ -292,6 +305,7 @@ class ServoPlantNode(Node):
                 'max_tick_interval_ms': 1e3 * self._max_interval,
                 'inputs_accepted': str(stats['accepted']),
                 'inputs_rejected': str(stats['rejected']),
+                'events_pending': str(len(self._pending)),
                 'real_time_factor': factor, 'motor_mode': state.motor_mode.value,
                 'coupling': state.coupling.value, 'parameter_set': str(self._parameter_set)}))
         array = DiagnosticArray(status=[status])

@@ -57,8 +57,9 @@ def test_garbage_inputs_are_rejected_and_counted(
 @pytest.mark.parametrize(('burst_rate', 'keep_ticks'), [
     (2000.0, False),
     pytest.param(10_000.0, True, marks=pytest.mark.xfail(strict=True, reason=(
-        'known gap: the plant handles about 3-5 k inputs/s (each accepted input publishes an '
-        'exact input_change event); at 10 kHz DDS drops the excess and ticks collapse'))),
+        'known gap: the plant takes ~2-5 k inputs/s (rclpy callback, core, an exact '
+        'input_change event each); at 10 kHz every input is counted but ticks stall until the '
+        'backlog clears'))),
 ])
 def test_input_bursts(
         plant_node: Any, make_listener: Any, burst_rate: float, keep_ticks: bool) -> None:
