@@ -41,12 +41,13 @@ _PHI2_REVERSED = tuple(reversed(_PHI2_COEFFS))
 
 
 def _phi2_scalar(x: float) -> float:
-    """x - (1 - exp(-x)) = x²/2 - x³/6 + ..., without cancellation for small x."""
+    """x - (1 - exp(-x)) = x²/2 - x³/6 + ..., without cancellation for small x (the series
+    by Horner's rule written out: a loop costs several times more in CPython)."""
     if abs(x) >= _PHI2_SERIES_LIMIT:
         return x + math.expm1(-x)
-    series = 0.0
-    for coeff in _PHI2_REVERSED:
-        series = series * x + coeff
+    c = _PHI2_COEFFS
+    series = c[0] + x * (c[1] + x * (c[2] + x * (c[3] + x * (c[4] + x * (c[5] + x * (
+        c[6] + x * (c[7] + x * (c[8] + x * (c[9] + x * c[10])))))))))
     return series * x * x
 
 
@@ -103,6 +104,10 @@ class Piece:
     def event_time(self) -> float:
         return self.t0 + self.event_tau
 
+    def has_event_by(self, time: float) -> bool:
+        """Whether the next event happens at or before ``time`` [s] (absolute)."""
+        return self.event_time <= time
+
     def evaluate(self, tau: Times) -> tuple[Times, Times]:
         """(θm, θm') after ``tau`` seconds from t0."""
         raise NotImplementedError
@@ -134,17 +139,44 @@ class GapPiece(Piece):
     terminal_velocity: float = 0.0
     contact_distance: float = math.inf
 
-    def __post_init__(self) -> None:
-        tau, kind = self._next_event()
-        object.__setattr__(self, '_event', (tau, kind))
-
     @property
     def event_tau(self) -> float:
-        return self.__dict__['_event'][0]
+        return self._event()[0]
 
     @property
     def event_kind(self) -> str:
-        return self.__dict__['_event'][1]
+        return self._event()[1]
+
+    def _event(self) -> tuple[float, str]:
+        """(tau, kind) of the next event, located on first use and kept."""
+        event = self.__dict__.get('_located')
+        if event is None:
+            event = self._next_event()
+            object.__setattr__(self, '_located', event)
+        return event
+
+    def has_event_by(self, time: float) -> bool:
+        """Like ``Piece.has_event_by``, but without locating a contact that clearly lies
+        beyond ``time``: a plant advanced in many short steps (a burst of commands) then
+        pays for the root finding only in the step that holds the contact."""
+        if '_located' not in self.__dict__ and 0.0 < self.contact_distance < math.inf:
+            # Widened by a few ulp of the absolute times, which round t0 + tau.
+            horizon = time - self.t0 + 4.0 * math.ulp(max(abs(time), abs(self.t0)))
+            tau_zero = self._velocity_zero_tau()
+            if 0.0 <= horizon < tau_zero and self._clearly_short(horizon):
+                return False
+        return self.event_time <= time
+
+    def _clearly_short(self, tau: float) -> bool:
+        """The travel up to ``tau`` falls short of the far side by far more than its rounding
+        error (1e-9 of the terms), so the located contact is certainly later than ``tau``."""
+        T = self.time_constant
+        x = tau / T
+        ahead = T * self.omega0 * -math.expm1(-x)
+        braking = T * self.terminal_velocity * _phi2_scalar(x)
+        travel = self.direction * (ahead + braking)
+        margin = 1e-9 * (abs(ahead) + abs(braking) + self.contact_distance) + 1e-290  # (underflow)
+        return travel < self.contact_distance - margin
 
     def evaluate(self, tau: Times) -> tuple[Times, Times]:
         T, w0, w_inf = self.time_constant, self.omega0, self.terminal_velocity

@@ -185,12 +185,18 @@ class Plant:
         return theta, omega, load
 
     def advance(self, to_time: float) -> PlantState:
-        """Integrate exactly up to ``to_time`` [s], handling every event on the way."""
+        """Integrate exactly up to ``to_time`` [s], handling every event on the way; the state
+        then."""
+        self.run_until(to_time)
+        return self.state
+
+    def run_until(self, to_time: float) -> None:
+        """``advance`` without building the state (the plant node's hot path)."""
         to_time = check_finite('time', to_time)
         if to_time < self._time:
             raise ValueError(f'time must not go backwards: {to_time!r} < {self._time!r}')
         same_instant = 0
-        while self._piece.event_time <= to_time:
+        while self._piece.has_event_by(to_time):
             event_time = self._piece.event_time
             same_instant = same_instant + 1 if event_time == self._time else 0
             if same_instant > _MAX_EVENTS_AT_ONE_INSTANT:
@@ -198,7 +204,6 @@ class Plant:
             self._time = event_time
             self._handle_event()
         self._time = to_time
-        return self.state
 
     def set_input(self, input_angle: float) -> None:
         """Set θi [rad] from the current time on (advance to the instant first)."""

@@ -52,6 +52,7 @@ from servo_backlash.nodes.parameters import (
 )
 from servo_backlash.nodes.predictions import predictions_status
 from servo_backlash.nodes.runner import run_node, StartupError
+from servo_backlash.nodes.throttle import Throttled
 from servo_backlash.recording.errors import RecordingError
 from servo_backlash.recording.qos import qos_yaml_from_rclpy
 from servo_backlash.recording.writer import McapRecorder
@@ -94,6 +95,7 @@ class ServoAnalysisNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('servo_analysis', **kwargs)
+        self._warn_input = Throttled(self.get_logger(), 5.0)
         try:
             declare_all(self, ANALYSIS_PARAMETERS)
         except Exception as error:
@@ -379,7 +381,7 @@ class ServoAnalysisNode(Node):
         try:
             event = messages.event_from_status(msg)
         except (KeyError, ValueError) as error:
-            self.get_logger().warning(f'ignored a malformed event: {error}')
+            self._warn_input.warning(f'ignored a malformed event: {error}')
             return
         self._publish(self._analyzer.on_event(event))
 
@@ -398,9 +400,9 @@ class ServoAnalysisNode(Node):
             motor = names.index(str(self._values['motor_joint']))
             load = names.index(str(self._values['load_joint']))
         except ValueError:
-            self.get_logger().warning(
+            self._warn_input.warning(
                 f'joint_states lacks the joints {self._values["motor_joint"]!r} / '
-                f'{self._values["load_joint"]!r}', throttle_duration_sec=5.0)
+                f'{self._values["load_joint"]!r}')
             return
         ns = messages.stamp_ns(msg.header.stamp)
         if self._origin_ns is None:

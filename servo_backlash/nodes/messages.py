@@ -23,10 +23,12 @@ from sensor_msgs.msg import JointState
 from servo_backlash import __version__
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event, PlantState
+from servo_backlash.recording.cdr_encode import encode_diagnostic_status
 from servo_backlash.recording.events import description_from_values, event_from_values
 
 __all__ = [
-    'stamp', 'stamp_ns', 'joint_state', 'fill_joint_state', 'event_status', 'event_from_status',
+    'stamp', 'stamp_ns', 'joint_state', 'fill_joint_state', 'event_status', 'event_cdr',
+    'event_from_status',
     'description_status', 'description_from_status', 'key_values', 'JOINT_NAMES',
 ]
 
@@ -70,18 +72,29 @@ def _values(msg: DiagnosticStatus) -> dict[str, str]:
     return {item.key: item.value for item in msg.values}
 
 
-def event_status(event: Event, origin_ns: int) -> DiagnosticStatus:
+def _event_fields(event: Event, origin_ns: int) -> tuple[str, list[tuple[str, str]]]:
+    """The readable line and the key/value strings of an events message."""
     s = event.state
     ns = origin_ns + round(event.time * _NS)
+    return (f'{event.kind.value} at t = {event.time:.9f} s: motor {s.motor_angle:.6f} rad, '
+            f'load {s.load_angle:.6f} rad'), [
+        ('time', repr(event.time)), ('stamp_ns', str(ns)),
+        ('motor_angle', repr(s.motor_angle)), ('motor_velocity', repr(s.motor_velocity)),
+        ('load_angle', repr(s.load_angle)), ('input_angle', repr(s.input_angle)),
+        ('motor_mode', s.motor_mode.value), ('coupling', s.coupling.value)]
+
+
+def event_status(event: Event, origin_ns: int) -> DiagnosticStatus:
+    message, pairs = _event_fields(event, origin_ns)
     return DiagnosticStatus(
         level=DiagnosticStatus.OK, name=event.kind.value, hardware_id='servo_plant',
-        message=f'{event.kind.value} at t = {event.time:.9f} s: motor {s.motor_angle:.6f} rad, '
-        f'load {s.load_angle:.6f} rad',
-        values=key_values({
-            'time': event.time, 'stamp_ns': str(ns), 'motor_angle': s.motor_angle,
-            'motor_velocity': s.motor_velocity, 'load_angle': s.load_angle,
-            'input_angle': s.input_angle, 'motor_mode': s.motor_mode.value,
-            'coupling': s.coupling.value}))
+        message=message, values=[KeyValue(key=key, value=value) for key, value in pairs])
+
+
+def event_cdr(event: Event, origin_ns: int) -> bytes:
+    """``event_status`` serialised (what the plant publishes: ~4x cheaper than the message)."""
+    message, pairs = _event_fields(event, origin_ns)
+    return encode_diagnostic_status(0, event.kind.value, message, 'servo_plant', pairs)
 
 
 def event_from_status(msg: DiagnosticStatus) -> Event:

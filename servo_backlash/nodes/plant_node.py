@@ -24,13 +24,14 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Sequence
 import math
+import struct
 import sys
 import time as wall
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock, ClockType, ROSClock
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
@@ -42,21 +43,31 @@ from std_srvs.srv import Trigger
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event, Plant, PlantState
 from servo_backlash.nodes import messages
+from servo_backlash.nodes.intake import CommandIntake
 from servo_backlash.nodes.parameters import declare_all, PLANT_PARAMETERS, PLANT_PHYSICS, values_of
 from servo_backlash.nodes.runner import run_node, StartupError
+from servo_backlash.nodes.throttle import Throttled
 
 __all__ = ['ServoPlantNode', 'StartupError', 'main', 'run']
 
 _NS = 1_000_000_000
+_LE_DOUBLE, _BE_DOUBLE = struct.Struct('<d'), struct.Struct('>d')
 _SPECS = {spec.name: spec for spec in PLANT_PARAMETERS}
-_EVENT_BUDGET_S = 0.0008  # per tick, for events queued by a burst of commands
-_EVENT_BACKLOG = 8  # queued events beyond which a command leaves publishing to the ticks
+_EVENT_SHARE = 0.5  # of a tick period: the time a tick may spend on queued events
+_POLL_S = 0.002  # longest wait [s of wall time] of a command for a tick, else it is polled
 _PHYSICS = tuple(spec.name for spec in PLANT_PHYSICS)
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 COMMANDS = QoSProfile(depth=100_000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def _float64_from_cdr(data: bytes) -> float | None:
+    """The value of a CDR-serialised std_msgs/msg/Float64 (None if malformed)."""
+    if len(data) < 12 or data[1] not in (0, 1):
+        return None
+    return float((_LE_DOUBLE if data[1] else _BE_DOUBLE).unpack_from(data, 4)[0])
 
 
 def physics_from(values: dict[str, Any]) -> PlantParams:
@@ -98,8 +109,11 @@ class ServoPlantNode(Node):
         self._parameter_set = 0
         self._next_sample = 0  # grid index (publish_clock mode)
         self._pending: deque[Event] = deque()  # events not yet published, in order
+        self._arrived: deque[tuple[bytes, int]] = deque()  # inputs taken, not yet due (ns)
         self._stats = {'ticks': 0, 'late_ticks': 0, 'accepted': 0, 'rejected': 0}
         self._last_tick_wall: float | None = None
+        self._tick_s = 0.0  # timer period [s of wall time]
+        self._deadline = 0.0  # perf_counter until which this tick may publish queued events
         self._max_interval = 0.0
         self._window = (wall.monotonic(), 0.0)  # (wall time, sim time) of the last report
         self._steady_start = wall.monotonic_ns()
@@ -114,20 +128,28 @@ class ServoPlantNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         self._clock_pub = (
             self.create_publisher(ClockMsg, '/clock', RELIABLE) if self._owns_time else None)
-        self.create_subscription(Float64, 'input_angle', self._on_input, COMMANDS)
+        self._intake = CommandIntake(self, Float64, 'input_angle', COMMANDS)
+        self._warn_input = Throttled(self.get_logger(), 1.0)
         self.create_service(Trigger, 'reset', self._on_reset)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         if self._owns_time:
             steady = Clock(clock_type=ClockType.STEADY_TIME)
             tick = max(self._period_ns / self._time_scale / _NS, 0.002)
+            self._tick_s = tick
             self._origin_ns = 0
             self._publish_description()
             self.create_timer(tick, self._on_tick, clock=steady)
             self.create_timer(1.0, self._on_diagnostics, clock=steady)
         else:
-            self.create_timer(self._period_ns / _NS, self._on_tick)
+            self._tick_s = self._period_ns / _NS
+            self.create_timer(self._tick_s, self._on_tick)
             self.create_timer(1.0, self._on_diagnostics)
+        if self._tick_s > _POLL_S or self.get_parameter('use_sim_time').value:
+            # Ticks further apart than the poll period, or paced by /clock (which may pause):
+            # commands are also taken on the steady clock, so they never wait for a tick.
+            self.create_timer(
+                _POLL_S, self._on_poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # --- time -------------------------------------------------------------------------------
     def _now_ns(self) -> int | None:
@@ -147,23 +169,30 @@ class ServoPlantNode(Node):
         assert self._origin_ns is not None
         return (ns - self._origin_ns) / _NS
 
-    def _advance(self, ns: int, budget: float | None = None) -> None:
-        """Advance the core to ``ns`` (never backwards) and publish its events, in order:
-        all of them, or (``budget`` [s]) for at most that long, keeping the rest queued."""
+    def _advance(self, ns: int, budgeted: bool = False) -> None:
+        """Advance the core to ``ns`` (never backwards) and publish its events, in order: all
+        of them, or (``budgeted``, in a tick) until the tick's deadline, keeping the rest queued
+        for the next ticks (a burst of commands delays events, never samples)."""
         t = self._seconds(ns)
         if t > self._plant.time:
-            self._plant.advance(t)
+            self._plant.run_until(t)
+        self._publish_events(budgeted)
+
+    def _publish_events(self, budgeted: bool) -> None:
+        """The core's events, oldest first: all, or until the deadline (see ``_advance``)."""
         self._pending.extend(self._plant.pop_events())
-        assert self._origin_ns is not None
-        deadline = None if budget is None else wall.perf_counter() + budget
-        while self._pending:
-            self._event_pub.publish(messages.event_status(self._pending[0], self._origin_ns))
-            self._pending.popleft()
-            if deadline is not None and wall.perf_counter() > deadline:
-                break
+        pending, publish, origin = self._pending, self._event_pub.publish, self._origin_ns
+        assert origin is not None
+        if not budgeted:
+            while pending:
+                publish(messages.event_cdr(pending.popleft(), origin))
+            return
+        deadline = self._deadline
+        while pending and wall.perf_counter() < deadline:
+            publish(messages.event_cdr(pending.popleft(), origin))
 
     def _publish_sample(self, ns: int) -> None:
-        self._advance(ns, _EVENT_BUDGET_S)
+        self._advance(ns, budgeted=True)
         plant = self._plant
         state = plant.state
         self._joint_pub.publish(messages.fill_joint_state(
@@ -179,6 +208,7 @@ class ServoPlantNode(Node):
     def _on_tick(self) -> None:
         now = self._now_ns()
         if now is None:
+            self._reject_all_inputs()
             return
         tick_wall = wall.monotonic()
         if self._last_tick_wall is not None:
@@ -189,47 +219,107 @@ class ServoPlantNode(Node):
                 self._stats['late_ticks'] += 1
         self._last_tick_wall = tick_wall
         self._stats['ticks'] += 1
+        self._deadline = wall.perf_counter() + _EVENT_SHARE * self._tick_s
+        self._take_inputs(now)
         if self._owns_time:
             self._catch_up_grid(now)
-            self._advance(now, _EVENT_BUDGET_S)
+            self._advance(now, budgeted=True)
             assert self._clock_pub is not None
             self._clock_pub.publish(ClockMsg(clock=messages.stamp(now)))
         else:
             self._publish_sample(now)
 
-    def _on_input(self, msg: Float64) -> None:
-        value = float(msg.data)
-        if not math.isfinite(value) or abs(value) > self._input_limit:
-            self._stats['rejected'] += 1
-            self.get_logger().warning(
-                f'rejected input_angle {value!r}: must be finite with |value| <= '
-                f'input_limit = {self._input_limit!r} rad', throttle_duration_sec=1.0)
-            return
+    def _on_poll(self) -> None:
+        """Commands (and their events) between ticks: see ``_POLL_S``."""
         now = self._now_ns()
         if now is None:
+            self._reject_all_inputs()
+            return
+        self._deadline = wall.perf_counter() + _EVENT_SHARE * _POLL_S
+        self._take_inputs(now)
+        self._publish_events(budgeted=True)
+
+    def _take_inputs(self, now: int) -> None:
+        """Apply every input_angle message that arrived up to ``now``, each at the instant it
+        arrived, in arrival order; later ones wait for the next call. The middleware stamps
+        arrivals on the system clock; they map to the node clock through a reading of both
+        (exact with the system clock; with use_sim_time, where wall delays do not map, an
+        input counts as arriving at the time it is taken)."""
+        taken = self._intake.take()
+        if taken:
+            if self._owns_time:
+                scale = self._time_scale
+            else:
+                clock = self.get_clock()
+                simulated = isinstance(clock, ROSClock) and clock.ros_time_is_active
+                scale = 0.0 if simulated else 1.0
+            reference, wall_now = self._now_ns(), wall.time_ns()
+            assert reference is not None
+            self._arrived.extend(
+                (data, reference - round(max(wall_now - received, 0) * scale))
+                for data, received in taken)
+        if not self._arrived:
+            return
+        assert self._origin_ns is not None
+        earliest = self._origin_ns + math.ceil(self._plant.time * _NS)
+        arrived = self._arrived
+        while arrived and arrived[0][1] <= now:
+            data, at = arrived.popleft()
+            earliest = max(at, earliest)
+            self._apply_input(data, earliest)
+
+    def _apply_input(self, data: bytes, ns: int) -> None:
+        """One serialised std_msgs/Float64 command, effective at ``ns``; its events are queued
+        for the tick to publish."""
+        value = _float64_from_cdr(data)
+        if value is None:
             self._stats['rejected'] += 1
-            self.get_logger().warning(
-                'rejected input_angle: the clock is not valid yet (use_sim_time without '
-                '/clock)', throttle_duration_sec=1.0)
+            self._warn_input.warning(
+                f'rejected input_angle: {len(data)} bytes are not a serialised '
+                'std_msgs/msg/Float64')
+            return
+        if not math.isfinite(value) or abs(value) > self._input_limit:
+            self._stats['rejected'] += 1
+            self._warn_input.warning(
+                f'rejected input_angle {value!r}: must be finite with |value| <= '
+                f'input_limit = {self._input_limit!r} rad')
             return
         if self._owns_time:
-            self._catch_up_grid(now)
-        # During a burst of commands the events queue up and the ticks publish them within a
-        # time budget, so the samples keep their rate; normally they go out at once.
-        budget = 0.0 if len(self._pending) >= _EVENT_BACKLOG else None
-        self._advance(now, budget)
-        self._plant.set_input(value)
+            self._catch_up_grid(ns)
+        t = self._seconds(ns)
+        plant = self._plant
+        if t > plant.time:
+            plant.run_until(t)
+        plant.set_input(value)
         self._stats['accepted'] += 1
-        self._advance(now, budget)
+        self._pending.extend(plant.pop_events())
+
+    def _reject_all_inputs(self) -> None:
+        """Before the clock is valid (use_sim_time without /clock) inputs cannot be placed."""
+        taken = self._intake.take()
+        if taken:
+            self._stats['rejected'] += len(taken)
+            self._warn_input.warning(
+                f'rejected {len(taken)} input_angle message(s): the clock is not valid yet '
+                '(use_sim_time without /clock)')
+
+    def _sync(self, now: int) -> None:
+        """Everything up to ``now``: received inputs, grid samples, events (all published)."""
+        self._take_inputs(now)
+        if self._owns_time:
+            self._catch_up_grid(now)
+        self._advance(now)
+
+    def destroy_node(self) -> None:
+        self._intake.destroy()
+        super().destroy_node()
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         now = self._now_ns()
         if now is None:
             response.success, response.message = False, 'the clock is not valid yet'
             return response
-        if self._owns_time:
-            self._catch_up_grid(now)
-        self._advance(now)
+        self._sync(now)
         self._plant.reset()
         self._advance(now)
         state = self._plant.state
@@ -268,9 +358,7 @@ class ServoPlantNode(Node):
         params = physics_from(values_of(self, PLANT_PHYSICS))
         now = self._now_ns()
         if now is not None:
-            if self._owns_time:
-                self._catch_up_grid(now)
-            self._advance(now)
+            self._sync(now)
         self._plant.set_params(params)
         self._parameter_set += 1
         if now is not None:

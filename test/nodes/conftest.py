@@ -207,10 +207,12 @@ class Listener:
         process: the plant process; waits fail at once (with its stderr) if it has exited.
         record_clock: subscribe to /clock too (else this node only publishes it, so that a
             /clock subscription count is the plant's).
+        record_events: subscribe to events (a Python subscriber cannot take the ~20 000
+            events/s of a 10 kHz command burst: leave them out there).
     """
 
     def __init__(self, namespace: str = '', process: NodeProcess | None = None,
-                 record_clock: bool = False) -> None:
+                 record_clock: bool = False, record_events: bool = True) -> None:
         self.namespace = namespace
         self.process = process
         self.context = Context()
@@ -224,8 +226,9 @@ class Listener:
         self.clock: list[tuple[int, int]] = []  # (/clock [ns], receipt [time.monotonic_ns])
         node = self.node
         node.create_subscription(JointState, self.name('joint_states'), self._on_joint, RELIABLE)
-        node.create_subscription(
-            DiagnosticStatus, self.name('events'), self._on_event, RELIABLE)
+        if record_events:
+            node.create_subscription(
+                DiagnosticStatus, self.name('events'), self._on_event, RELIABLE)
         node.create_subscription(
             DiagnosticStatus, self.name('plant_description'), self._on_description, LATCHED)
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, RELIABLE)
@@ -383,14 +386,14 @@ MakeListener = Callable[..., Listener]
 
 @pytest.fixture
 def make_listener(ros_domain_id: int) -> Iterator[MakeListener]:
-    """``make_listener(namespace='', process=None, record_clock=False)``: a Listener, closed at
-    teardown."""
+    """``make_listener(namespace='', process=None, record_clock=False, record_events=True)``:
+    a Listener, closed at teardown."""
     del ros_domain_id  # requested for its environment (the private ROS_DOMAIN_ID)
     listeners: list[Listener] = []
 
     def make(namespace: str = '', process: NodeProcess | None = None,
-             record_clock: bool = False) -> Listener:
-        listener = Listener(namespace, process, record_clock)
+             record_clock: bool = False, record_events: bool = True) -> Listener:
+        listener = Listener(namespace, process, record_clock, record_events)
         listeners.append(listener)
         return listener
 

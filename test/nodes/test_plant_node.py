@@ -13,6 +13,7 @@ import math
 from pathlib import Path
 import signal
 import statistics
+import time
 from typing import Any, TYPE_CHECKING
 
 import pytest
@@ -295,6 +296,26 @@ def test_invalid_inputs_are_rejected_and_counted(
     for sample in resting:
         assert sample.position == (0.0, 0.0) and sample.velocity == (0.0, 0.0)
         assert sample.effort == (0.0, 0.0)
+
+
+def test_commands_take_effect_on_arrival_between_slow_ticks(
+        plant_node: StartNode, make_listener: MakeListener) -> None:
+    """At 1 Hz a command must not wait for the next tick: it is effective when it arrives
+    (its input_change event is stamped then and published at once), and the next sample
+    shows it."""
+    with plant_node('-p', 'publish_rate:=1.0') as process:
+        listener = running_listener(make_listener, process)
+        last = listener.samples[-1].stamp_ns
+        listener.wait_for_sample_after(last)  # just after a tick: the next is ~1 s away
+        sent_ns = time.time_ns()
+        listener.publish_input(2.0)
+        change = listener.wait_for_event('input_change')
+        seen_ns = time.time_ns()
+        sample = listener.wait_for_sample_after(listener.samples[-1].stamp_ns)
+    stamp = int(change.values['stamp_ns'])
+    assert sent_ns <= stamp <= seen_ns
+    assert seen_ns - sent_ns < 500_000_000, 'the event waited for a tick'
+    assert sample.stamp_ns > stamp and sample.velocity[0] > 0.0
 
 
 INITIAL = {'initial_motor_angle': 0.5, 'initial_load_angle': -0.25, 'initial_input_angle': 0.25}

@@ -1,8 +1,8 @@
 """Reliability of the plant under hostile input (issue: faults, hostile inputs, long runs).
 
 Garbage on input_angle never crashes the plant and never makes it publish a non-finite value;
-the rejected count in /diagnostics equals what was sent that should be rejected. The 10 kHz
-burst with >= 90 % of the ticks kept is a known gap (strict xfail).
+the rejected count in /diagnostics equals what was sent that should be rejected, and a burst of
+commands (10 kHz for 10 s) keeps >= 90 % of the ticks.
 """
 
 from __future__ import annotations
@@ -15,13 +15,14 @@ from typing import Any
 
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 if HERE not in sys.path:
     sys.path.insert(0, HERE)
 
-BURST_SECONDS = float(os.environ.get('BURST_SECONDS', '2'))
+BURST_SECONDS = float(os.environ.get('BURST_SECONDS', '10'))
 RATE = 500.0
 LIMIT = 1000.0
 BAD = [math.nan, math.inf, -math.inf, 1e308, -1e308, LIMIT * (1 + 1e-15) + 1e-9]
@@ -54,39 +55,33 @@ def test_garbage_inputs_are_rejected_and_counted(
         assert all_finite(list(listener.samples))
 
 
-@pytest.mark.parametrize(('burst_rate', 'keep_ticks'), [
-    (2000.0, False),
-    pytest.param(10_000.0, True, marks=pytest.mark.xfail(strict=True, reason=(
-        'known gap: the plant takes ~2-5 k inputs/s (rclpy callback, core, an exact '
-        'input_change event each); at 10 kHz every input is counted but ticks stall until the '
-        'backlog clears'))),
-])
-def test_input_bursts(
-        plant_node: Any, make_listener: Any, burst_rate: float, keep_ticks: bool) -> None:
-    """Exact rejected/accepted counts, finite values; with keep_ticks also >= 90 % of the
-    ticks while the burst lasts."""
+@pytest.mark.parametrize('burst_rate', [2000.0, 10_000.0])
+def test_input_bursts(plant_node: Any, make_listener: Any, burst_rate: float) -> None:
+    """A burst of commands for BURST_SECONDS: exact rejected/accepted counts, finite values,
+    >= 90 % of the ticks while the burst lasts."""
     with plant_node('-p', f'publish_rate:={RATE!r}', '-p', f'input_limit:={LIMIT!r}') as node:
-        listener = make_listener(process=node)
+        listener = make_listener(process=node, record_events=False)
         listener.wait_ready()
         # A publisher whose history holds the whole burst: reliable delivery then loses
         # nothing even while the plant's queue is longer than the default depth.
         burst = listener.node.create_publisher(Float64, listener.name('input_angle'), QoSProfile(
             depth=200_000, reliability=ReliabilityPolicy.RELIABLE))
         listener.wait_for(lambda: burst.get_subscription_count() > 0, 'the burst publisher')
-        sent_bad = 0
         count = int(BURST_SECONDS * burst_rate)
+        # Every 10th a NaN, the others alternating huge (accepted) steps; serialised once.
+        values = [math.nan if k % 10 == 0 else 900.0 if k % 2 else -900.0 for k in range(20)]
+        payloads = [bytes(serialize_message(Float64(data=value))) for value in values]
+        sent_bad = sum(1 for k in range(count) if k % 10 == 0)
         listener.wait_for(lambda: bool(listener.diagnostics), 'a first report')
         start_ns = listener.samples[-1].stamp_ns
         t0 = time.perf_counter()
-        for k in range(count):
-            if k % 10 == 0:
-                value, sent_bad = math.nan, sent_bad + 1
-            else:
-                value = 900.0 if k % 2 else -900.0  # alternating huge (accepted) steps
-            burst.publish(Float64(data=value))
-            target = t0 + (k + 1) / burst_rate
-            while time.perf_counter() < target:
-                pass
+        k = 0
+        while k < count:  # on schedule, in the slots of a 0.5 ms sleep (no busy wait)
+            due = min(count, int((time.perf_counter() - t0) * burst_rate) + 1)
+            while k < due:
+                burst.publish(payloads[k % 20])
+                k += 1
+            time.sleep(0.0005)
         elapsed = time.perf_counter() - t0
         end_ns = start_ns + int(elapsed * 1e9)
         def processed(d: dict[str, str]) -> int:
@@ -112,8 +107,7 @@ def test_input_bursts(
         expected = (float(after['sim_time']) - float(first['sim_time'])) * RATE
         print(f'burst of {count} inputs at {burst_rate:g} Hz in {elapsed:.2f} s: {ticks} ticks '
               f'of {expected:.0f} ({100 * ticks / expected:.1f} %)')
-        if keep_ticks:
-            assert ticks >= 0.9 * expected
+        assert ticks >= 0.9 * expected
         assert all_finite(list(listener.samples))
 
 

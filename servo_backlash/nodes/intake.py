@@ -1,0 +1,102 @@
+"""Command intake: input_angle messages taken in batches by the plant's ticks.
+
+An executor wakes up, takes and dispatches every message on its own; measured here with rclpy's
+EventsExecutor that costs ~40 us of CPU per message, so a 10 kHz burst of commands would eat
+half a core before the plant does any physics, and the timer ticks queue behind the messages.
+``CommandIntake`` instead keeps its subscription out of the executor (a subscription of the
+node, so names, remapping and the graph are as usual) and the plant takes everything received
+so far at each tick: ~18 us per message. Every message comes with the instant the middleware
+received it (``received_timestamp``, system clock), so an input still takes effect exactly when
+it arrived, not when it was taken.
+
+This uses rclpy's binding (``rclpy.impl.implementation_singleton.rclpy_implementation``), as
+rclpy's own ``Node.create_subscription`` and executors do. If that binding is missing or changed,
+the intake falls back to an ordinary raw subscription whose callback queues the messages with
+the system time of the callback (correct, only slower).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+import time
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.type_support import check_is_valid_msg_type
+
+__all__ = ['CommandIntake']
+
+
+def _bind_subscription(node: Node, msg_type: Any, topic: str, qos: QoSProfile) -> Any:
+    """An rcl subscription of ``node`` that no executor knows about (rclpy's binding)."""
+    check_is_valid_msg_type(msg_type)  # also loads the type support the binding needs
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+    with node.handle:
+        return rclpy_implementation.Subscription(
+            node.handle, msg_type, topic, qos.get_c_qos_profile())
+
+
+class CommandIntake:
+    """Serialised messages of one topic, taken in arrival order with their arrival instants.
+
+    Args:
+        node: the node the subscription belongs to.
+        msg_type: the message class (taken serialised: ``take`` returns bytes).
+        topic: the topic name (relative names follow the node's namespace and remapping).
+        qos: the subscription's QoS.
+    """
+
+    def __init__(self, node: Node, msg_type: Any, topic: str, qos: QoSProfile) -> None:
+        self._msg_type = msg_type
+        self._handle: Any = None
+        self._queue: deque[tuple[bytes, int]] = deque()
+        self._subscription: Any = None
+        try:
+            self._handle = _bind_subscription(node, msg_type, topic, qos)
+        except (ImportError, AttributeError, TypeError):
+            self._handle = None
+            self._subscription = node.create_subscription(
+                msg_type, topic, self._queue_message, qos, raw=True)
+
+    @property
+    def batched(self) -> bool:
+        """True when messages wait in the middleware until taken (no executor dispatch)."""
+        return self._handle is not None
+
+    @property
+    def topic(self) -> str:
+        """The fully resolved topic name."""
+        handle = self._handle if self._handle is not None else self._subscription.handle
+        with handle:
+            return str(handle.get_topic_name())
+
+    def publisher_count(self) -> int:
+        handle = self._handle if self._handle is not None else self._subscription.handle
+        with handle:
+            return int(handle.get_publisher_count())
+
+    def _queue_message(self, data: bytes) -> None:
+        self._queue.append((data, time.time_ns()))
+
+    def take(self) -> list[tuple[bytes, int]]:
+        """Every message received so far, oldest first: (serialised bytes, arrival instant
+        [ns since the epoch, system clock])."""
+        if self._handle is None:
+            taken = list(self._queue)
+            self._queue.clear()
+            return taken
+        out: list[tuple[bytes, int]] = []
+        handle, msg_type = self._handle, self._msg_type
+        with handle:
+            while True:
+                result = handle.take_message(msg_type, True)
+                if result is None:
+                    return out
+                data, info = result
+                out.append((data, int(info['received_timestamp'])))
+
+    def destroy(self) -> None:
+        if self._handle is not None:
+            self._handle.destroy_when_not_in_use()
+            self._handle = None
