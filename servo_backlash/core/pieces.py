@@ -28,6 +28,7 @@ import numpy.typing as npt
 __all__ = ['Piece', 'StuckPiece', 'GapPiece', 'ContactPiece', 'VELOCITY_ZERO', 'CONTACT']
 
 Times = float | npt.NDArray[np.float64]
+FloatArray = npt.NDArray[np.float64]
 
 VELOCITY_ZERO = 'velocity_zero'
 CONTACT = 'contact'
@@ -37,6 +38,7 @@ CONTACT = 'contact'
 # most 2·eps/x = 16 ulp of the (then large) value.
 _PHI2_COEFFS = tuple((-1.0) ** k / math.factorial(k) for k in range(2, 13))
 _PHI2_SERIES_LIMIT = 0.125
+_BLOCK = 64  # samples per anchor in ContactPiece._fill_blocks
 _PHI2_REVERSED = tuple(reversed(_PHI2_COEFFS))
 
 
@@ -112,6 +114,13 @@ class Piece:
         """(θm, θm') after ``tau`` seconds from t0."""
         raise NotImplementedError
 
+    def fill(self, tau: FloatArray, theta: FloatArray, omega: FloatArray,
+             uniform: bool = False) -> None:
+        """Write θm and θm' at the elapsed times ``tau`` (ascending; ``uniform``: equally
+        spaced up to rounding) into ``theta`` and ``omega`` (arrays of the same length): the
+        sampling path, without temporaries of the output size where it can."""
+        theta[:], omega[:] = self.evaluate(tau)
+
 
 @dataclass(frozen=True)
 class StuckPiece(Piece):
@@ -122,6 +131,11 @@ class StuckPiece(Piece):
             return self.theta0, 0.0
         shape = np.shape(tau)
         return np.full(shape, self.theta0), np.zeros(shape)
+
+    def fill(self, tau: FloatArray, theta: FloatArray, omega: FloatArray,
+             uniform: bool = False) -> None:
+        theta.fill(self.theta0)
+        omega.fill(0.0)
 
 
 @dataclass(frozen=True)
@@ -189,6 +203,26 @@ class GapPiece(Piece):
         m = np.expm1(-xa)  # one transcendental: 1 - φ1 = e^{-x} = 1 + m
         return (self.theta0 + T * (w_inf * _phi2_array(xa, m) - w0 * m),
                 w0 + (w0 - w_inf) * m)
+
+    def fill(self, tau: FloatArray, theta: FloatArray, omega: FloatArray,
+             uniform: bool = False) -> None:
+        """The formulas of ``evaluate``, in place: ``omega`` holds x = τ/T, then e^{-x} - 1,
+        ``theta`` φ2(x); the series of φ2 only over the leading small x (tau ascends)."""
+        T, w0, w_inf = self.time_constant, self.omega0, self.terminal_velocity
+        x, m = theta, omega
+        np.divide(tau, T, out=x)
+        np.negative(x, out=m)
+        np.expm1(m, out=m)
+        small = int(np.searchsorted(x, _PHI2_SERIES_LIMIT, side='left'))
+        head = x[:small].copy() if small else None
+        np.add(x, m, out=x)  # φ2 = x + (e^{-x} - 1) where x is not small
+        if head is not None:
+            x[:small] = _phi2_array(head, np.expm1(-head))
+        x *= T * w_inf
+        x -= (T * w0) * m
+        x += self.theta0
+        m *= w0 - w_inf
+        m += w0
 
     def _travel(self, tau: float) -> float:
         """s*(θm(tau) - θ0): distance moved in the direction of motion [rad]."""
@@ -312,6 +346,46 @@ class ContactPiece(Piece):
             x = x0 * ch + (v0 + rho * x0) / mu * sh
             v = v0 * ch - (wn2 * x0 + rho * v0) / mu * sh
         return self.equilibrium + x, v
+
+    def fill(self, tau: FloatArray, theta: FloatArray, omega: FloatArray,
+             uniform: bool = False) -> None:
+        """Underdamped, uniform and long: the sinusoid by blocks (see ``_fill_blocks``); else
+        the formulas of ``evaluate``."""
+        if uniform and self._discriminant > 0.0 and tau.size >= 4 * _BLOCK:
+            self._fill_blocks(tau, theta, omega)
+        else:
+            theta[:], omega[:] = self.evaluate(tau)
+
+    def _fill_blocks(self, tau: FloatArray, theta: FloatArray, omega: FloatArray) -> None:
+        """e^{-ρτ}·(a·cos λτ + b·sin λτ) at τ = τ_B·i + δ_j (anchors every _BLOCK samples,
+        offsets δ_j those of the first block, the grid being uniform) as P_i·U_j + Q_i·V_j:
+        transcendentals only at the anchors and offsets, two products and a sum per sample.
+        The offsets of later blocks differ from δ_j by the rounding of the grid times (~ulp of
+        τ), so the samples agree with ``evaluate`` to a few ulp of the amplitude."""
+        x0, v0 = self.theta0 - self.equilibrium, self.omega0
+        rho, wn2 = self._rho, self._natural_sq
+        lam = math.sqrt(self._discriminant) * rho
+        n = tau.size
+        rows = n // _BLOCK
+        body = rows * _BLOCK
+        anchors = tau[:body:_BLOCK]
+        delta = tau[:_BLOCK] - tau[0]
+        decay_a = np.exp(-rho * anchors)
+        cos_a, sin_a = np.cos(lam * anchors), np.sin(lam * anchors)
+        decay_d = np.exp(-rho * delta)
+        u, w = decay_d * np.cos(lam * delta), decay_d * np.sin(lam * delta)
+        for out, a, b, shift in (
+                (theta, x0, (v0 + rho * x0) / lam, self.equilibrium),
+                (omega, v0, -(wn2 * x0 + rho * v0) / lam, 0.0)):
+            p = decay_a * (a * cos_a + b * sin_a)
+            q = decay_a * (b * cos_a - a * sin_a)
+            block = out[:body].reshape(rows, _BLOCK)
+            np.multiply.outer(p, u, out=block)
+            block += np.multiply.outer(q, w)
+            if shift:
+                block += shift
+        if body < n:
+            theta[body:], omega[body:] = self.evaluate(tau[body:])
 
     def _next_event(self) -> float:
         x0 = self.theta0 - self.equilibrium

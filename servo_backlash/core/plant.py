@@ -184,6 +184,30 @@ class Plant:
         load = theta - offset if self._side else theta * 0.0 + self._load
         return theta, omega, load
 
+    def sample_into(self, times: Times, motor: Times, velocity: Times, load: Times,
+                    uniform: bool = False) -> None:
+        """``sample`` written into the arrays ``motor``, ``velocity`` and ``load`` (as long as
+        ``times``, ascending; ``uniform``: equally spaced up to rounding, as a sample grid)."""
+        assert isinstance(times, np.ndarray)
+        assert isinstance(motor, np.ndarray) and isinstance(velocity, np.ndarray)
+        assert isinstance(load, np.ndarray)
+        piece = self._piece
+        if times.size <= _SCALAR_SAMPLES:
+            for k, t in enumerate(times.tolist()):
+                motor[k], velocity[k] = piece.evaluate(t - piece.t0)
+        else:
+            np.subtract(times, piece.t0, out=load)  # τ, before load is due
+            piece.fill(load, motor, velocity, uniform)
+        if self._side:
+            np.subtract(motor, self._side * self._params.backlash_half_width, out=load)
+        else:
+            load.fill(self._load)
+
+    @property
+    def input_angle(self) -> float:
+        """θi [rad] now."""
+        return self._input
+
     def advance(self, to_time: float) -> PlantState:
         """Integrate exactly up to ``to_time`` [s], handling every event on the way; the state
         then."""

@@ -90,9 +90,12 @@ def simulate(
     t_end = t0 + duration
     steps = _schedule(input_times, input_values, t0)
     count = int(math.floor(duration * rate * (1.0 + 1e-12))) + 1
-    times = t0 + np.arange(count, dtype=float) / rate
-    times = times[times <= t_end]
-    columns = {name: np.empty(times.size) for name in ('input', 'motor', 'velocity', 'load')}
+    while count > 1 and t0 + (count - 1) / rate > t_end:
+        count -= 1
+    times = np.arange(count, dtype=float)
+    times /= rate
+    times += t0
+    columns = {name: np.empty(count) for name in ('input', 'motor', 'velocity', 'load')}
     done = 0
     index = 0
     while True:
@@ -100,12 +103,10 @@ def simulate(
         boundary = min(t_input, plant.next_event_time)
         upto = int(np.searchsorted(times, boundary, side='left'))
         if upto > done:
-            chunk = times[done:upto]
-            motor, velocity, load = plant.sample(chunk)
-            columns['motor'][done:upto] = motor
-            columns['velocity'][done:upto] = velocity
-            columns['load'][done:upto] = load
-            columns['input'][done:upto] = plant.state.input_angle
+            plant.sample_into(
+                times[done:upto], columns['motor'][done:upto], columns['velocity'][done:upto],
+                columns['load'][done:upto], uniform=True)
+            columns['input'][done:upto] = plant.input_angle
             done = upto
         if boundary > t_end:
             break

@@ -1,4 +1,4 @@
-"""GapPiece.has_event_by: the shortcut that skips locating a distant contact never lies."""
+"""Pieces: the lazy contact location never lies; the in-place sampling equals the formulas."""
 
 from __future__ import annotations
 
@@ -6,8 +6,12 @@ import math
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+import numpy as np
+import pytest
 
-from servo_backlash.core.pieces import CONTACT, GapPiece
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.pieces import CONTACT, ContactPiece, GapPiece, Piece, StuckPiece
+from servo_backlash.core.plant import Plant, PlantState
 
 POSITIVE = st.floats(1e-3, 1e3)
 
@@ -39,3 +43,41 @@ def test_a_contact_far_ahead_is_not_located_before_it_is_due() -> None:
     assert '_located' not in piece.__dict__
     assert piece.has_event_by(10.0) and piece.event_kind == CONTACT
     assert abs(piece.event_time - 1.5) < 1e-15  # unit speed from the start: travel = τ
+
+
+@pytest.mark.parametrize('piece', [
+    ContactPiece(0.2, 3.0, 0.5, 1, velocity_constant=4.0, time_constant=1.0, equilibrium=10.0),
+    ContactPiece(0.2, 3.0, -0.5, -1, velocity_constant=100.0, time_constant=0.3,
+                 equilibrium=-1.0),
+    ContactPiece(0.2, 3.0, 0.5, 1, velocity_constant=0.2, time_constant=1.0, equilibrium=1.0),
+    GapPiece(0.0, 1.0, 0.3, 1, time_constant=1.0, terminal_velocity=5.0, contact_distance=2.0),
+    GapPiece(0.0, 1.0, -3.0, -1, time_constant=0.5, terminal_velocity=5.0,
+             contact_distance=2.0),
+    StuckPiece(0.0, 2.0, 0.0, 0),
+], ids=['under', 'fast', 'over', 'gap', 'gap-braking', 'stuck'])
+@pytest.mark.parametrize(('first', 'last', 'origin'), [
+    (1234, 39000, 1.2), (10, 300, 0.0095), (5, 40001, 0.0), (0, 100, 0.0)])
+def test_fill_on_a_grid_equals_evaluate(
+        piece: Piece, first: int, last: int, origin: float) -> None:
+    """The in-place sampling (sinusoids by blocks on a uniform grid) agrees with the direct
+    formulas to rounding: 1e-14 of the amplitude."""
+    tau = np.arange(40_001, dtype=float)[first:last] / 1000.0 - origin
+    theta, omega = np.empty(tau.size), np.empty(tau.size)
+    piece.fill(tau, theta, omega, uniform=True)
+    expected_theta, expected_omega = piece.evaluate(tau)
+    centre = getattr(piece, 'equilibrium', piece.theta0)
+    for got, want, about in ((theta, expected_theta, centre), (omega, expected_omega, 0.0)):
+        amplitude = float(np.max(np.abs(np.asarray(want) - about))) + 1e-300
+        assert float(np.max(np.abs(got - want))) <= 1e-14 * amplitude + 1e-15 * abs(about)
+
+
+def test_sample_into_equals_sample() -> None:
+    plant = Plant(PlantParams(4.0, 1.0, 0.0, 1.0), PlantState())
+    plant.set_input(10.0)
+    plant.advance(1.3)
+    times = np.arange(1300, 1300 + int(1000 * (plant.next_event_time - 1.3)), dtype=float)
+    times /= 1000.0
+    columns = [np.empty(times.size) for _ in range(3)]
+    plant.sample_into(times, *columns, uniform=True)
+    for got, want in zip(columns, plant.sample(times), strict=True):
+        assert np.max(np.abs(got - want)) <= 1e-13
