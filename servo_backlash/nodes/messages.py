@@ -18,16 +18,15 @@ from collections.abc import Mapping
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from sensor_msgs.msg import JointState
 
 from servo_backlash import __version__
 from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Event, PlantState
+from servo_backlash.core.plant import Event
 from servo_backlash.recording.cdr_encode import encode_diagnostic_status
 from servo_backlash.recording.events import description_from_values, event_from_values
 
 __all__ = [
-    'stamp', 'stamp_ns', 'joint_state', 'fill_joint_state', 'event_status', 'event_cdr',
+    'stamp', 'stamp_ns', 'event_status', 'event_cdr',
     'event_from_status',
     'description_status', 'description_from_status', 'key_values', 'JOINT_NAMES',
 ]
@@ -42,25 +41,6 @@ def stamp(ns: int) -> TimeMsg:
 
 def stamp_ns(msg: TimeMsg) -> int:
     return int(msg.sec) * _NS + int(msg.nanosec)
-
-
-def joint_state(
-        state: PlantState, ns: int, drive: float, friction: float) -> JointState:
-    msg = JointState()
-    msg.name = list(JOINT_NAMES)
-    return fill_joint_state(msg, state, ns, drive, friction)
-
-
-def fill_joint_state(
-        msg: JointState, state: PlantState, ns: int, drive: float,
-        friction: float) -> JointState:
-    """Refill a message made by ``joint_state`` in place (the plant reuses one per sample:
-    ``publish`` serialises at once, and a new message per tick costs more than the physics)."""
-    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, _NS)
-    msg.position = [state.motor_angle, state.load_angle]
-    msg.velocity = [state.motor_velocity, state.load_velocity]
-    msg.effort = [drive, friction]
-    return msg
 
 
 def key_values(pairs: Mapping[str, object]) -> list[KeyValue]:

@@ -2,7 +2,15 @@
 
 The node never changes the physics; it only translates: parameters -> ``PlantParams``,
 ``input_angle`` messages -> ``Plant.set_input`` at the instant they arrive, timer ticks ->
-``Plant.advance(now)`` and one ``joint_states`` sample, core events -> ``events`` messages.
+``Plant.run_until(now)`` and one ``joint_states`` sample, core events -> ``events`` messages.
+
+Commands: ``CommandIntake`` (intake.py) keeps the input_angle subscription out of the executor;
+each tick takes every message received so far and applies each at its arrival instant (the
+middleware's reception time, mapped to the node clock), before the sample at ``now``. When ticks
+are further apart than 2 ms, or follow /clock, a steady 2 ms poll takes them too. Events are
+published oldest first, CDR-encoded directly, after the tick's sample; a tick spends at most
+half its period on them, so during a burst of commands they queue (``events_pending``) instead
+of delaying the samples.
 
 Time: the core's time is seconds since a time origin (the first valid clock reading), computed
 from integer nanoseconds as ``(now_ns - origin_ns) * 1e-9``, so late ticks lose no accuracy and
@@ -47,13 +55,15 @@ from servo_backlash.nodes.intake import CommandIntake
 from servo_backlash.nodes.parameters import declare_all, PLANT_PARAMETERS, PLANT_PHYSICS, values_of
 from servo_backlash.nodes.runner import run_node, StartupError
 from servo_backlash.nodes.throttle import Throttled
+from servo_backlash.recording.cdr_encode import JointStateEncoder
 
 __all__ = ['ServoPlantNode', 'StartupError', 'main', 'run']
 
 _NS = 1_000_000_000
 _LE_DOUBLE, _BE_DOUBLE = struct.Struct('<d'), struct.Struct('>d')
 _SPECS = {spec.name: spec for spec in PLANT_PARAMETERS}
-_EVENT_SHARE = 0.5  # of a tick period: the time a tick may spend on queued events
+_EVENT_SHARE = 0.1  # of a tick period: the time a tick may spend on queued events
+_INPUT_SHARE = 0.6  # of a tick period: the time a tick may spend on queued commands
 _POLL_S = 0.002  # longest wait [s of wall time] of a command for a tick, else it is polled
 _PHYSICS = tuple(spec.name for spec in PLANT_PHYSICS)
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -108,9 +118,11 @@ class ServoPlantNode(Node):
         self._origin_ns: int | None = None
         self._parameter_set = 0
         self._next_sample = 0  # grid index (publish_clock mode)
+        self._last_sample_ns = -1  # stamp of the last joint_states sample
         self._pending: deque[Event] = deque()  # events not yet published, in order
         self._arrived: deque[tuple[bytes, int]] = deque()  # inputs taken, not yet due (ns)
-        self._stats = {'ticks': 0, 'late_ticks': 0, 'accepted': 0, 'rejected': 0}
+        self._stats = {
+            'ticks': 0, 'late_ticks': 0, 'accepted': 0, 'rejected': 0, 'lagging_samples': 0}
         self._last_tick_wall: float | None = None
         self._tick_s = 0.0  # timer period [s of wall time]
         self._deadline = 0.0  # perf_counter until which this tick may publish queued events
@@ -121,7 +133,7 @@ class ServoPlantNode(Node):
         qos = qos_profile_sensor_data if values['joint_states_qos'] == 'sensor_data' else (
             RELIABLE)
         self._joint_pub = self.create_publisher(JointState, 'joint_states', qos)
-        self._joint_msg = messages.joint_state(self._plant.state, 0, 0.0, 0.0)
+        self._joint_encoder = JointStateEncoder(messages.JOINT_NAMES)
         self._event_pub = self.create_publisher(DiagnosticStatus, 'events', RELIABLE)
         self._description_pub = self.create_publisher(
             DiagnosticStatus, 'plant_description', LATCHED)
@@ -192,11 +204,22 @@ class ServoPlantNode(Node):
             publish(messages.event_cdr(pending.popleft(), origin))
 
     def _publish_sample(self, ns: int) -> None:
-        self._advance(ns, budgeted=True)
+        """The sample at ``ns``, then the events up to it (samples first: they are the
+        real-time output; a subscriber busy with events would receive them late)."""
         plant = self._plant
+        t = self._seconds(ns)
+        if t > plant.time:
+            plant.run_until(t)
+        if ns <= self._last_sample_ns:  # a tick held back by a backlog at the same instant
+            self._publish_events(budgeted=True)
+            return
+        self._last_sample_ns = ns
         state = plant.state
-        self._joint_pub.publish(messages.fill_joint_state(
-            self._joint_msg, state, ns, plant.drive(), plant.friction()))
+        sec, nanosec = divmod(ns, _NS)
+        self._joint_pub.publish(self._joint_encoder.encode(
+            sec, nanosec, (state.motor_angle, state.load_angle),
+            (state.motor_velocity, state.load_velocity), (plant.drive(), plant.friction())))
+        self._publish_events(budgeted=True)
 
     def _catch_up_grid(self, now: int) -> None:
         """publish_clock mode: every grid sample up to ``now``."""
@@ -206,11 +229,20 @@ class ServoPlantNode(Node):
 
     # --- callbacks --------------------------------------------------------------------------
     def _on_tick(self) -> None:
+        tick_wall = wall.monotonic()
+        start = wall.perf_counter()
+        self._deadline = start + _EVENT_SHARE * self._tick_s
+        inputs_deadline = start + _INPUT_SHARE * self._tick_s
+        early = self._now_ns() if self._origin_ns is not None else None
+        if early is not None:
+            # Apply the commands before reading the sample's instant, so that little work is
+            # left between that instant and the publication (commands arriving in between wait
+            # for the next tick, as they must); a second take after the reading gets the rest.
+            self._take_inputs(early, inputs_deadline)
         now = self._now_ns()
         if now is None:
             self._reject_all_inputs()
             return
-        tick_wall = wall.monotonic()
         if self._last_tick_wall is not None:
             interval = tick_wall - self._last_tick_wall
             self._max_interval = max(self._max_interval, interval)
@@ -219,15 +251,16 @@ class ServoPlantNode(Node):
                 self._stats['late_ticks'] += 1
         self._last_tick_wall = tick_wall
         self._stats['ticks'] += 1
-        self._deadline = wall.perf_counter() + _EVENT_SHARE * self._tick_s
-        self._take_inputs(now)
+        complete = self._take_inputs(now, inputs_deadline)
+        if complete < now:
+            self._stats['lagging_samples'] += 1
         if self._owns_time:
-            self._catch_up_grid(now)
-            self._advance(now, budgeted=True)
+            self._catch_up_grid(complete)
+            self._advance(complete, budgeted=True)
             assert self._clock_pub is not None
-            self._clock_pub.publish(ClockMsg(clock=messages.stamp(now)))
+            self._clock_pub.publish(ClockMsg(clock=messages.stamp(complete)))
         else:
-            self._publish_sample(now)
+            self._publish_sample(complete)
 
     def _on_poll(self) -> None:
         """Commands (and their events) between ticks: see ``_POLL_S``."""
@@ -235,38 +268,53 @@ class ServoPlantNode(Node):
         if now is None:
             self._reject_all_inputs()
             return
-        self._deadline = wall.perf_counter() + _EVENT_SHARE * _POLL_S
-        self._take_inputs(now)
+        start = wall.perf_counter()
+        self._deadline = start + _EVENT_SHARE * _POLL_S
+        self._take_inputs(now, start + _INPUT_SHARE * _POLL_S)
         self._publish_events(budgeted=True)
 
-    def _take_inputs(self, now: int) -> None:
+    def _take_inputs(self, now: int, deadline: float | None = None) -> int:
         """Apply every input_angle message that arrived up to ``now``, each at the instant it
         arrived, in arrival order; later ones wait for the next call. The middleware stamps
         arrivals on the system clock; they map to the node clock through a reading of both
         (exact with the system clock; with use_sim_time, where wall delays do not map, an
-        input counts as arriving at the time it is taken)."""
-        taken = self._intake.take()
-        if taken:
-            if self._owns_time:
-                scale = self._time_scale
-            else:
-                clock = self.get_clock()
-                simulated = isinstance(clock, ROSClock) and clock.ros_time_is_active
-                scale = 0.0 if simulated else 1.0
-            reference, wall_now = self._now_ns(), wall.time_ns()
-            assert reference is not None
-            self._arrived.extend(
-                (data, reference - round(max(wall_now - received, 0) * scale))
-                for data, received in taken)
-        if not self._arrived:
-            return
+        input counts as arriving at the time it is taken).
+
+        Returns the instant up to which the state is complete: ``now``, or, if the
+        ``deadline`` (``time.perf_counter``) passes with due inputs left (a backlog after a
+        burst or a stall), the instant just before the first of them: a tick then samples
+        there, exact but late, instead of stalling until the backlog is gone."""
+        self._collect_inputs()
+        arrived = self._arrived
+        if not arrived:
+            return now
         assert self._origin_ns is not None
         earliest = self._origin_ns + math.ceil(self._plant.time * _NS)
-        arrived = self._arrived
         while arrived and arrived[0][1] <= now:
+            if deadline is not None and wall.perf_counter() > deadline:
+                return min(now, max(earliest, arrived[0][1] - 1))
             data, at = arrived.popleft()
             earliest = max(at, earliest)
             self._apply_input(data, earliest)
+        return now
+
+    def _collect_inputs(self) -> None:
+        """Take what the middleware holds and queue it with arrival instants on the node
+        clock (see ``_take_inputs``)."""
+        taken = self._intake.take()
+        if not taken:
+            return
+        if self._owns_time:
+            scale = self._time_scale
+        else:
+            clock = self.get_clock()
+            simulated = isinstance(clock, ROSClock) and clock.ros_time_is_active
+            scale = 0.0 if simulated else 1.0
+        reference, wall_now = self._now_ns(), wall.time_ns()
+        assert reference is not None  # callers have a valid clock
+        self._arrived.extend(
+            (data, reference - round(max(wall_now - received, 0) * scale))
+            for data, received in taken)
 
     def _apply_input(self, data: bytes, ns: int) -> None:
         """One serialised std_msgs/Float64 command, effective at ``ns``; its events are queued
@@ -390,12 +438,15 @@ class ServoPlantNode(Node):
             message=message, values=messages.key_values({
                 'sim_time': state.time, 'time_since_last_sample': sim_now - state.time,
                 'ticks': str(stats['ticks']), 'late_ticks': str(stats['late_ticks']),
-                'max_tick_interval_ms': 1e3 * self._max_interval,
+                'max_tick_interval_ms': 1e3 * self._max_interval,  # since the last report
                 'inputs_accepted': str(stats['accepted']),
                 'inputs_rejected': str(stats['rejected']),
                 'events_pending': str(len(self._pending)),
+                'inputs_pending': str(len(self._arrived)),
+                'lagging_samples': str(stats['lagging_samples']),
                 'real_time_factor': factor, 'motor_mode': state.motor_mode.value,
                 'coupling': state.coupling.value, 'parameter_set': str(self._parameter_set)}))
+        self._max_interval = 0.0
         array = DiagnosticArray(status=[status])
         array.header.stamp = messages.stamp(now)
         self._diag_pub.publish(array)

@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 import struct
 
-__all__ = ['encode_diagnostic_status']
+__all__ = ['encode_diagnostic_status', 'JointStateEncoder']
 
 _HEADER = b'\x00\x01\x00\x00'  # CDR_LE, no options
 _U32 = struct.Struct('<I')
@@ -46,6 +46,52 @@ def encode_diagnostic_status(
         out += data
         out += b'\x00'
     return bytes(out)
+
+
+class JointStateEncoder:
+    """Serialise ``sensor_msgs/msg/JointState`` messages with fixed joint names and frame_id,
+    and arrays as long as the names, to the bytes rclpy's serialiser gives (up to padding).
+
+    The layout is then the same for every message: one ``struct.Struct`` packs the stamp and
+    the three arrays (~10x faster than filling a message object and serialising it)."""
+
+    def __init__(self, names: Sequence[str], frame_id: str = '') -> None:
+        count = len(names)
+        layout = ['<iI']  # header.stamp: int32 sec, uint32 nanosec (offset 0)
+        size = 8
+        prefix = bytearray()
+
+        def text(value: str) -> None:
+            nonlocal size
+            pad = _PAD[size & 3]
+            data = value.encode()
+            prefix.extend(pad + _U32.pack(len(data) + 1) + data + b'\x00')
+            size += len(pad) + 5 + len(data)
+
+        text(frame_id)
+        pad = _PAD[size & 3]
+        prefix.extend(pad + _U32.pack(count))
+        size += len(pad) + 4
+        for name in names:
+            text(name)
+        layout.append(f'{len(prefix)}s')
+        for _ in range(3):  # position, velocity, effort: uint32 count, then 8-aligned doubles
+            pad4 = (-size) % 4
+            size += pad4 + 4
+            pad8 = (-size) % 8
+            layout.append(f'{pad4}xI{pad8}x{count}d')
+            size += pad8 + 8 * count
+        self._struct = struct.Struct(''.join(layout))
+        self._prefix = bytes(prefix)
+        self._count = count
+
+    def encode(self, sec: int, nanosec: int, position: Sequence[float],
+               velocity: Sequence[float], effort: Sequence[float]) -> bytes:
+        n = self._count
+        if not len(position) == len(velocity) == len(effort) == n:
+            raise ValueError(f'JointState arrays must have {n} values each')
+        return _HEADER + self._struct.pack(
+            sec, nanosec, self._prefix, n, *position, n, *velocity, n, *effort)
 
 
 _FIXED: dict[str, bytes] = {}

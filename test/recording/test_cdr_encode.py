@@ -1,4 +1,4 @@
-"""The fast DiagnosticStatus encoder against rclpy's serialiser and rosbags' reader."""
+"""The fast CDR encoders against rclpy's serialiser and rosbags' reader."""
 
 from __future__ import annotations
 
@@ -8,11 +8,12 @@ from hypothesis import strategies as st
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.typesys.store import Typestore
+from sensor_msgs.msg import JointState
 
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Plant, PlantState
 from servo_backlash.nodes import messages
-from servo_backlash.recording.cdr_encode import encode_diagnostic_status
+from servo_backlash.recording.cdr_encode import encode_diagnostic_status, JointStateEncoder
 
 # ROS 2 strings are NUL-terminated UTF-8: any code point but NUL and the surrogates.
 TEXT = st.text(st.characters(blacklist_categories=('Cs',), blacklist_characters='\x00'),
@@ -59,3 +60,36 @@ def test_event_bytes_equal_the_event_message(kind_of_run: str) -> None:
         status = messages.event_status(event, 1_700_000_000_123_456_789)
         assert deserialize_message(raw, DiagnosticStatus) == status
         assert messages.event_from_status(deserialize_message(raw, DiagnosticStatus)) == event
+
+
+NAME = st.text(st.characters(blacklist_categories=('Cs',), blacklist_characters='\x00'),
+               min_size=1, max_size=12)
+FLOAT = st.floats(allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(names=st.lists(NAME, min_size=1, max_size=4), frame_id=TEXT,
+       sec=st.integers(-2**31, 2**31 - 1), nanosec=st.integers(0, 999_999_999),
+       data=st.data())
+def test_joint_state_encoding_equals_rclpy_and_reads_back_with_rosbags(
+        typestore: Typestore, names: list[str], frame_id: str, sec: int, nanosec: int,
+        data: st.DataObject) -> None:
+    n = len(names)
+    arrays = [data.draw(st.lists(FLOAT, min_size=n, max_size=n)) for _ in range(3)]
+    ours = JointStateEncoder(names, frame_id).encode(sec, nanosec, *arrays)
+    expected = JointState(name=names, position=arrays[0], velocity=arrays[1], effort=arrays[2])
+    expected.header.frame_id = frame_id
+    expected.header.stamp.sec, expected.header.stamp.nanosec = sec, nanosec
+    assert len(ours) == len(bytes(serialize_message(expected)))
+    assert deserialize_message(ours, JointState) == expected
+    decoded = typestore.deserialize_cdr(ours, 'sensor_msgs/msg/JointState')
+    assert (decoded.header.stamp.sec, decoded.header.stamp.nanosec) == (sec, nanosec)
+    assert (decoded.header.frame_id, decoded.name) == (frame_id, names)
+    for got, want in zip((decoded.position, decoded.velocity, decoded.effort), arrays,
+                         strict=True):
+        assert got.tolist() == want
+
+
+def test_joint_state_arrays_must_match_the_names() -> None:
+    with pytest.raises(ValueError, match='2 values each'):
+        JointStateEncoder(['motor', 'load']).encode(0, 0, (1.0,), (1.0, 2.0), (1.0, 2.0))
