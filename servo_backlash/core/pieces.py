@@ -360,8 +360,10 @@ class ContactPiece(Piece):
         """e^{-ρτ}·(a·cos λτ + b·sin λτ) at τ = τ_B·i + δ_j (anchors every _BLOCK samples,
         offsets δ_j those of the first block, the grid being uniform) as P_i·U_j + Q_i·V_j:
         transcendentals only at the anchors and offsets, two products and a sum per sample.
-        The offsets of later blocks differ from δ_j by the rounding of the grid times (~ulp of
-        τ), so the samples agree with ``evaluate`` to a few ulp of the amplitude."""
+        The offsets of later blocks differ from δ_j by the rounding of the grid times (about
+        ulp(τ)), so the samples agree with ``evaluate`` to within rounding: a few ulp of
+        the amplitude near τ = 0, and λ·ulp(τ) relative far from it (2.5e-13 at τ = 1000 s
+        with λ = 1.4 rad/s), the same order as ``evaluate``'s own rounding of λτ."""
         x0, v0 = self.theta0 - self.equilibrium, self.omega0
         rho, wn2 = self._rho, self._natural_sq
         lam = math.sqrt(self._discriminant) * rho

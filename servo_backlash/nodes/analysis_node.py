@@ -95,7 +95,8 @@ class ServoAnalysisNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('servo_analysis', **kwargs)
-        self._warn_input = Throttled(self.get_logger(), 5.0)
+        self._warn_event = Throttled(self.get_logger(), 5.0)
+        self._warn_joints = Throttled(self.get_logger(), 5.0)
         try:
             declare_all(self, ANALYSIS_PARAMETERS)
         except Exception as error:
@@ -381,7 +382,7 @@ class ServoAnalysisNode(Node):
         try:
             event = messages.event_from_status(msg)
         except (KeyError, ValueError) as error:
-            self._warn_input.warning(f'ignored a malformed event: {error}')
+            self._warn_event.warning(f'ignored a malformed event: {error}')
             return
         self._publish(self._analyzer.on_event(event))
 
@@ -400,7 +401,7 @@ class ServoAnalysisNode(Node):
             motor = names.index(str(self._values['motor_joint']))
             load = names.index(str(self._values['load_joint']))
         except ValueError:
-            self._warn_input.warning(
+            self._warn_joints.warning(
                 f'joint_states lacks the joints {self._values["motor_joint"]!r} / '
                 f'{self._values["load_joint"]!r}')
             return

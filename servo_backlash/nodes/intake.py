@@ -18,6 +18,7 @@ the system time of the callback (correct, only slower).
 from __future__ import annotations
 
 from collections import deque
+import math
 import time
 from typing import Any
 
@@ -48,6 +49,7 @@ class CommandIntake:
     """
 
     def __init__(self, node: Node, msg_type: Any, topic: str, qos: QoSProfile) -> None:
+        self._node = node
         self._msg_type = msg_type
         self._handle: Any = None
         self._queue: deque[tuple[bytes, int]] = deque()
@@ -67,36 +69,51 @@ class CommandIntake:
     @property
     def topic(self) -> str:
         """The fully resolved topic name."""
-        handle = self._handle if self._handle is not None else self._subscription.handle
+        handle = self._live_handle()
         with handle:
             return str(handle.get_topic_name())
 
     def publisher_count(self) -> int:
-        handle = self._handle if self._handle is not None else self._subscription.handle
+        handle = self._live_handle()
         with handle:
             return int(handle.get_publisher_count())
+
+    def _live_handle(self) -> Any:
+        if self._handle is not None:
+            return self._handle
+        if self._subscription is not None:
+            return self._subscription.handle
+        raise RuntimeError('the command intake is destroyed')
 
     def _queue_message(self, data: bytes) -> None:
         self._queue.append((data, time.time_ns()))
 
-    def take(self) -> list[tuple[bytes, int]]:
-        """Every message received so far, oldest first: (serialised bytes, arrival instant
-        [ns since the epoch, system clock])."""
-        if self._handle is None:
-            taken = list(self._queue)
-            self._queue.clear()
-            return taken
+    def take(self, max_count: int | None = None) -> list[tuple[bytes, int]]:
+        """The messages received so far (at most ``max_count``), oldest first: (serialised
+        bytes, arrival instant [ns since the epoch, system clock; 0 if the middleware gave
+        none])."""
+        limit = math.inf if max_count is None else max_count
         out: list[tuple[bytes, int]] = []
+        if self._handle is None:
+            queue = self._queue
+            while queue and len(out) < limit:
+                out.append(queue.popleft())
+            return out
         handle, msg_type = self._handle, self._msg_type
         with handle:
-            while True:
+            while len(out) < limit:
                 result = handle.take_message(msg_type, True)
                 if result is None:
-                    return out
+                    break
                 data, info = result
-                out.append((data, int(info['received_timestamp'])))
+                out.append((data, int(info.get('received_timestamp') or 0)))
+        return out
 
     def destroy(self) -> None:
+        """Destroy the subscription (idempotent)."""
         if self._handle is not None:
             self._handle.destroy_when_not_in_use()
             self._handle = None
+        if self._subscription is not None:
+            self._node.destroy_subscription(self._subscription)
+            self._subscription = None

@@ -5,12 +5,16 @@ The node never changes the physics; it only translates: parameters -> ``PlantPar
 ``Plant.run_until(now)`` and one ``joint_states`` sample, core events -> ``events`` messages.
 
 Commands: ``CommandIntake`` (intake.py) keeps the input_angle subscription out of the executor;
-each tick takes every message received so far and applies each at its arrival instant (the
-middleware's reception time, mapped to the node clock), before the sample at ``now``. When ticks
-are further apart than 2 ms, or follow /clock, a steady 2 ms poll takes them too. Events are
-published oldest first, CDR-encoded directly, after the tick's sample; a tick spends at most
-half its period on them, so during a burst of commands they queue (``events_pending``) instead
-of delaying the samples.
+each tick takes the messages received so far (up to 4096 at a time) and applies each at its
+arrival instant (the middleware's reception time, mapped to the node clock; with use_sim_time
+the instant it is taken), before the sample at ``now``. When ticks are further apart than 2 ms,
+or follow /clock, a steady 2 ms poll takes them too. A tick spends at most 60 % of its period on
+commands: with a backlog left (a burst, a stall) it publishes an exact sample at the instant
+just before the first command left (``lagging_samples``, ``max_sample_lag_ms``) rather than
+stall. Events are published oldest first, CDR-encoded directly, after the tick's sample, within
+half the period (a fifth after the commands when those took more), so during a burst they queue
+(``events_pending``) instead of delaying the samples. At shutdown the node applies what has
+arrived and publishes every queued event.
 
 Time: the core's time is seconds since a time origin (the first valid clock reading), computed
 from integer nanoseconds as ``(now_ns - origin_ns) * 1e-9``, so late ticks lose no accuracy and
@@ -18,7 +22,8 @@ the simulation never drifts from the clock. With ``publish_clock`` the plant own
 publishes /clock, runs ``time_scale`` times faster than real time and publishes its samples on a
 fixed grid of 1/publish_rate simulated seconds.
 
-Pacing: one sample per timer tick, stamped with the tick's clock reading; a tick delayed by
+Pacing: one sample per timer tick, stamped with the tick's clock reading (or, with a backlog of
+commands, the earlier instant up to which they are applied); a tick delayed by
 more than a period (the process not scheduled) is not repeated: rcl timers skip missed periods,
 so the next sample simply covers the longer interval (``late_ticks`` in /diagnostics counts
 intervals over 1.5 periods). The node spins rclpy's EventsExecutor when the installed rclpy has
@@ -62,8 +67,13 @@ __all__ = ['ServoPlantNode', 'StartupError', 'main', 'run']
 _NS = 1_000_000_000
 _LE_DOUBLE, _BE_DOUBLE = struct.Struct('<d'), struct.Struct('>d')
 _SPECS = {spec.name: spec for spec in PLANT_PARAMETERS}
-_EVENT_SHARE = 0.1  # of a tick period: the time a tick may spend on queued events
-_INPUT_SHARE = 0.6  # of a tick period: the time a tick may spend on queued commands
+# Shares of a tick period: for queued commands, then for queued events (when the commands took
+# most of the tick: a fifth after them, up to 80 % of the period in all).
+_INPUT_SHARE = 0.6
+_EVENT_SHARE = 0.5
+_BUSY_EVENT_SHARE = 0.2
+_TICK_SHARE = 0.8
+_TAKE_LIMIT = 4096  # commands taken into the node at a time (the rest wait in the middleware)
 _POLL_S = 0.002  # longest wait [s of wall time] of a command for a tick, else it is polled
 _PHYSICS = tuple(spec.name for spec in PLANT_PHYSICS)
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -75,7 +85,7 @@ LATCHED = QoSProfile(
 
 def _float64_from_cdr(data: bytes) -> float | None:
     """The value of a CDR-serialised std_msgs/msg/Float64 (None if malformed)."""
-    if len(data) < 12 or data[1] not in (0, 1):
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
         return None
     return float((_LE_DOUBLE if data[1] else _BE_DOUBLE).unpack_from(data, 4)[0])
 
@@ -122,7 +132,9 @@ class ServoPlantNode(Node):
         self._pending: deque[Event] = deque()  # events not yet published, in order
         self._arrived: deque[tuple[bytes, int]] = deque()  # inputs taken, not yet due (ns)
         self._stats = {
-            'ticks': 0, 'late_ticks': 0, 'accepted': 0, 'rejected': 0, 'lagging_samples': 0}
+            'ticks': 0, 'late_ticks': 0, 'samples': 0, 'accepted': 0, 'rejected': 0,
+            'lagging_samples': 0}
+        self._max_lag = 0.0  # largest now - sample instant since the last report [s]
         self._last_tick_wall: float | None = None
         self._tick_s = 0.0  # timer period [s of wall time]
         self._deadline = 0.0  # perf_counter until which this tick may publish queued events
@@ -141,7 +153,9 @@ class ServoPlantNode(Node):
         self._clock_pub = (
             self.create_publisher(ClockMsg, '/clock', RELIABLE) if self._owns_time else None)
         self._intake = CommandIntake(self, Float64, 'input_angle', COMMANDS)
+        self._warn_malformed = Throttled(self.get_logger(), 1.0)
         self._warn_input = Throttled(self.get_logger(), 1.0)
+        self._warn_clock = Throttled(self.get_logger(), 1.0)
         self.create_service(Trigger, 'reset', self._on_reset)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -214,6 +228,7 @@ class ServoPlantNode(Node):
             self._publish_events(budgeted=True)
             return
         self._last_sample_ns = ns
+        self._stats['samples'] += 1
         state = plant.state
         sec, nanosec = divmod(ns, _NS)
         self._joint_pub.publish(self._joint_encoder.encode(
@@ -231,7 +246,7 @@ class ServoPlantNode(Node):
     def _on_tick(self) -> None:
         tick_wall = wall.monotonic()
         start = wall.perf_counter()
-        self._deadline = start + _EVENT_SHARE * self._tick_s
+        self._deadline = start + _BUSY_EVENT_SHARE * self._tick_s  # while taking commands
         inputs_deadline = start + _INPUT_SHARE * self._tick_s
         early = self._now_ns() if self._origin_ns is not None else None
         if early is not None:
@@ -254,6 +269,11 @@ class ServoPlantNode(Node):
         complete = self._take_inputs(now, inputs_deadline)
         if complete < now:
             self._stats['lagging_samples'] += 1
+            self._max_lag = max(self._max_lag, (now - complete) / _NS)
+        # Events: half the period when the commands left time, else a fifth after them.
+        spent = wall.perf_counter()
+        self._deadline = max(start + _EVENT_SHARE * self._tick_s, min(
+            spent + _BUSY_EVENT_SHARE * self._tick_s, start + _TICK_SHARE * self._tick_s))
         if self._owns_time:
             self._catch_up_grid(complete)
             self._advance(complete, budgeted=True)
@@ -284,10 +304,14 @@ class ServoPlantNode(Node):
         ``deadline`` (``time.perf_counter``) passes with due inputs left (a backlog after a
         burst or a stall), the instant just before the first of them: a tick then samples
         there, exact but late, instead of stalling until the backlog is gone."""
-        self._collect_inputs()
+        emptied = self._collect_inputs(None if deadline is None else _TAKE_LIMIT)
         arrived = self._arrived
         if not arrived:
             return now
+        if not emptied:
+            # More wait in the middleware, arrived after the last one taken: the state is
+            # complete only up to that one.
+            now = min(now, arrived[-1][1])
         assert self._origin_ns is not None
         earliest = self._origin_ns + math.ceil(self._plant.time * _NS)
         while arrived and arrived[0][1] <= now:
@@ -298,12 +322,16 @@ class ServoPlantNode(Node):
             self._apply_input(data, earliest)
         return now
 
-    def _collect_inputs(self) -> None:
-        """Take what the middleware holds and queue it with arrival instants on the node
-        clock (see ``_take_inputs``)."""
-        taken = self._intake.take()
+    def _collect_inputs(self, limit: int | None = None) -> bool:
+        """Take what the middleware holds (``limit``: until ``_arrived`` holds that many) and
+        queue it with arrival instants on the node clock (see ``_take_inputs``); True if the
+        middleware is left empty."""
+        room = None if limit is None else max(limit - len(self._arrived), 0)
+        if room == 0:
+            return False
+        taken = self._intake.take(room)
         if not taken:
-            return
+            return True
         if self._owns_time:
             scale = self._time_scale
         else:
@@ -313,8 +341,10 @@ class ServoPlantNode(Node):
         reference, wall_now = self._now_ns(), wall.time_ns()
         assert reference is not None  # callers have a valid clock
         self._arrived.extend(
-            (data, reference - round(max(wall_now - received, 0) * scale))
+            (data, reference - round(max(wall_now - (
+                received if 0 < received <= wall_now else wall_now), 0) * scale))
             for data, received in taken)
+        return room is None or len(taken) < room
 
     def _apply_input(self, data: bytes, ns: int) -> None:
         """One serialised std_msgs/Float64 command, effective at ``ns``; its events are queued
@@ -322,7 +352,7 @@ class ServoPlantNode(Node):
         value = _float64_from_cdr(data)
         if value is None:
             self._stats['rejected'] += 1
-            self._warn_input.warning(
+            self._warn_malformed.warning(
                 f'rejected input_angle: {len(data)} bytes are not a serialised '
                 'std_msgs/msg/Float64')
             return
@@ -347,7 +377,7 @@ class ServoPlantNode(Node):
         taken = self._intake.take()
         if taken:
             self._stats['rejected'] += len(taken)
-            self._warn_input.warning(
+            self._warn_clock.warning(
                 f'rejected {len(taken)} input_angle message(s): the clock is not valid yet '
                 '(use_sim_time without /clock)')
 
@@ -359,6 +389,10 @@ class ServoPlantNode(Node):
         self._advance(now)
 
     def destroy_node(self) -> None:
+        """Apply the inputs received and publish the events queued, then destroy."""
+        now = self._now_ns()
+        if now is not None:
+            self._sync(now)
         self._intake.destroy()
         super().destroy_node()
 
@@ -399,14 +433,16 @@ class ServoPlantNode(Node):
 
     def _apply_parameters(self, parameters: Sequence[Parameter]) -> None:
         names = {parameter.name for parameter in parameters}
+        if not names & {'input_limit', *_PHYSICS}:
+            return
+        now = self._now_ns()
+        if now is not None:
+            self._sync(now)  # inputs that arrived before the change, judged by the old limit
         if 'input_limit' in names:
             self._input_limit = float(self.get_parameter('input_limit').value)
         if not names & set(_PHYSICS):
             return
         params = physics_from(values_of(self, PLANT_PHYSICS))
-        now = self._now_ns()
-        if now is not None:
-            self._sync(now)
         self._plant.set_params(params)
         self._parameter_set += 1
         if now is not None:
@@ -443,10 +479,12 @@ class ServoPlantNode(Node):
                 'inputs_rejected': str(stats['rejected']),
                 'events_pending': str(len(self._pending)),
                 'inputs_pending': str(len(self._arrived)),
+                'samples': str(stats['samples']),
                 'lagging_samples': str(stats['lagging_samples']),
+                'max_sample_lag_ms': 1e3 * self._max_lag,  # since the last report
                 'real_time_factor': factor, 'motor_mode': state.motor_mode.value,
                 'coupling': state.coupling.value, 'parameter_set': str(self._parameter_set)}))
-        self._max_interval = 0.0
+        self._max_interval = self._max_lag = 0.0
         array = DiagnosticArray(status=[status])
         array.header.stamp = messages.stamp(now)
         self._diag_pub.publish(array)

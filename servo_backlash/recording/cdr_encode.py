@@ -4,8 +4,9 @@ rclpy builds a Python message object and converts it field by field before it se
 ``diagnostic_msgs/DiagnosticStatus`` with eight key/values that costs ~50 us, which a burst of
 commands (one exact ``input_change`` event each, at 10 kHz) cannot afford. ``publish`` also
 takes the serialised bytes: these encoders produce exactly what rclpy's serialiser produces
-(little-endian plain CDR, XCDR1), ~10x faster. A test holds them byte-equal to
-``rclpy.serialization.serialize_message`` and decodes them with rosbags.
+(little-endian plain CDR, XCDR1), ~10x faster. Tests hold them to the same length as
+``rclpy.serialization.serialize_message``'s output (which differs only in its uninitialised
+padding bytes) and decode them to the same message with rclpy and with rosbags.
 """
 
 from __future__ import annotations
@@ -32,9 +33,9 @@ def encode_diagnostic_status(
     pads, pack, fixed = _PAD, _U32.pack, _fixed_string
     out = bytearray(_HEADER)
     out.append(level)
-    for text in (name, message, hardware_id):
+    for text, repeats in ((name, True), (message, False), (hardware_id, True)):
         out += pads[len(out) & 3]
-        out += fixed(text)
+        out += fixed(text) if repeats else _string(text)
     out += pads[len(out) & 3]
     out += pack(len(values))
     for key, value in values:
@@ -94,6 +95,12 @@ class JointStateEncoder:
             sec, nanosec, self._prefix, n, *position, n, *velocity, n, *effort)
 
 
+def _string(text: str) -> bytes:
+    """A CDR string without its alignment: uint32 length with the NUL, bytes, NUL."""
+    data = text.encode()
+    return _U32.pack(len(data) + 1) + data + b'\x00'
+
+
 _FIXED: dict[str, bytes] = {}
 _FIXED_LIMIT = 512
 
@@ -103,8 +110,7 @@ def _fixed_string(text: str) -> bytes:
     names and keys repeat in every message."""
     encoded = _FIXED.get(text)
     if encoded is None:
-        data = text.encode()
-        encoded = _U32.pack(len(data) + 1) + data + b'\x00'
+        encoded = _string(text)
         if len(_FIXED) < _FIXED_LIMIT:
             _FIXED[text] = encoded
     return encoded

@@ -81,3 +81,19 @@ def test_sample_into_equals_sample() -> None:
     plant.sample_into(times, *columns, uniform=True)
     for got, want in zip(columns, plant.sample(times), strict=True):
         assert np.max(np.abs(got - want)) <= 1e-13
+
+
+def test_fill_far_from_the_piece_start_keeps_to_the_rounding_of_the_grid() -> None:
+    """A lightly damped piece sampled 1000 s after its start: the block offsets differ from
+    the grid's by ulp(τ), so the bound is λ·ulp(τ) of the amplitude (evaluate's own order)."""
+    piece = ContactPiece(0.0, 3.0, 0.5, 1, velocity_constant=100.0, time_constant=50.0,
+                         equilibrium=1.0)
+    tau = np.arange(1_000_000, 1_040_001, dtype=float) / 1000.0
+    theta, omega = np.empty(tau.size), np.empty(tau.size)
+    piece.fill(tau, theta, omega, uniform=True)
+    expected_theta, expected_omega = piece.evaluate(tau)
+    lam = math.sqrt(4.0 * 100.0 * 50.0 - 1.0) / (2.0 * 50.0)
+    bound = 8.0 * lam * math.ulp(float(tau[-1]))
+    for got, want, about in ((theta, expected_theta, 1.0), (omega, expected_omega, 0.0)):
+        amplitude = float(np.max(np.abs(np.asarray(want) - about)))
+        assert float(np.max(np.abs(got - want))) <= bound * amplitude + 1e-15 * abs(about)

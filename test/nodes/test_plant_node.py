@@ -369,6 +369,24 @@ def test_namespace_remap_moves_topics_and_services(
     assert response.success
 
 
+def test_sensor_data_qos_publishes_best_effort_samples(
+        plant_node: StartNode, make_listener: MakeListener) -> None:
+    from rclpy.qos import qos_profile_sensor_data, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    with plant_node('-p', 'joint_states_qos:=sensor_data') as process:
+        listener = make_listener('', process)
+        listener.wait_ready(samples=False)  # its reliable subscription cannot match
+        received: list[JointState] = []
+        listener.node.create_subscription(
+            JointState, '/joint_states', received.append, qos_profile_sensor_data)
+        listener.wait_for(lambda: len(received) >= 10, 'best-effort samples')
+        infos = listener.node.get_publishers_info_by_topic('/joint_states')
+    assert [info.qos_profile.reliability for info in infos] == [ReliabilityPolicy.BEST_EFFORT]
+    assert listener.samples == []
+    assert all(list(msg.name) == ['motor', 'load'] for msg in received)
+
+
 def test_use_sim_time_stamps_follow_the_clock(
         plant_node: StartNode, make_listener: MakeListener) -> None:
     base = 1000 * NS  # far from the wall clock's ~1.7e18 ns

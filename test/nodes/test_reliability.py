@@ -113,15 +113,24 @@ def test_input_bursts(plant_node: Any, make_listener: Any, burst_rate: float, se
         after = listener.wait_for_diagnostics(
             lambda d: float(d['sim_time']) >= end_s, 'a report after the burst')
         first = before[-1] if before else listener.diagnostics[0]
-        ticks = int(after['ticks']) - int(first['ticks'])
+        # Samples the plant published (a tick held back at the same instant publishes none).
+        ticks = int(after['samples']) - int(first['samples'])
         expected = (float(after['sim_time']) - float(first['sim_time'])) * RATE
-        print(f'burst of {count} inputs at {burst_rate:g} Hz in {elapsed:.2f} s: {ticks} ticks '
+        print(f'burst of {count} inputs at {burst_rate:g} Hz in {elapsed:.2f} s: {ticks} samples '
               f'of {expected:.0f} ({100 * ticks / expected:.1f} %)')
-        longest = max(float(d['max_tick_interval_ms']) for d in list(listener.diagnostics)
-                      if start_s <= float(d['sim_time']) <= float(after['sim_time']) + 1.0)
+        window = [d for d in list(listener.diagnostics)
+                  if start_s <= float(d['sim_time']) <= float(after['sim_time']) + 1.0]
+        longest = max(float(d['max_tick_interval_ms']) for d in window)
+        lag = max(float(d['max_sample_lag_ms']) for d in window)
         print(f'longest tick interval {longest:.1f} ms, lagging samples '
-              f'{int(after["lagging_samples"]) - int(first["lagging_samples"])}')
-        assert longest < 250.0
+              f'{int(after["lagging_samples"]) - int(first["lagging_samples"])}, longest lag '
+              f'{lag:.1f} ms')
+        assert longest < 250.0 and lag < 250.0  # publishing never stalled
+        drained = listener.wait_for_diagnostics(
+            lambda d: float(d['sim_time']) >= end_s and d['events_pending'] == '0'
+            and d['inputs_pending'] == '0',
+            'the queued events published after the burst')
+        assert int(drained['inputs_accepted']) == count - sent_bad
         assert ticks >= least_ticks * expected
         assert all_finite(list(listener.samples))
 

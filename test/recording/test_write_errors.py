@@ -60,7 +60,10 @@ class Device:
 
 
 def _record_until_failure(path: Path, **device: object) -> tuple[McapRecorder, RecordingError]:
-    recorder = McapRecorder(path, chunk_size=4_000,
+    # clock fixed: chunks close by size only, so where the device fills up is reproducible
+    # (with the wall clock a flush interval could end a chunk just short of the capacity,
+    # leaving no room for the closing tail).
+    recorder = McapRecorder(path, chunk_size=4_000, clock=lambda: 0.0,
                             opener=lambda p: cast(BinaryIO, Device(p, **device)))
     recorder.add_channel('/joint_states', 'sensor_msgs/msg/JointState')
     with pytest.raises(RecordingError) as caught:
