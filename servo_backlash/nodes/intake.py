@@ -5,7 +5,8 @@ EventsExecutor that costs ~40 us of CPU per message, so a 10 kHz burst of comman
 half a core before the plant does any physics, and the timer ticks queue behind the messages.
 ``CommandIntake`` instead keeps its subscription out of the executor (a subscription of the
 node, so names, remapping and the graph are as usual) and the plant takes everything received
-so far at each tick: ~18 us per message. Every message comes with the instant the middleware
+so far at each tick: ~9 us per message in the node's thread, ~18 us of CPU with the
+middleware's own threads. Every message comes with the instant the middleware
 received it (``received_timestamp``, system clock), so an input still takes effect exactly when
 it arrived, not when it was taken.
 
@@ -56,7 +57,8 @@ class CommandIntake:
         self._subscription: Any = None
         try:
             self._handle = _bind_subscription(node, msg_type, topic, qos)
-        except (ImportError, AttributeError, TypeError):
+        except (ImportError, AttributeError, TypeError, ValueError):
+            # ValueError: a bad topic name; create_subscription then says what is wrong.
             self._handle = None
             self._subscription = node.create_subscription(
                 msg_type, topic, self._queue_message, qos, raw=True)
