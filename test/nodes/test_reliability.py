@@ -55,11 +55,12 @@ def test_garbage_inputs_are_rejected_and_counted(
         assert all_finite(list(listener.samples))
 
 
-# Ticks kept during a burst depend on the VM as much as on the plant: with 0-18 % of the CPU
-# stolen by the hypervisor, 10 kHz for 10 s kept 63-96 % (2 s: 88-92 %; 2 kHz: 84-99 %). The CI
-# cases hold what no steal breaks: every count exact, nothing non-finite, publishing never
-# stalled (no tick interval over 0.25 s; before the batched intake a 10 kHz burst stopped the
-# ticks for seconds) and >= 75 % of the ticks; the soak case asks the 90 % of the issue.
+# Ticks kept during a burst depend on the VM as much as on the plant: measured 97-99 % when
+# quiet, 83-93 % while the hypervisor stole 18 % of the CPU. The CI cases hold what no steal
+# breaks: every count exact, nothing non-finite, publishing never stalled (no tick interval and
+# no sample lag over 0.25 s; before the batched intake a 10 kHz burst stopped the ticks for
+# seconds), the queues drained afterwards, and >= 75 % of the ticks with a sample; the soak
+# case asks the 90 % of the issue.
 @pytest.mark.parametrize(('burst_rate', 'seconds', 'least_ticks'), [
     (2000.0, BURST_SECONDS, 0.75),
     (10_000.0, BURST_SECONDS, 0.75),
@@ -105,8 +106,8 @@ def test_input_bursts(plant_node: Any, make_listener: Any, burst_rate: float, se
         final = next(d for d in list(listener.diagnostics) if processed(d) >= count)
         assert int(final['inputs_rejected']) == sent_bad
         assert int(final['inputs_accepted']) == count - sent_bad
-        # Ticks from the plant's own counter (the listener shares this process with the
-        # busy sender, so what it receives is no measure of the plant).
+        # Counted by the plant (the listener shares this process with the busy sender, so
+        # what it receives is no measure of the plant).
         origin = listener.descriptions[-1].time_origin_ns
         start_s, end_s = (start_ns - origin) * 1e-9, (end_ns - origin) * 1e-9
         before = [d for d in list(listener.diagnostics) if float(d['sim_time']) <= start_s]
