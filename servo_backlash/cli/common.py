@@ -12,7 +12,7 @@ from typing import Any
 from servo_backlash.core.params import PlantParams
 
 __all__ = [
-    'finite_float', 'positive_float', 'nonnegative_float', 'positive_int',
+    'finite_float', 'bounded_float', 'positive_float', 'nonnegative_float', 'positive_int',
     'add_plant_arguments', 'plant_params_from_args', 'print_json',
 ]
 
@@ -28,7 +28,8 @@ def finite_float(text: str) -> float:
     return value
 
 
-def _bounded(test: Callable[[float], bool], what: str) -> Callable[[str], float]:
+def bounded_float(test: Callable[[float], bool], what: str) -> Callable[[str], float]:
+    """argparse type: a finite number passing ``test``; ``what`` completes "must be ..."."""
     def parse(text: str) -> float:
         value = finite_float(text)
         if not test(value):
@@ -38,8 +39,8 @@ def _bounded(test: Callable[[float], bool], what: str) -> Callable[[str], float]
     return parse
 
 
-positive_float = _bounded(lambda v: v > 0.0, '> 0')
-nonnegative_float = _bounded(lambda v: v >= 0.0, '>= 0')
+positive_float = bounded_float(lambda v: v > 0.0, '> 0')
+nonnegative_float = bounded_float(lambda v: v >= 0.0, '>= 0')
 
 
 def positive_int(text: str) -> int:

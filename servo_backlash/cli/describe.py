@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Sequence
 from typing import Any
 
-from servo_backlash.cli.common import add_plant_arguments, plant_params_from_args, print_json
+from servo_backlash.cli.common import (
+    add_plant_arguments,
+    bounded_float,
+    plant_params_from_args,
+    print_json,
+)
 from servo_backlash.cli.main import CliError
 from servo_backlash.core.describing import describing_limit_cycles, resonance_peak
 from servo_backlash.core.limit_cycle import exact_limit_cycles
@@ -18,15 +22,9 @@ __all__ = ['register', 'command', 'describe', 'DEFAULT_N']
 DEFAULT_N = tuple(round(0.05 * k, 2) for k in range(1, 20))
 
 
-def normalised_backlash(text: str) -> float:
-    """argparse type: n = α/θ̂m in the open interval (0, 1)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
-    if not 0.0 < value < 1.0:
-        raise argparse.ArgumentTypeError(f'n = alpha/amplitude must be in (0, 1), got {text!r}')
-    return value
+# argparse type: n = α/θ̂m in the open interval (0, 1).
+normalised_backlash = bounded_float(
+    lambda v: 0.0 < v < 1.0, 'in (0, 1) (n = alpha/amplitude)')
 
 
 def register(subparsers: Any) -> None:

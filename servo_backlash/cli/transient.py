@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Sequence
-import math
 from typing import Any
 
-from servo_backlash.cli.common import add_plant_arguments, plant_params_from_args, print_json
+from servo_backlash.cli.common import (
+    add_plant_arguments,
+    bounded_float,
+    plant_params_from_args,
+    print_json,
+)
 from servo_backlash.cli.main import CliError
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.transient import half_cycle
@@ -15,15 +18,8 @@ from servo_backlash.core.transient import half_cycle
 __all__ = ['register', 'command', 'transient']
 
 
-def normalised_amplitude(text: str) -> float:
-    """argparse type: φ = θ̂m0/α, finite and > 1."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
-    if not (math.isfinite(value) and value > 1.0):
-        raise argparse.ArgumentTypeError(f'phi = peak/alpha must be finite and > 1, got {text!r}')
-    return value
+# argparse type: φ = θ̂m0/α, finite and > 1.
+normalised_amplitude = bounded_float(lambda v: v > 1.0, '> 1 (phi = peak/alpha)')
 
 
 def register(subparsers: Any) -> None:
