@@ -27,16 +27,14 @@ from typing import Any, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
-from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, SetParameters
 import rclpy
 from rclpy.client import Client
 from rclpy.context import Context
 from rclpy.experimental import EventsExecutor
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.task import Future
+from ros_calls import call_service, parameter_msgs
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 
@@ -156,11 +154,6 @@ class _Process:
 
     def __init__(self, name: str, alive: Callable[[], bool], stderr: Callable[[], str]) -> None:
         self.name, self.alive, self.stderr = name, alive, stderr
-
-
-def _parameter_msgs(parameters: Mapping[str, Any]) -> list[ParameterMsg]:
-    return [Parameter(name, value=value).to_parameter_msg()
-            for name, value in parameters.items()]
 
 
 def isolation_args(namespace: str) -> list[str]:
@@ -323,22 +316,16 @@ class Watcher:
 
     # --- services ---------------------------------------------------------------------------
     def call(self, client: Client, request: Any, timeout: float = WAIT_TIMEOUT_S) -> Any:
-        if not client.wait_for_service(timeout_sec=timeout):
-            pytest.fail(f'service {client.srv_name} not available after {timeout:g} s')
-        done = threading.Event()
-        future: Future = client.call_async(request)
-        future.add_done_callback(lambda _: done.set())
-        if not done.wait(timeout):
-            pytest.fail(f'no response from {client.srv_name} after {timeout:g} s')
-        return future.result()
+        """Call a service (spun by the background thread); its response."""
+        return call_service(client, request, timeout)
 
     def set_plant_parameters(self, parameters: Mapping[str, Any]) -> list[SetParametersResult]:
-        request = SetParameters.Request(parameters=_parameter_msgs(parameters))
+        request = SetParameters.Request(parameters=parameter_msgs(parameters))
         return list(self.call(self._plant_set, request).results)
 
     def set_analysis_parameters(
             self, parameters: Mapping[str, Any]) -> list[SetParametersResult]:
-        request = SetParameters.Request(parameters=_parameter_msgs(parameters))
+        request = SetParameters.Request(parameters=parameter_msgs(parameters))
         return list(self.call(self._analysis_set, request).results)
 
     def analysis_barrier(self) -> None:

@@ -29,20 +29,22 @@ from typing import Any, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
-from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 import rclpy
 from rclpy.client import Client
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from ros_calls import call_service, parameter_msgs  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 NODE_CODE = 'from servo_backlash.nodes.plant_node import main; main()'
@@ -192,11 +194,6 @@ def plant_node(ros_env: dict[str, str], tmp_path: Path) -> StartNode:
 
 def _values(status: DiagnosticStatus) -> dict[str, str]:
     return {item.key: item.value for item in status.values}
-
-
-def _parameter_msgs(parameters: dict[str, Any]) -> list[ParameterMsg]:
-    return [Parameter(name, value=value).to_parameter_msg()
-            for name, value in parameters.items()]
 
 
 class Listener:
@@ -355,24 +352,17 @@ class Listener:
 
     def call(self, client: Client, request: Any, timeout: float = WAIT_TIMEOUT_S) -> Any:
         """Call a service (spun by the background thread); its response."""
-        if not client.wait_for_service(timeout_sec=timeout):
-            pytest.fail(f'service {client.srv_name} not available after {timeout:g} s')
-        done = threading.Event()
-        future: Future = client.call_async(request)
-        future.add_done_callback(lambda _: done.set())
-        if not done.wait(timeout):
-            pytest.fail(f'no response from {client.srv_name} after {timeout:g} s')
-        return future.result()
+        return call_service(client, request, timeout)
 
     def reset(self) -> Any:
         return self.call(self._reset, Trigger.Request())
 
     def set_parameters(self, parameters: dict[str, Any]) -> list[SetParametersResult]:
-        request = SetParameters.Request(parameters=_parameter_msgs(parameters))
+        request = SetParameters.Request(parameters=parameter_msgs(parameters))
         return list(self.call(self._set, request).results)
 
     def set_parameters_atomically(self, parameters: dict[str, Any]) -> SetParametersResult:
-        request = SetParametersAtomically.Request(parameters=_parameter_msgs(parameters))
+        request = SetParametersAtomically.Request(parameters=parameter_msgs(parameters))
         return self.call(self._set_atomically, request).result
 
     def get_parameters(self, names: Sequence[str]) -> dict[str, Any]:
