@@ -23,10 +23,7 @@ import sys
 from typing import Any, TYPE_CHECKING
 import warnings
 
-from mcap.exceptions import EndOfFile
 from mcap.reader import make_reader
-from mcap.records import Message
-from mcap.stream_reader import StreamReader
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
@@ -34,6 +31,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 sys.path.insert(0, str(Path(__file__).parent))
+sys.path.insert(0, str(Path(__file__).parents[1] / 'recording'))
 
 from analysis_helpers import (  # noqa: E402
     AnalysisProcess,
@@ -49,6 +47,7 @@ from analysis_helpers import (  # noqa: E402
     values,
     Watcher,
 )
+from recording_samples import stream_messages  # noqa: E402
 
 from servo_backlash import __version__  # noqa: E402
 from servo_backlash.core.online import HalfCycleAnalyzer  # noqa: E402
@@ -442,19 +441,6 @@ def test_sigterm_mid_run_leaves_a_finished_file(
         summary = make_reader(stream).get_summary()
     assert summary is not None and summary.statistics is not None
     assert summary.statistics.message_count == sum(len(v) for v in decoded.values())
-
-
-def stream_messages(path: Path) -> list[Message]:
-    """The Message records mcap's StreamReader yields before the file ends."""
-    messages = []
-    with path.open('rb') as stream:
-        try:
-            for record in StreamReader(stream).records:
-                if isinstance(record, Message):
-                    messages.append(record)
-        except EndOfFile:
-            pass
-    return messages
 
 
 def test_sigkill_mid_run_leaves_a_prefix_that_recover_completes(

@@ -12,6 +12,9 @@ from dataclasses import dataclass
 import math
 from pathlib import Path
 
+from mcap.exceptions import EndOfFile
+from mcap.records import Message
+from mcap.stream_reader import StreamReader
 from rclpy.serialization import serialize_message
 
 T0_NS = 1_700_000_000_123_456_789
@@ -81,3 +84,17 @@ class Standard:
     path: Path
     samples: int
     inputs: int
+
+
+def stream_messages(path: Path) -> list[Message]:
+    """The Message records mcap's StreamReader yields before the file ends (an independent
+    reader; no summary needed)."""
+    messages = []
+    with path.open('rb') as stream:
+        try:
+            for record in StreamReader(stream).records:
+                if isinstance(record, Message):
+                    messages.append(record)
+        except EndOfFile:
+            pass
+    return messages

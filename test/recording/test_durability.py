@@ -13,11 +13,15 @@ import time
 
 from mcap.exceptions import EndOfFile
 from mcap.reader import make_reader
-from mcap.records import Message
-from mcap.stream_reader import StreamReader
 import numpy as np
 import pytest
-from recording_samples import joint_state_cdr, load_angle, log_time_ns, motor_angle
+from recording_samples import (
+    joint_state_cdr,
+    load_angle,
+    log_time_ns,
+    motor_angle,
+    stream_messages,
+)
 from rosbags.highlevel import AnyReader
 from rosbags.highlevel.anyreader import AnyReaderError
 
@@ -36,19 +40,6 @@ class FakeClock:
         return self.now
 
 
-def _messages_in_stream(path: Path) -> list[Message]:
-    """Messages mcap's StreamReader yields before the file ends (no summary needed)."""
-    messages = []
-    with path.open('rb') as stream:
-        try:
-            for record in StreamReader(stream).records:
-                if isinstance(record, Message):
-                    messages.append(record)
-        except EndOfFile:
-            pass
-    return messages
-
-
 def test_data_older_than_the_interval_is_on_disk(tmp_path: Path) -> None:
     clock = FakeClock()
     path = tmp_path / 'r.mcap'
@@ -58,17 +49,17 @@ def test_data_older_than_the_interval_is_on_disk(tmp_path: Path) -> None:
         clock.now = 0.1 * index
         recorder.write('j', joint_state_cdr(index), log_time_ns(index))
     assert recorder.messages_on_disk == 0
-    assert _messages_in_stream(path) == []
+    assert stream_messages(path) == []
     clock.now = 1.0
     recorder.write('j', joint_state_cdr(10), log_time_ns(10))
     assert recorder.messages_on_disk == recorder.messages_written == 11
-    assert [m.sequence for m in _messages_in_stream(path)] == list(range(11))
+    assert [m.sequence for m in stream_messages(path)] == list(range(11))
     recorder.write('j', joint_state_cdr(11), log_time_ns(11))
     assert not recorder.flush_if_due()  # interval not over
     clock.now = 2.5
     assert recorder.flush_if_due()
     assert not recorder.flush_if_due()  # nothing pending
-    assert len(_messages_in_stream(path)) == 12
+    assert len(stream_messages(path)) == 12
     recorder.finish()
     assert not recorder.flush_if_due()
 
@@ -83,7 +74,7 @@ def test_background_flush_covers_idle_periods(tmp_path: Path) -> None:
         while recorder.messages_on_disk < 5 and time.monotonic() < deadline:
             time.sleep(0.01)  # polling the condition, which the thread makes true
         assert recorder.messages_on_disk == 5
-        assert len(_messages_in_stream(path)) == 5
+        assert len(stream_messages(path)) == 5
     with AnyReader([path]) as reader:
         assert reader.message_count == 5
 
@@ -127,7 +118,7 @@ def killed_recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, in
 def test_everything_flushed_before_the_kill_is_readable(killed_recording: tuple[Path, int]
                                                         ) -> None:
     path, on_disk = killed_recording
-    streamed = _messages_in_stream(path)
+    streamed = stream_messages(path)
     assert len(streamed) >= on_disk > 0
     assert [m.sequence for m in streamed] == list(range(len(streamed)))
     series = read_series(path)

@@ -7,12 +7,9 @@ import os
 from pathlib import Path
 from typing import BinaryIO, cast
 
-from mcap.exceptions import EndOfFile
-from mcap.records import Message
-from mcap.stream_reader import StreamReader
 import numpy as np
 import pytest
-from recording_samples import joint_state_cdr, log_time_ns, motor_angle
+from recording_samples import joint_state_cdr, log_time_ns, motor_angle, stream_messages
 from rosbags.highlevel import AnyReader
 
 from servo_backlash.recording import read_series
@@ -74,17 +71,6 @@ def _record_until_failure(path: Path, **device: object) -> tuple[McapRecorder, R
     return recorder, caught.value
 
 
-def _streamed(path: Path) -> int:
-    count = 0
-    with path.open('rb') as stream:
-        try:
-            for record in StreamReader(stream).records:
-                count += isinstance(record, Message)
-        except EndOfFile:
-            pass
-    return count
-
-
 def _check_prefix(path: Path, recorder: McapRecorder) -> int:
     series = read_series(path)
     count = series.motor_angle.size
@@ -113,7 +99,7 @@ def test_a_stuck_device_leaves_a_readable_prefix(tmp_path: Path) -> None:
     assert 'without a footer' in str(error)
     count = _check_prefix(path, recorder)
     assert read_series(path).truncated
-    assert _streamed(path) == count
+    assert len(stream_messages(path)) == count
 
 
 def test_eio_on_flush(tmp_path: Path) -> None:
