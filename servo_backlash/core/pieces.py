@@ -184,12 +184,10 @@ class GapPiece(Piece):
     def _clearly_short(self, tau: float) -> bool:
         """The travel up to ``tau`` falls short of the far side by far more than its rounding
         error (1e-9 of the terms), so the located contact is certainly later than ``tau``."""
-        T = self.time_constant
-        x = tau / T
-        ahead = T * self.omega0 * -math.expm1(-x)
-        braking = T * self.terminal_velocity * _phi2_scalar(x)
-        travel = self.direction * (ahead + braking)
-        margin = 1e-9 * (abs(ahead) + abs(braking) + self.contact_distance) + 1e-290  # (underflow)
+        ahead, braking = self._travel_terms(tau)
+        travel = self.direction * self.time_constant * (ahead + braking)
+        scale = self.time_constant * (abs(ahead) + abs(braking)) + self.contact_distance
+        margin = 1e-9 * scale + 1e-290  # (underflow)
         return travel < self.contact_distance - margin
 
     def evaluate(self, tau: Times) -> tuple[Times, Times]:
@@ -224,12 +222,15 @@ class GapPiece(Piece):
         m *= w0 - w_inf
         m += w0
 
+    def _travel_terms(self, tau: float) -> tuple[float, float]:
+        """(ω0·φ1, w∞·φ2) at x = τ/T: θm(τ) - θ0 = T·(their sum) [rad/s]."""
+        x = tau / self.time_constant
+        return self.omega0 * -math.expm1(-x), self.terminal_velocity * _phi2_scalar(x)
+
     def _travel(self, tau: float) -> float:
         """s*(θm(tau) - θ0): distance moved in the direction of motion [rad]."""
-        T = self.time_constant
-        x = tau / T
-        disp = T * (self.omega0 * -math.expm1(-x) + self.terminal_velocity * _phi2_scalar(x))
-        return self.direction * disp
+        ahead, braking = self._travel_terms(tau)
+        return self.direction * (self.time_constant * (ahead + braking))
 
     def _velocity_zero_tau(self) -> float:
         s, w_inf, w0 = self.direction, self.terminal_velocity, self.omega0

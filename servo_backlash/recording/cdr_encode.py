@@ -64,10 +64,9 @@ class JointStateEncoder:
 
         def text(value: str) -> None:
             nonlocal size
-            pad = _PAD[size & 3]
-            data = value.encode()
-            prefix.extend(pad + _U32.pack(len(data) + 1) + data + b'\x00')
-            size += len(pad) + 5 + len(data)
+            encoded = _PAD[size & 3] + _string(value)
+            prefix.extend(encoded)
+            size += len(encoded)
 
         text(frame_id)
         pad = _PAD[size & 3]
