@@ -199,10 +199,14 @@ class ServoPlantNode(Node):
         """Advance the core to ``ns`` (never backwards) and publish its events, in order: all
         of them, or (``budgeted``, in a tick) until the tick's deadline, keeping the rest queued
         for the next ticks (a burst of commands delays events, never samples)."""
+        self._run_to(ns)
+        self._publish_events(budgeted)
+
+    def _run_to(self, ns: int) -> None:
+        """The core up to ``ns`` (never backwards)."""
         t = self._seconds(ns)
         if t > self._plant.time:
             self._plant.run_until(t)
-        self._publish_events(budgeted)
 
     def _publish_events(self, budgeted: bool) -> None:
         """The core's events, oldest first: all, or until the deadline (see ``_advance``)."""
@@ -220,10 +224,8 @@ class ServoPlantNode(Node):
     def _publish_sample(self, ns: int) -> None:
         """The sample at ``ns``, then the events up to it (samples first: they are the
         real-time output; a subscriber busy with events would receive them late)."""
+        self._run_to(ns)
         plant = self._plant
-        t = self._seconds(ns)
-        if t > plant.time:
-            plant.run_until(t)
         if ns <= self._last_sample_ns:  # a tick held back by a backlog at the same instant
             self._publish_events(budgeted=True)
             return
@@ -364,10 +366,8 @@ class ServoPlantNode(Node):
             return
         if self._owns_time:
             self._catch_up_grid(ns)
-        t = self._seconds(ns)
+        self._run_to(ns)
         plant = self._plant
-        if t > plant.time:
-            plant.run_until(t)
         plant.set_input(value)
         self._stats['accepted'] += 1
         self._pending.extend(plant.pop_events())
