@@ -81,12 +81,17 @@ class Run:
 
 # --- ours ----------------------------------------------------------------------------------
 
-def ours(params: PlantParams) -> Run:
+def ours(params: PlantParams, rate: float = RATE) -> Run:
     """The step response by the exact core."""
-    result = step_response(params, STEP, DURATION, RATE)
+    result = step_response(params, STEP, DURATION, rate)
     extrema = tuple(
         Extremum(e.time, e.state.motor_angle, e.kind is EventKind.STICK) for e in result.extrema)
     return Run(result.t, result.motor_angle, result.motor_velocity, result.load_angle, extrema)
+
+
+def events_only(params: PlantParams) -> Run:
+    """``ours`` with two samples instead of 40 001: what the events cost by themselves."""
+    return ours(params, 1.0 / DURATION)
 
 
 # --- scipy reference: a hybrid-mode driver -------------------------------------------------
@@ -231,7 +236,7 @@ def main() -> int:
           f'{SCIPY_REPEATS} (scipy)')
     print(f"{'K':>4} {'C/alpha':>7} {'extrema':>7} {'ours [ms]':>10} {'scipy [ms]':>11} "
           f"{'ratio':>7} {'max dt [s]':>11} {'max dth [rad]':>13} {'max dsample':>11}")
-    total_ours = total_scipy = 0.0
+    total_ours = total_scipy = total_events = 0.0
     worst_ratio = math.inf
     worst_dt = worst_dtheta = 0.0
     for big_k in VELOCITY_CONSTANTS:
@@ -241,6 +246,7 @@ def main() -> int:
                 coulomb_friction=ratio * BACKLASH_HALF_WIDTH,
                 backlash_half_width=BACKLASH_HALF_WIDTH)
             our_time, our_run = best_time(ours, params, OUR_REPEATS)
+            total_events += best_time(events_only, params, OUR_REPEATS)[0]
             scipy_time, scipy_run = best_time(reference, params, SCIPY_REPEATS)
             dt, dtheta = extrema_difference(our_run, scipy_run)
             dsample = sample_difference(our_run, scipy_run)
@@ -254,6 +260,9 @@ def main() -> int:
     total_ratio = total_scipy / total_ours
     print(f"{'total':>12} {'':>7} {total_ours * 1e3:10.3f} {total_scipy * 1e3:11.3f} "
           f'{total_ratio:7.1f} {worst_dt:11.3e} {worst_dtheta:13.3e}')
+    sampling = total_ours - total_events
+    print(f'ours, where the time goes: the events alone (the same runs sampled twice) '
+          f'{total_events * 1e3:.3f} ms, sampling the rest {sampling * 1e3:.3f} ms')
     speed_ok = total_ratio >= SPEEDUP_TARGET
     accuracy_ok = max(worst_dt, worst_dtheta) <= EXTREMA_TARGET
     print(f"speed: {'PASS' if speed_ok else 'FAIL'} (total ratio {total_ratio:.1f}, "
