@@ -13,17 +13,20 @@ three linear laws, solved here exactly:
 ``s`` is the direction of motion (+1 forward, -1 backward). Each piece knows the time of its next
 event from its own closed form: a velocity zero (closed form in every case) or, in the gap, the
 motor reaching the far side (a bracketed Newton iteration refined until the bracket is one ulp).
-Evaluation accepts floats or numpy arrays of elapsed time and uses the same formulas for both.
+Evaluation accepts floats or numpy arrays of elapsed time: the scalar formulas are those of
+``closed_form.py`` (shared with the compiled ``kernel.py``), the array ones the same written with
+numpy.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+
+from servo_backlash.core import closed_form as cf
 
 __all__ = ['Piece', 'StuckPiece', 'GapPiece', 'ContactPiece', 'VELOCITY_ZERO', 'CONTACT']
 
@@ -32,33 +35,18 @@ FloatArray = npt.NDArray[np.float64]
 
 VELOCITY_ZERO = 'velocity_zero'
 CONTACT = 'contact'
+_KIND_NAMES = {cf.NO_EVENT: '', cf.VELOCITY_ZERO_CODE: VELOCITY_ZERO, cf.CONTACT_CODE: CONTACT}
 
-# 1/k! for k = 2..12: Taylor coefficients of x - (1 - exp(-x)), alternating in sign. Below
-# x = 0.125 the truncation error is under 1e-17 relative; above it the direct formula loses at
-# most 2·eps/x = 16 ulp of the (then large) value.
-_PHI2_COEFFS = tuple((-1.0) ** k / math.factorial(k) for k in range(2, 13))
-_PHI2_SERIES_LIMIT = 0.125
 _BLOCK = 64  # samples per anchor in ContactPiece._fill_blocks
-_PHI2_REVERSED = tuple(reversed(_PHI2_COEFFS))
-
-
-def _phi2_scalar(x: float) -> float:
-    """x - (1 - exp(-x)) = x²/2 - x³/6 + ..., without cancellation for small x (the series
-    by Horner's rule written out: a loop costs several times more in CPython)."""
-    if abs(x) >= _PHI2_SERIES_LIMIT:
-        return x + math.expm1(-x)
-    c = _PHI2_COEFFS
-    series = c[0] + x * (c[1] + x * (c[2] + x * (c[3] + x * (c[4] + x * (c[5] + x * (
-        c[6] + x * (c[7] + x * (c[8] + x * (c[9] + x * c[10])))))))))
-    return series * x * x
+_PHI2_REVERSED = tuple(reversed(cf.PHI2_COEFFS))
 
 
 def _phi2_array(
         x: npt.NDArray[np.float64], expm1_minus_x: npt.NDArray[np.float64],
 ) -> npt.NDArray[np.float64]:
-    """``_phi2_scalar`` over an array, given expm1(-x) (the series only where needed)."""
+    """``closed_form.phi2`` over an array, given expm1(-x) (the series only where needed)."""
     result = x + expm1_minus_x
-    small = np.abs(x) < _PHI2_SERIES_LIMIT
+    small = np.abs(x) < cf.PHI2_SERIES_LIMIT
     if np.any(small):
         xs = x[small]
         series = np.zeros_like(xs)
@@ -70,10 +58,6 @@ def _phi2_array(
 
 def _is_scalar(tau: Times) -> bool:
     return isinstance(tau, float | int) or np.ndim(tau) == 0
-
-
-def _ulp_bracket(lo: float, hi: float) -> bool:
-    return hi <= lo or math.nextafter(lo, math.inf) >= hi
 
 
 @dataclass(frozen=True)
@@ -165,7 +149,10 @@ class GapPiece(Piece):
         """(tau, kind) of the next event, located on first use and kept."""
         event = self.__dict__.get('_located')
         if event is None:
-            event = self._next_event()
+            tau, code = cf.gap_next_event(
+                self.direction, self.omega0, self.time_constant, self.terminal_velocity,
+                self.contact_distance)
+            event = (tau, _KIND_NAMES[code])
             object.__setattr__(self, '_located', event)
         return event
 
@@ -176,7 +163,8 @@ class GapPiece(Piece):
         if '_located' not in self.__dict__ and 0.0 < self.contact_distance < math.inf:
             # Widened by a few ulp of the absolute times, which round t0 + tau.
             horizon = time - self.t0 + 4.0 * math.ulp(max(abs(time), abs(self.t0)))
-            tau_zero = self._velocity_zero_tau()
+            tau_zero = cf.gap_velocity_zero_tau(
+                self.direction, self.omega0, self.time_constant, self.terminal_velocity)
             if 0.0 <= horizon < tau_zero and self._clearly_short(horizon):
                 return False
         return self.event_time <= time
@@ -184,7 +172,8 @@ class GapPiece(Piece):
     def _clearly_short(self, tau: float) -> bool:
         """The travel up to ``tau`` falls short of the far side by far more than its rounding
         error (1e-9 of the terms), so the located contact is certainly later than ``tau``."""
-        ahead, braking = self._travel_terms(tau)
+        ahead, braking = cf.gap_travel_terms(
+            self.omega0, self.time_constant, self.terminal_velocity, tau)
         travel = self.direction * self.time_constant * (ahead + braking)
         scale = self.time_constant * (abs(ahead) + abs(braking)) + self.contact_distance
         margin = 1e-9 * scale + 1e-290  # (underflow)
@@ -193,10 +182,7 @@ class GapPiece(Piece):
     def evaluate(self, tau: Times) -> tuple[Times, Times]:
         T, w0, w_inf = self.time_constant, self.omega0, self.terminal_velocity
         if _is_scalar(tau):
-            x = float(tau) / T
-            phi1 = -math.expm1(-x)
-            return (self.theta0 + T * (w0 * phi1 + w_inf * _phi2_scalar(x)),
-                    w0 * math.exp(-x) + w_inf * phi1)
+            return cf.gap_state(self.theta0, w0, T, w_inf, float(tau))
         xa = np.asarray(tau, dtype=float) / T
         m = np.expm1(-xa)  # one transcendental: 1 - φ1 = e^{-x} = 1 + m
         return (self.theta0 + T * (w_inf * _phi2_array(xa, m) - w0 * m),
@@ -211,7 +197,7 @@ class GapPiece(Piece):
         np.divide(tau, T, out=x)
         np.negative(x, out=m)
         np.expm1(m, out=m)
-        small = int(np.searchsorted(x, _PHI2_SERIES_LIMIT, side='left'))
+        small = int(np.searchsorted(x, cf.PHI2_SERIES_LIMIT, side='left'))
         head = x[:small].copy() if small else None
         np.add(x, m, out=x)  # φ2 = x + (e^{-x} - 1) where x is not small
         if head is not None:
@@ -221,70 +207,6 @@ class GapPiece(Piece):
         x += self.theta0
         m *= w0 - w_inf
         m += w0
-
-    def _travel_terms(self, tau: float) -> tuple[float, float]:
-        """(ω0·φ1, w∞·φ2) at x = τ/T: θm(τ) - θ0 = T·(their sum) [rad/s]."""
-        x = tau / self.time_constant
-        return self.omega0 * -math.expm1(-x), self.terminal_velocity * _phi2_scalar(x)
-
-    def _travel(self, tau: float) -> float:
-        """s*(θm(tau) - θ0): distance moved in the direction of motion [rad]."""
-        ahead, braking = self._travel_terms(tau)
-        return self.direction * (self.time_constant * (ahead + braking))
-
-    def _velocity_zero_tau(self) -> float:
-        s, w_inf, w0 = self.direction, self.terminal_velocity, self.omega0
-        if s * w_inf >= 0.0 or w0 == 0.0:
-            return math.inf
-        # ω(τ) = w∞ + (ω0 - w∞)·exp(-τ/T) = 0.
-        return self.time_constant * math.log1p(-w0 / w_inf)
-
-    def _next_event(self) -> tuple[float, str]:
-        tau_zero = self._velocity_zero_tau()
-        distance = self.contact_distance
-        if not math.isfinite(distance):
-            return tau_zero, VELOCITY_ZERO if math.isfinite(tau_zero) else ''
-        if distance <= 0.0:
-            return 0.0, CONTACT
-        if math.isfinite(tau_zero):
-            if self._travel(tau_zero) < distance:
-                return tau_zero, VELOCITY_ZERO
-            hi = tau_zero
-        else:
-            hi = self._grow_bracket(distance)
-            if not math.isfinite(hi):
-                return math.inf, ''
-        return self._solve_contact(distance, hi), CONTACT
-
-    def _grow_bracket(self, distance: float) -> float:
-        hi = self.time_constant
-        for _ in range(2100):
-            if self._travel(hi) >= distance:
-                return hi
-            hi *= 2.0
-            if not math.isfinite(hi):
-                break
-        return math.inf
-
-    def _solve_contact(self, distance: float, hi: float) -> float:
-        """Root of travel(τ) = distance in (0, hi]: safeguarded Newton to one ulp."""
-        lo = 0.0
-        tau = hi
-        for _ in range(400):
-            f = self._travel(tau) - distance
-            if f == 0.0:
-                return tau
-            if f < 0.0:
-                lo = tau
-            else:
-                hi = tau
-            if _ulp_bracket(lo, hi):
-                break
-            speed = self.direction * float(self.evaluate(tau)[1])
-            step = tau - f / speed if speed > 0.0 else math.nan
-            tau = step if lo < step < hi else 0.5 * (lo + hi)
-        return hi
-
 
 @dataclass(frozen=True)
 class ContactPiece(Piece):
@@ -301,7 +223,9 @@ class ContactPiece(Piece):
     equilibrium: float = 0.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, '_event', self._next_event())
+        object.__setattr__(self, '_event', cf.contact_next_event(
+            self.theta0, self.omega0, self.velocity_constant, self.time_constant,
+            self.equilibrium))
 
     @property
     def event_tau(self) -> float:
@@ -325,24 +249,27 @@ class ContactPiece(Piece):
         return 4.0 * self.velocity_constant * self.time_constant - 1.0
 
     def evaluate(self, tau: Times) -> tuple[Times, Times]:
+        if _is_scalar(tau):
+            return cf.contact_state(self.theta0, self.omega0, self.velocity_constant,
+                                    self.time_constant, self.equilibrium, float(tau))
+        # closed_form.contact_state over an array.
         x0 = self.theta0 - self.equilibrium
         v0 = self.omega0
         rho, wn2, disc = self._rho, self._natural_sq, self._discriminant
-        lib: Any = math if _is_scalar(tau) else np
-        t = float(tau) if lib is math else np.asarray(tau, dtype=float)
+        t = np.asarray(tau, dtype=float)
         if disc > 0.0:
             lam = math.sqrt(disc) * rho
-            decay = lib.exp(-rho * t)
-            cos, sin = lib.cos(lam * t), lib.sin(lam * t)
+            decay = np.exp(-rho * t)
+            cos, sin = np.cos(lam * t), np.sin(lam * t)
             x = decay * (x0 * cos + (v0 + rho * x0) / lam * sin)
             v = decay * (v0 * cos - (wn2 * x0 + rho * v0) / lam * sin)
         elif disc == 0.0:
-            decay = lib.exp(-rho * t)
+            decay = np.exp(-rho * t)
             x = decay * (x0 + (v0 + rho * x0) * t)
             v = decay * (v0 - rho * (v0 + rho * x0) * t)
         else:
             mu = math.sqrt(-disc) * rho
-            slow, fast = lib.exp((mu - rho) * t), lib.exp(-(mu + rho) * t)
+            slow, fast = np.exp((mu - rho) * t), np.exp(-(mu + rho) * t)
             ch, sh = 0.5 * (slow + fast), 0.5 * (slow - fast)  # e^{-ρt}·cosh, e^{-ρt}·sinh
             x = x0 * ch + (v0 + rho * x0) / mu * sh
             v = v0 * ch - (wn2 * x0 + rho * v0) / mu * sh
@@ -389,25 +316,3 @@ class ContactPiece(Piece):
                 block += shift
         if body < n:
             theta[body:], omega[body:] = self.evaluate(tau[body:])
-
-    def _next_event(self) -> float:
-        x0 = self.theta0 - self.equilibrium
-        v0 = self.omega0
-        rho, wn2, disc = self._rho, self._natural_sq, self._discriminant
-        if disc > 0.0:
-            lam = math.sqrt(disc) * rho
-            if v0 == 0.0:
-                return math.pi / lam if x0 != 0.0 else math.inf
-            q = (wn2 * x0 + rho * v0) / lam
-            # v ∝ v0·cos(λτ) - q·sin(λτ): first zero with λτ in (0, π).
-            return math.atan2(abs(v0), math.copysign(1.0, v0) * q) / lam
-        if disc == 0.0:
-            b = rho * (v0 + rho * x0)
-            tau = v0 / b if b != 0.0 else math.inf
-            return tau if tau > 0.0 else math.inf
-        mu = math.sqrt(-disc) * rho
-        denom = wn2 * x0 + rho * v0
-        if v0 == 0.0 or denom == 0.0:
-            return math.inf
-        ratio = v0 * mu / denom
-        return math.atanh(ratio) / mu if 0.0 < ratio < 1.0 else math.inf
