@@ -3,7 +3,9 @@
 The six step responses of Fig. 12 (K in {4, 2} x C/α in {0, 2.5, 4}, T_m = 1 s, α = 1 rad,
 θi stepped by 10 rad at t = 0, 40 s sampled at 1 kHz) are run twice in this process:
 
-* ours: ``servo_backlash.core.simulate.step_response`` (closed-form pieces, exact events);
+* ours: ``servo_backlash.core.simulate.step_response`` (closed-form pieces, exact events) with
+  engine='compiled' (kernel.py, numba; compiled before timing) -- and, for information, with
+  the default engine='python' (the Plant object, event by event);
 * reference: an independent hybrid-mode driver written here on ``scipy.integrate.solve_ivp``
   (DOP853, rtol 1e-12, atol 1e-12). In each mode it integrates that mode's smooth ODE (eq. 1 with
   the load frozen in the gap, or coupled by θo = θm - s*α, eq. 3, and F = s*C, eq. 4) up to a
@@ -36,6 +38,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from servo_backlash.core.kernel import compiled_simulation  # noqa: E402
 from servo_backlash.core.params import PlantParams  # noqa: E402
 from servo_backlash.core.plant import EventKind  # noqa: E402
 from servo_backlash.core.simulate import step_response  # noqa: E402
@@ -81,17 +84,17 @@ class Run:
 
 # --- ours ----------------------------------------------------------------------------------
 
-def ours(params: PlantParams, rate: float = RATE) -> Run:
+def ours(params: PlantParams, engine: str = 'compiled') -> Run:
     """The step response by the exact core."""
-    result = step_response(params, STEP, DURATION, rate)
+    result = step_response(params, STEP, DURATION, RATE, engine=engine)
     extrema = tuple(
         Extremum(e.time, e.state.motor_angle, e.kind is EventKind.STICK) for e in result.extrema)
     return Run(result.t, result.motor_angle, result.motor_velocity, result.load_angle, extrema)
 
 
-def events_only(params: PlantParams) -> Run:
-    """``ours`` with two samples instead of 40 001: what the events cost by themselves."""
-    return ours(params, 1.0 / DURATION)
+def ours_python(params: PlantParams) -> Run:
+    """``ours`` by the Python engine."""
+    return ours(params, 'python')
 
 
 # --- scipy reference: a hybrid-mode driver -------------------------------------------------
@@ -230,13 +233,18 @@ def best_time(function: Callable[[PlantParams], Run], params: PlantParams,
 
 
 def main() -> int:
+    start = time.perf_counter()
+    compiled_simulation()
+    print(f"engine='compiled': numba compiled the kernel in {time.perf_counter() - start:.1f} s "
+          '(once per process, not timed below)')
     print(f'Fig. 12 step responses: T_m = {MOTOR_TIME_CONSTANT:g} s, alpha = '
           f'{BACKLASH_HALF_WIDTH:g} rad, step {STEP:g} rad, {DURATION:g} s at {RATE:g} Hz; '
           f'scipy DOP853 rtol {RTOL:g} atol {ATOL:g}; best of {OUR_REPEATS} (ours), '
           f'{SCIPY_REPEATS} (scipy)')
     print(f"{'K':>4} {'C/alpha':>7} {'extrema':>7} {'ours [ms]':>10} {'scipy [ms]':>11} "
-          f"{'ratio':>7} {'max dt [s]':>11} {'max dth [rad]':>13} {'max dsample':>11}")
-    total_ours = total_scipy = total_events = 0.0
+          f"{'ratio':>7} {'max dt [s]':>11} {'max dth [rad]':>13} {'max dsample':>11} "
+          f"{'python [ms]':>11}")
+    total_ours = total_scipy = total_python = 0.0
     worst_ratio = math.inf
     worst_dt = worst_dtheta = 0.0
     for big_k in VELOCITY_CONSTANTS:
@@ -246,7 +254,10 @@ def main() -> int:
                 coulomb_friction=ratio * BACKLASH_HALF_WIDTH,
                 backlash_half_width=BACKLASH_HALF_WIDTH)
             our_time, our_run = best_time(ours, params, OUR_REPEATS)
-            total_events += best_time(events_only, params, OUR_REPEATS)[0]
+            python_time, python_run = best_time(ours_python, params, OUR_REPEATS)
+            if extrema_difference(our_run, python_run) != (0.0, 0.0):
+                raise AssertionError('the two engines found different extrema')
+            total_python += python_time
             scipy_time, scipy_run = best_time(reference, params, SCIPY_REPEATS)
             dt, dtheta = extrema_difference(our_run, scipy_run)
             dsample = sample_difference(our_run, scipy_run)
@@ -256,13 +267,13 @@ def main() -> int:
             worst_ratio = min(worst_ratio, scipy_time / our_time)
             print(f'{big_k:4g} {ratio:7g} {len(our_run.extrema):7d} {our_time * 1e3:10.3f} '
                   f'{scipy_time * 1e3:11.3f} {scipy_time / our_time:7.1f} {dt:11.3e} '
-                  f'{dtheta:13.3e} {dsample:11.3e}')
+                  f'{dtheta:13.3e} {dsample:11.3e} {python_time * 1e3:11.3f}')
     total_ratio = total_scipy / total_ours
     print(f"{'total':>12} {'':>7} {total_ours * 1e3:10.3f} {total_scipy * 1e3:11.3f} "
-          f'{total_ratio:7.1f} {worst_dt:11.3e} {worst_dtheta:13.3e}')
-    sampling = total_ours - total_events
-    print(f'ours, where the time goes: the events alone (the same runs sampled twice) '
-          f'{total_events * 1e3:.3f} ms, sampling the rest {sampling * 1e3:.3f} ms')
+          f'{total_ratio:7.1f} {worst_dt:11.3e} {worst_dtheta:13.3e} {"":>11} '
+          f'{total_python * 1e3:11.3f}')
+    print(f"engine='python' for comparison: scipy/python {total_scipy / total_python:.1f}, "
+          f'compiled/python speed-up {total_python / total_ours:.1f}')
     speed_ok = total_ratio >= SPEEDUP_TARGET
     accuracy_ok = max(worst_dt, worst_dtheta) <= EXTREMA_TARGET
     print(f"speed: {'PASS' if speed_ok else 'FAIL'} (total ratio {total_ratio:.1f}, "

@@ -146,7 +146,8 @@ def test_editable_install_of_this_tree() -> None:
 
 # Top-level module -> (rosdep key in package.xml, requirement in requirements.txt). None: not
 # declared there, because it comes with another declared package (ROS messages and libraries
-# with ros-jazzy-rclpy) or has no rosdep key (the MCAP stack is pip-only on a ROS install).
+# with ros-jazzy-rclpy) or has no rosdep key (the MCAP stack and numba are pip-only on a ROS
+# install).
 DECLARED_IMPORTS: dict[str, tuple[str | None, str | None]] = {
     'rclpy': ('rclpy', 'ros-jazzy-rclpy'),
     'std_msgs': ('std_msgs', 'ros-jazzy-common-interfaces'),
@@ -166,6 +167,7 @@ DECLARED_IMPORTS: dict[str, tuple[str | None, str | None]] = {
     'lz4': (None, 'lz4'),
     'zstandard': (None, 'zstandard'),
     'backports': (None, 'backports.zstd'),
+    'numba': (None, 'numba'),  # optional on a ROS install (engine='compiled'): pip only
 }
 
 

@@ -18,7 +18,7 @@ from servo_backlash.cli.main import CliError
 from servo_backlash.core.halfcycles import half_cycles_from_events
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import MotorMode
-from servo_backlash.core.simulate import SimulationResult, step_response
+from servo_backlash.core.simulate import ENGINES, SimulationResult, step_response
 
 __all__ = ['register', 'command', 'summary']
 
@@ -38,9 +38,13 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--output', type=Path, metavar='FILE.csv',
                         help='write the samples t, θi, θm, θm\', θo as CSV (never overwrites)')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.add_argument(
+        '--engine', choices=ENGINES, default='python',
+        help="'compiled': the numba kernel, faster on long runs; its first use compiles for "
+        '5-15 s and caches the result in ~/.cache/servo_backlash (default %(default)s)')
     parser.set_defaults(handler=lambda args: command(
         plant_params_from_args(args), step=args.step, duration=args.duration, rate=args.rate,
-        output=args.output, as_json=args.json))
+        output=args.output, as_json=args.json, engine=args.engine))
 
 
 def summary(result: SimulationResult) -> dict[str, Any]:
@@ -95,10 +99,10 @@ def _print_table(doc: dict[str, Any]) -> None:
 
 def command(
         params: PlantParams, *, step: float, duration: float, rate: float,
-        output: Path | None = None, as_json: bool = False) -> int:
+        output: Path | None = None, as_json: bool = False, engine: str = 'python') -> int:
     if output is not None and output.exists():
         raise CliError(f'{output} exists; refusing to overwrite it')
-    result = step_response(params, step, duration, rate)
+    result = step_response(params, step, duration, rate, engine=engine)
     if output is not None:
         write_csv(result, output)
     doc = summary(result)

@@ -208,6 +208,12 @@ class Plant:
         """θi [rad] now."""
         return self._input
 
+    def hybrid_state(self) -> tuple[Piece, float, int]:
+        """What the plant holds beyond ``state``, for the compiled engine (kernel.py): the
+        current closed-form piece, θo [rad] as kept while in the gap, and the side of the gap
+        the motor touches (+1 upper, -1 lower, 0 inside)."""
+        return self._piece, self._load, self._side
+
     def advance(self, to_time: float) -> PlantState:
         """Integrate exactly up to ``to_time`` [s], handling every event on the way; the state
         then."""

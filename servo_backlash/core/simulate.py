@@ -10,11 +10,26 @@ import numpy as np
 import numpy.typing as npt
 
 from servo_backlash.core.params import check_finite, PlantParams
-from servo_backlash.core.plant import Event, EXTREMUM_KINDS, Plant, PlantState
+from servo_backlash.core.pieces import ContactPiece, GapPiece, VELOCITY_ZERO
+from servo_backlash.core.plant import (
+    Coupling,
+    Event,
+    EventKind,
+    EXTREMUM_KINDS,
+    MotorMode,
+    Plant,
+    PlantState,
+)
 
-__all__ = ['SimulationResult', 'simulate', 'step_response']
+__all__ = ['SimulationResult', 'simulate', 'step_response', 'ENGINES']
 
 FloatArray = npt.NDArray[np.float64]
+
+ENGINES = ('python', 'compiled')
+# The kernel's event codes (kernel.K_REVERSAL ...) in order.
+_KERNEL_KINDS = (EventKind.REVERSAL, EventKind.STICK, EventKind.BREAKAWAY, EventKind.CONTACT,
+                 EventKind.SEPARATION, EventKind.INPUT_CHANGE)
+_KERNEL_EVENT_ROOM = 256
 
 
 @dataclass(frozen=True)
@@ -68,6 +83,7 @@ def simulate(
         duration: float,
         rate: float,
         initial: PlantState | None = None,
+        engine: str = 'python',
 ) -> SimulationResult:
     """Simulate eqs. (1)-(4) exactly and sample the result.
 
@@ -78,7 +94,13 @@ def simulate(
         duration: length of the run [s] after the initial time.
         rate: samples per second [Hz]; samples at t0 + k/rate, k = 0 .. floor(duration*rate).
         initial: the initial state (default at rest at 0, t0 = 0).
+        engine: 'python' (the ``Plant``, event by event, numpy per piece) or 'compiled' (the
+            same state machine and closed forms compiled by numba, ``kernel.py``: many times
+            faster on long runs, but the first call in a process compiles for a few seconds;
+            samples equal to rounding, events to the last bit up to the libm).
     """
+    if engine not in ENGINES:
+        raise ValueError(f'engine must be one of {ENGINES}, got {engine!r}')
     duration = check_finite('duration', duration)
     rate = check_finite('rate', rate)
     if duration < 0.0:
@@ -92,10 +114,20 @@ def simulate(
     count = int(math.floor(duration * rate * (1.0 + 1e-12))) + 1
     while count > 1 and t0 + (count - 1) / rate > t_end:
         count -= 1
-    times = np.arange(count, dtype=float)
+    # One block for the five columns: a run that replaces an earlier one in a loop then gets
+    # memory the allocator has just taken back, not fresh pages to fault in one by one.
+    table = np.empty((5, count))
+    times = table[0]
+    times[:] = np.arange(count, dtype=float)
     times /= rate
     times += t0
-    columns = {name: np.empty(count) for name in ('input', 'motor', 'velocity', 'load')}
+    columns = dict(zip(('input', 'motor', 'velocity', 'load'), table[1:], strict=True))
+    if engine == 'compiled':
+        events, final = _run_compiled(plant, steps, t_end, times, columns)
+        return SimulationResult(
+            params=params, t=times, input_angle=columns['input'],
+            motor_angle=columns['motor'], motor_velocity=columns['velocity'],
+            load_angle=columns['load'], events=events, final=final)
     done = 0
     index = 0
     while True:
@@ -123,7 +155,93 @@ def simulate(
         events=tuple(plant.events), final=final)
 
 
+def _run_compiled(
+        plant: Plant, steps: list[tuple[float, float]], t_end: float, times: FloatArray,
+        columns: dict[str, FloatArray],
+) -> tuple[tuple[Event, ...], PlantState]:
+    """The loop of ``simulate`` by kernel.py, from the plant's initial state; the events
+    (the plant's own first) and the final state."""
+    from servo_backlash.core import kernel
+
+    run = kernel.compiled_simulation()
+    p = plant.params
+    params = np.array([p.velocity_constant, p.motor_time_constant, p.coulomb_friction,
+                       p.backlash_half_width, p.dead_band])
+    initial = _kernel_state(plant)
+    step_times = np.array([t for t, _ in steps], dtype=float)
+    step_values = np.array([v for _, v in steps], dtype=float)
+    room = _KERNEL_EVENT_ROOM + 4 * len(steps)
+    while True:
+        state = initial.copy()
+        table = np.empty((room, kernel.EVENT_FIELDS))
+        counts = np.zeros(2, dtype=np.int64)
+        final = np.empty(2)
+        status = run(params, state, step_times, step_values, t_end, times, columns['input'],
+                     columns['motor'], columns['velocity'], columns['load'], table, counts,
+                     final)
+        if status == kernel.FULL:
+            room *= 8
+            continue
+        if status == kernel.CASCADE:
+            raise RuntimeError(f'event cascade at t = {float(state[kernel.TIME])!r}')
+        break
+    events = list(plant.events)
+    for time, code, theta, omega, load, value, direction, side in (
+            table[:int(counts[kernel.N_EVENTS])].tolist()):
+        events.append(Event(time, _KERNEL_KINDS[int(code)], PlantState(
+            time, theta, omega, load, value, _mode(direction), _coupling(side))))
+    side = float(state[kernel.SIDE])
+    theta, omega = float(final[0]), float(final[1])
+    load = theta - side * p.backlash_half_width if side else float(state[kernel.LOAD])
+    return tuple(events), PlantState(
+        t_end, theta, omega, load, float(state[kernel.INPUT]),
+        _mode(float(state[kernel.DIRECTION])), _coupling(side))
+
+
+def _kernel_state(plant: Plant) -> FloatArray:
+    """The plant's hybrid state as kernel.py's state vector."""
+    from servo_backlash.core import kernel
+
+    piece, load, side = plant.hybrid_state()
+    state = np.zeros(kernel.STATE_SIZE)
+    state[kernel.TIME], state[kernel.INPUT] = plant.time, plant.input_angle
+    state[kernel.LOAD], state[kernel.SIDE] = load, side
+    state[kernel.T0], state[kernel.THETA0] = piece.t0, piece.theta0
+    state[kernel.OMEGA0], state[kernel.DIRECTION] = piece.omega0, piece.direction
+    state[kernel.KIND] = kernel.STUCK_PIECE
+    state[kernel.EVENT_TAU], state[kernel.EVENT_CODE] = math.inf, kernel.NO_EVENT
+    if isinstance(piece, GapPiece):
+        state[kernel.KIND] = kernel.GAP_PIECE
+        state[kernel.COEF_A] = piece.time_constant
+        state[kernel.COEF_B] = piece.terminal_velocity
+        state[kernel.COEF_C] = piece.contact_distance
+    elif isinstance(piece, ContactPiece):
+        state[kernel.KIND] = kernel.CONTACT_PIECE
+        state[kernel.COEF_A] = piece.velocity_constant
+        state[kernel.COEF_B] = piece.time_constant
+        state[kernel.COEF_C] = piece.equilibrium
+    if piece.event_kind:
+        state[kernel.EVENT_TAU] = piece.event_tau
+        state[kernel.EVENT_CODE] = (
+            kernel.VELOCITY_ZERO_CODE if piece.event_kind == VELOCITY_ZERO
+            else kernel.CONTACT_CODE)
+    return state
+
+
+def _mode(direction: float) -> MotorMode:
+    if direction > 0.0:
+        return MotorMode.FORWARD
+    return MotorMode.BACKWARD if direction < 0.0 else MotorMode.STUCK
+
+
+def _coupling(side: float) -> Coupling:
+    if side > 0.0:
+        return Coupling.PUSHING_UP
+    return Coupling.PUSHING_DOWN if side < 0.0 else Coupling.GAP
+
+
 def step_response(
-        params: PlantParams, step: float, duration: float, rate: float) -> SimulationResult:
+        params: PlantParams, step: float, duration: float, rate: float,
+        engine: str = 'python') -> SimulationResult:
     """θi stepped from 0 to ``step`` [rad] at t = 0, motor and load at rest at 0."""
-    return simulate(params, [0.0], [step], duration, rate)
+    return simulate(params, [0.0], [step], duration, rate, engine=engine)

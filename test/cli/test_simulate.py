@@ -48,9 +48,11 @@ CASE_IDS = [f'K{p.velocity_constant:g}-C{p.coulomb_friction:g}' for p in CASES]
 
 def run_json(
         capsys: pytest.CaptureFixture[str], params: PlantParams, *, step: float = STEP,
-        duration: float = DURATION, rate: float = RATE) -> dict[str, Any]:
+        duration: float = DURATION, rate: float = RATE, engine: str = 'python',
+) -> dict[str, Any]:
     """``command(..., as_json=True)``: exit 0, nothing on stderr, one JSON object on stdout."""
-    assert command(params, step=step, duration=duration, rate=rate, as_json=True) == 0
+    assert command(params, step=step, duration=duration, rate=rate, as_json=True,
+                   engine=engine) == 0
     out, err = capsys.readouterr()
     assert err == ''
     assert out.endswith('\n') and out.count('\n') == 1, out
@@ -116,6 +118,23 @@ def paper_half_cycle(params: PlantParams, deviation: float) -> tuple[float, floa
 
 
 # --- the JSON document -----------------------------------------------------------------------
+
+@pytest.mark.parametrize('params', CASES, ids=CASE_IDS)
+def test_compiled_engine_prints_the_same_document(
+        capsys: pytest.CaptureFixture[str], params: PlantParams) -> None:
+    python = run_json(capsys, params)
+    compiled = run_json(capsys, params, engine='compiled')
+    assert compiled['params'] == python['params']
+    assert compiled['final']['stuck'] == python['final']['stuck']
+    for key in ('extrema', 'half_cycles'):
+        assert len(compiled[key]) == len(python[key])
+        for a, b in zip(python[key], compiled[key], strict=True):
+            assert a.keys() == b.keys()
+            assert all(abs(a[k] - b[k]) <= EXACT * (1.0 + abs(a[k])) for k in a)
+    assert all(abs(python['final'][k] - compiled['final'][k]) <= EXACT * (
+        1.0 + abs(python['final'][k])) for k in ('t', 'motor', 'load'))
+
+
 
 @pytest.mark.parametrize('params', CASES, ids=CASE_IDS)
 def test_json_has_the_documented_keys_and_fields(
@@ -402,6 +421,7 @@ def test_output_into_a_missing_directory_is_one_line(
     (['--duration', '1', '--rate'], '--rate'),
     (['--bogus'], '--bogus'),
     (['--bogus', '3'], '--bogus'),
+    (['--engine', 'numba'], '--engine'),
 ], ids=lambda value: ' '.join(value) if isinstance(value, list) else None)
 def test_bad_flags_exit_2_with_one_line(
         capsys: pytest.CaptureFixture[str], flags: list[str], named: str) -> None:

@@ -3,24 +3,13 @@ from __future__ import annotations
 import math
 
 from hypothesis import given, HealthCheck, settings
-from hypothesis import strategies as st
 import numpy as np
 import pytest
+from strategies import params_strategy, schedule_strategy
 
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import EventKind, MotorMode, Plant, PlantState
-from servo_backlash.core.simulate import simulate, step_response
-
-params_strategy = st.builds(
-    PlantParams,
-    velocity_constant=st.floats(0.05, 30.0),
-    motor_time_constant=st.floats(0.05, 5.0),
-    coulomb_friction=st.one_of(st.just(0.0), st.floats(0.0, 5.0)),
-    backlash_half_width=st.one_of(st.just(0.0), st.floats(0.0, 2.0)),
-)
-schedule_strategy = st.lists(
-    st.tuples(st.floats(0.0, 8.0), st.floats(-20.0, 20.0)), min_size=1, max_size=5,
-).map(sorted)
+from servo_backlash.core.simulate import ENGINES, simulate, step_response
 
 
 def _contact_or_separation_between(events: tuple, t0: float, t1: float) -> bool:
@@ -70,10 +59,12 @@ def test_invariants_hold_for_random_runs(
         assert abs(a - b) <= 1e-12 * (1.0 + abs(a))
 
 
+@pytest.mark.parametrize('engine', ENGINES)
 @pytest.mark.parametrize(('gain', 'friction'), [(4.0, 0.0), (4.0, 2.5), (2.0, 4.0), (10.0, 1.0)])
-def test_samples_equal_the_plant_state_at_those_times(gain: float, friction: float) -> None:
+def test_samples_equal_the_plant_state_at_those_times(
+        gain: float, friction: float, engine: str) -> None:
     params = PlantParams(gain, 1.0, friction, 1.0)
-    result = step_response(params, 10.0, 20.0, 100.0)
+    result = step_response(params, 10.0, 20.0, 100.0, engine=engine)
     plant = Plant(params)
     plant.set_input(10.0)
     for k in range(0, result.t.size, 7):
@@ -84,8 +75,9 @@ def test_samples_equal_the_plant_state_at_those_times(gain: float, friction: flo
         assert state.input_angle == result.input_angle[k]
 
 
-def test_sample_grid_and_final_state() -> None:
-    result = step_response(PlantParams(4.0, 1.0, 2.5, 1.0), 10.0, 40.0, 1000.0)
+@pytest.mark.parametrize('engine', ENGINES)
+def test_sample_grid_and_final_state(engine: str) -> None:
+    result = step_response(PlantParams(4.0, 1.0, 2.5, 1.0), 10.0, 40.0, 1000.0, engine=engine)
     assert result.t.size == 40_001
     assert result.t[0] == 0.0 and result.t[-1] == 40.0
     assert result.final.time == 40.0
@@ -94,9 +86,10 @@ def test_sample_grid_and_final_state() -> None:
     assert [e.kind for e in result.extrema][-1] is EventKind.STICK
 
 
-def test_schedule_with_several_steps() -> None:
+@pytest.mark.parametrize('engine', ENGINES)
+def test_schedule_with_several_steps(engine: str) -> None:
     result = simulate(PlantParams(4.0, 1.0, 1.0, 0.5), [0.0, 5.0, 5.0, 9.0],
-                      [3.0, -2.0, 1.0, 0.0], 12.0, 10.0)
+                      [3.0, -2.0, 1.0, 0.0], 12.0, 10.0, engine=engine)
     changes = [e for e in result.events if e.kind is EventKind.INPUT_CHANGE]
     assert [(e.time, e.state.input_angle) for e in changes] == [
         (0.0, 3.0), (5.0, -2.0), (5.0, 1.0), (9.0, 0.0)]
@@ -112,16 +105,20 @@ def test_schedule_with_several_steps() -> None:
     ({'input_times': [0.0], 'input_values': [math.inf]}, 'input value must be finite'),
     ({'input_times': [0.0, 1.0], 'input_values': [1.0]}, '2 times but 1 values'),
     ({'input_times': [-1.0], 'input_values': [1.0]}, 'before the start'),
+    ({'engine': 'numba'}, "engine must be one of .'python', 'compiled'., got 'numba'"),
 ])
-def test_bad_simulation_requests(kwargs: dict, match: str) -> None:
-    call = {'input_times': [0.0], 'input_values': [1.0], 'duration': 1.0, 'rate': 10.0}
+@pytest.mark.parametrize('engine', ENGINES)
+def test_bad_simulation_requests(kwargs: dict, match: str, engine: str) -> None:
+    call = {'input_times': [0.0], 'input_values': [1.0], 'duration': 1.0, 'rate': 10.0,
+            'engine': engine}
     call.update(kwargs)
     with pytest.raises(ValueError, match=match):
         simulate(PlantParams(), **call)
 
 
-def test_initial_state_with_velocity() -> None:
+@pytest.mark.parametrize('engine', ENGINES)
+def test_initial_state_with_velocity(engine: str) -> None:
     start = PlantState(motor_angle=0.0, motor_velocity=3.0, load_angle=-1.0)
-    result = simulate(PlantParams(4.0, 1.0, 0.0, 1.0), [], [], 5.0, 10.0, start)
+    result = simulate(PlantParams(4.0, 1.0, 0.0, 1.0), [], [], 5.0, 10.0, start, engine=engine)
     assert result.motor_velocity[0] == 3.0
     assert result.events == () or result.events[0].kind is not EventKind.BREAKAWAY

@@ -1,0 +1,173 @@
+"""The compiled engine (kernel.py) against the paper and against the Python engine (plant.py)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from hypothesis import given, HealthCheck, settings
+from hypothesis import strategies as st
+import numpy as np
+import pytest
+from strategies import params_strategy, schedule_strategy
+
+from servo_backlash.core import kernel
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.plant import Coupling, EventKind, MotorMode, PlantState
+from servo_backlash.core.simulate import (
+    _KERNEL_EVENT_ROOM,
+    simulate,
+    SimulationResult,
+    step_response,
+)
+
+EXTREMA = (EventKind.REVERSAL, EventKind.STICK)
+STATE_FIELDS = ('time', 'motor_angle', 'motor_velocity', 'load_angle', 'input_angle')
+COLUMNS = ('input_angle', 'motor_angle', 'motor_velocity', 'load_angle')
+
+
+def close(a: float, b: float, rtol: float = 1e-12) -> bool:
+    return abs(a - b) <= rtol * (1.0 + abs(a))
+
+
+def assert_same_state(a: PlantState, b: PlantState) -> None:
+    assert (a.motor_mode, a.coupling) == (b.motor_mode, b.coupling), (a, b)
+    for name in STATE_FIELDS:
+        assert close(getattr(a, name), getattr(b, name)), (name, a, b)
+
+
+def assert_same_run(python: SimulationResult, compiled: SimulationResult) -> None:
+    """Same events (kinds, modes; values to 1e-12), same grid, samples equal to 1e-12 of
+    each column's scale."""
+    assert [e.kind for e in compiled.events] == [e.kind for e in python.events]
+    for a, b in zip(python.events, compiled.events, strict=True):
+        assert close(a.time, b.time)
+        assert_same_state(a.state, b.state)
+    assert_same_state(python.final, compiled.final)
+    assert np.array_equal(python.t, compiled.t)
+    for name in COLUMNS:
+        x, y = getattr(python, name), getattr(compiled, name)
+        assert x.shape == y.shape
+        if x.size:
+            scale = 1.0 + float(np.max(np.abs(x)))
+            assert float(np.max(np.abs(x - y))) <= 1e-12 * scale, name
+
+
+def peak_start(params: PlantParams, phi: float) -> PlantState:
+    """At a motor peak θm = φα at rest, the load at θm - α, θi = 0 (the paper's t = 0)."""
+    alpha = params.backlash_half_width
+    return PlantState(motor_angle=phi * alpha, load_angle=phi * alpha - alpha)
+
+
+@pytest.mark.parametrize('gain', [2.0, 4.0, 10.0])
+@pytest.mark.parametrize('friction_ratio', [0.0, 1.0, 2.5, 4.0])
+def test_half_cycle_equals_paper_closed_form(
+        gain: float, friction_ratio: float, paper_half_cycle: Any) -> None:
+    for phi in (1.5, 2.0, 3.0, 6.0, 11.0):
+        params = PlantParams(gain, 1.0, friction_ratio, 1.0)
+        result = simulate(params, [], [], 60.0, 100.0, peak_start(params, phi),
+                          engine='compiled')
+        expected = paper_half_cycle(gain, 1.0, friction_ratio, 1.0, phi)
+        if expected is None:  # k <= 0: the motor sticks at the peak, forever
+            assert result.events == ()
+            assert np.all(result.motor_angle == phi)
+            continue
+        t2, t3, theta3 = expected
+        contact = next(e for e in result.events if e.kind is EventKind.CONTACT)
+        extremum = next(e for e in result.events if e.kind in EXTREMA)
+        assert abs(contact.time - t2) <= 1e-12 * t2
+        assert abs(extremum.time - (t2 + t3)) <= 1e-12 * (t2 + t3)
+        assert abs(extremum.state.motor_angle - theta3) <= 1e-12 * abs(theta3)
+
+
+def test_friction_only_turning_points_and_true_stiction() -> None:
+    result = simulate(PlantParams(10.0, 1.0, 1.0, 0.0), [], [], 100.0, 10.0,
+                      PlantState(motor_angle=1.0, load_angle=1.0), engine='compiled')
+    extrema = result.extrema
+    assert [e.kind for e in extrema] == [EventKind.REVERSAL] * 2 + [EventKind.STICK]
+    assert [round(e.state.motor_angle, 6) for e in extrema] == [-0.444211, 0.108137, 0.095080]
+    assert round(extrema[-1].time, 6) == 3.018345
+    still = result.t >= extrema[-1].time
+    assert np.all(result.motor_angle[still] == extrema[-1].state.motor_angle)
+    assert np.all(result.motor_velocity[still] == 0.0)
+    assert result.final.motor_angle == extrema[-1].state.motor_angle
+    assert result.final.motor_mode is MotorMode.STUCK
+
+
+initial_strategy = st.tuples(
+    st.floats(0.0, 3.0),  # t0 [s]
+    st.floats(-5.0, 5.0),  # θm [rad]
+    st.one_of(st.just(0.0), st.floats(-10.0, 10.0)),  # θm' [rad/s]
+    st.one_of(st.sampled_from([-1.0, 0.0, 1.0]), st.floats(-1.0, 1.0)),  # (θm - θo)/α
+    st.floats(-3.0, 3.0),  # θi [rad]
+)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(params=params_strategy, schedule=schedule_strategy, initial=initial_strategy,
+       rate=st.sampled_from([7.0, 50.0, 1000.0]))
+def test_engines_agree_on_random_runs(
+        params: PlantParams, schedule: list[tuple[float, float]],
+        initial: tuple[float, float, float, float, float], rate: float) -> None:
+    t0, theta, omega, side, value = initial
+    start = PlantState(time=t0, motor_angle=theta, motor_velocity=omega,
+                       load_angle=theta - side * params.backlash_half_width, input_angle=value)
+    times = [t0 + t for t, _ in schedule]
+    values = [v for _, v in schedule]
+    runs = [simulate(params, times, values, 12.0, rate, start, engine=engine)
+            for engine in ('python', 'compiled')]
+    assert_same_run(*runs)
+
+
+@pytest.mark.parametrize(('gain', 'friction', 'alpha'), [
+    (10.0, 0.0, 1.0),   # sustained oscillation: far more events than the first table holds
+    (0.2, 0.0, 1.0),    # overdamped contact
+    (0.25, 0.1, 0.5),   # critically damped contact
+])
+def test_engines_agree_on_long_runs(gain: float, friction: float, alpha: float) -> None:
+    params = PlantParams(gain, 1.0, friction, alpha)
+    times = [0.0, 150.0, 300.0]
+    values = [10.0, -4.0, 3.0]
+    runs = [simulate(params, times, values, 400.0, 100.0, engine=engine)
+            for engine in ('python', 'compiled')]
+    assert_same_run(*runs)
+    if friction == 0.0 and gain == 10.0:
+        assert len(runs[1].events) > _KERNEL_EVENT_ROOM + 4 * len(times)
+
+
+def test_no_backlash_and_no_friction() -> None:
+    params = PlantParams(4.0, 0.5, 0.0, 0.0)
+    runs = [step_response(params, 2.0, 30.0, 200.0, engine=engine)
+            for engine in ('python', 'compiled')]
+    assert_same_run(*runs)
+    assert all(e.state.coupling is not Coupling.GAP for e in runs[1].events)
+    assert np.array_equal(runs[1].load_angle, runs[1].motor_angle)
+
+
+def test_compiled_engine_needs_numba(monkeypatch: pytest.MonkeyPatch) -> None:
+    assert kernel.available()
+    monkeypatch.setattr(kernel, 'available', lambda: False)
+    with pytest.raises(RuntimeError, match="engine='compiled' needs numba"):
+        kernel.compiled_simulation.__wrapped__()
+
+
+def test_cache_dir_depends_on_the_sources_and_numba(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv('XDG_CACHE_HOME', str(tmp_path))
+    first = kernel._cache_dir('0.68.1')
+    assert first is not None and Path(first).is_dir()
+    assert Path(first).parent == tmp_path / 'servo_backlash' / 'numba'
+    assert kernel._cache_dir('0.68.1') == first
+    assert kernel._cache_dir('0.69.0') not in (None, first)
+    edited = tmp_path / 'closed_form.py'
+    edited.write_bytes(Path(kernel.closed_form.__file__).read_bytes() + b'# edited\n')
+    monkeypatch.setattr(kernel.closed_form, '__file__', str(edited))
+    assert kernel._cache_dir('0.68.1') not in (None, first)
+
+
+def test_no_cache_where_none_can_be_made(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    blocker = tmp_path / 'file'
+    blocker.write_text('not a directory')
+    monkeypatch.setenv('XDG_CACHE_HOME', str(blocker))
+    assert kernel._cache_dir('0.68.1') is None
