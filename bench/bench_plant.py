@@ -235,8 +235,8 @@ def best_time(function: Callable[[PlantParams], Run], params: PlantParams,
 def main() -> int:
     start = time.perf_counter()
     compiled_simulation()
-    print(f"engine='compiled': numba compiled the kernel in {time.perf_counter() - start:.1f} s "
-          '(once per process, not timed below)')
+    print(f"engine='compiled': kernel ready in {time.perf_counter() - start:.1f} s (compiled, "
+          'or loaded from the disk cache; once per process, not timed below)')
     print(f'Fig. 12 step responses: T_m = {MOTOR_TIME_CONSTANT:g} s, alpha = '
           f'{BACKLASH_HALF_WIDTH:g} rad, step {STEP:g} rad, {DURATION:g} s at {RATE:g} Hz; '
           f'scipy DOP853 rtol {RTOL:g} atol {ATOL:g}; best of {OUR_REPEATS} (ours), '

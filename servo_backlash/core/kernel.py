@@ -314,11 +314,16 @@ def _sample(st: Any, p: Any, times: Any, lo: int, hi: int, inputs: Any, motor: A
         load[lo:hi] = st[LOAD]
 
 
-def _simulate(p: Any, st: Any, step_times: Any, step_values: Any, t_end: float, times: Any,
-              inputs: Any, motor: Any, velocity: Any, load: Any, events: Any, counts: Any,
-              final: Any) -> int:
-    """simulate's loop: sample each piece up to the next input change or event, handle it;
-    at the end the state at ``t_end`` into ``final`` (θm, θm'). Returns a status."""
+def _simulate(p: Any, st: Any, step_times: Any, step_values: Any, t_end: float, rate: float,
+              table: Any, events: Any, counts: Any, final: Any) -> int:
+    """simulate's loop into ``table`` (rows t, θi, θm, θm', θo): the sample times t0 + k/rate
+    (rounded as numpy's arange/rate + t0), then each piece sampled up to the next input change
+    or event, which is handled; at the end the state at ``t_end`` into ``final`` (θm, θm').
+    Returns a status."""
+    times, inputs, motor, velocity, load = table[0], table[1], table[2], table[3], table[4]
+    t0 = st[TIME]
+    for k in range(times.size):
+        times[k] = k / rate + t0
     done = 0
     index = 0
     while True:
@@ -394,10 +399,8 @@ def compiled_simulation() -> Callable[..., int]:
     params = np.array([1.0, 1.0, 1.0, 0.0, 1.0])
     state = np.zeros(STATE_SIZE)
     state[EVENT_TAU] = math.inf
-    table = np.zeros((5, 2))
-    compiled(params, state, np.zeros(1), np.zeros(1), 1.0, table[0], table[1], table[2],
-             table[3], table[4], np.empty((4, EVENT_FIELDS)), np.zeros(2, dtype=np.int64),
-             np.empty(2))
+    compiled(params, state, np.zeros(1), np.zeros(1), 1.0, 1.0, np.zeros((5, 2)),
+             np.empty((4, EVENT_FIELDS)), np.zeros(2, dtype=np.int64), np.empty(2))
     return compiled
 
 

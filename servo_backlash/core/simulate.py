@@ -43,6 +43,8 @@ class SimulationResult:
         motor_angle, motor_velocity, load_angle: θm [rad], θm' [rad/s], θo [rad].
         events: every event, in order, with exact times.
         final: the state at the end of the run.
+
+    The five sample columns are the rows of one (5, n) array (one allocation per run).
     """
 
     params: PlantParams
@@ -118,16 +120,16 @@ def simulate(
     # memory the allocator has just taken back, not fresh pages to fault in one by one.
     table = np.empty((5, count))
     times = table[0]
-    times[:] = np.arange(count, dtype=float)
-    times /= rate
-    times += t0
     columns = dict(zip(('input', 'motor', 'velocity', 'load'), table[1:], strict=True))
-    if engine == 'compiled':
-        events, final = _run_compiled(plant, steps, t_end, times, columns)
+    if engine == 'compiled':  # the kernel fills the table, the sample times first
+        events, final = _run_compiled(plant, steps, t_end, rate, table)
         return SimulationResult(
             params=params, t=times, input_angle=columns['input'],
             motor_angle=columns['motor'], motor_velocity=columns['velocity'],
             load_angle=columns['load'], events=events, final=final)
+    times[:] = np.arange(count, dtype=float)
+    times /= rate
+    times += t0
     done = 0
     index = 0
     while True:
@@ -156,11 +158,11 @@ def simulate(
 
 
 def _run_compiled(
-        plant: Plant, steps: list[tuple[float, float]], t_end: float, times: FloatArray,
-        columns: dict[str, FloatArray],
+        plant: Plant, steps: list[tuple[float, float]], t_end: float, rate: float,
+        table: FloatArray,
 ) -> tuple[tuple[Event, ...], PlantState]:
-    """The loop of ``simulate`` by kernel.py, from the plant's initial state; the events
-    (the plant's own first) and the final state."""
+    """The loop of ``simulate`` by kernel.py, from the plant's initial state, into ``table``
+    (rows t, θi, θm, θm', θo); the events (the plant's own first) and the final state."""
     from servo_backlash.core import kernel
 
     run = kernel.compiled_simulation()
@@ -173,27 +175,26 @@ def _run_compiled(
     room = _KERNEL_EVENT_ROOM + 4 * len(steps)
     while True:
         state = initial.copy()
-        table = np.empty((room, kernel.EVENT_FIELDS))
+        events = np.empty((room, kernel.EVENT_FIELDS))
         counts = np.zeros(2, dtype=np.int64)
         final = np.empty(2)
-        status = run(params, state, step_times, step_values, t_end, times, columns['input'],
-                     columns['motor'], columns['velocity'], columns['load'], table, counts,
-                     final)
+        status = run(params, state, step_times, step_values, t_end, rate, table, events,
+                     counts, final)
         if status == kernel.FULL:
             room *= 8
             continue
         if status == kernel.CASCADE:
             raise RuntimeError(f'event cascade at t = {float(state[kernel.TIME])!r}')
         break
-    events = list(plant.events)
+    log = list(plant.events)
     for time, code, theta, omega, load, value, direction, side in (
-            table[:int(counts[kernel.N_EVENTS])].tolist()):
-        events.append(Event(time, _KERNEL_KINDS[int(code)], PlantState(
+            events[:int(counts[kernel.N_EVENTS])].tolist()):
+        log.append(Event(time, _KERNEL_KINDS[int(code)], PlantState(
             time, theta, omega, load, value, _mode(direction), _coupling(side))))
     side = float(state[kernel.SIDE])
     theta, omega = float(final[0]), float(final[1])
     load = theta - side * p.backlash_half_width if side else float(state[kernel.LOAD])
-    return tuple(events), PlantState(
+    return tuple(log), PlantState(
         t_end, theta, omega, load, float(state[kernel.INPUT]),
         _mode(float(state[kernel.DIRECTION])), _coupling(side))
 
