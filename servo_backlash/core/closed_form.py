@@ -19,7 +19,7 @@ import math
 __all__ = [
     'NO_EVENT', 'VELOCITY_ZERO_CODE', 'CONTACT_CODE', 'phi2', 'ulp_bracket', 'gap_state',
     'gap_velocity', 'gap_travel_terms', 'gap_travel', 'gap_velocity_zero_tau', 'gap_next_event',
-    'contact_state', 'contact_next_event', 'PHI2_SERIES_LIMIT']
+    'contact_state', 'contact_next_event', 'PHI2_SERIES_LIMIT', 'OVERDAMPED_SPLIT']
 
 NO_EVENT = 0
 VELOCITY_ZERO_CODE = 1
@@ -30,6 +30,10 @@ CONTACT_CODE = 2
 # most 2·eps/x = 16 ulp of the (then large) value.
 PHI2_COEFFS = tuple((-1.0) ** k / math.factorial(k) for k in range(2, 13))
 PHI2_SERIES_LIMIT = 0.125
+# Overdamped contact: below μτ = 1, e^{-ρτ}·sinh(μτ) as such (the difference of the two
+# exponentials would lose log10(1/(μτ)) digits near critical damping, where μ -> 0); above it
+# that difference, which cannot overflow and loses at most coth(1) = 1.3 ulp.
+OVERDAMPED_SPLIT = 1.0
 
 
 def phi2(x: float) -> float:
@@ -144,14 +148,18 @@ def _gap_solve_contact(direction: float, omega0: float, time_constant: float,
 
 # --- in contact -----------------------------------------------------------------------------
 
+def _contact_terms(theta0: float, omega0: float, velocity_constant: float, time_constant: float,
+                   equilibrium: float) -> tuple[float, float, float, float, float]:
+    """(x0 = θ0 - θ*, v0 = ω0, ρ, ω_n², 4*K*T_m - 1): > 0 underdamped, 0 critical, < 0 over."""
+    return (theta0 - equilibrium, omega0, 0.5 / time_constant, velocity_constant / time_constant,
+            4.0 * velocity_constant * time_constant - 1.0)
+
+
 def contact_state(theta0: float, omega0: float, velocity_constant: float,
                   time_constant: float, equilibrium: float, tau: float) -> tuple[float, float]:
     """(θm [rad], θm' [rad/s]) after τ [s] in contact, about the equilibrium θ* [rad]."""
-    x0 = theta0 - equilibrium
-    v0 = omega0
-    rho = 0.5 / time_constant
-    wn2 = velocity_constant / time_constant
-    disc = 4.0 * velocity_constant * time_constant - 1.0
+    x0, v0, rho, wn2, disc = _contact_terms(
+        theta0, omega0, velocity_constant, time_constant, equilibrium)
     if disc > 0.0:
         lam = math.sqrt(disc) * rho
         decay = math.exp(-rho * tau)
@@ -164,8 +172,12 @@ def contact_state(theta0: float, omega0: float, velocity_constant: float,
         v = decay * (v0 - rho * (v0 + rho * x0) * tau)
     else:
         mu = math.sqrt(-disc) * rho
-        slow, fast = math.exp((mu - rho) * tau), math.exp(-(mu + rho) * tau)
-        ch, sh = 0.5 * (slow + fast), 0.5 * (slow - fast)  # e^{-ρt}·cosh, e^{-ρt}·sinh
+        if mu * tau < OVERDAMPED_SPLIT:  # near critical damping: no cancellation in sinh
+            decay = math.exp(-rho * tau)
+            ch, sh = decay * math.cosh(mu * tau), decay * math.sinh(mu * tau)
+        else:  # e^{-ρt}·cosh, e^{-ρt}·sinh without overflow for large t
+            slow, fast = math.exp((mu - rho) * tau), math.exp(-(mu + rho) * tau)
+            ch, sh = 0.5 * (slow + fast), 0.5 * (slow - fast)
         x = x0 * ch + (v0 + rho * x0) / mu * sh
         v = v0 * ch - (wn2 * x0 + rho * v0) / mu * sh
     return equilibrium + x, v
@@ -174,11 +186,8 @@ def contact_state(theta0: float, omega0: float, velocity_constant: float,
 def contact_next_event(theta0: float, omega0: float, velocity_constant: float,
                        time_constant: float, equilibrium: float) -> float:
     """τ [s] of the first velocity zero in contact (inf if none)."""
-    x0 = theta0 - equilibrium
-    v0 = omega0
-    rho = 0.5 / time_constant
-    wn2 = velocity_constant / time_constant
-    disc = 4.0 * velocity_constant * time_constant - 1.0
+    x0, v0, rho, wn2, disc = _contact_terms(
+        theta0, omega0, velocity_constant, time_constant, equilibrium)
     if disc > 0.0:
         lam = math.sqrt(disc) * rho
         if v0 == 0.0:

@@ -358,7 +358,7 @@ _KERNEL = (_piece_state, _log, _stick, _rest_direction, _move, _handle_event, _b
            _restart, _run_until, _sample_gap, _sample_contact, _sample, _simulate)
 _CLOSED_FORMS = ('phi2', 'ulp_bracket', 'gap_state', 'gap_velocity', 'gap_travel_terms',
                  'gap_travel', 'gap_velocity_zero_tau', 'gap_next_event', '_gap_grow_bracket',
-                 '_gap_solve_contact', 'contact_state', 'contact_next_event')
+                 '_gap_solve_contact', '_contact_terms', 'contact_state', 'contact_next_event')
 
 
 def available() -> bool:

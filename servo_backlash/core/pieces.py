@@ -271,6 +271,11 @@ class ContactPiece(Piece):
             mu = math.sqrt(-disc) * rho
             slow, fast = np.exp((mu - rho) * t), np.exp(-(mu + rho) * t)
             ch, sh = 0.5 * (slow + fast), 0.5 * (slow - fast)  # e^{-ρt}·cosh, e^{-ρt}·sinh
+            near = mu * t < cf.OVERDAMPED_SPLIT  # as closed_form.contact_state
+            if np.any(near):
+                decay = np.exp(-rho * t[near])
+                ch[near] = decay * np.cosh(mu * t[near])
+                sh[near] = decay * np.sinh(mu * t[near])
             x = x0 * ch + (v0 + rho * x0) / mu * sh
             v = v0 * ch - (wn2 * x0 + rho * v0) / mu * sh
         return self.equilibrium + x, v

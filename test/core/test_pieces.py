@@ -97,3 +97,24 @@ def test_fill_far_from_the_piece_start_keeps_to_the_rounding_of_the_grid() -> No
     for got, want, about in ((theta, expected_theta, 1.0), (omega, expected_omega, 0.0)):
         amplitude = float(np.max(np.abs(np.asarray(want) - about)))
         assert float(np.max(np.abs(got - want))) <= bound * amplitude + 1e-15 * abs(about)
+
+
+@pytest.mark.parametrize('time_constant', [
+    math.nextafter(5.0, 0.0), 5.0 * (1 - 1e-15), 5.0 * (1 - 1e-14),  # barely overdamped
+    math.nextafter(5.0, 10.0), 5.0 * (1 + 1e-14),                     # barely underdamped
+])
+def test_contact_near_critical_damping_equals_the_critical_solution(
+        time_constant: float) -> None:
+    """K*T_m = 1/4 (1 ± δ) differs from critical damping by O(δ·(ρτ)²) only; the overdamped
+    formula once lost log10(1/(μτ)) digits there (5e-9 at δ = 1 ulp)."""
+    gain = 0.05  # 4*K*T = 1 at T = 5 s
+    pieces = [ContactPiece(0.0, 1.0, -0.3, -1, velocity_constant=gain, time_constant=tc,
+                           equilibrium=0.25) for tc in (time_constant, 5.0)]
+    assert pieces[1]._discriminant == 0.0
+    tau = np.linspace(0.0, 40.0, 401)
+    for evaluate in (lambda p: p.evaluate(tau),
+                     lambda p: tuple(np.array([p.evaluate(float(t))[k] for t in tau])
+                                     for k in (0, 1))):
+        (theta, omega), (theta_c, omega_c) = (evaluate(p) for p in pieces)
+        assert float(np.max(np.abs(theta - theta_c))) <= 1e-12
+        assert float(np.max(np.abs(omega - omega_c))) <= 1e-12
