@@ -41,7 +41,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         '--engine', choices=ENGINES, default='python',
         help="'compiled': the numba kernel, faster on long runs; its first use compiles for "
-        '5-15 s and caches the result in ~/.cache/servo_backlash (default %(default)s)')
+        '5-15 s and caches the result in $XDG_CACHE_HOME or ~/.cache (default %(default)s)')
     parser.set_defaults(handler=lambda args: command(
         plant_params_from_args(args), step=args.step, duration=args.duration, rate=args.rate,
         output=args.output, as_json=args.json, engine=args.engine))
@@ -102,7 +102,10 @@ def command(
         output: Path | None = None, as_json: bool = False, engine: str = 'python') -> int:
     if output is not None and output.exists():
         raise CliError(f'{output} exists; refusing to overwrite it')
-    result = step_response(params, step, duration, rate, engine=engine)
+    try:
+        result = step_response(params, step, duration, rate, engine=engine)
+    except RuntimeError as error:  # the compiled engine without a working numba
+        raise CliError(str(error)) from None
     if output is not None:
         write_csv(result, output)
     doc = summary(result)

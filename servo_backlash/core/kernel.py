@@ -8,13 +8,18 @@ over flat arrays instead, compiled by numba: the same closed forms (the function
 zero: stick if |K*θe| <= C, else reverse; contact; separation; input changes), and samples
 written straight into the output columns.
 
-Samples are evaluated by anchors: the exponentials and sinusoids of a piece only at every
-``_BLOCK``-th sample and at the ``_BLOCK`` offsets of the first block (the sample grid being
-uniform), a few products per sample in between, as ``ContactPiece.fill`` does; samples within
-x = τ/T_m < 0.125 of a gap piece's start are evaluated directly (series of φ2). The samples
-therefore agree with the Python engine to rounding (a few ulp of the amplitude, plus the
-velocity times the rounding of the grid times); the events are computed by the same scalar
-code and agree to the last bit up to differences of the libm.
+Samples of pieces of at least two blocks (``_BLOCK`` samples each) are evaluated by anchors:
+the exponentials and sinusoids only at the first sample of every block and at the offsets
+δ_j of the first block's samples from its start, the grid being uniform; in between a few
+products per sample (e^{-(a+δ)} - 1 = m_a + m_d + m_a*m_d with m = expm1(-·), which keeps the
+relative precision of m near the piece start; a sinusoid's P·U_j + Q·V_j). The offsets of a
+later block differ from δ_j by the rounding of the absolute grid times (ε, up to ulp(t)), so
+each sample is then moved to its own time by a second-order Taylor step, the derivatives taken
+from eq. 1 (left out: ε³·θm‴/6, 1e-20·ω_n³ at ε = 2.4e-7 s, the ulp of an epoch time). Shorter
+pieces are evaluated
+sample by sample by the closed forms themselves. The samples agree with the Python engine to
+rounding; the events are computed by the same scalar code and agree to the last bit up to
+differences of the libm.
 
 ``numba`` is optional: ``available()`` says whether it imports. ``compiled_simulation()``
 compiles on first use (5-15 s) and keeps the machine code in a disk cache,
@@ -34,6 +39,7 @@ import importlib.util
 import math
 import os
 from pathlib import Path
+import threading
 import types
 from typing import Any
 
@@ -49,6 +55,7 @@ from servo_backlash.core.closed_form import (
     NO_EVENT,
     VELOCITY_ZERO_CODE,
 )
+from servo_backlash.core.plant import _MAX_EVENTS_AT_ONE_INSTANT, EventKind
 
 __all__ = ['available', 'compiled_simulation', 'STATE_SIZE', 'EVENT_FIELDS', 'PARAM_SIZE']
 
@@ -66,9 +73,12 @@ STUCK_PIECE, GAP_PIECE, CONTACT_PIECE = 0.0, 1.0, 2.0
 P_GAIN, P_TIME_CONSTANT, P_FRICTION, P_ALPHA, P_DEAD_BAND = 0, 1, 2, 3, 4
 PARAM_SIZE = 5
 
-# Event kinds, in the order of simulate's _KERNEL_KINDS; -1: no event to log.
+# Codes of the event kinds the kernel logs: their index in EVENT_KINDS; -1: no event to log.
+EVENT_KINDS = (EventKind.REVERSAL, EventKind.STICK, EventKind.BREAKAWAY, EventKind.CONTACT,
+               EventKind.SEPARATION, EventKind.INPUT_CHANGE)
 NO_LOG = -1
-K_REVERSAL, K_STICK, K_BREAKAWAY, K_CONTACT, K_SEPARATION, K_INPUT_CHANGE = 0, 1, 2, 3, 4, 5
+K_REVERSAL, K_STICK, K_BREAKAWAY, K_CONTACT, K_SEPARATION, K_INPUT_CHANGE = range(
+    len(EVENT_KINDS))
 # Columns of the event table: time, kind, θm, θm', θo, θi, direction, side.
 EVENT_FIELDS = 8
 
@@ -77,7 +87,6 @@ N_EVENTS, OVERFLOW = 0, 1
 # Status of a run.
 OK, FULL, CASCADE = 0, 1, 2
 
-_MAX_EVENTS_AT_ONE_INSTANT = 64  # as plant.py
 _BLOCK = 64
 
 
@@ -233,31 +242,40 @@ def _run_until(st: Any, p: Any, events: Any, counts: Any, to_time: float) -> int
 
 
 def _sample_gap(st: Any, times: Any, lo: int, hi: int, motor: Any, velocity: Any) -> None:
-    """θm, θm' of a gap piece at times[lo:hi]: m = e^{-x} - 1 from anchors and offsets,
-    θm = θ0 + T*(w∞*(x + m) - ω0*m), θm' = ω0 + (ω0 - w∞)*m. Near x = 0 the sum x + m loses
-    its relative precision, not its absolute one (a few ulp of T*|w∞|)."""
+    """θm [rad], θm' [rad/s] of a gap piece at times[lo:hi] [s]: with x = τ/T_m and
+    m = e^{-x} - 1, θm = θ0 + T_m*(w∞*(x + m) - ω0*m), θm' = ω0 + (ω0 - w∞)*m; by anchors,
+    each sample stepped to its own time (θm'' = (w∞ - θm')/T_m, θm‴ = -θm''/T_m)."""
     t0, theta0, omega0 = st[T0], st[THETA0], st[OMEGA0]
     tc, w_inf = st[COEF_A], st[COEF_B]
     if hi - lo < 2 * _BLOCK:
         for i in range(lo, hi):
             motor[i], velocity[i] = gap_state(theta0, omega0, tc, w_inf, times[i] - t0)
         return
-    offsets = np.empty(_BLOCK)
+    steps = np.empty(_BLOCK)
+    m_steps = np.empty(_BLOCK)
     for j in range(_BLOCK):
-        offsets[j] = math.exp(-(times[lo + j] - times[lo]) / tc)
+        steps[j] = times[lo + j] - times[lo]
+        m_steps[j] = math.expm1(-steps[j] / tc)
     for start in range(lo, hi, _BLOCK):
-        anchor = math.exp(-(times[start] - t0) / tc)
-        stop = min(start + _BLOCK, hi)
-        for i in range(start, stop):
-            m = anchor * offsets[i - start] - 1.0
-            motor[i] = theta0 + tc * (w_inf * ((times[i] - t0) / tc + m) - omega0 * m)
-            velocity[i] = omega0 + (omega0 - w_inf) * m
+        tau_a = times[start] - t0
+        m_a = math.expm1(-tau_a / tc)
+        for i in range(start, min(start + _BLOCK, hi)):
+            j = i - start
+            m = m_a + m_steps[j] + m_a * m_steps[j]
+            theta = theta0 + tc * (w_inf * ((tau_a + steps[j]) / tc + m) - omega0 * m)
+            omega = omega0 + (omega0 - w_inf) * m
+            eps = (times[i] - times[start]) - steps[j]
+            accel = (w_inf - omega) / tc
+            motor[i] = theta + eps * (omega + 0.5 * eps * accel)
+            velocity[i] = omega + eps * (accel - 0.5 * eps * accel / tc)
 
 
 def _sample_contact(st: Any, times: Any, lo: int, hi: int, motor: Any,
                     velocity: Any) -> None:
-    """θm, θm' of a contact piece at times[lo:hi]; underdamped and long: e^{-ρτ}(a·cos λτ +
-    b·sin λτ) as P·U_j + Q·V_j with P, Q at anchors and U_j, V_j at the offsets."""
+    """θm [rad], θm' [rad/s] of a contact piece at times[lo:hi] [s]; underdamped and long:
+    e^{-ρτ}(a·cos λτ + b·sin λτ) as P·U_j + Q·V_j with P, Q at the anchors and U_j, V_j at the
+    offsets, each sample stepped to its own time (θm'' = -ω_n²*(θm - θ*) - 2ρ*θm',
+    θm‴ = -ω_n²*θm' - 2ρ*θm'')."""
     t0, theta0, omega0 = st[T0], st[THETA0], st[OMEGA0]
     gain, tc, equilibrium = st[COEF_A], st[COEF_B], st[COEF_C]
     disc = 4.0 * gain * tc - 1.0
@@ -272,13 +290,14 @@ def _sample_contact(st: Any, times: Any, lo: int, hi: int, motor: Any,
     lam = math.sqrt(disc) * rho
     b_theta = (v0 + rho * x0) / lam
     b_omega = -(wn2 * x0 + rho * v0) / lam
+    steps = np.empty(_BLOCK)
     u = np.empty(_BLOCK)
     w = np.empty(_BLOCK)
     for j in range(_BLOCK):
-        delta = times[lo + j] - times[lo]
-        decay = math.exp(-rho * delta)
-        u[j] = decay * math.cos(lam * delta)
-        w[j] = decay * math.sin(lam * delta)
+        steps[j] = times[lo + j] - times[lo]
+        decay = math.exp(-rho * steps[j])
+        u[j] = decay * math.cos(lam * steps[j])
+        w[j] = decay * math.sin(lam * steps[j])
     for start in range(lo, hi, _BLOCK):
         tau = times[start] - t0
         decay = math.exp(-rho * tau)
@@ -289,8 +308,13 @@ def _sample_contact(st: Any, times: Any, lo: int, hi: int, motor: Any,
         q_omega = decay * (b_omega * cos - v0 * sin)
         for i in range(start, min(start + _BLOCK, hi)):
             j = i - start
-            motor[i] = equilibrium + (p_theta * u[j] + q_theta * w[j])
-            velocity[i] = p_omega * u[j] + q_omega * w[j]
+            x = p_theta * u[j] + q_theta * w[j]
+            v = p_omega * u[j] + q_omega * w[j]
+            eps = (times[i] - times[start]) - steps[j]
+            accel = -(wn2 * x + 2.0 * rho * v)
+            jerk = -(wn2 * v + 2.0 * rho * accel)
+            motor[i] = equilibrium + (x + eps * (v + 0.5 * eps * accel))
+            velocity[i] = v + eps * (accel + 0.5 * eps * jerk)
 
 
 def _sample(st: Any, p: Any, times: Any, lo: int, hi: int, inputs: Any, motor: Any,
@@ -366,8 +390,17 @@ def available() -> bool:
     return importlib.util.find_spec('numba') is not None
 
 
-@functools.cache
+_COMPILE_LOCK = threading.Lock()
+
+
 def compiled_simulation() -> Callable[..., int]:
+    """``_compile()``, once per process (thread-safe: one thread compiles, others wait)."""
+    with _COMPILE_LOCK:
+        return _compile()
+
+
+@functools.cache
+def _compile() -> Callable[..., int]:
     """``_simulate`` compiled with everything it calls (on the first call: 5-15 s).
 
     Each function is compiled from a copy sharing one namespace, in which every name of this
@@ -377,7 +410,11 @@ def compiled_simulation() -> Callable[..., int]:
     if not available():
         raise RuntimeError(
             "engine='compiled' needs numba, which is not installed (pip install numba)")
-    import numba
+    try:
+        import numba
+    except ImportError as error:  # installed but broken (e.g. a numpy it does not support)
+        raise RuntimeError(
+            f"engine='compiled' needs numba, which fails to import: {error}") from None
 
     namespace: dict[str, Any] = {**vars(closed_form), **globals()}
     functions = [getattr(closed_form, name) for name in _CLOSED_FORMS] + list(_KERNEL)
@@ -408,11 +445,13 @@ def _cache_dir(numba_version: str) -> str | None:
     """The disk cache for this kernel's sources and numba version, made if needed (None if
     it cannot be)."""
     digest = hashlib.sha256(numba_version.encode())
-    for source in (closed_form.__file__, __file__):
-        digest.update(Path(source).read_bytes())
-    base = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
-    path = os.path.join(base, 'servo_backlash', 'numba', digest.hexdigest()[:16])
+    base = os.environ.get('XDG_CACHE_HOME', '')
+    if not os.path.isabs(base):  # unset or relative: ignored, as the XDG spec says
+        base = os.path.join(os.path.expanduser('~'), '.cache')
     try:
+        for source in (closed_form.__file__, __file__):
+            digest.update(Path(source).read_bytes())
+        path = os.path.join(base, 'servo_backlash', 'numba', digest.hexdigest()[:16])
         os.makedirs(path, exist_ok=True)
     except OSError:
         return None

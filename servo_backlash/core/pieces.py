@@ -292,11 +292,11 @@ class ContactPiece(Piece):
     def _fill_blocks(self, tau: FloatArray, theta: FloatArray, omega: FloatArray) -> None:
         """e^{-ρτ}·(a·cos λτ + b·sin λτ) at τ = τ_B·i + δ_j (anchors every _BLOCK samples,
         offsets δ_j those of the first block, the grid being uniform) as P_i·U_j + Q_i·V_j:
-        transcendentals only at the anchors and offsets, two products and a sum per sample.
-        The offsets of later blocks differ from δ_j by the rounding of the grid times (about
-        ulp(τ)), so the samples agree with ``evaluate`` to within rounding: a few ulp of
-        the amplitude near τ = 0, and λ·ulp(τ) relative far from it (2.5e-13 at τ = 1000 s
-        with λ = 1.4 rad/s), the same order as ``evaluate``'s own rounding of λτ."""
+        transcendentals only at the anchors and offsets, a few products per sample. The
+        offsets of later blocks differ from δ_j by the rounding of the grid times (ε, up to
+        ulp(t)), so each sample is then stepped to its own time by a second-order Taylor
+        step (derivatives from eq. 1), leaving ε³·θm‴/6: the samples agree with
+        ``evaluate`` to rounding (kernel.py samples the same way)."""
         x0, v0 = self.theta0 - self.equilibrium, self.omega0
         rho, wn2 = self._rho, self._natural_sq
         lam = math.sqrt(self._discriminant) * rho
@@ -309,15 +309,22 @@ class ContactPiece(Piece):
         cos_a, sin_a = np.cos(lam * anchors), np.sin(lam * anchors)
         decay_d = np.exp(-rho * delta)
         u, w = decay_d * np.cos(lam * delta), decay_d * np.sin(lam * delta)
-        for out, a, b, shift in (
-                (theta, x0, (v0 + rho * x0) / lam, self.equilibrium),
-                (omega, v0, -(wn2 * x0 + rho * v0) / lam, 0.0)):
+        blocks = []
+        for out, a, b in ((theta, x0, (v0 + rho * x0) / lam),
+                          (omega, v0, -(wn2 * x0 + rho * v0) / lam)):
             p = decay_a * (a * cos_a + b * sin_a)
             q = decay_a * (b * cos_a - a * sin_a)
             block = out[:body].reshape(rows, _BLOCK)
             np.multiply.outer(p, u, out=block)
             block += np.multiply.outer(q, w)
-            if shift:
-                block += shift
+            blocks.append(block)
+        x, v = blocks  # θm - θ*, θm' at the block times
+        eps = tau[:body].reshape(rows, _BLOCK) - anchors[:, np.newaxis]
+        eps -= delta
+        accel = -(wn2 * x + (2.0 * rho) * v)  # θm'' by eq. (1), then θm‴
+        jerk = -(wn2 * v + (2.0 * rho) * accel)
+        x += eps * (v + 0.5 * eps * accel)
+        v += eps * (accel + 0.5 * eps * jerk)
+        x += self.equilibrium
         if body < n:
             theta[body:], omega[body:] = self.evaluate(tau[body:])

@@ -14,7 +14,6 @@ from servo_backlash.core.pieces import ContactPiece, GapPiece, VELOCITY_ZERO
 from servo_backlash.core.plant import (
     Coupling,
     Event,
-    EventKind,
     EXTREMUM_KINDS,
     MotorMode,
     Plant,
@@ -26,9 +25,6 @@ __all__ = ['SimulationResult', 'simulate', 'step_response', 'ENGINES']
 FloatArray = npt.NDArray[np.float64]
 
 ENGINES = ('python', 'compiled')
-# The kernel's event codes (kernel.K_REVERSAL ...) in order.
-_KERNEL_KINDS = (EventKind.REVERSAL, EventKind.STICK, EventKind.BREAKAWAY, EventKind.CONTACT,
-                 EventKind.SEPARATION, EventKind.INPUT_CHANGE)
 _KERNEL_EVENT_ROOM = 256
 
 
@@ -184,12 +180,13 @@ def _run_compiled(
             room *= 8
             continue
         if status == kernel.CASCADE:
-            raise RuntimeError(f'event cascade at t = {float(state[kernel.TIME])!r}')
+            raise RuntimeError(f'event cascade at t = {float(state[kernel.TIME])!r}: kernel '
+                               f'state {state.tolist()!r}')
         break
     log = list(plant.events)
     for time, code, theta, omega, load, value, direction, side in (
             events[:int(counts[kernel.N_EVENTS])].tolist()):
-        log.append(Event(time, _KERNEL_KINDS[int(code)], PlantState(
+        log.append(Event(time, kernel.EVENT_KINDS[int(code)], PlantState(
             time, theta, omega, load, value, _mode(direction), _coupling(side))))
     side = float(state[kernel.SIDE])
     theta, omega = float(final[0]), float(final[1])

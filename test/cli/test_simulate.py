@@ -18,6 +18,7 @@ import pytest
 
 from servo_backlash.cli.main import CliError, main
 from servo_backlash.cli.simulate import command
+from servo_backlash.core import kernel
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import EventKind, Plant
 from servo_backlash.core.simulate import step_response
@@ -133,7 +134,6 @@ def test_compiled_engine_prints_the_same_document(
             assert all(abs(a[k] - b[k]) <= EXACT * (1.0 + abs(a[k])) for k in a)
     assert all(abs(python['final'][k] - compiled['final'][k]) <= EXACT * (
         1.0 + abs(python['final'][k])) for k in ('t', 'motor', 'load'))
-
 
 
 @pytest.mark.parametrize('params', CASES, ids=CASE_IDS)
@@ -432,3 +432,15 @@ def test_bad_flags_exit_2_with_one_line(
     assert named in err
     assert err.startswith('servo-backlash')
     assert 'Traceback' not in err
+
+
+def test_compiled_engine_without_numba_is_one_line(
+        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    def no_numba() -> None:
+        raise RuntimeError("engine='compiled' needs numba, which is not installed")
+
+    monkeypatch.setattr(kernel, '_compile', no_numba)
+    assert exit_status(['simulate', '--engine', 'compiled', '--duration', '1']) == 2
+    out, err = capsys.readouterr()
+    assert out == ''
+    assert err.count('\n') == 1 and 'needs numba' in err and 'Traceback' not in err

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+import sys
 from typing import Any
 
 from hypothesis import given, HealthCheck, settings
@@ -13,7 +14,7 @@ from strategies import params_strategy, schedule_strategy
 
 from servo_backlash.core import kernel
 from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Coupling, EventKind, MotorMode, PlantState
+from servo_backlash.core.plant import Coupling, EventKind, MotorMode, Plant, PlantState
 from servo_backlash.core.simulate import (
     _KERNEL_EVENT_ROOM,
     simulate,
@@ -95,7 +96,7 @@ def test_friction_only_turning_points_and_true_stiction() -> None:
 
 
 initial_strategy = st.tuples(
-    st.floats(0.0, 3.0),  # t0 [s]
+    st.one_of(st.floats(0.0, 3.0), st.sampled_from([1e6, 1.7e9])),  # t0 [s] (1.7e9: epoch)
     st.floats(-5.0, 5.0),  # θm [rad]
     st.one_of(st.just(0.0), st.floats(-10.0, 10.0)),  # θm' [rad/s]
     st.one_of(st.sampled_from([-1.0, 0.0, 1.0]), st.floats(-1.0, 1.0)),  # (θm - θo)/α
@@ -103,9 +104,18 @@ initial_strategy = st.tuples(
 )
 
 
+wide_params_strategy = st.builds(
+    PlantParams,
+    velocity_constant=st.floats(1e-3, 1e3),
+    motor_time_constant=st.floats(1e-3, 1e3),
+    coulomb_friction=st.one_of(st.just(0.0), st.floats(0.0, 50.0)),
+    backlash_half_width=st.one_of(st.just(0.0), st.floats(0.0, 10.0)),
+)
+
+
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(params=params_strategy, schedule=schedule_strategy, initial=initial_strategy,
-       rate=st.sampled_from([7.0, 50.0, 1000.0]))
+@given(params=st.one_of(params_strategy, wide_params_strategy), schedule=schedule_strategy,
+       initial=initial_strategy, rate=st.sampled_from([7.0, 50.0, 1000.0, 10_000.0]))
 def test_engines_agree_on_random_runs(
         params: PlantParams, schedule: list[tuple[float, float]],
         initial: tuple[float, float, float, float, float], rate: float) -> None:
@@ -117,6 +127,47 @@ def test_engines_agree_on_random_runs(
     runs = [simulate(params, times, values, 12.0, rate, start, engine=engine)
             for engine in ('python', 'compiled')]
     assert_same_run(*runs)
+
+
+def plant_samples(params: PlantParams, start: PlantState, times: list[float],
+                  values: list[float], grid: np.ndarray) -> np.ndarray:
+    """(θm, θm', θo) at every grid time from a Plant advanced sample by sample: each one
+    the scalar closed form at its own time."""
+    plant = Plant(params, start)
+    index = 0
+    rows = []
+    for t in grid.tolist():
+        while index < len(times) and times[index] <= t:
+            plant.advance(times[index])
+            plant.set_input(values[index])
+            index += 1
+        state = plant.advance(t)
+        rows.append((state.motor_angle, state.motor_velocity, state.load_angle))
+    return np.array(rows).T
+
+
+@pytest.mark.parametrize('engine', ['python', 'compiled'])
+@pytest.mark.parametrize(('params', 'start', 'times', 'values', 'duration', 'rate'), [
+    # a slow gap piece, sampled by blocks from its start (T_m*|w∞ - ω0| large)
+    (PlantParams(1.0, 1e4, 0.0, 1.0), PlantState(motor_velocity=10.0), [], [], 0.2, 1e4),
+    # Fig. 12 (a), K = 4, at t = 0 and at an epoch-like time (ulp(t) = 2.4e-7 s)
+    (PlantParams(4.0, 1.0, 0.0, 1.0), PlantState(), [0.0], [10.0], 40.0, 1000.0),
+    (PlantParams(4.0, 1.0, 0.0, 1.0), PlantState(time=1.7e9), [1.7e9], [10.0], 40.0, 1000.0),
+    (PlantParams(310.25, 4.62, 6.0, 6.63), PlantState(8.54, 0.95, -8.93, 0.95, 1.90),
+     [8.7, 15.4, 18.5], [13.25, 15.18, -0.73], 10.0, 1e4),
+], ids=['slow-gap', 'fig12a', 'fig12a-epoch', 'stiff'])
+def test_samples_equal_the_plant_state_at_their_times(
+        engine: str, params: PlantParams, start: PlantState, times: list[float],
+        values: list[float], duration: float, rate: float) -> None:
+    """Anchored sampling (both engines) against the closed forms at each sample's own time:
+    once 5e-7 relative at t = 1.7e9 s (block offsets off by ulp(t)) and 5e-12 in the slow gap
+    (e^{-x} - 1 cancelling)."""
+    result = simulate(params, times, values, duration, rate, start, engine=engine)
+    expected = plant_samples(params, start, times, values, result.t)
+    for got, want in zip((result.motor_angle, result.motor_velocity, result.load_angle),
+                         expected, strict=True):
+        scale = 1.0 + float(np.max(np.abs(want)))
+        assert float(np.max(np.abs(got - want))) <= 1e-12 * scale
 
 
 @pytest.mark.parametrize(('gain', 'friction', 'alpha'), [
@@ -145,10 +196,17 @@ def test_no_backlash_and_no_friction() -> None:
 
 
 def test_compiled_engine_needs_numba(monkeypatch: pytest.MonkeyPatch) -> None:
-    assert kernel.available()
+    assert kernel.available()  # requirements.txt pins it: the suite runs both engines
     monkeypatch.setattr(kernel, 'available', lambda: False)
-    with pytest.raises(RuntimeError, match="engine='compiled' needs numba"):
-        kernel.compiled_simulation.__wrapped__()
+    with pytest.raises(RuntimeError, match='needs numba, which is not installed'):
+        kernel._compile.__wrapped__()
+
+
+def test_a_numba_that_fails_to_import_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(kernel, 'available', lambda: True)
+    monkeypatch.setitem(sys.modules, 'numba', None)  # import numba -> ImportError
+    with pytest.raises(RuntimeError, match='needs numba, which fails to import'):
+        kernel._compile.__wrapped__()
 
 
 def test_cache_dir_depends_on_the_sources_and_numba(
@@ -163,6 +221,17 @@ def test_cache_dir_depends_on_the_sources_and_numba(
     edited.write_bytes(Path(kernel.closed_form.__file__).read_bytes() + b'# edited\n')
     monkeypatch.setattr(kernel.closed_form, '__file__', str(edited))
     assert kernel._cache_dir('0.68.1') not in (None, first)
+
+
+def test_a_relative_xdg_cache_home_is_ignored(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv('HOME', str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv('XDG_CACHE_HOME', 'relative')
+    path = kernel._cache_dir('0.68.1')
+    assert path is not None
+    assert Path(path).parent == tmp_path / '.cache' / 'servo_backlash' / 'numba'
+    assert not (tmp_path / 'relative').exists()
 
 
 def test_no_cache_where_none_can_be_made(
