@@ -84,8 +84,8 @@ def test_sample_into_equals_sample() -> None:
 
 
 def test_fill_far_from_the_piece_start_keeps_to_the_rounding_of_the_grid() -> None:
-    """A lightly damped piece sampled 1000 s after its start: the block offsets differ from
-    the grid's by ulp(τ), so the bound is λ·ulp(τ) of the amplitude (evaluate's own order)."""
+    """A lightly damped piece sampled 1000 s after its start: ``evaluate`` itself rounds λτ
+    to λ·ulp(τ), which bounds the difference (fill steps each sample to its own time)."""
     piece = ContactPiece(0.0, 3.0, 0.5, 1, velocity_constant=100.0, time_constant=50.0,
                          equilibrium=1.0)
     tau = np.arange(1_000_000, 1_040_001, dtype=float) / 1000.0
