@@ -18,9 +18,10 @@ arrived and publishes every queued event.
 
 Time: the core's time is seconds since a time origin (the first valid clock reading), computed
 from integer nanoseconds as ``(now_ns - origin_ns) * 1e-9``, so late ticks lose no accuracy and
-the simulation never drifts from the clock. With ``publish_clock`` the plant owns time: it
-publishes /clock, runs ``time_scale`` times faster than real time and publishes its samples on a
-fixed grid of 1/publish_rate simulated seconds.
+the simulation never drifts from the clock. A clock that goes back restarts the plant from its
+initial state with a new time origin (``clock_jumps_back`` in /diagnostics). With
+``publish_clock`` the plant owns time: it publishes /clock, runs ``time_scale`` times faster
+than real time and publishes its samples on a fixed grid of 1/publish_rate simulated seconds.
 
 Pacing: one sample per timer tick, stamped with the tick's clock reading (or, with a backlog of
 commands, the earlier instant up to which they are applied); a tick delayed by
@@ -113,9 +114,10 @@ class ServoPlantNode(Node):
         except ValueError as error:  # names the parameter
             raise StartupError(str(error)) from None
         motor, load = values['initial_motor_angle'], values['initial_load_angle']
+        self._initial_state = PlantState(
+            motor_angle=motor, load_angle=load, input_angle=values['initial_input_angle'])
         try:
-            self._plant = Plant(params, PlantState(
-                motor_angle=motor, load_angle=load, input_angle=values['initial_input_angle']))
+            self._plant = Plant(params, self._initial_state)
         except ValueError as error:  # the only check left: the load outside the gap
             raise StartupError(
                 f'initial_load_angle = {load!r} rad does not fit initial_motor_angle = '
@@ -126,6 +128,7 @@ class ServoPlantNode(Node):
         rate = float(values['publish_rate'])
         self._period_ns = max(1, round(_NS / rate))
         self._origin_ns: int | None = None
+        self._clock_ns = 0  # the latest reading of the node clock (ns), to see it go back
         self._parameter_set = 0
         self._next_sample = 0  # grid index (publish_clock mode)
         self._last_sample_ns = -1  # stamp of the last joint_states sample
@@ -133,7 +136,7 @@ class ServoPlantNode(Node):
         self._arrived: deque[tuple[bytes, int]] = deque()  # inputs taken, not yet due (ns)
         self._stats = {
             'ticks': 0, 'late_ticks': 0, 'samples': 0, 'accepted': 0, 'rejected': 0,
-            'lagging_samples': 0}
+            'lagging_samples': 0, 'clock_jumps_back': 0}
         self._max_lag = 0.0  # largest now - sample instant since the last report [s]
         self._last_tick_wall: float | None = None
         self._tick_s = 0.0  # timer period [s of wall time]
@@ -183,13 +186,34 @@ class ServoPlantNode(Node):
         if self._owns_time:
             elapsed = wall.monotonic_ns() - self._steady_start
             return round(elapsed * self._time_scale)
-        now = self.get_clock().now().nanoseconds
+        now = int(self.get_clock().now().nanoseconds)
         if self._origin_ns is None:
             if now <= 0:
                 return None  # use_sim_time before the first /clock message
             self._origin_ns = now
             self._publish_description()
-        return int(now)
+        elif now < self._clock_ns:
+            self._restart_timeline(now)
+        self._clock_ns = now
+        return now
+
+    def _restart_timeline(self, now: int) -> None:
+        """The clock went back (a restarted simulation's /clock, a step of the system clock):
+        the plant restarts from its initial state with ``now`` as the new time origin (a new
+        plant_description tells the analysis), as a simulator reset would. The old timeline's
+        events are published first; commands taken but not yet due are applied at ``now``."""
+        old = self._clock_ns
+        self._stats['clock_jumps_back'] += 1
+        self.get_logger().warning(
+            f'the clock went back from {old} ns to {now} ns: the plant restarts from its '
+            'initial state with this instant as its time origin')
+        self._publish_events(budgeted=False)
+        self._arrived = deque((data, now) for data, _ in self._arrived)
+        self._plant.reset(self._initial_state)
+        self._origin_ns = now
+        self._last_sample_ns = -1
+        self._window = (wall.monotonic(), 0.0)
+        self._publish_description()
 
     def _seconds(self, ns: int) -> float:
         assert self._origin_ns is not None
@@ -481,6 +505,7 @@ class ServoPlantNode(Node):
                 'inputs_pending': str(len(self._arrived)),
                 'samples': str(stats['samples']),
                 'lagging_samples': str(stats['lagging_samples']),
+                'clock_jumps_back': str(stats['clock_jumps_back']),
                 'max_sample_lag_ms': 1e3 * self._max_lag,  # since the last report
                 'real_time_factor': factor, 'motor_mode': state.motor_mode.value,
                 'coupling': state.coupling.value, 'parameter_set': str(self._parameter_set)}))

@@ -414,6 +414,46 @@ def test_use_sim_time_stamps_follow_the_clock(
     assert int(change.values['stamp_ns']) in published[20:22]
 
 
+def test_a_clock_going_back_restarts_the_plant(
+        plant_node: StartNode, make_listener: MakeListener) -> None:
+    """/clock restarted (a simulation reset): the plant starts again from its initial state
+    with the new instant as its time origin, says so in plant_description, events ('reset')
+    and /diagnostics, and samples on; it does not wait for the old time to come back."""
+    base = 1000 * NS
+    step = 10_000_000
+    with plant_node('-p', 'use_sim_time:=true', '-p', 'initial_motor_angle:=0.5',
+                    '-p', 'initial_load_angle:=0.0') as process:
+        listener = make_listener('', process)
+        listener.wait_for(lambda: listener.clock_pub.get_subscription_count() > 0
+                          and listener.input_pub.get_subscription_count() > 0,
+                          'the plant to subscribe to /clock and input_angle', 30.0)
+        publish_until_sampled(listener, base)
+        listener.publish_input(5.0)
+        listener.wait_for_event('input_change')
+        for k in range(1, 30):
+            publish_until_sampled(listener, base + k * step)
+        moved = listener.samples[-1]
+        assert moved.position[0] != 0.5
+        back = base // 2
+        for _ in range(40):  # (best effort /clock: published again until it is seen)
+            listener.publish_clock(back)
+            if listener.wait_until(
+                    lambda: listener.descriptions[-1].time_origin_ns == back, 0.5):
+                break
+        assert listener.descriptions[-1].time_origin_ns == back
+        reset = listener.wait_for_event('reset')
+        # The tick timer restarts one period after the jump; /diagnostics comes once a second.
+        for k in range(1, 12):
+            publish_until_sampled(listener, back + k * 10 * step)
+        jumps = listener.wait_for_diagnostics(
+            lambda d: d.get('clock_jumps_back') == '1', 'clock_jumps_back = 1')
+    assert reset.time == 0.0
+    after = [s for s in listener.samples if back < s.stamp_ns < base]
+    assert after and all(s.position == (0.5, 0.0) for s in after)  # the initial state, exactly
+    assert all(s.velocity == (0.0, 0.0) for s in after)
+    assert jumps['clock_jumps_back'] == '1'
+
+
 def publish_until_sampled(listener: Listener, value: int) -> None:
     """Publish /clock = ``value`` until a sample stamped ``value`` arrives (the plant's /clock
     subscription is best effort: a lost message is published again)."""
