@@ -104,7 +104,7 @@ def command(
         raise CliError(f'{output} exists; refusing to overwrite it')
     try:
         result = step_response(params, step, duration, rate, engine=engine)
-    except RuntimeError as error:  # the compiled engine without a working numba
+    except RuntimeError as error:  # no working numba for --engine compiled; an event cascade
         raise CliError(str(error)) from None
     if output is not None:
         write_csv(result, output)

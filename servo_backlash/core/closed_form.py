@@ -19,7 +19,8 @@ import math
 __all__ = [
     'NO_EVENT', 'VELOCITY_ZERO_CODE', 'CONTACT_CODE', 'phi2', 'ulp_bracket', 'gap_state',
     'gap_velocity', 'gap_travel_terms', 'gap_travel', 'gap_velocity_zero_tau', 'gap_next_event',
-    'contact_state', 'contact_next_event', 'PHI2_SERIES_LIMIT', 'OVERDAMPED_SPLIT']
+    'contact_state', 'contact_next_event', 'PHI2_SERIES_LIMIT', 'OVERDAMPED_SPLIT',
+    'ANCHOR_STEP_LIMIT']
 
 NO_EVENT = 0
 VELOCITY_ZERO_CODE = 1
@@ -34,6 +35,10 @@ PHI2_SERIES_LIMIT = 0.125
 # exponentials would lose log10(1/(μτ)) digits near critical damping, where μ -> 0); above it
 # that difference, which cannot overflow and loses at most coth(1) = 1.3 ulp.
 OVERDAMPED_SPLIT = 1.0
+# Sampling by anchors (pieces.py, kernel.py) steps each sample over the rounding ε <= ulp(t) of
+# its grid time by a second-order Taylor step; it is used only where ε/(the piece's time scale)
+# <= this, which leaves (1e-6)³/6 of the amplitude. Elsewhere samples are evaluated one by one.
+ANCHOR_STEP_LIMIT = 1e-6
 
 
 def phi2(x: float) -> float:

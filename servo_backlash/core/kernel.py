@@ -8,18 +8,19 @@ over flat arrays instead, compiled by numba: the same closed forms (the function
 zero: stick if |K*θe| <= C, else reverse; contact; separation; input changes), and samples
 written straight into the output columns.
 
-Samples of pieces of at least two blocks (``_BLOCK`` samples each) are evaluated by anchors:
-the exponentials and sinusoids only at the first sample of every block and at the offsets
-δ_j of the first block's samples from its start, the grid being uniform; in between a few
-products per sample (e^{-(a+δ)} - 1 = m_a + m_d + m_a*m_d with m = expm1(-·), which keeps the
-relative precision of m near the piece start; a sinusoid's P·U_j + Q·V_j). The offsets of a
-later block differ from δ_j by the rounding of the absolute grid times (ε, up to ulp(t)), so
-each sample is then moved to its own time by a second-order Taylor step, the derivatives taken
-from eq. 1 (left out: ε³·θm‴/6, 1e-20·ω_n³ at ε = 2.4e-7 s, the ulp of an epoch time). Shorter
-pieces are evaluated
-sample by sample by the closed forms themselves. The samples agree with the Python engine to
-rounding; the events are computed by the same scalar code and agree to the last bit up to
-differences of the libm.
+Samples of pieces of at least two blocks (``_BLOCK`` samples each) whose time scale is long
+against the rounding of their grid times (``_anchors_hold``) are evaluated by anchors: the
+exponentials and sinusoids only at the first sample of every block and at the offsets δ_j of
+the first block's samples from its start, the grid being uniform; in between a few products per
+sample (e^{-(a+δ)} - 1 = m_a + m_d + m_a*m_d with m = expm1(-·), which keeps the relative
+precision of m near the piece start, and φ2 by its series there; a sinusoid's P·U_j + Q·V_j).
+The offsets of a later block differ from δ_j by the rounding of the absolute grid times (ε, up
+to ulp(t)), so each sample is then moved to its own time by a second-order Taylor step, the
+derivatives taken from eq. 1; left out: ε³·θm‴/6, at most (ε·rate)³/6 <= 1.7e-19 of the
+amplitude given ``ANCHOR_STEP_LIMIT``. Shorter or faster pieces are evaluated sample by sample
+by the closed forms themselves. The samples agree with the Python engine to rounding; the
+events are computed by the same scalar code and agree to the last bit up to differences of the
+libm.
 
 ``numba`` is optional: ``available()`` says whether it imports. ``compiled_simulation()``
 compiles on first use (5-15 s) and keeps the machine code in a disk cache,
@@ -47,12 +48,15 @@ import numpy as np
 
 from servo_backlash.core import closed_form
 from servo_backlash.core.closed_form import (
+    ANCHOR_STEP_LIMIT,
     CONTACT_CODE,
     contact_next_event,
     contact_state,
     gap_next_event,
     gap_state,
     NO_EVENT,
+    phi2,
+    PHI2_SERIES_LIMIT,
     VELOCITY_ZERO_CODE,
 )
 from servo_backlash.core.plant import _MAX_EVENTS_AT_ONE_INSTANT, EventKind
@@ -241,13 +245,24 @@ def _run_until(st: Any, p: Any, events: Any, counts: Any, to_time: float) -> int
     return OK
 
 
+def _anchors_hold(times: Any, lo: int, hi: int, rate: float) -> bool:
+    """Whether times[lo:hi] may be sampled by anchors: two blocks at least, and the rounding
+    of the grid times (<= 2.3e-16*|t|) short against the time scale 1/rate [s] of the piece
+    (ANCHOR_STEP_LIMIT)."""
+    if hi - lo < 2 * _BLOCK:
+        return False
+    latest = max(abs(times[lo]), abs(times[hi - 1]))
+    return latest * 2.3e-16 * rate <= ANCHOR_STEP_LIMIT
+
+
 def _sample_gap(st: Any, times: Any, lo: int, hi: int, motor: Any, velocity: Any) -> None:
     """θm [rad], θm' [rad/s] of a gap piece at times[lo:hi] [s]: with x = τ/T_m and
-    m = e^{-x} - 1, θm = θ0 + T_m*(w∞*(x + m) - ω0*m), θm' = ω0 + (ω0 - w∞)*m; by anchors,
-    each sample stepped to its own time (θm'' = (w∞ - θm')/T_m, θm‴ = -θm''/T_m)."""
+    m = e^{-x} - 1, θm = θ0 + T_m*(w∞*φ2(x) - ω0*m), θm' = ω0 + (ω0 - w∞)*m (φ2 = x + m, by
+    its series below x = 0.125); by anchors, each sample stepped to its own time
+    (θm'' = (w∞ - θm')/T_m, θm‴ = -θm''/T_m)."""
     t0, theta0, omega0 = st[T0], st[THETA0], st[OMEGA0]
     tc, w_inf = st[COEF_A], st[COEF_B]
-    if hi - lo < 2 * _BLOCK:
+    if not _anchors_hold(times, lo, hi, 1.0 / tc):
         for i in range(lo, hi):
             motor[i], velocity[i] = gap_state(theta0, omega0, tc, w_inf, times[i] - t0)
         return
@@ -262,7 +277,9 @@ def _sample_gap(st: Any, times: Any, lo: int, hi: int, motor: Any, velocity: Any
         for i in range(start, min(start + _BLOCK, hi)):
             j = i - start
             m = m_a + m_steps[j] + m_a * m_steps[j]
-            theta = theta0 + tc * (w_inf * ((tau_a + steps[j]) / tc + m) - omega0 * m)
+            x = (tau_a + steps[j]) / tc
+            phi = phi2(x) if x < PHI2_SERIES_LIMIT else x + m  # (x + m cancels near 0)
+            theta = theta0 + tc * (w_inf * phi - omega0 * m)
             omega = omega0 + (omega0 - w_inf) * m
             eps = (times[i] - times[start]) - steps[j]
             accel = (w_inf - omega) / tc
@@ -279,7 +296,7 @@ def _sample_contact(st: Any, times: Any, lo: int, hi: int, motor: Any,
     t0, theta0, omega0 = st[T0], st[THETA0], st[OMEGA0]
     gain, tc, equilibrium = st[COEF_A], st[COEF_B], st[COEF_C]
     disc = 4.0 * gain * tc - 1.0
-    if disc <= 0.0 or hi - lo < 2 * _BLOCK:
+    if disc <= 0.0 or not _anchors_hold(times, lo, hi, math.sqrt(gain / tc)):
         for i in range(lo, hi):
             motor[i], velocity[i] = contact_state(
                 theta0, omega0, gain, tc, equilibrium, times[i] - t0)
@@ -379,7 +396,8 @@ def _simulate(p: Any, st: Any, step_times: Any, step_values: Any, t_end: float, 
 
 
 _KERNEL = (_piece_state, _log, _stick, _rest_direction, _move, _handle_event, _begin,
-           _restart, _run_until, _sample_gap, _sample_contact, _sample, _simulate)
+           _restart, _run_until, _anchors_hold, _sample_gap, _sample_contact, _sample,
+           _simulate)
 _CLOSED_FORMS = ('phi2', 'ulp_bracket', 'gap_state', 'gap_velocity', 'gap_travel_terms',
                  'gap_travel', 'gap_velocity_zero_tau', 'gap_next_event', '_gap_grow_bracket',
                  '_gap_solve_contact', '_contact_terms', 'contact_state', 'contact_next_event')

@@ -295,8 +295,9 @@ class ContactPiece(Piece):
         transcendentals only at the anchors and offsets, a few products per sample. The
         offsets of later blocks differ from δ_j by the rounding of the grid times (ε, up to
         ulp(t)), so each sample is then stepped to its own time by a second-order Taylor
-        step (derivatives from eq. 1), leaving ε³·θm‴/6: the samples agree with
-        ``evaluate`` to rounding (kernel.py samples the same way)."""
+        step (derivatives from eq. 1), where ε·ω_n <= closed_form.ANCHOR_STEP_LIMIT (else
+        ``evaluate``): the samples agree with ``evaluate`` to rounding (kernel.py samples the
+        same way)."""
         x0, v0 = self.theta0 - self.equilibrium, self.omega0
         rho, wn2 = self._rho, self._natural_sq
         lam = math.sqrt(self._discriminant) * rho
@@ -305,6 +306,11 @@ class ContactPiece(Piece):
         body = rows * _BLOCK
         anchors = tau[:body:_BLOCK]
         delta = tau[:_BLOCK] - tau[0]
+        eps = tau[:body].reshape(rows, _BLOCK) - anchors[:, np.newaxis]
+        eps -= delta
+        if float(np.max(np.abs(eps))) * math.sqrt(wn2) > cf.ANCHOR_STEP_LIMIT:
+            theta[:], omega[:] = self.evaluate(tau)  # too fast for the grid's rounding
+            return
         decay_a = np.exp(-rho * anchors)
         cos_a, sin_a = np.cos(lam * anchors), np.sin(lam * anchors)
         decay_d = np.exp(-rho * delta)
@@ -319,8 +325,6 @@ class ContactPiece(Piece):
             block += np.multiply.outer(q, w)
             blocks.append(block)
         x, v = blocks  # θm - θ*, θm' at the block times
-        eps = tau[:body].reshape(rows, _BLOCK) - anchors[:, np.newaxis]
-        eps -= delta
         accel = -(wn2 * x + (2.0 * rho) * v)  # θm'' by eq. (1), then θm‴
         jerk = -(wn2 * v + (2.0 * rho) * accel)
         x += eps * (v + 0.5 * eps * accel)

@@ -155,19 +155,27 @@ def plant_samples(params: PlantParams, start: PlantState, times: list[float],
     (PlantParams(4.0, 1.0, 0.0, 1.0), PlantState(time=1.7e9), [1.7e9], [10.0], 40.0, 1000.0),
     (PlantParams(310.25, 4.62, 6.0, 6.63), PlantState(8.54, 0.95, -8.93, 0.95, 1.90),
      [8.7, 15.4, 18.5], [13.25, 15.18, -0.73], 10.0, 1e4),
-], ids=['slow-gap', 'fig12a', 'fig12a-epoch', 'stiff'])
+    # a gap piece from rest, all within x = τ/T_m < 0.125 (φ2 by its series)
+    (PlantParams(1.0, 1e5, 0.0, 100.0), PlantState(), [0.0], [10.0], 0.05, 1e4),
+    # fast pieces at an epoch-like time: the grid's rounding is too coarse for anchors
+    (PlantParams(1e4, 1e-4, 0.0, 1.0), PlantState(time=1.7e9), [1.7e9], [10.0], 0.01, 1e6),
+    (PlantParams(1.0, 1e-4, 0.0, 1.0), PlantState(time=1.7e9), [1.7e9], [10.0], 0.01, 1e6),
+], ids=['slow-gap', 'fig12a', 'fig12a-epoch', 'stiff', 'gap-from-rest', 'fast-contact-epoch',
+        'fast-gap-epoch'])
 def test_samples_equal_the_plant_state_at_their_times(
         engine: str, params: PlantParams, start: PlantState, times: list[float],
         values: list[float], duration: float, rate: float) -> None:
-    """Anchored sampling (both engines) against the closed forms at each sample's own time:
-    once 5e-7 relative at t = 1.7e9 s (block offsets off by ulp(t)) and 5e-12 in the slow gap
-    (e^{-x} - 1 cancelling)."""
+    """Anchored sampling (both engines) against the closed forms at each sample's own time,
+    to 1e-12 of the motion in the run plus a few ulp of the values: once 5e-7 off at
+    t = 1.7e9 s (block offsets off by ulp(t)), 5e-12 in the slow gap and 1e-9 from rest
+    (cancellations), 2e-9 for the fast pieces at the epoch (Taylor step too long)."""
     result = simulate(params, times, values, duration, rate, start, engine=engine)
     expected = plant_samples(params, start, times, values, result.t)
     for got, want in zip((result.motor_angle, result.motor_velocity, result.load_angle),
                          expected, strict=True):
-        scale = 1.0 + float(np.max(np.abs(want)))
-        assert float(np.max(np.abs(got - want))) <= 1e-12 * scale
+        motion = float(np.max(np.abs(want - want[0])))
+        tolerance = 1e-12 * motion + 8 * 2.0 ** -52 * float(np.max(np.abs(want)))
+        assert float(np.max(np.abs(got - want))) <= tolerance
 
 
 @pytest.mark.parametrize(('gain', 'friction', 'alpha'), [
