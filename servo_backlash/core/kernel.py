@@ -274,11 +274,12 @@ def _sample_gap(st: Any, times: Any, lo: int, hi: int, motor: Any, velocity: Any
     for start in range(lo, hi, _BLOCK):
         tau_a = times[start] - t0
         m_a = math.expm1(-tau_a / tc)
+        head = tau_a / tc < PHI2_SERIES_LIMIT  # (a loop invariant: the loop is unswitched)
         for i in range(start, min(start + _BLOCK, hi)):
             j = i - start
             m = m_a + m_steps[j] + m_a * m_steps[j]
             x = (tau_a + steps[j]) / tc
-            phi = phi2(x) if x < PHI2_SERIES_LIMIT else x + m  # (x + m cancels near 0)
+            phi = phi2(x) if head and x < PHI2_SERIES_LIMIT else x + m  # (x + m cancels near 0)
             theta = theta0 + tc * (w_inf * phi - omega0 * m)
             omega = omega0 + (omega0 - w_inf) * m
             eps = (times[i] - times[start]) - steps[j]
