@@ -9,6 +9,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from servo_backlash.core import kernel
 from servo_backlash.core.params import check_finite, PlantParams
 from servo_backlash.core.pieces import ContactPiece, GapPiece, VELOCITY_ZERO
 from servo_backlash.core.plant import (
@@ -93,9 +94,10 @@ def simulate(
         rate: samples per second [Hz]; samples at t0 + k/rate, k = 0 .. floor(duration*rate).
         initial: the initial state (default at rest at 0, t0 = 0).
         engine: 'python' (the ``Plant``, event by event, numpy per piece) or 'compiled' (the
-            same state machine and closed forms compiled by numba, ``kernel.py``: many times
-            faster on long runs, but the first call in a process compiles for a few seconds;
-            samples equal to rounding, events to the last bit up to the libm).
+            same state machine and closed forms compiled by numba, ``kernel.py``: several
+            times faster on long runs; the first call on a machine compiles for 5-15 s, later
+            processes load the machine code from a disk cache in ~1 s; samples equal to
+            rounding, events to the last bit up to the libm; needs numba).
     """
     if engine not in ENGINES:
         raise ValueError(f'engine must be one of {ENGINES}, got {engine!r}')
@@ -159,8 +161,6 @@ def _run_compiled(
 ) -> tuple[tuple[Event, ...], PlantState]:
     """The loop of ``simulate`` by kernel.py, from the plant's initial state, into ``table``
     (rows t, θi, θm, θm', θo); the events (the plant's own first) and the final state."""
-    from servo_backlash.core import kernel
-
     run = kernel.compiled_simulation()
     p = plant.params
     params = np.array([p.velocity_constant, p.motor_time_constant, p.coulomb_friction,
@@ -198,8 +198,6 @@ def _run_compiled(
 
 def _kernel_state(plant: Plant) -> FloatArray:
     """The plant's hybrid state as kernel.py's state vector."""
-    from servo_backlash.core import kernel
-
     piece, load, side = plant.hybrid_state()
     state = np.zeros(kernel.STATE_SIZE)
     state[kernel.TIME], state[kernel.INPUT] = plant.time, plant.input_angle
