@@ -256,9 +256,19 @@ class Plant:
         self._side = self._touching_side(state.motor_angle, load, self._piece.direction)
         self._restart(EventKind.PARAMETER_CHANGE)
 
-    def reset(self, state: PlantState | None = None) -> None:
-        """Back to ``state`` (default: the initial state, at the current time)."""
-        target = state if state is not None else replace(self._initial, time=self._time)
+    def reset(self, state: PlantState | None = None, time: float | None = None) -> None:
+        """Back to ``state``, by default to the initial state at ``time`` [s] (default: the
+        current time; may be earlier). The initial state's θo moves to the nearest side of
+        the gap if the current α no longer holds it (``set_params``' rule)."""
+        if state is None:
+            target = replace(self._initial, time=self._time if time is None else time)
+            alpha = self._params.backlash_half_width
+            offset = target.motor_angle - target.load_angle
+            if abs(offset) > alpha:
+                target = replace(
+                    target, load_angle=target.motor_angle - math.copysign(alpha, offset))
+        else:
+            target = state
         self._start(target, EventKind.RESET)
 
     def pop_events(self) -> list[Event]:

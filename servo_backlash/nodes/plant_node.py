@@ -114,10 +114,9 @@ class ServoPlantNode(Node):
         except ValueError as error:  # names the parameter
             raise StartupError(str(error)) from None
         motor, load = values['initial_motor_angle'], values['initial_load_angle']
-        self._initial_state = PlantState(
-            motor_angle=motor, load_angle=load, input_angle=values['initial_input_angle'])
         try:
-            self._plant = Plant(params, self._initial_state)
+            self._plant = Plant(params, PlantState(
+                motor_angle=motor, load_angle=load, input_angle=values['initial_input_angle']))
         except ValueError as error:  # the only check left: the load outside the gap
             raise StartupError(
                 f'initial_load_angle = {load!r} rad does not fit initial_motor_angle = '
@@ -209,7 +208,7 @@ class ServoPlantNode(Node):
             'initial state with this instant as its time origin')
         self._publish_events(budgeted=False)
         self._arrived = deque((data, now) for data, _ in self._arrived)
-        self._plant.reset(self._initial_state)
+        self._plant.reset(time=0.0)
         self._origin_ns = now
         self._last_sample_ns = -1
         self._window = (wall.monotonic(), 0.0)

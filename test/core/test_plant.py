@@ -164,6 +164,17 @@ def test_reset_returns_to_the_initial_state() -> None:
     assert kinds == [EventKind.RESET, EventKind.BREAKAWAY, EventKind.SEPARATION]
 
 
+def test_reset_fits_the_initial_state_into_a_narrowed_gap() -> None:
+    plant = Plant(PlantParams(4.0, 1.0, 0.5, 1.0), PlantState(motor_angle=3.0, load_angle=2.2))
+    plant.advance(1.0)
+    plant.set_params(PlantParams(4.0, 1.0, 0.5, 0.25))
+    plant.reset()  # θm - θo = 0.8 no longer fits: θo moves to the nearest side
+    state = plant.state
+    assert (state.time, state.motor_angle, state.load_angle) == (1.0, 3.0, 2.75)
+    plant.reset(time=0.5)  # back to an earlier instant (a clock that went back)
+    assert plant.time == 0.5 and plant.state.load_angle == 2.75
+
+
 def test_parameter_change_keeps_the_state_continuous() -> None:
     plant = Plant(PlantParams(4.0, 1.0, 0.5, 1.0))
     plant.set_input(10.0)

@@ -347,6 +347,22 @@ def test_reset_returns_to_the_initial_state(
     assert [e.kind for e in listener.events if e.time > reset.time] == []
 
 
+def test_reset_after_the_gap_narrowed_fits_the_load_into_it(
+        plant_node: StartNode, make_listener: MakeListener) -> None:
+    """initial θm - θo = 0.75 rad; with α set to 0.5 rad a reset puts θo on the near side (it
+    used to raise inside the service callback)."""
+    args = [item for name, value in INITIAL.items() for item in ('-p', f'{name}:={value!r}')]
+    with plant_node(*args) as process:
+        listener = running_listener(make_listener, process)
+        [result] = listener.set_parameters({'backlash_half_width': 0.5})
+        assert result.successful, result.reason
+        response = listener.reset()
+        assert response.success, response.message
+        reset = listener.wait_for_event('reset')
+        assert process.popen.poll() is None
+    assert reset.number('motor_angle') == 0.5 and reset.number('load_angle') == 0.0
+
+
 # --- graph and time ---------------------------------------------------------------------------
 def test_namespace_remap_moves_topics_and_services(
         plant_node: StartNode, make_listener: MakeListener) -> None:
