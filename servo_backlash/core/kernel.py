@@ -25,10 +25,13 @@ libm.
 ``numba`` is optional: ``available()`` says whether it imports. ``compiled_simulation()``
 compiles on first use (5-15 s) and keeps the machine code in a disk cache,
 ``$XDG_CACHE_HOME/servo_backlash/numba/<hash>`` (default ``~/.cache``), that later processes load
-in well under a second. The hash covers this file, ``closed_form.py`` and the numba version:
-numba's own cache checks only the file that defines each function, so it would keep the old
-machine code of a closed form changed in ``closed_form.py``. Where no cache directory can be
-made the kernel is compiled in every process.
+in about a second (0.5 s of it importing numba). The hash covers this file, ``closed_form.py``
+and the numba version: numba's own cache checks only the file that defines each function, so
+it would keep the old machine code of a closed form changed in ``closed_form.py``. Where no
+cache directory can be made the kernel is compiled in every process. (numba reads its cache
+directory from the process-wide ``numba.config.CACHE_DIR`` when a dispatcher is made: it is
+set for those moments only, under the compile lock; other numba code making dispatchers in
+another thread at that very moment would see it too.)
 """
 
 from __future__ import annotations
