@@ -44,6 +44,7 @@ from std_srvs.srv import Trigger
 
 sys.path.insert(0, str(Path(__file__).parent))
 
+from analysis_helpers import node_env  # noqa: E402
 from ros_calls import call_service, parameter_msgs  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
@@ -152,16 +153,6 @@ class NodeProcess:
                 self.popen.wait(STOP_TIMEOUT_S)
         self.returncode = self.popen.returncode
         return self.returncode
-
-
-def node_env(ros_env: dict[str, str], log_dir: Path) -> dict[str, str]:
-    """``ros_env`` plus the repo root on PYTHONPATH and ROS logs under ``log_dir``."""
-    env = dict(ros_env)
-    env['PYTHONPATH'] = os.pathsep.join(
-        [str(REPO), *filter(None, [env.get('PYTHONPATH', '')])])
-    env['ROS_LOG_DIR'] = str(log_dir / 'ros_log')
-    env['PYTHONUNBUFFERED'] = '1'
-    return env
 
 
 StartNode = Callable[..., AbstractContextManager[NodeProcess]]

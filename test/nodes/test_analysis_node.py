@@ -21,7 +21,6 @@ import signal
 import statistics
 import sys
 from typing import Any, TYPE_CHECKING
-import warnings
 
 from mcap.reader import make_reader
 import numpy as np
@@ -47,7 +46,7 @@ from analysis_helpers import (  # noqa: E402
     values,
     Watcher,
 )
-from recording_samples import stream_messages  # noqa: E402
+from recording_samples import mcap_ros2_messages, stream_messages  # noqa: E402
 
 from servo_backlash import __version__  # noqa: E402
 from servo_backlash.core.online import HalfCycleAnalyzer  # noqa: E402
@@ -405,13 +404,7 @@ def test_the_recording_holds_every_message_and_reads_back(
     assert summary is not None and summary.statistics is not None
     assert summary.statistics.message_count == sum(counts.values())
     # The same file through mcap_ros2's decoder.
-    with warnings.catch_warnings():
-        warnings.simplefilter('ignore', DeprecationWarning)
-        from mcap_ros2.reader import read_ros2_messages
-        messages = list(read_ros2_messages(str(path)))
-    counted: dict[str, int] = {}
-    for message in messages:
-        counted[message.channel.topic] = counted.get(message.channel.topic, 0) + 1
+    messages, counted = mcap_ros2_messages(path)
     assert counted == {watcher.name(topic): count for topic, count in counts.items()}
     assert [list(m.ros_msg.position) for m in messages
             if m.channel.topic == watcher.name('half_cycle')] == [

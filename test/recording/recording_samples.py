@@ -11,6 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 from pathlib import Path
+from typing import Any
+import warnings
 
 from mcap.exceptions import EndOfFile
 from mcap.records import Message
@@ -98,3 +100,16 @@ def stream_messages(path: Path) -> list[Message]:
         except EndOfFile:
             pass
     return messages
+
+
+def mcap_ros2_messages(path: Path) -> tuple[list[Any], dict[str, int]]:
+    """Every message of the file decoded by mcap_ros2 (another independent reader), and how
+    many there are per topic."""
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', DeprecationWarning)
+        from mcap_ros2.reader import read_ros2_messages
+        messages = list(read_ros2_messages(str(path)))
+    counts: dict[str, int] = {}
+    for message in messages:
+        counts[message.channel.topic] = counts.get(message.channel.topic, 0) + 1
+    return messages, counts

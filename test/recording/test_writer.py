@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
-import warnings
 
 from mcap.reader import make_reader
 import numpy as np
@@ -18,6 +17,7 @@ from recording_samples import (
     joint_state_cdr,
     load_angle,
     log_time_ns,
+    mcap_ros2_messages,
     motor_angle,
     motor_velocity,
     Standard,
@@ -134,13 +134,7 @@ def test_rosbags_decodes_the_values(mixed: tuple[Path, dict[str, list[bytes]]]) 
 
 def test_mcap_ros2_reads_everything(mixed: tuple[Path, dict[str, list[bytes]]]) -> None:
     path, _ = mixed
-    with warnings.catch_warnings():
-        warnings.simplefilter('ignore', DeprecationWarning)
-        from mcap_ros2.reader import read_ros2_messages
-        messages = list(read_ros2_messages(str(path)))
-    counts: dict[str, int] = {}
-    for message in messages:
-        counts[message.channel.topic] = counts.get(message.channel.topic, 0) + 1
+    messages, counts = mcap_ros2_messages(path)
     assert counts == COUNTS
     events = [m.ros_msg for m in messages if m.channel.topic == '/servo/events']
     assert [e.values[0].value for e in events] == [str(i) for i in range(11)]
