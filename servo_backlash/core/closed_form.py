@@ -19,8 +19,8 @@ import math
 __all__ = [
     'NO_EVENT', 'VELOCITY_ZERO_CODE', 'CONTACT_CODE', 'phi2', 'ulp_bracket', 'gap_state',
     'gap_velocity', 'gap_travel_terms', 'gap_travel', 'gap_velocity_zero_tau', 'gap_next_event',
-    'contact_state', 'contact_next_event', 'PHI2_SERIES_LIMIT', 'OVERDAMPED_SPLIT',
-    'ANCHOR_STEP_LIMIT']
+    'contact_terms', 'contact_state', 'contact_next_event', 'PHI2_SERIES_LIMIT',
+    'OVERDAMPED_SPLIT', 'ANCHOR_STEP_LIMIT']
 
 NO_EVENT = 0
 VELOCITY_ZERO_CODE = 1
@@ -153,7 +153,7 @@ def _gap_solve_contact(direction: float, omega0: float, time_constant: float,
 
 # --- in contact -----------------------------------------------------------------------------
 
-def _contact_terms(theta0: float, omega0: float, velocity_constant: float, time_constant: float,
+def contact_terms(theta0: float, omega0: float, velocity_constant: float, time_constant: float,
                    equilibrium: float) -> tuple[float, float, float, float, float]:
     """(x0 = θ0 - θ*, v0 = ω0, ρ, ω_n², 4*K*T_m - 1): > 0 underdamped, 0 critical, < 0 over."""
     return (theta0 - equilibrium, omega0, 0.5 / time_constant, velocity_constant / time_constant,
@@ -163,7 +163,7 @@ def _contact_terms(theta0: float, omega0: float, velocity_constant: float, time_
 def contact_state(theta0: float, omega0: float, velocity_constant: float,
                   time_constant: float, equilibrium: float, tau: float) -> tuple[float, float]:
     """(θm [rad], θm' [rad/s]) after τ [s] in contact, about the equilibrium θ* [rad]."""
-    x0, v0, rho, wn2, disc = _contact_terms(
+    x0, v0, rho, wn2, disc = contact_terms(
         theta0, omega0, velocity_constant, time_constant, equilibrium)
     if disc > 0.0:
         lam = math.sqrt(disc) * rho
@@ -191,7 +191,7 @@ def contact_state(theta0: float, omega0: float, velocity_constant: float,
 def contact_next_event(theta0: float, omega0: float, velocity_constant: float,
                        time_constant: float, equilibrium: float) -> float:
     """τ [s] of the first velocity zero in contact (inf if none)."""
-    x0, v0, rho, wn2, disc = _contact_terms(
+    x0, v0, rho, wn2, disc = contact_terms(
         theta0, omega0, velocity_constant, time_constant, equilibrium)
     if disc > 0.0:
         lam = math.sqrt(disc) * rho

@@ -55,6 +55,7 @@ from servo_backlash.core.closed_form import (
     CONTACT_CODE,
     contact_next_event,
     contact_state,
+    contact_terms,
     gap_next_event,
     gap_state,
     NO_EVENT,
@@ -299,15 +300,12 @@ def _sample_contact(st: Any, times: Any, lo: int, hi: int, motor: Any,
     θm‴ = -ω_n²*θm' - 2ρ*θm'')."""
     t0, theta0, omega0 = st[T0], st[THETA0], st[OMEGA0]
     gain, tc, equilibrium = st[COEF_A], st[COEF_B], st[COEF_C]
-    disc = 4.0 * gain * tc - 1.0
-    if disc <= 0.0 or not _anchors_hold(times, lo, hi, math.sqrt(gain / tc)):
+    x0, v0, rho, wn2, disc = contact_terms(theta0, omega0, gain, tc, equilibrium)
+    if disc <= 0.0 or not _anchors_hold(times, lo, hi, math.sqrt(wn2)):
         for i in range(lo, hi):
             motor[i], velocity[i] = contact_state(
                 theta0, omega0, gain, tc, equilibrium, times[i] - t0)
         return
-    x0, v0 = theta0 - equilibrium, omega0
-    rho = 0.5 / tc
-    wn2 = gain / tc
     lam = math.sqrt(disc) * rho
     b_theta = (v0 + rho * x0) / lam
     b_omega = -(wn2 * x0 + rho * v0) / lam
@@ -404,7 +402,7 @@ _KERNEL = (_piece_state, _log, _stick, _rest_direction, _move, _handle_event, _b
            _simulate)
 _CLOSED_FORMS = ('phi2', 'ulp_bracket', 'gap_state', 'gap_velocity', 'gap_travel_terms',
                  'gap_travel', 'gap_velocity_zero_tau', 'gap_next_event', '_gap_grow_bracket',
-                 '_gap_solve_contact', '_contact_terms', 'contact_state', 'contact_next_event')
+                 '_gap_solve_contact', 'contact_terms', 'contact_state', 'contact_next_event')
 
 
 def available() -> bool:

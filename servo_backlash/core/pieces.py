@@ -236,26 +236,17 @@ class ContactPiece(Piece):
         return VELOCITY_ZERO if math.isfinite(self.event_tau) else ''
 
     @property
-    def _rho(self) -> float:
-        return 0.5 / self.time_constant
-
-    @property
-    def _natural_sq(self) -> float:
-        return self.velocity_constant / self.time_constant
-
-    @property
-    def _discriminant(self) -> float:
-        """4*K*T_m - 1: > 0 underdamped, 0 critical, < 0 overdamped."""
-        return 4.0 * self.velocity_constant * self.time_constant - 1.0
+    def _terms(self) -> tuple[float, float, float, float, float]:
+        """closed_form.contact_terms: (θ0 - θ*, ω0, ρ, ω_n², 4*K*T_m - 1)."""
+        return cf.contact_terms(self.theta0, self.omega0, self.velocity_constant,
+                                self.time_constant, self.equilibrium)
 
     def evaluate(self, tau: Times) -> tuple[Times, Times]:
         if _is_scalar(tau):
             return cf.contact_state(self.theta0, self.omega0, self.velocity_constant,
                                     self.time_constant, self.equilibrium, float(tau))
         # closed_form.contact_state over an array.
-        x0 = self.theta0 - self.equilibrium
-        v0 = self.omega0
-        rho, wn2, disc = self._rho, self._natural_sq, self._discriminant
+        x0, v0, rho, wn2, disc = self._terms
         t = np.asarray(tau, dtype=float)
         if disc > 0.0:
             lam = math.sqrt(disc) * rho
@@ -284,7 +275,7 @@ class ContactPiece(Piece):
              uniform: bool = False) -> None:
         """Underdamped, uniform and long: the sinusoid by blocks (see ``_fill_blocks``); else
         the formulas of ``evaluate``."""
-        if uniform and self._discriminant > 0.0 and tau.size >= 4 * _BLOCK:
+        if uniform and self._terms[4] > 0.0 and tau.size >= 4 * _BLOCK:
             self._fill_blocks(tau, theta, omega)
         else:
             theta[:], omega[:] = self.evaluate(tau)
@@ -298,9 +289,8 @@ class ContactPiece(Piece):
         step (derivatives from eq. 1), where ε·ω_n <= closed_form.ANCHOR_STEP_LIMIT (else
         ``evaluate``): the samples agree with ``evaluate`` to rounding (kernel.py samples the
         same way)."""
-        x0, v0 = self.theta0 - self.equilibrium, self.omega0
-        rho, wn2 = self._rho, self._natural_sq
-        lam = math.sqrt(self._discriminant) * rho
+        x0, v0, rho, wn2, disc = self._terms
+        lam = math.sqrt(disc) * rho
         n = tau.size
         rows = n // _BLOCK
         body = rows * _BLOCK

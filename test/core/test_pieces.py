@@ -110,7 +110,7 @@ def test_contact_near_critical_damping_equals_the_critical_solution(
     gain = 0.05  # 4*K*T = 1 at T = 5 s
     pieces = [ContactPiece(0.0, 1.0, -0.3, -1, velocity_constant=gain, time_constant=tc,
                            equilibrium=0.25) for tc in (time_constant, 5.0)]
-    assert pieces[1]._discriminant == 0.0
+    assert pieces[1]._terms[4] == 0.0  # 4*K*T_m - 1: exactly critical
     tau = np.linspace(0.0, 40.0, 401)
     for evaluate in (lambda p: p.evaluate(tau),
                      lambda p: tuple(np.array([p.evaluate(float(t))[k] for t in tau])
