@@ -28,7 +28,8 @@ from servo_backlash.core.pieces import (
     VELOCITY_ZERO,
 )
 
-__all__ = ['MotorMode', 'Coupling', 'EventKind', 'PlantState', 'Event', 'Plant']
+__all__ = ['MotorMode', 'Coupling', 'EventKind', 'PlantState', 'Event', 'Plant', 'motor_mode',
+           'side_coupling']
 
 # Relative tolerance for "the motor is at the side of the gap" in a user-given state.
 _SIDE_RTOL = 64 * 2.0 ** -52
@@ -120,8 +121,18 @@ def _side(coupling: Coupling) -> int:
     return {Coupling.PUSHING_UP: 1, Coupling.PUSHING_DOWN: -1, Coupling.GAP: 0}[coupling]
 
 
-def _side_coupling(side: int) -> Coupling:
-    return Coupling.PUSHING_UP if side > 0 else Coupling.PUSHING_DOWN
+def motor_mode(direction: float) -> MotorMode:
+    """The friction state of a motor moving in ``direction`` (s: +1, -1, or 0 when stuck)."""
+    if direction > 0:
+        return MotorMode.FORWARD
+    return MotorMode.BACKWARD if direction < 0 else MotorMode.STUCK
+
+
+def side_coupling(side: float) -> Coupling:
+    """The backlash state of a motor touching ``side`` of the gap (+1, -1, or 0 inside)."""
+    if side > 0:
+        return Coupling.PUSHING_UP
+    return Coupling.PUSHING_DOWN if side < 0 else Coupling.GAP
 
 
 class Plant:
@@ -414,8 +425,7 @@ class Plant:
 
     def _make_state(self, time: float, theta: float, omega: float) -> PlantState:
         d = self._piece.direction
-        mode = MotorMode.FORWARD if d > 0 else MotorMode.BACKWARD if d < 0 else MotorMode.STUCK
         load = theta - self._side * self._params.backlash_half_width if self._side else (
             self._load)
-        coupling = _side_coupling(self._side) if self._side else Coupling.GAP
-        return PlantState(time, theta, omega, load, self._input, mode, coupling)
+        return PlantState(time, theta, omega, load, self._input, motor_mode(d),
+                          side_coupling(self._side))

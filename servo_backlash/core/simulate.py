@@ -13,12 +13,12 @@ from servo_backlash.core import kernel
 from servo_backlash.core.params import check_finite, PlantParams
 from servo_backlash.core.pieces import ContactPiece, GapPiece, VELOCITY_ZERO
 from servo_backlash.core.plant import (
-    Coupling,
     Event,
     EXTREMUM_KINDS,
-    MotorMode,
+    motor_mode,
     Plant,
     PlantState,
+    side_coupling,
 )
 
 __all__ = ['SimulationResult', 'simulate', 'step_response', 'ENGINES']
@@ -187,13 +187,13 @@ def _run_compiled(
     for time, code, theta, omega, load, value, direction, side in (
             events[:int(counts[kernel.N_EVENTS])].tolist()):
         log.append(Event(time, kernel.EVENT_KINDS[int(code)], PlantState(
-            time, theta, omega, load, value, _mode(direction), _coupling(side))))
+            time, theta, omega, load, value, motor_mode(direction), side_coupling(side))))
     side = float(state[kernel.SIDE])
     theta, omega = float(final[0]), float(final[1])
     load = theta - side * p.backlash_half_width if side else float(state[kernel.LOAD])
     return tuple(log), PlantState(
         t_end, theta, omega, load, float(state[kernel.INPUT]),
-        _mode(float(state[kernel.DIRECTION])), _coupling(side))
+        motor_mode(float(state[kernel.DIRECTION])), side_coupling(side))
 
 
 def _kernel_state(plant: Plant) -> FloatArray:
@@ -222,18 +222,6 @@ def _kernel_state(plant: Plant) -> FloatArray:
             kernel.VELOCITY_ZERO_CODE if piece.event_kind == VELOCITY_ZERO
             else kernel.CONTACT_CODE)
     return state
-
-
-def _mode(direction: float) -> MotorMode:
-    if direction > 0.0:
-        return MotorMode.FORWARD
-    return MotorMode.BACKWARD if direction < 0.0 else MotorMode.STUCK
-
-
-def _coupling(side: float) -> Coupling:
-    if side > 0.0:
-        return Coupling.PUSHING_UP
-    return Coupling.PUSHING_DOWN if side < 0.0 else Coupling.GAP
 
 
 def step_response(
