@@ -34,6 +34,7 @@ from rclpy.client import Client
 from rclpy.context import Context
 from rclpy.experimental import EventsExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
 from ros_calls import call_service, parameter_msgs
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
@@ -188,15 +189,18 @@ class Watcher:
         self._tokens: list[str] = []
         node = self.node
         name = self.name
-        node.create_subscription(JointState, name('joint_states'), self._on_joint, RELIABLE)
-        self._subscribe(DiagnosticStatus, name('events'), self.events, RELIABLE)
+        # Volatile streams: what is published on them before they match is lost.
+        self._streams = [
+            node.create_subscription(
+                JointState, name('joint_states'), self._on_joint, RELIABLE),
+            self._subscribe(DiagnosticStatus, name('events'), self.events, RELIABLE),
+            self._subscribe(JointState, name('half_cycle'), self.half_cycles, RELIABLE),
+            node.create_subscription(
+                Float64, name('decrement'), self._scalar(self.decrements), RELIABLE),
+            node.create_subscription(
+                Float64, name('half_period'), self._scalar(self.half_periods), RELIABLE)]
         self._subscribe(DiagnosticStatus, name('plant_description'), self.descriptions, LATCHED)
-        self._subscribe(JointState, name('half_cycle'), self.half_cycles, RELIABLE)
         self._subscribe(DiagnosticStatus, name('predictions'), self.predictions, LATCHED)
-        node.create_subscription(
-            Float64, name('decrement'), self._scalar(self.decrements), RELIABLE)
-        node.create_subscription(
-            Float64, name('half_period'), self._scalar(self.half_periods), RELIABLE)
         self._subscribe(DiagnosticArray, name('diagnostics'), self.diagnostics, RELIABLE)
         node.create_subscription(String, name('test_barrier'), self._on_token, RELIABLE)
         self.input_pub = node.create_publisher(Float64, name('input_angle'), RELIABLE)
@@ -218,8 +222,9 @@ class Watcher:
         return f'{self.namespace}/{relative}'
 
     def _subscribe(self, msg_class: Any, topic: str, target: list[Any],
-                   qos: QoSProfile) -> None:
-        self.node.create_subscription(msg_class, topic, lambda m: self._record(target, m), qos)
+                   qos: QoSProfile) -> Subscription:
+        return self.node.create_subscription(
+            msg_class, topic, lambda m: self._record(target, m), qos)
 
     def _spin(self) -> None:
         while not self._stop.is_set() and self.context.ok():
@@ -295,6 +300,7 @@ class Watcher:
         def ready() -> bool:
             status = self.analysis_status()
             return (self.input_pub.get_subscription_count() >= 2 and bool(self.descriptions)
+                    and all(sub.get_publisher_count() > 0 for sub in self._streams)
                     and bool(self.predictions) and len(self.joint_states) >= 3
                     and status is not None and status['source'] == source)
         self.wait_for(ready, f'plant and analysis to be ready (source {source})',

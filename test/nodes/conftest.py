@@ -213,10 +213,12 @@ class Listener:
         self.diagnostics: list[dict[str, str]] = []
         self.clock: list[tuple[int, int]] = []  # (/clock [ns], receipt [time.monotonic_ns])
         node = self.node
-        node.create_subscription(JointState, self.name('joint_states'), self._on_joint, RELIABLE)
+        self.joint_sub = node.create_subscription(
+            JointState, self.name('joint_states'), self._on_joint, RELIABLE)
+        self._streams = [self.joint_sub]  # volatile: what they publish before a match is lost
         if record_events:
-            node.create_subscription(
-                DiagnosticStatus, self.name('events'), self._on_event, RELIABLE)
+            self._streams.append(node.create_subscription(
+                DiagnosticStatus, self.name('events'), self._on_event, RELIABLE))
         node.create_subscription(
             DiagnosticStatus, self.name('plant_description'), self._on_description, LATCHED)
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, RELIABLE)
@@ -300,11 +302,19 @@ class Listener:
         if not self.wait_until(predicate, timeout):
             pytest.fail(f'timed out after {timeout:g} s waiting for {what}')
 
+    def matched(self, samples: bool = True) -> bool:
+        """input_angle reaches the plant, and its joint_states (if ``samples``) and events (if
+        recorded) reach us (both volatile: what is published before a match is lost)."""
+        streams = self._streams if samples else self._streams[1:]
+        return (self.input_pub.get_subscription_count() > 0
+                and all(sub.get_publisher_count() > 0 for sub in streams))
+
     def wait_ready(self, samples: bool = True, timeout: float = READY_TIMEOUT_S) -> Description:
-        """Wait for the latched description, input_angle matched and (if ``samples``) three
-        joint_states samples; the latest description."""
+        """Wait for the latched description, the topics matched (see ``matched``) and (if
+        ``samples``; False where our reliable joint_states cannot match) three samples; the
+        latest description."""
         self.wait_for(
-            lambda: bool(self.descriptions) and self.input_pub.get_subscription_count() > 0
+            lambda: bool(self.descriptions) and self.matched(samples)
             and (not samples or len(self.samples) >= 3),
             'the plant to be discovered', timeout)
         publishers = self.node.count_publishers(self.name('plant_description'))

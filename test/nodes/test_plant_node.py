@@ -410,12 +410,12 @@ def test_use_sim_time_stamps_follow_the_clock(
     published: list[int] = []
     with plant_node('-p', 'use_sim_time:=true') as process:
         listener = make_listener('', process)
-        listener.wait_for(lambda: listener.clock_pub.get_subscription_count() > 0
-                          and listener.input_pub.get_subscription_count() > 0,
-                          'the plant to subscribe to /clock and input_angle', 30.0)
+        wait_for_sim_time_plant(listener)
         assert listener.samples == [] and listener.descriptions == []
-        for k in range(40):
-            value = base + k * step
+        start = start_clock(listener, base, step)
+        published.extend(range(base, start + 1, step))
+        for k in range(1, 40):
+            value = start + k * step
             published.append(value)
             publish_until_sampled(listener, value)
             if k == 20:
@@ -427,7 +427,7 @@ def test_use_sim_time_stamps_follow_the_clock(
     origin = listener.descriptions[-1].time_origin_ns
     assert origin in published
     change = listener.events_of('input_change')[0]
-    assert int(change.values['stamp_ns']) in published[20:22]
+    assert int(change.values['stamp_ns']) in (start + 20 * step, start + 21 * step)
 
 
 def test_a_clock_going_back_restarts_the_plant(
@@ -440,10 +440,8 @@ def test_a_clock_going_back_restarts_the_plant(
     with plant_node('-p', 'use_sim_time:=true', '-p', 'initial_motor_angle:=0.5',
                     '-p', 'initial_load_angle:=0.0') as process:
         listener = make_listener('', process)
-        listener.wait_for(lambda: listener.clock_pub.get_subscription_count() > 0
-                          and listener.input_pub.get_subscription_count() > 0,
-                          'the plant to subscribe to /clock and input_angle', 30.0)
-        publish_until_sampled(listener, base)
+        wait_for_sim_time_plant(listener)
+        base = start_clock(listener, base, step)
         listener.publish_input(5.0)
         listener.wait_for_event('input_change')
         for k in range(1, 30):
@@ -468,6 +466,31 @@ def test_a_clock_going_back_restarts_the_plant(
     assert after and all(s.position == (0.5, 0.0) for s in after)  # the initial state, exactly
     assert all(s.velocity == (0.0, 0.0) for s in after)
     assert jumps['clock_jumps_back'] == '1'
+
+
+def wait_for_sim_time_plant(listener: Listener) -> None:
+    """Wait until the plant subscribes to /clock and the topics match (``matched``): no
+    sample comes before the first /clock message."""
+    listener.wait_for(
+        lambda: listener.clock_pub.get_subscription_count() > 0 and listener.matched(),
+        'the plant to subscribe to /clock and input_angle, and its topics to reach us', 30.0)
+
+
+def start_clock(listener: Listener, first: int, step: int) -> int:
+    """Publish /clock from ``first`` [ns] on, ``step`` [ns] apart, until the plant's first
+    sample reaches us; its stamp. The first sample comes with the first /clock message the
+    plant takes; should its joint_states writer not have matched us yet, that sample is lost,
+    and /clock published again at the same instant makes no new tick: the clock moves on."""
+    def sampled() -> bool:
+        return any(s.stamp_ns == value for s in listener.samples)
+
+    for k in range(40):
+        value = first + k * step
+        for _ in range(2):
+            listener.publish_clock(value)
+            if listener.wait_until(sampled, 0.5):
+                return value
+    pytest.fail(f'no sample from {first} ns on')
 
 
 def publish_until_sampled(listener: Listener, value: int) -> None:
