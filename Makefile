@@ -29,9 +29,9 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 help:
 	@echo 'make venv       create .venv and install requirements-dev.txt + the package (editable)'
 	@echo 'make demo       run servo-backlash demo'
-	@echo 'make test       ruff check, mypy servo_backlash, pytest (all three run; any failure fails)'
+	@echo 'make test       ruff check, mypy (package, bench, tests), pytest (all run; any failure fails)'
 	@echo 'make lint       ruff check'
-	@echo 'make typecheck  mypy servo_backlash'
+	@echo 'make typecheck  mypy over the package, bench/ and test/ (one run per test folder)'
 	@echo 'make bench      run every bench/bench_*.py in turn'
 	@echo 'make soak       pytest -m soak (the long tests left out of make test)'
 	@echo 'make figures    servo-backlash figures --out figures'
@@ -59,10 +59,18 @@ venv install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/servo-backlash demo
 
+# mypy, one run per group: the test folders have no __init__.py and share basenames
+# (test/core/test_simulate.py, test/cli/test_simulate.py); test/nodes imports recording_samples.
+MYPY_GROUPS := servo_backlash bench test/cli test/core test/nodes test/recording \
+	'test/conftest.py test/test_packaging.py'
+MYPY_RUN = ok=yes; for group in $(MYPY_GROUPS); do \
+	  echo "== mypy $$group"; MYPYPATH=test/recording $(BIN)/mypy $$group || ok=''; \
+	done; [ -n "$$ok" ]
+
 test: $(STAMP)
 	@failed=''; \
 	echo '== ruff check'; $(BIN)/ruff check . || failed="$$failed ruff"; \
-	echo '== mypy servo_backlash'; $(BIN)/mypy servo_backlash || failed="$$failed mypy"; \
+	{ $(MYPY_RUN); } || failed="$$failed mypy"; \
 	echo '== pytest'; $(PYTEST) $(PYTEST_ARGS) || failed="$$failed pytest(exit $$?)"; \
 	if [ -n "$$failed" ]; then echo "make test: FAILED:$$failed" >&2; exit 1; fi; \
 	echo 'make test: ruff, mypy and pytest passed'
@@ -71,7 +79,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 typecheck: $(STAMP)
-	$(BIN)/mypy servo_backlash
+	@$(MYPY_RUN)
 
 bench: $(STAMP)
 	@found=''; for script in bench/bench_*.py; do \

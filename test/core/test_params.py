@@ -41,5 +41,5 @@ def test_derived_quantities() -> None:
 
 
 def test_integers_become_floats() -> None:
-    params = PlantParams(10, 1, 0, 1)  # type: ignore[arg-type]
+    params = PlantParams(10, 1, 0, 1)
     assert isinstance(params.velocity_constant, float)

@@ -77,8 +77,8 @@ def test_sample_into_equals_sample() -> None:
     plant.advance(1.3)
     times = np.arange(1300, 1300 + int(1000 * (plant.next_event_time - 1.3)), dtype=float)
     times /= 1000.0
-    columns = [np.empty(times.size) for _ in range(3)]
-    plant.sample_into(times, *columns, uniform=True)
+    columns = motor, velocity, load = [np.empty(times.size) for _ in range(3)]
+    plant.sample_into(times, motor, velocity, load, uniform=True)
     for got, want in zip(columns, plant.sample(times), strict=True):
         assert np.max(np.abs(got - want)) <= 1e-13
 

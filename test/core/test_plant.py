@@ -127,7 +127,8 @@ def test_breakaway_needs_more_than_the_dead_band() -> None:
     assert [e.kind for e in plant.events] == [EventKind.INPUT_CHANGE]
     plant.advance(1.0)
     plant.set_input(0.5000001)
-    assert plant.state.motor_mode is MotorMode.FORWARD
+    moving = plant.state  # (a new state: the stuck one above is not narrowed into it)
+    assert moving.motor_mode is MotorMode.FORWARD
     assert [e.kind for e in plant.events[1:]] == [EventKind.INPUT_CHANGE, EventKind.BREAKAWAY]
     assert plant.events[-1].time == 1.0
 

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from hypothesis import given, HealthCheck, settings
 import numpy as np
@@ -108,9 +109,9 @@ def test_schedule_with_several_steps(engine: str) -> None:
     ({'engine': 'numba'}, "engine must be one of .'python', 'compiled'., got 'numba'"),
 ])
 @pytest.mark.parametrize('engine', ENGINES)
-def test_bad_simulation_requests(kwargs: dict, match: str, engine: str) -> None:
-    call = {'input_times': [0.0], 'input_values': [1.0], 'duration': 1.0, 'rate': 10.0,
-            'engine': engine}
+def test_bad_simulation_requests(kwargs: dict[str, Any], match: str, engine: str) -> None:
+    call: dict[str, Any] = {'input_times': [0.0], 'input_values': [1.0], 'duration': 1.0,
+                            'rate': 10.0, 'engine': engine}
     call.update(kwargs)
     with pytest.raises(ValueError, match=match):
         simulate(PlantParams(), **call)

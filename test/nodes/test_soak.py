@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 import time
+from typing import Any
 
 import pytest
 
@@ -66,10 +67,11 @@ def test_soak(tmp_path: Path, ros_domain_id: int) -> None:
         assert memory_end[pid] - before < 5 * 1024, (pid, before, memory_end[pid])
     path = tmp_path / 'soak.mcap'
     with AnyReader([path]) as reader:
-        online = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()
-                  if c.topic == '/half_cycle']
-        stamps = [reader.deserialize(raw, c.msgtype).header.stamp
-                  for c, _, raw in reader.messages() if c.topic == '/joint_states']
+        decoded: list[tuple[str, Any]] = [
+            (c.topic, reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages()
+            if c.topic in ('/half_cycle', '/joint_states')]
+    online = [message for topic, message in decoded if topic == '/half_cycle']
+    stamps = [message.header.stamp for topic, message in decoded if topic == '/joint_states']
     last_ns = stamps[-1].sec * 1_000_000_000 + stamps[-1].nanosec
     assert abs(stop_wall_ns - last_ns) < 0.5e9  # simulated time stayed on the clock
     recorded = read_events(path, '/events', '/plant_description')

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -16,7 +18,7 @@ from servo_backlash.nodes import messages
 from servo_backlash.recording.cdr_encode import encode_diagnostic_status, JointStateEncoder
 
 # ROS 2 strings are NUL-terminated UTF-8: any code point but NUL and the surrogates.
-TEXT = st.text(st.characters(blacklist_categories=('Cs',), blacklist_characters='\x00'),
+TEXT = st.text(st.characters(exclude_categories=['Cs'], exclude_characters='\x00'),
                max_size=40)
 
 
@@ -38,7 +40,7 @@ def test_encoding_equals_rclpy_and_reads_back_with_rosbags(
     reference = bytes(serialize_message(expected))
     assert len(ours) == len(reference)
     assert deserialize_message(ours, DiagnosticStatus) == expected
-    decoded = typestore.deserialize_cdr(ours, 'diagnostic_msgs/msg/DiagnosticStatus')
+    decoded: Any = typestore.deserialize_cdr(ours, 'diagnostic_msgs/msg/DiagnosticStatus')
     assert (decoded.level % 256, decoded.name, decoded.message, decoded.hardware_id) == (
         level, name, message, hardware_id)  # rosbags reads ``byte`` as int8
     assert [(kv.key, kv.value) for kv in decoded.values] == values
@@ -62,7 +64,7 @@ def test_event_bytes_equal_the_event_message(kind_of_run: str) -> None:
         assert messages.event_from_status(deserialize_message(raw, DiagnosticStatus)) == event
 
 
-NAME = st.text(st.characters(blacklist_categories=('Cs',), blacklist_characters='\x00'),
+NAME = st.text(st.characters(exclude_categories=['Cs'], exclude_characters='\x00'),
                min_size=1, max_size=12)
 FLOAT = st.floats(allow_nan=False)
 
@@ -82,7 +84,7 @@ def test_joint_state_encoding_equals_rclpy_and_reads_back_with_rosbags(
     expected.header.stamp.sec, expected.header.stamp.nanosec = sec, nanosec
     assert len(ours) == len(bytes(serialize_message(expected)))
     assert deserialize_message(ours, JointState) == expected
-    decoded = typestore.deserialize_cdr(ours, 'sensor_msgs/msg/JointState')
+    decoded: Any = typestore.deserialize_cdr(ours, 'sensor_msgs/msg/JointState')
     assert (decoded.header.stamp.sec, decoded.header.stamp.nanosec) == (sec, nanosec)
     assert (decoded.header.frame_id, decoded.name) == (frame_id, names)
     for got, want in zip((decoded.position, decoded.velocity, decoded.effort), arrays,

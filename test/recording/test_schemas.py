@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 import sys
 
@@ -104,7 +105,7 @@ def test_unknown_types_raise(msgtype: str, match: str) -> None:
 
 
 @pytest.fixture
-def fake_prefix(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+def fake_prefix(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
     """An AMENT prefix with a package whose types exist as .idl only, or are broken."""
     msg = tmp_path / 'share' / 'fake_msgs' / 'msg'
     msg.mkdir(parents=True)

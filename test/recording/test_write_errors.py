@@ -5,7 +5,7 @@ from __future__ import annotations
 import errno
 import os
 from pathlib import Path
-from typing import BinaryIO, cast
+from typing import Any, BinaryIO, cast
 
 import numpy as np
 import pytest
@@ -56,7 +56,7 @@ class Device:
         self.file.close()
 
 
-def _record_until_failure(path: Path, **device: object) -> tuple[McapRecorder, RecordingError]:
+def _record_until_failure(path: Path, **device: Any) -> tuple[McapRecorder, RecordingError]:
     # clock fixed: chunks close by size only, so where the device fills up is reproducible
     # (with the wall clock a flush interval could end a chunk just short of the capacity,
     # leaving no room for the closing tail).

@@ -115,7 +115,8 @@ def test_rosbags_reads_every_topic_and_message(mixed: tuple[Path, dict[str, list
             raw[connection.topic].append(bytes(data))
             reader.deserialize(data, connection.msgtype)  # every schema decodes
         joint = next(c for c in reader.connections if c.topic == '/servo/joint_states')
-        qos = joint.ext.offered_qos_profiles[0]  # type: ignore[attr-defined]
+        ext: Any = joint.ext  # rosbag2's connection extension
+        qos = ext.offered_qos_profiles[0]
         assert qos.reliability == QosReliability.BEST_EFFORT
         assert qos.durability == QosDurability.VOLATILE
         assert qos.depth == 5
