@@ -65,6 +65,7 @@ from std_msgs.msg import Float64  # noqa: E402
 
 from servo_backlash.core.params import PlantParams  # noqa: E402
 from servo_backlash.core.plant import Plant  # noqa: E402
+from servo_backlash.nodes.domains import cycle_from, DOMAIN_COUNT, lease_domain_id  # noqa: E402
 
 NODE_CODE = 'from servo_backlash.nodes.plant_node import main; main()'
 NS = 1_000_000_000
@@ -388,9 +389,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='publish_clock phase, wall time [s] (0: skip)')
     parser.add_argument('--time-scale', type=float, default=20.0, help='publish_clock phase')
     parser.add_argument('--domain-id', type=int, default=None,
-                        help='ROS_DOMAIN_ID (default: 1 + pid %% 101)')
+                        help='ROS_DOMAIN_ID (default: one leased machine-wide, see '
+                        'servo_backlash.nodes.domains)')
     args = parser.parse_args(argv)
-    domain = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 101
+    if args.domain_id is not None:
+        return run(args, args.domain_id)
+    with lease_domain_id(cycle_from(1 + os.getpid() % DOMAIN_COUNT)) as lease:
+        return run(args, lease.domain_id)
+
+
+def run(args: argparse.Namespace, domain: int) -> int:
+    """Both phases in ROS_DOMAIN_ID ``domain``."""
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env = dict(os.environ)

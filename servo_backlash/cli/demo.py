@@ -27,6 +27,7 @@ from typing import Any
 from servo_backlash.cli.common import finite_float, nonnegative_float, positive_float
 from servo_backlash.cli.main import CliError
 from servo_backlash.core.params import PlantParams
+from servo_backlash.nodes.domains import cycle_from, DOMAIN_COUNT, lease_domain_id
 
 __all__ = ['register', 'command', 'DemoCase']
 
@@ -57,7 +58,8 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--out', type=Path, default=Path('demo_output'),
                         help='parent directory of the run directory (default demo_output)')
     parser.add_argument('--domain-id', type=int, default=None,
-                        help='ROS_DOMAIN_ID (default: a private one from the process id)')
+                        help='ROS_DOMAIN_ID (default: one no other run of ours holds, leased '
+                        'machine-wide while the demo runs)')
     parser.add_argument('--timeout', type=positive_float, default=60.0,
                         help='seconds to wait for the nodes (default 60)')
     parser.set_defaults(handler=command)
@@ -190,11 +192,22 @@ def _run_step(args: argparse.Namespace, commander: Any, watch: _AnalysisWatch, p
 
 
 def command(args: argparse.Namespace) -> int:
+    if args.domain_id is not None and not 0 <= args.domain_id <= 101:
+        raise CliError(f'--domain-id must be in 0..101, got {args.domain_id}')
+    if args.domain_id is not None:
+        return run_demo(args, args.domain_id)
+    try:  # held while the demo runs: no other demo, test run or benchmark gets it
+        lease = lease_domain_id(cycle_from(1 + os.getpid() % DOMAIN_COUNT))
+    except RuntimeError as error:
+        raise CliError(f'{error}; pass --domain-id') from None
+    with lease:
+        return run_demo(args, lease.domain_id)
+
+
+def run_demo(args: argparse.Namespace, domain_id: int) -> int:
+    """The demo's cases in ROS_DOMAIN_ID ``domain_id``; the exit status."""
     from servo_backlash.cli.analyze import print_table
 
-    domain_id = args.domain_id if args.domain_id is not None else 1 + os.getpid() % 100
-    if not 0 <= domain_id <= 101:
-        raise CliError(f'--domain-id must be in 0..101, got {domain_id}')
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     run_dir = args.out / datetime.now().strftime('run_%Y%m%d_%H%M%S')
     suffix = 1

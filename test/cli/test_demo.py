@@ -19,10 +19,12 @@ from typing import Any
 import numpy as np
 import pytest
 
+from servo_backlash.cli import demo
 from servo_backlash.cli.main import main
 from servo_backlash.core.halfcycles import half_cycles_from_events
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.simulate import step_response
+from servo_backlash.nodes.domains import lease_domain_id
 
 pytestmark = pytest.mark.ros
 
@@ -178,3 +180,41 @@ def test_demo_short_run(capsys: pytest.CaptureFixture[str], ros_domain_id: int,
     assert rest['input_angle'] == STEP
     assert abs(rest['steady_state_error']) <= 2.5 / 4.0
     assert rest['motor_angle'] == pytest.approx(offline.final.motor_angle, abs=1e-9)
+
+
+def test_demo_leases_its_domain_id_while_it_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without --domain-id the demo runs in an id it holds machine-wide (another lease of that
+    id fails meanwhile) and gives it back afterwards."""
+    seen: list[int] = []
+
+    def fake_run(args: Any, domain_id: int) -> int:
+        seen.append(domain_id)
+        with pytest.raises(RuntimeError, match='no free ROS_DOMAIN_ID among 1 tried'):
+            lease_domain_id([domain_id])
+        return 0
+
+    monkeypatch.setattr(demo, 'run_demo', fake_run)
+    assert main(['demo']) == 0
+    with lease_domain_id(seen) as lease:  # free again
+        assert lease.domain_id == seen[0]
+
+
+@pytest.mark.parametrize('domain_id', ['-1', '102'])
+def test_bad_domain_id_is_one_line(capsys: pytest.CaptureFixture[str], domain_id: str,
+                                   tmp_path: Path) -> None:
+    assert main(['demo', '--domain-id', domain_id, '--out', str(tmp_path)]) == 2
+    out, err = capsys.readouterr()
+    assert err == f'servo-backlash: error: --domain-id must be in 0..101, got {domain_id}\n'
+    assert out == '' and list(tmp_path.iterdir()) == []
+
+
+def test_no_free_domain_id_is_one_line(capsys: pytest.CaptureFixture[str],
+                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    def taken(candidates: Any) -> Any:
+        raise RuntimeError('no free ROS_DOMAIN_ID among 101 tried: other runs hold their leases')
+
+    monkeypatch.setattr(demo, 'lease_domain_id', taken)
+    assert main(['demo']) == 2
+    err = capsys.readouterr().err
+    assert err.endswith('other runs hold their leases; pass --domain-id\n')
+    assert err.count('\n') == 1

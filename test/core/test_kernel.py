@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from decimal import Decimal, localcontext
+import math
 from pathlib import Path
 import sys
 from typing import Any
@@ -25,6 +28,7 @@ from servo_backlash.core.simulate import (
 EXTREMA = (EventKind.REVERSAL, EventKind.STICK)
 STATE_FIELDS = ('time', 'motor_angle', 'motor_velocity', 'load_angle', 'input_angle')
 COLUMNS = ('input_angle', 'motor_angle', 'motor_velocity', 'load_angle')
+EPS = float(np.finfo(float).eps)
 
 
 def close(a: float, b: float, rtol: float = 1e-12) -> bool:
@@ -37,21 +41,34 @@ def assert_same_state(a: PlantState, b: PlantState) -> None:
         assert close(getattr(a, name), getattr(b, name)), (name, a, b)
 
 
+def equilibrium_bound(run: SimulationResult) -> float:
+    """A bound on |θ*| [rad], the equilibrium θi + s_side·α - s·C/K about which the contact
+    closed form is evaluated (closed_form.contact_state): its angles carry a rounding error of
+    a few ulp of |θm - θ*|, which exceeds 1e-12·|θm| where the dead band C/K dwarfs the motion
+    (K = 0.004, C = 13: |θ*| = 3300 rad)."""
+    p = run.params
+    inputs = [abs(e.state.input_angle) for e in run.events] + [abs(run.final.input_angle)]
+    inputs.append(float(np.max(np.abs(run.input_angle), initial=0.0)))
+    return max(inputs) + p.backlash_half_width + p.coulomb_friction / p.velocity_constant
+
+
 def assert_same_run(python: SimulationResult, compiled: SimulationResult) -> None:
     """Same events (kinds, modes; values to 1e-12), same grid, samples equal to 1e-12 of
-    each column's scale."""
+    each column's scale (angles: plus 16 ulp of the equilibrium bound)."""
     assert [e.kind for e in compiled.events] == [e.kind for e in python.events]
     for a, b in zip(python.events, compiled.events, strict=True):
         assert close(a.time, b.time)
         assert_same_state(a.state, b.state)
     assert_same_state(python.final, compiled.final)
     assert np.array_equal(python.t, compiled.t)
+    conditioning = 16.0 * EPS * equilibrium_bound(python)
     for name in COLUMNS:
         x, y = getattr(python, name), getattr(compiled, name)
         assert x.shape == y.shape
         if x.size:
             scale = 1.0 + float(np.max(np.abs(x)))
-            assert float(np.max(np.abs(x - y))) <= 1e-12 * scale, name
+            extra = conditioning if name in ('motor_angle', 'load_angle') else 0.0
+            assert float(np.max(np.abs(x - y))) <= 1e-12 * scale + extra, name
 
 
 def peak_start(params: PlantParams, phi: float) -> PlantState:
@@ -192,6 +209,47 @@ def test_engines_agree_on_long_runs(gain: float, friction: float, alpha: float) 
     assert_same_run(*runs)
     if friction == 0.0 and gain == 10.0:
         assert len(runs[1].events) > _KERNEL_EVENT_ROOM + 4 * len(times)
+
+
+def coasting_to_a_stop(gain: float, time_constant: float, friction: float,
+                       omega0: float) -> tuple[Decimal, Callable[[Decimal], Decimal]]:
+    """Exact (60 digits) motion from θm = 0 at θm' = ω0 > 0 with θi = 0 and no backlash, up to
+    its velocity zero: T_m·θ'' + θ' + K·θ = -C (eqs. 1, 4). The stop time and θm(t)."""
+    with localcontext(prec=60):
+        k, t_m, c = Decimal(gain), Decimal(time_constant), Decimal(friction)
+        root = (1 - 4 * k * t_m).sqrt()  # overdamped: 4·K·T_m < 1
+        s1, s2 = (-1 + root) / (2 * t_m), (-1 - root) / (2 * t_m)
+        x0, v0 = c / k, Decimal(omega0)  # about the equilibrium θ* = -C/K
+        b = (v0 - s1 * x0) / (s2 - s1)
+        a = x0 - b
+        stop = ((-s2 * b) / (s1 * a)).ln() / (s1 - s2)
+
+    def angle(t: Decimal) -> Decimal:
+        with localcontext(prec=60):
+            t = min(t, stop)  # then stuck: |K·θe| <= C
+            return -x0 + a * (s1 * t).exp() + b * (s2 * t).exp()
+
+    return stop, angle
+
+
+@pytest.mark.parametrize('engine', ['python', 'compiled'])
+def test_far_from_its_equilibrium_the_error_is_a_few_ulp_of_it(engine: str) -> None:
+    """The limit of evaluating contact about θ* (see equilibrium_bound): a dead band C/K of
+    3328 rad around a motion of 0.22 rad. Samples and the stop stay within 4 ulp of |θ*|
+    (measured: 1.2-2.1 ulp) of a 60-digit evaluation, the stop time within 1e-15 s."""
+    gain, time_constant, friction = 1.0 / 256.0, 6.0, 13.0
+    start = PlantState(motor_angle=0.0, motor_velocity=1.0, load_angle=0.0, input_angle=0.0)
+    run = simulate(PlantParams(gain, time_constant, friction, 0.0), [0.0], [0.0], 12.0, 50.0,
+                   start, engine=engine)
+    stop, angle = coasting_to_a_stop(gain, time_constant, friction, 1.0)
+    ulp = math.ulp(friction / gain)
+    [stick] = [e for e in run.events if e.kind is EventKind.STICK]
+    assert abs(float(stop - Decimal(stick.time))) <= 1e-15
+    assert abs(float(angle(stop) - Decimal(stick.state.motor_angle))) <= 4 * ulp
+    errors = [abs(float(angle(Decimal(t)) - Decimal(theta)))
+              for t, theta in zip(run.t.tolist(), run.motor_angle.tolist(), strict=True)]
+    assert max(errors) <= 4 * ulp
+    assert run.final.motor_angle == stick.state.motor_angle  # and stuck there
 
 
 def test_no_backlash_and_no_friction() -> None:
