@@ -61,8 +61,10 @@ demo: $(STAMP)
 
 # mypy, one run per group: the test folders have no __init__.py and share basenames
 # (test/core/test_simulate.py, test/cli/test_simulate.py); test/nodes imports recording_samples.
-MYPY_GROUPS := servo_backlash bench test/cli test/core test/nodes test/recording \
-	'test/conftest.py test/test_packaging.py'
+# Every test folder, and each top-level test file alone (test_packaging imports
+# test.test_layout, which mypy would see under two names in one run).
+MYPY_GROUPS := servo_backlash bench $(patsubst %/,%,$(sort $(dir $(wildcard test/*/*.py)))) \
+	$(wildcard test/*.py)
 MYPY_RUN = ok=yes; for group in $(MYPY_GROUPS); do \
 	  echo "== mypy $$group"; MYPYPATH=test/recording $(BIN)/mypy $$group || ok=''; \
 	done; [ -n "$$ok" ]

@@ -65,7 +65,12 @@ from std_msgs.msg import Float64  # noqa: E402
 
 from servo_backlash.core.params import PlantParams  # noqa: E402
 from servo_backlash.core.plant import Plant  # noqa: E402
-from servo_backlash.nodes.domains import cycle_from, DOMAIN_COUNT, lease_domain_id  # noqa: E402
+from servo_backlash.nodes.domains import (  # noqa: E402
+    cycle_from,
+    DOMAIN_COUNT,
+    held_fds,
+    lease_domain_id,
+)
 
 NODE_CODE = 'from servo_backlash.nodes.plant_node import main; main()'
 NS = 1_000_000_000
@@ -176,7 +181,7 @@ def start_node(ros_args: Sequence[str], env: dict[str, str], log: Path) -> subpr
     with log.open('wb') as stderr:
         return subprocess.Popen([sys.executable, '-c', NODE_CODE, '--ros-args', *ros_args],
                                 env=env, cwd=REPO, stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL, stderr=stderr)
+                                stdout=subprocess.DEVNULL, stderr=stderr, pass_fds=held_fds())
 
 
 def stop_node(process: subprocess.Popen[bytes]) -> int:
@@ -394,7 +399,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.domain_id is not None:
         return run(args, args.domain_id)
-    with lease_domain_id(cycle_from(1 + os.getpid() % DOMAIN_COUNT)) as lease:
+    try:
+        lease = lease_domain_id(cycle_from(1 + os.getpid() % DOMAIN_COUNT))
+    except RuntimeError as error:
+        print(f'bench_plant_node: {error}; pass --domain-id', file=sys.stderr)
+        return 2
+    with lease:
         return run(args, lease.domain_id)
 
 

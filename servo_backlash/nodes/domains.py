@@ -3,10 +3,12 @@
 The demo, the benchmarks and the test suite each pick a ROS_DOMAIN_ID of their own. Picking by
 process id alone lets two runs at once on one machine land in the same id and see each other's
 nodes. A lease is an exclusive ``flock`` on ``<lock_dir>/servo_backlash-ros-domain-<id>.lock``
-(``lock_dir``: the system's temporary directory). An id whose lock another process holds is
-skipped. The kernel drops the lock when the holder exits, even on SIGKILL, so a crashed run
-never leaves an id blocked. Only our tools take leases: another ROS 2 program that uses the
-same id is not seen.
+(``lock_dir``: $SERVO_BACKLASH_LOCK_DIR, else /tmp, the one folder every user and every
+$TMPDIR shares). An id whose lock another process holds is skipped. The kernel drops the lock
+when the last descriptor goes, even on SIGKILL, so a crashed run never leaves an id blocked.
+Child nodes inherit the descriptors (``held_fds``, passed by ``launch.NodeProcess``), so an id
+stays leased while a node of a killed run still lives. Only our tools take leases: another
+ROS 2 program that uses the same id is not seen.
 
 Linux and macOS only (``fcntl``), like the rest of the package's process handling.
 """
@@ -21,13 +23,16 @@ import tempfile
 from types import TracebackType
 
 __all__ = ['DOMAIN_COUNT', 'DOMAIN_ID_MAX', 'DOMAIN_ID_MIN', 'DomainLease', 'cycle_from',
-           'lease_domain_id']
+           'held_fds', 'lease_domain_id', 'LOCK_DIR_VARIABLE', 'lock_path']
 
 # 0 is ROS's default (what other programs on the machine use); 101 is the largest id whose DDS
 # ports stay below Linux's ephemeral range.
 DOMAIN_ID_MIN = 1
 DOMAIN_ID_MAX = 101
 DOMAIN_COUNT = DOMAIN_ID_MAX - DOMAIN_ID_MIN + 1
+LOCK_DIR_VARIABLE = 'SERVO_BACKLASH_LOCK_DIR'
+
+_held: set[int] = set()  # the descriptors of this process's live leases
 
 
 class DomainLease:
@@ -37,15 +42,23 @@ class DomainLease:
     def __init__(self, domain_id: int, fd: int) -> None:
         self.domain_id = domain_id
         self._fd: int | None = fd
+        _held.add(fd)
 
     @property
     def held(self) -> bool:
         return self._fd is not None
 
+    def fileno(self) -> int:
+        """The descriptor that holds the lock (ValueError once released)."""
+        if self._fd is None:
+            raise ValueError(f'{self!r} is released')
+        return self._fd
+
     def release(self) -> None:
         if self._fd is not None:
             fd, self._fd = self._fd, None
-            os.close(fd)  # closing the descriptor drops its flock
+            _held.discard(fd)
+            os.close(fd)  # the flock goes with the last descriptor (children may hold it too)
 
     def __enter__(self) -> DomainLease:
         return self
@@ -65,23 +78,58 @@ def cycle_from(first: int) -> Iterator[int]:
         yield DOMAIN_ID_MIN + (first - DOMAIN_ID_MIN + k) % DOMAIN_COUNT
 
 
+def held_fds() -> tuple[int, ...]:
+    """The descriptors of this process's live leases: pass them to child processes
+    (``subprocess.Popen(pass_fds=...)``) so that their ids stay leased while the children
+    live."""
+    return tuple(sorted(_held))
+
+
 def lock_path(domain_id: int, lock_dir: Path | None = None) -> Path:
-    folder = Path(tempfile.gettempdir()) if lock_dir is None else lock_dir
-    return folder / f'servo_backlash-ros-domain-{domain_id}.lock'
+    """The lock file of ``domain_id`` in ``lock_dir`` (default: see the module docstring)."""
+    if lock_dir is None:
+        configured = os.environ.get(LOCK_DIR_VARIABLE)
+        if configured:
+            lock_dir = Path(configured)
+        else:
+            lock_dir = Path('/tmp') if os.path.isdir('/tmp') else Path(tempfile.gettempdir())
+    return lock_dir / f'servo_backlash-ros-domain-{domain_id}.lock'
+
+
+def _open_lock_file(path: Path) -> int:
+    """A read-only descriptor of ``path``, created 0o644 whatever the umask (read-only is
+    enough for flock; a file of another user opens without O_CREAT, which
+    fs.protected_regular would refuse in a sticky folder)."""
+    while True:
+        try:
+            return os.open(path, os.O_RDONLY)
+        except FileNotFoundError:
+            pass
+        try:
+            fd = os.open(path, os.O_RDONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            continue  # another process created it meanwhile: open that one
+        os.fchmod(fd, 0o644)
+        return fd
 
 
 def _try_lock(path: Path) -> int | None:
-    """A descriptor holding an exclusive flock on ``path``; None if another holds it."""
+    """A descriptor holding an exclusive flock on ``path``; None if another process holds it.
+    PermissionError if the file cannot be read; RuntimeError if it cannot be locked."""
     try:
-        # Read-only is enough for flock, and opens a lock file another user created (0o644).
-        fd = os.open(path, os.O_RDONLY | os.O_CREAT, 0o644)
-    except OSError:
-        return None  # not creatable or not readable here: treated as taken
+        fd = _open_lock_file(path)
+    except PermissionError:
+        raise
+    except OSError as error:
+        raise RuntimeError(f'cannot use the ROS_DOMAIN_ID lock file {path}: {error}') from None
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
+    except BlockingIOError:
         os.close(fd)
         return None
+    except OSError as error:  # e.g. EBADF where flock is emulated (NFS), ENOLCK
+        os.close(fd)
+        raise RuntimeError(f'cannot lock {path}: {error}') from None
     return fd
 
 
@@ -92,15 +140,22 @@ def lease_domain_id(candidates: Iterable[int], lock_dir: Path | None = None) -> 
     A lease held in this process counts as taken too: ask for several and each gets its own.
     """
     tried: list[int] = []
+    unreadable: list[Path] = []
     for domain_id in candidates:
         if not DOMAIN_ID_MIN <= domain_id <= DOMAIN_ID_MAX:
             raise ValueError(f'ROS_DOMAIN_ID must be in {DOMAIN_ID_MIN}..{DOMAIN_ID_MAX}, '
                              f'got {domain_id}')
         tried.append(domain_id)
-        fd = _try_lock(lock_path(domain_id, lock_dir))
+        path = lock_path(domain_id, lock_dir)
+        try:
+            fd = _try_lock(path)
+        except PermissionError:
+            unreadable.append(path)  # (not ours to lock: skipped like a held one)
+            continue
         if fd is not None:
             return DomainLease(domain_id, fd)
-    raise RuntimeError(
-        f'no free ROS_DOMAIN_ID among {len(tried)} tried: other runs hold their leases '
-        f'({lock_path(tried[0] if tried else DOMAIN_ID_MIN, lock_dir).parent}/'
-        'servo_backlash-ros-domain-*.lock)')
+    folder = lock_path(DOMAIN_ID_MIN, lock_dir).parent
+    why = f'; {len(unreadable)} of their lock files not readable, e.g. {unreadable[0]}' if (
+        unreadable) else ''
+    raise RuntimeError(f'no free ROS_DOMAIN_ID among {len(tried)} tried: other runs hold their '
+                       f'leases ({folder}/servo_backlash-ros-domain-*.lock){why}')

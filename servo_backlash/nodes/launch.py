@@ -9,6 +9,8 @@ import subprocess
 import sys
 from types import TracebackType
 
+from servo_backlash.nodes.domains import held_fds
+
 __all__ = ['NodeProcess', 'ros_environment']
 
 _ENTRY = {
@@ -43,9 +45,9 @@ class NodeProcess:
         self.node = node
         self._log = open(log_path, 'ab') if log_path else None  # noqa: SIM115
         command = [sys.executable, '-c', _ENTRY[node], '--ros-args', *ros_args]
-        self.process = subprocess.Popen(
+        self.process = subprocess.Popen(  # holding our ROS_DOMAIN_ID leases (domains.py)
             command, env=dict(env), stdin=subprocess.DEVNULL, stdout=self._log,
-            stderr=subprocess.STDOUT if self._log else None)
+            stderr=subprocess.STDOUT if self._log else None, pass_fds=held_fds())
 
     def __enter__(self) -> NodeProcess:
         return self

@@ -28,7 +28,6 @@ from servo_backlash.core.simulate import (
 EXTREMA = (EventKind.REVERSAL, EventKind.STICK)
 STATE_FIELDS = ('time', 'motor_angle', 'motor_velocity', 'load_angle', 'input_angle')
 COLUMNS = ('input_angle', 'motor_angle', 'motor_velocity', 'load_angle')
-EPS = float(np.finfo(float).eps)
 
 
 def close(a: float, b: float, rtol: float = 1e-12) -> bool:
@@ -54,14 +53,14 @@ def equilibrium_bound(run: SimulationResult) -> float:
 
 def assert_same_run(python: SimulationResult, compiled: SimulationResult) -> None:
     """Same events (kinds, modes; values to 1e-12), same grid, samples equal to 1e-12 of
-    each column's scale (angles: plus 16 ulp of the equilibrium bound)."""
+    each column's scale (angles: plus 16 ulp of the equilibrium bound; measured: 3 ulp)."""
     assert [e.kind for e in compiled.events] == [e.kind for e in python.events]
     for a, b in zip(python.events, compiled.events, strict=True):
         assert close(a.time, b.time)
         assert_same_state(a.state, b.state)
     assert_same_state(python.final, compiled.final)
     assert np.array_equal(python.t, compiled.t)
-    conditioning = 16.0 * EPS * equilibrium_bound(python)
+    conditioning = 16.0 * math.ulp(equilibrium_bound(python))
     for name in COLUMNS:
         x, y = getattr(python, name), getattr(compiled, name)
         assert x.shape == y.shape

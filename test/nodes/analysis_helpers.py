@@ -43,6 +43,7 @@ from servo_backlash.core.halfcycles import half_cycles_from_events
 from servo_backlash.core.online import predict
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event
+from servo_backlash.nodes.domains import held_fds
 
 __all__ = [
     'AnalysisProcess', 'Watcher', 'isolation_args', 'node_env', 'stamp_ns', 'values',
@@ -116,9 +117,9 @@ class AnalysisProcess:
         self.stderr_path = log_dir / 'analysis_node.stderr'
         command = [sys.executable, '-c', NODE_CODE, '--ros-args', *ros_args]
         with self.stderr_path.open('wb') as stderr:
-            self.popen = subprocess.Popen(
+            self.popen = subprocess.Popen(  # holding the test's domain lease (domains.py)
                 command, env=dict(env), cwd=REPO, stdin=subprocess.DEVNULL,
-                stdout=stderr, stderr=subprocess.STDOUT)
+                stdout=stderr, stderr=subprocess.STDOUT, pass_fds=held_fds())
 
     def alive(self) -> bool:
         return self.popen.poll() is None
@@ -189,7 +190,8 @@ class Watcher:
         self._tokens: list[str] = []
         node = self.node
         name = self.name
-        # Volatile streams: what is published on them before they match is lost.
+        # Volatile streams: what is published on them before they match is lost (their
+        # readers' match counts are waited for; see conftest.Listener.matched).
         self._streams = [
             node.create_subscription(
                 JointState, name('joint_states'), self._on_joint, RELIABLE),

@@ -47,6 +47,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from analysis_helpers import node_env  # noqa: E402
 from ros_calls import call_service, parameter_msgs  # noqa: E402
 
+from servo_backlash.nodes.domains import held_fds  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[2]
 NODE_CODE = 'from servo_backlash.nodes.plant_node import main; main()'
 NODE_NAME = 'servo_plant'
@@ -122,9 +124,9 @@ class NodeProcess:
         self.stderr_path = log_dir / 'plant_node.stderr'
         self.command = [sys.executable, '-c', NODE_CODE, *args]
         with self.stderr_path.open('wb') as stderr:
-            self.popen = subprocess.Popen(
+            self.popen = subprocess.Popen(  # holding the test's domain lease (domains.py)
                 self.command, env=env, cwd=REPO, stdin=subprocess.DEVNULL,
-                stdout=subprocess.DEVNULL, stderr=stderr)
+                stdout=subprocess.DEVNULL, stderr=stderr, pass_fds=held_fds())
         self.returncode: int | None = None
 
     @property
@@ -303,8 +305,11 @@ class Listener:
             pytest.fail(f'timed out after {timeout:g} s waiting for {what}')
 
     def matched(self, samples: bool = True) -> bool:
-        """input_angle reaches the plant, and its joint_states (if ``samples``) and events (if
-        recorded) reach us (both volatile: what is published before a match is lost)."""
+        """input_angle has matched the plant, and our joint_states (if ``samples``) and events
+        (if recorded) readers have matched its writers (volatile: what is published before a
+        match is lost). Reader-side counts: the writer's side matches in the same discovery
+        exchange, usually within milliseconds but not provably first; tests that need the
+        first message move on until it comes (``start_clock``)."""
         streams = self._streams if samples else self._streams[1:]
         return (self.input_pub.get_subscription_count() > 0
                 and all(sub.get_publisher_count() > 0 for sub in streams))
@@ -407,6 +412,6 @@ def run_plant_node(ros_env: dict[str, str], tmp_path: Path) -> RunNode:
         return subprocess.run(
             [sys.executable, '-c', NODE_CODE, '--ros-args', *ros_args],
             env=node_env(ros_env, log_dir), cwd=REPO, stdin=subprocess.DEVNULL,
-            capture_output=True, text=True, timeout=60)
+            capture_output=True, text=True, timeout=60, pass_fds=held_fds())
 
     return run

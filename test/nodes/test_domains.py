@@ -2,18 +2,25 @@
 
 from __future__ import annotations
 
+import errno
+import os
 from pathlib import Path
+import stat
 import subprocess
 import sys
+from typing import Any
 
 import pytest
 
+from servo_backlash.nodes import domains
 from servo_backlash.nodes.domains import (
     cycle_from,
     DOMAIN_COUNT,
     DOMAIN_ID_MAX,
     DOMAIN_ID_MIN,
+    held_fds,
     lease_domain_id,
+    LOCK_DIR_VARIABLE,
     lock_path,
 )
 
@@ -57,6 +64,8 @@ def test_leases_in_one_process_get_different_ids(tmp_path: Path) -> None:
     with lease_domain_id(cycle_from(7), tmp_path) as again:
         assert again.domain_id == 7
     assert not again.held
+    with pytest.raises(ValueError, match='DomainLease.7, held=False. is released'):
+        again.fileno()
     second.release()
 
 
@@ -92,7 +101,83 @@ def test_ids_outside_the_range_are_refused(tmp_path: Path, domain_id: int) -> No
     assert list(tmp_path.iterdir()) == []  # nothing created
 
 
-def test_an_unusable_lock_folder_counts_as_taken(tmp_path: Path) -> None:
+def test_a_missing_lock_folder_is_a_clear_error(tmp_path: Path) -> None:
     missing = tmp_path / 'no_such_folder'
-    with pytest.raises(RuntimeError, match='no free ROS_DOMAIN_ID among 3 tried'):
+    with pytest.raises(RuntimeError, match='cannot use the ROS_DOMAIN_ID lock file .*'
+                       'no_such_folder/servo_backlash-ros-domain-1.lock'):
         lease_domain_id([1, 2, 3], missing)
+
+
+def test_lock_files_are_readable_by_all_whatever_the_umask(tmp_path: Path) -> None:
+    old = os.umask(0o077)
+    try:
+        with lease_domain_id([5], tmp_path):
+            pass
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(lock_path(5, tmp_path).stat().st_mode) == 0o644
+
+
+def test_an_unreadable_lock_file_is_skipped_and_named(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """(A file of another user with mode 0600; as root every file is readable, so the
+    refusal is simulated.)"""
+    lock_path(1, tmp_path).touch()
+    real_open = os.open
+
+    def refusing_open(path: Any, flags: int, mode: int = 0o777) -> int:
+        if str(path).endswith('-1.lock'):
+            raise PermissionError(13, 'Permission denied', str(path))
+        return real_open(path, flags, mode)
+
+    monkeypatch.setattr(domains.os, 'open', refusing_open)
+    with lease_domain_id([1, 2], tmp_path) as lease:
+        assert lease.domain_id == 2
+    with pytest.raises(RuntimeError, match=r'among 1 tried.*1 of their lock files not '
+                       r'readable, e\.g\. .*-1\.lock'):
+        lease_domain_id([1], tmp_path)
+
+
+def test_a_lock_that_cannot_be_taken_is_a_clear_error(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    def no_locks(fd: int, operation: int) -> None:
+        raise OSError(errno.ENOLCK, 'No locks available')
+
+    monkeypatch.setattr(domains.fcntl, 'flock', no_locks)
+    with pytest.raises(RuntimeError, match=r'cannot lock .*-3\.lock: .*No locks available'):
+        lease_domain_id([3, 4], tmp_path)
+
+
+def test_children_given_the_descriptors_keep_the_lease(tmp_path: Path) -> None:
+    """A child started with pass_fds=held_fds() (as launch.NodeProcess starts the nodes)
+    holds the id after the parent let go, e.g. when the parent was killed."""
+    lease = lease_domain_id([9], tmp_path)
+    fd = lease.fileno()
+    assert fd in held_fds()
+    child = subprocess.Popen([sys.executable, '-c', 'import sys; sys.stdin.read()'],
+                             stdin=subprocess.PIPE, pass_fds=held_fds())
+    try:
+        lease.release()
+        assert fd not in held_fds()
+        with lease_domain_id([9, 10], tmp_path) as other:
+            assert other.domain_id == 10  # 9: still held by the child
+    finally:
+        child.kill()
+        child.wait()
+    with lease_domain_id([9], tmp_path) as again:
+        assert again.domain_id == 9
+
+
+@pytest.mark.parametrize(('configured', 'expected'), [
+    ('/var/lock/ours', '/var/lock/ours/servo_backlash-ros-domain-7.lock'),
+    ('', '/tmp/servo_backlash-ros-domain-7.lock'),
+    (None, '/tmp/servo_backlash-ros-domain-7.lock'),
+])
+def test_the_lock_folder_is_shared_by_every_tmpdir(
+        monkeypatch: pytest.MonkeyPatch, configured: str | None, expected: str) -> None:
+    monkeypatch.setenv('TMPDIR', '/somewhere/private')  # per-user on macOS: not used
+    if configured is None:
+        monkeypatch.delenv(LOCK_DIR_VARIABLE, raising=False)
+    else:
+        monkeypatch.setenv(LOCK_DIR_VARIABLE, configured)
+    assert str(lock_path(7)) == expected
