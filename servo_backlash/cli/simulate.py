@@ -104,8 +104,8 @@ def command(
         raise CliError(f'{output} exists; refusing to overwrite it')
     try:
         result = step_response(params, step, duration, rate, engine=engine)
-    except RuntimeError as error:  # no working numba for --engine compiled; an event cascade
-        raise CliError(str(error)) from None
+    except (RuntimeError, MemoryError) as error:  # no working numba for --engine compiled;
+        raise CliError(str(error)) from None  # an event cascade; a grid too large for memory
     if output is not None:
         write_csv(result, output)
     doc = summary(result)

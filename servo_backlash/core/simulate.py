@@ -75,6 +75,15 @@ def _schedule(
     return steps
 
 
+# 2**48 samples (10 PiB of columns): far beyond any memory, and exact as a float.
+_SAMPLES_LIMIT = float(2**48)
+
+
+def _too_many(samples: float, duration: float, rate: float) -> str:
+    return (f'{samples:.6g} samples ({40.0 * samples / 2**30:.3g} GiB for the five columns) do '
+            f'not fit in memory: lower the duration ({duration!r} s) or the rate ({rate!r} Hz)')
+
+
 def simulate(
         params: PlantParams,
         input_times: Sequence[float],
@@ -98,6 +107,12 @@ def simulate(
             times faster on long runs; the first call on a machine compiles for 5-15 s, later
             processes load the machine code from a disk cache in ~1 s; samples equal to
             rounding, events to the last bit up to the libm; needs numba).
+
+    Raises:
+        ValueError: a bad argument (nothing is simulated).
+        MemoryError: the sample grid (duration x rate samples, 40 bytes each) does not fit in
+            memory, with the sizes in the message.
+        RuntimeError: engine 'compiled' without a working numba.
     """
     if engine not in ENGINES:
         raise ValueError(f'engine must be one of {ENGINES}, got {engine!r}')
@@ -111,12 +126,17 @@ def simulate(
     t0 = plant.time
     t_end = t0 + duration
     steps = _schedule(input_times, input_values, t0)
+    if not duration * rate < _SAMPLES_LIMIT:  # (also inf: no int of it)
+        raise MemoryError(_too_many(duration * rate, duration, rate))
     count = int(math.floor(duration * rate * (1.0 + 1e-12))) + 1
     while count > 1 and t0 + (count - 1) / rate > t_end:
         count -= 1
     # One block for the five columns: a run that replaces an earlier one in a loop then gets
     # memory the allocator has just taken back, not fresh pages to fault in one by one.
-    table = np.empty((5, count))
+    try:
+        table = np.empty((5, count))
+    except MemoryError:
+        raise MemoryError(_too_many(count, duration, rate)) from None
     times = table[0]
     columns = dict(zip(('input', 'motor', 'velocity', 'load'), table[1:], strict=True))
     if engine == 'compiled':  # the kernel fills the table, the sample times first

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import math
+import re
 from typing import Any
 
 from hypothesis import given, HealthCheck, settings
@@ -115,6 +116,20 @@ def test_bad_simulation_requests(kwargs: dict[str, Any], match: str, engine: str
     call.update(kwargs)
     with pytest.raises(ValueError, match=match):
         simulate(PlantParams(), **call)
+
+
+@pytest.mark.parametrize(('duration', 'rate', 'samples', 'gib'), [
+    (1e9, 1e3, '1e+12', '3.73e+04'),  # refused before allocating: over 2**48 samples
+    (1e300, 1e300, 'inf', 'inf'),  # (no int of that)
+    (1.4e11, 1e3, '1.4e+14', '5.22e+06'),  # under the limit: numpy's allocation fails
+])
+@pytest.mark.parametrize('engine', ENGINES)
+def test_a_grid_too_large_for_memory_is_a_clear_error(
+        duration: float, rate: float, samples: str, gib: str, engine: str) -> None:
+    # 40 bytes a sample: 5 float64 columns.
+    expected = f'{samples} samples ({gib} GiB for the five columns) do not fit in memory: '
+    with pytest.raises(MemoryError, match=f'^{re.escape(expected)}lower the duration'):
+        simulate(PlantParams(), [0.0], [1.0], duration, rate, engine=engine)
 
 
 @pytest.mark.parametrize('engine', ENGINES)
