@@ -369,6 +369,10 @@ def test_the_recording_holds_every_message_and_reads_back(
     # same samples as the watcher got.
     recorded = [stamp_ns(m.header.stamp) for m in decoded['joint_states']]
     assert recorded == list(range(recorded[0], recorded[-1] + 1, PERIOD_NS))
+    # The watcher's barrier covers what had reached it; the plant's last samples may still be
+    # on their way to it (the analysis had them: they are in the file).
+    watcher.wait_for(lambda: recorded[-1] in watcher.stamps()[-5:],
+                     "the plant's last recorded sample to reach the watcher too")
     ours = watcher.stamps()
     assert ours == list(range(ours[0], ours[-1] + 1, PERIOD_NS))
     assert ours[-1] == recorded[-1]
