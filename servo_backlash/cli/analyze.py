@@ -10,13 +10,22 @@ import argparse
 import csv
 from dataclasses import dataclass
 import math
+import os
 from pathlib import Path
 import sys
 from typing import Any
 
 import numpy as np
 
-from servo_backlash.cli.common import finite_float, nonnegative_float, positive_float, print_json
+from servo_backlash.cli.common import (
+    backlash_float,
+    finite_float,
+    friction_float,
+    gain_float,
+    print_json,
+    time_constant_float,
+    write_file,
+)
 from servo_backlash.cli.main import CliError
 from servo_backlash.core.params import PlantParams
 
@@ -50,11 +59,11 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                         'events when the file has them)')
     model = parser.add_argument_group(
         'model (default: from the file\'s servo_backlash metadata)')
-    model.add_argument('--gain', type=positive_float, help='velocity constant K [1/s]')
-    model.add_argument('--time-constant', type=positive_float,
+    model.add_argument('--gain', type=gain_float, help='velocity constant K [1/s]')
+    model.add_argument('--time-constant', type=time_constant_float,
                        help='motor time constant T_m [s]')
-    model.add_argument('--friction', type=nonnegative_float, help='Coulomb friction C [rad/s]')
-    model.add_argument('--backlash', type=nonnegative_float,
+    model.add_argument('--friction', type=friction_float, help='Coulomb friction C [rad/s]')
+    model.add_argument('--backlash', type=backlash_float,
                        help='backlash half-width alpha [rad]')
     parser.add_argument('--start', type=finite_float, help='window start [s of log time]')
     parser.add_argument('--end', type=finite_float, help='window end [s of log time]')
@@ -192,8 +201,17 @@ def plot_report(report: ReplayReport, path: Path) -> None:
 
 def command(args: argparse.Namespace) -> int:
     for out in (args.csv, args.plot):
-        if out is not None and out.exists():
+        if out is not None and os.path.lexists(out):
             raise CliError(f'{out} exists; refusing to overwrite it')
+    if args.plot is not None:
+        from servo_backlash.plotting.replay import plot_formats
+
+        formats = plot_formats()
+        if args.plot.suffix.lower().lstrip('.') not in formats:
+            raise CliError(f'--plot {args.plot}: the file name must end in one of '
+                           f'{", ".join("." + f for f in sorted(formats))}')
+        if args.csv is not None and args.csv.resolve() == args.plot.resolve():
+            raise CliError(f'--csv and --plot name the same file {args.plot}')
     report = analyze_file(args)
     series, path = report.series, args.file
     if not report.analysis.half_cycles:
@@ -211,10 +229,7 @@ def command(args: argparse.Namespace) -> int:
     if args.csv is not None:
         _write_csv(args.csv, report.doc['half_cycles'])
     if args.plot is not None:
-        try:
-            plot_report(report, args.plot)
-        except OSError as error:
-            raise CliError(f'cannot write {args.plot}: {error.strerror or error}') from None
+        write_file(args.plot, lambda target: plot_report(report, target))
     if series.truncated:
         problems = '; '.join(series.problems) or 'damaged'
         print(f'servo-backlash: warning: {path} is truncated ({problems}); analysed what '
@@ -359,10 +374,10 @@ def print_table(doc: dict[str, Any]) -> None:
 
 
 def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    try:
-        with path.open('x', newline='') as handle:
+    def write(target: Path) -> None:
+        with target.open('x', newline='') as handle:
             writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
             writer.writeheader()
             writer.writerows(rows)
-    except OSError as error:
-        raise CliError(f'cannot write {path}: {error}') from None
+
+    write_file(path, write)

@@ -4,16 +4,22 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable
+from contextlib import suppress
 import json
 import math
+import os
+from pathlib import Path
+import secrets
 import sys
 from typing import Any
 
-from servo_backlash.core.params import PlantParams
+from servo_backlash.cli.main import CliError
+from servo_backlash.core.params import LIMITS, PlantParams
 
 __all__ = [
     'finite_float', 'bounded_float', 'positive_float', 'nonnegative_float', 'positive_int',
-    'add_plant_arguments', 'plant_params_from_args', 'print_json',
+    'model_float', 'gain_float', 'time_constant_float', 'friction_float', 'backlash_float',
+    'add_plant_arguments', 'plant_params_from_args', 'print_json', 'write_file',
 ]
 
 
@@ -43,6 +49,19 @@ positive_float = bounded_float(lambda v: v > 0.0, '> 0')
 nonnegative_float = bounded_float(lambda v: v >= 0.0, '>= 0')
 
 
+def model_float(name: str) -> Callable[[str], float]:
+    """argparse type for the PlantParams field ``name``: within params.LIMITS (and > 0 for
+    K and T_m, whose lower limit is above 0)."""
+    low, high = LIMITS[name]
+    return bounded_float(lambda v: low <= v <= high, f'in [{low:g}, {high:g}]')
+
+
+gain_float = model_float('velocity_constant')
+time_constant_float = model_float('motor_time_constant')
+friction_float = model_float('coulomb_friction')
+backlash_float = model_float('backlash_half_width')
+
+
 def positive_int(text: str) -> int:
     """argparse type: an integer >= 1."""
     try:
@@ -59,17 +78,17 @@ def add_plant_arguments(parser: argparse.ArgumentParser, *, required: bool = Fal
     defaults = PlantParams()
     group = parser.add_argument_group('model (eqs. 1-4)')
     group.add_argument(
-        '--gain', type=positive_float, required=required,
+        '--gain', type=gain_float, required=required,
         default=None if required else defaults.velocity_constant,
         help='velocity constant K [1/s] (default %(default)s)')
     group.add_argument(
-        '--time-constant', type=positive_float, default=defaults.motor_time_constant,
+        '--time-constant', type=time_constant_float, default=defaults.motor_time_constant,
         help='motor time constant T_m [s] (default %(default)s)')
     group.add_argument(
-        '--friction', type=nonnegative_float, default=defaults.coulomb_friction,
+        '--friction', type=friction_float, default=defaults.coulomb_friction,
         help='Coulomb friction C [rad/s, normalised torque] (default %(default)s)')
     group.add_argument(
-        '--backlash', type=nonnegative_float, default=defaults.backlash_half_width,
+        '--backlash', type=backlash_float, default=defaults.backlash_half_width,
         help='backlash half-width alpha [rad] (default %(default)s)')
 
 
@@ -97,3 +116,31 @@ def print_json(value: Any) -> None:
     """Print exactly one strict JSON document on stdout."""
     json.dump(_clean(value), sys.stdout, allow_nan=False)
     sys.stdout.write('\n')
+
+
+def write_file(path: Path, write: Callable[[Path], object], *, replace: bool = False) -> None:
+    """``write(temporary)`` into a hidden sibling of ``path`` with the same suffix, then the
+    finished file takes the name ``path``: nobody ever sees it half-written, and a failure
+    (a full disk, a write error) leaves no file behind and any earlier one untouched.
+
+    An existing ``path`` is an error unless ``replace`` (then it is replaced atomically).
+    Errors: CliError naming ``path`` (``write``'s own exceptions other than OSError pass
+    through, the temporary file removed all the same).
+    """
+    if not replace and os.path.lexists(path):
+        raise CliError(f'{path} exists; refusing to overwrite it')
+    temporary = path.with_name(
+        f'.{path.stem}.{os.getpid()}-{secrets.token_hex(4)}.partial{path.suffix}')
+    try:
+        write(temporary)
+        if replace:
+            os.replace(temporary, path)
+        else:
+            os.link(temporary, path)  # fails if path appeared meanwhile: never overwrites
+    except FileExistsError:
+        raise CliError(f'{path} exists; refusing to overwrite it') from None
+    except OSError as error:
+        raise CliError(f'cannot write {path}: {error.strerror or error}') from None
+    finally:
+        with suppress(OSError):
+            temporary.unlink()

@@ -24,23 +24,46 @@ import sys
 import time
 from typing import Any
 
-from servo_backlash.cli.common import finite_float, nonnegative_float, positive_float
+from servo_backlash.cli.common import (
+    bounded_float,
+    finite_float,
+    gain_float,
+    nonnegative_float,
+    positive_float,
+    time_constant_float,
+)
 from servo_backlash.cli.main import CliError
-from servo_backlash.core.params import PlantParams
+from servo_backlash.core.params import LIMITS, PlantParams
 from servo_backlash.nodes.domains import cycle_from, DOMAIN_COUNT, lease_domain_id
+from servo_backlash.nodes.parameters import PLANT_PARAMETERS
 
 __all__ = ['register', 'command', 'DemoCase']
+
+
+_PLANT_SPEC = {spec.name: spec for spec in PLANT_PARAMETERS}
+
+
+def _plant_range(name: str) -> Callable[[str], float]:
+    """argparse type: within the plant parameter ``name``'s range (parameters.py)."""
+    low, high = _PLANT_SPEC[name].minimum, _PLANT_SPEC[name].maximum
+    assert low is not None and high is not None
+    return bounded_float(lambda v: low <= v <= high, f'in [{low:g}, {high:g}]')
+
+
+# α > 0: the cases are given as C/α.
+_BACKLASH = bounded_float(lambda v: 0.0 < v <= LIMITS['backlash_half_width'][1],
+                          f"in (0, {LIMITS['backlash_half_width'][1]:g}]")
 
 
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser(
         'demo', help='run plant + analysis, step, record, replay, plot',
         description=__doc__.split('\n\n')[1] if __doc__ else None)
-    parser.add_argument('--gain', type=positive_float, default=4.0,
+    parser.add_argument('--gain', type=gain_float, default=4.0,
                         help='velocity constant K [1/s] (default 4)')
-    parser.add_argument('--time-constant', type=positive_float, default=1.0,
+    parser.add_argument('--time-constant', type=time_constant_float, default=1.0,
                         help='motor time constant T_m [s] (default 1)')
-    parser.add_argument('--backlash', type=positive_float, default=1.0,
+    parser.add_argument('--backlash', type=_BACKLASH, default=1.0,
                         help='backlash half-width alpha [rad] (default 1)')
     parser.add_argument('--friction-ratios', type=nonnegative_float, nargs='+',
                         default=[0.0, 2.5], metavar='C_OVER_ALPHA',
@@ -49,11 +72,11 @@ def register(subparsers: Any) -> None:
                         help='input step θi [rad] (default 10 = 10 alpha)')
     parser.add_argument('--duration', type=positive_float, default=25.0,
                         help='simulated seconds after the step (default 25)')
-    parser.add_argument('--time-scale', type=positive_float, default=10.0,
+    parser.add_argument('--time-scale', type=_plant_range('time_scale'), default=10.0,
                         help='simulated seconds per wall second (default 10)')
     parser.add_argument('--real-time', action='store_true',
                         help='run in real time on the system clock (no /clock)')
-    parser.add_argument('--publish-rate', type=positive_float, default=100.0,
+    parser.add_argument('--publish-rate', type=_plant_range('publish_rate'), default=100.0,
                         help='joint_states samples per simulated second (default 100)')
     parser.add_argument('--out', type=Path, default=Path('demo_output'),
                         help='parent directory of the run directory (default demo_output)')
@@ -78,6 +101,10 @@ class DemoCase:
 def _node_args(args: argparse.Namespace, params: PlantParams) -> tuple[list[str], list[str]]:
     plant = [f'{name}:={value!r}' for name, value in params.as_dict().items()]
     plant.append(f'publish_rate:={args.publish_rate!r}')
+    default = _PLANT_SPEC['input_limit'].default
+    assert isinstance(default, float)
+    limit = max(default, abs(args.step))
+    plant.append(f'input_limit:={limit!r}')  # the plant takes any --step
     analysis = []
     if not args.real_time:
         plant += ['publish_clock:=true', f'time_scale:={args.time_scale!r}']
@@ -194,6 +221,13 @@ def _run_step(args: argparse.Namespace, commander: Any, watch: _AnalysisWatch, p
 def command(args: argparse.Namespace) -> int:
     if args.domain_id is not None and not 0 <= args.domain_id <= 101:
         raise CliError(f'--domain-id must be in 0..101, got {args.domain_id}')
+    for ratio in args.friction_ratios:  # every case's model, before anything starts
+        try:
+            PlantParams(args.gain, args.time_constant, ratio * args.backlash, args.backlash)
+        except ValueError as error:
+            raise CliError(f'--friction-ratios {ratio:g}: {error}') from None
+    if args.out.exists() and not args.out.is_dir():
+        raise CliError(f'--out {args.out} exists and is not a directory')
     if args.domain_id is not None:
         return run_demo(args, args.domain_id)
     try:  # held while the demo runs: no other demo, test run or benchmark gets it
@@ -214,7 +248,10 @@ def run_demo(args: argparse.Namespace, domain_id: int) -> int:
     while run_dir.exists():
         run_dir = run_dir.with_name(f'{run_dir.name.split("-")[0]}-{suffix}')
         suffix += 1
-    run_dir.mkdir(parents=True)
+    try:
+        run_dir.mkdir(parents=True)
+    except OSError as error:
+        raise CliError(f'cannot create the run directory {run_dir}: {error}') from None
     cases = [run_case(args, ratio, run_dir, domain_id) for ratio in args.friction_ratios]
     for case in cases:
         print(f'\n=== K = {case.params.velocity_constant:g}, C/alpha = '

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 from typing import Any
 
+from servo_backlash.cli.common import write_file
 from servo_backlash.cli.main import CliError
 from servo_backlash.plotting.figure_data import all_figures, write_csv
 
@@ -33,11 +35,9 @@ def command(out: Path) -> int:
 
     for panel in all_figures():
         png, csv_path = out / f'{panel.name}.png', out / f'{panel.name}.csv'
-        try:
-            write_csv(panel, csv_path)
-            plot_panel(panel, png)
-        except OSError as error:
-            raise CliError(f'cannot write {csv_path.parent}: {error.strerror}') from None
+        # Each file replaced whole (or left as it was if writing fails).
+        write_file(csv_path, partial(write_csv, panel), replace=True)
+        write_file(png, partial(plot_panel, panel), replace=True)
         print(png)
         print(csv_path)
     return 0

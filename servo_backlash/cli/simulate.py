@@ -13,6 +13,7 @@ from servo_backlash.cli.common import (
     plant_params_from_args,
     positive_float,
     print_json,
+    write_file,
 )
 from servo_backlash.cli.main import CliError
 from servo_backlash.core.halfcycles import half_cycles_from_events
@@ -66,20 +67,17 @@ def summary(result: SimulationResult) -> dict[str, Any]:
 
 
 def write_csv(result: SimulationResult, path: Path) -> None:
-    """Samples as CSV; refuses to overwrite an existing file."""
-    try:
-        handle = path.open('x', newline='')
-    except FileExistsError:
-        raise CliError(f'{path} exists; refusing to overwrite it') from None
-    except OSError as error:
-        raise CliError(f'cannot write {path}: {error.strerror}') from None
-    with handle:
-        writer = csv.writer(handle)
-        writer.writerow(['t_s', 'input_angle_rad', 'motor_angle_rad',
-                         'motor_velocity_rad_per_s', 'load_angle_rad'])
-        for row in zip(result.t, result.input_angle, result.motor_angle,
-                       result.motor_velocity, result.load_angle, strict=True):
-            writer.writerow([repr(float(value)) for value in row])
+    """Samples as CSV; refuses to overwrite an existing file, never leaves a partial one."""
+    def write(target: Path) -> None:
+        with target.open('x', newline='') as handle:
+            writer = csv.writer(handle)
+            writer.writerow(['t_s', 'input_angle_rad', 'motor_angle_rad',
+                             'motor_velocity_rad_per_s', 'load_angle_rad'])
+            for row in zip(result.t, result.input_angle, result.motor_angle,
+                           result.motor_velocity, result.load_angle, strict=True):
+                writer.writerow([repr(float(value)) for value in row])
+
+    write_file(path, write)
 
 
 def _print_table(doc: dict[str, Any]) -> None:

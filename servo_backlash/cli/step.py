@@ -10,7 +10,7 @@ from typing import Any
 from servo_backlash.cli.common import finite_float, positive_float
 from servo_backlash.cli.main import CliError
 
-__all__ = ['register', 'command_step', 'command_steps', 'parse_schedule']
+__all__ = ['register', 'command_step', 'command_steps', 'open_commander', 'parse_schedule']
 
 
 def parse_schedule(text: str) -> list[tuple[float, float]]:
@@ -56,11 +56,26 @@ def register(subparsers: Any) -> None:
         parse_schedule(a.schedule), a.ns, a.timeout, a.use_sim_time, a.ros_args))
 
 
+def open_commander(namespace: str, ros_args: Sequence[str], use_sim_time: bool = False) -> Any:
+    """A Commander; CliError for a namespace that is not a ROS name or bad --ros-args."""
+    from rclpy.exceptions import NameValidationException
+
+    from servo_backlash.nodes.commander import Commander
+
+    try:
+        return Commander(namespace, use_sim_time=use_sim_time, args=ros_args)
+    except NameValidationException as error:
+        raise CliError(f'--ns {namespace!r}: {str(error).splitlines()[0]}') from None
+    except RuntimeError as error:  # rclpy's RCLError, UnknownROSArgsError: the --ros-args
+        unknown = 'unknown ROS arguments ' if type(error).__name__ == 'UnknownROSArgsError' else ''
+        raise CliError(f'{" ".join(ros_args)}: {unknown}{str(error).splitlines()[0]}') from None
+
+
 def command_step(value: float, namespace: str = '', timeout: float = 15.0,
                  ros_args: Sequence[str] = ()) -> int:
-    from servo_backlash.nodes.commander import Commander, NoSubscriber
+    from servo_backlash.nodes.commander import NoSubscriber
 
-    with Commander(namespace, args=ros_args) as commander:
+    with open_commander(namespace, ros_args) as commander:
         try:
             commander.wait_for_subscriber(timeout)
         except NoSubscriber as error:
@@ -75,9 +90,9 @@ def command_step(value: float, namespace: str = '', timeout: float = 15.0,
 def command_steps(schedule: Sequence[tuple[float, float]], namespace: str = '',
                   timeout: float = 15.0, use_sim_time: bool = False,
                   ros_args: Sequence[str] = ()) -> int:
-    from servo_backlash.nodes.commander import Commander, NoSubscriber
+    from servo_backlash.nodes.commander import NoSubscriber
 
-    with Commander(namespace, use_sim_time=use_sim_time, args=ros_args) as commander:
+    with open_commander(namespace, ros_args, use_sim_time) as commander:
         try:
             commander.wait_for_subscriber(timeout)
         except NoSubscriber as error:

@@ -5,7 +5,17 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 import math
 
-__all__ = ['PlantParams', 'check_finite']
+__all__ = ['LIMITS', 'PlantParams', 'check_finite']
+
+# The range of each parameter [its unit], beyond which the closed forms stop being meaningful in
+# floating point: a contact frequency sqrt(K/T_m) of up to 1e6 rad/s, time scales from 1 µs to
+# 12 days, angles and friction levels up to 1e6. (K = 1e20 would mean ~1e9 events per second.)
+LIMITS: dict[str, tuple[float, float]] = {
+    'velocity_constant': (1e-6, 1e6),
+    'motor_time_constant': (1e-6, 1e6),
+    'coulomb_friction': (0.0, 1e6),
+    'backlash_half_width': (0.0, 1e6),
+}
 
 
 def check_finite(name: str, value: float) -> float:
@@ -23,7 +33,7 @@ def check_finite(name: str, value: float) -> float:
 class PlantParams:
     """Parameters of eq. (1): ``T_m*θm'' + θm' + F = K*θe``, viscous friction normalised to 1.
 
-    Attributes:
+    Attributes (each also within ``LIMITS``):
         velocity_constant: K > 0 [1/s], the velocity constant of the linear loop.
         motor_time_constant: T_m > 0 [s], the motor (mechanical) time constant.
         coulomb_friction: C >= 0 [rad/s], the Coulomb friction level of eq. (4), in the
@@ -48,6 +58,10 @@ class PlantParams:
             if value < 0.0 or (value == 0.0 and not zero_ok):
                 bound = '>= 0' if zero_ok else '> 0'
                 raise ValueError(f'{name} ({symbol}) must be {bound}, got {value!r}')
+            low, high = LIMITS[name]
+            if not low <= value <= high:
+                raise ValueError(f'{name} ({symbol}) must be in [{low:g}, {high:g}] '
+                                 f'(params.LIMITS), got {value!r}')
             object.__setattr__(self, name, value)
 
     @property

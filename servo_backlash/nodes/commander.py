@@ -49,12 +49,16 @@ class Commander:
         self.context = Context()
         rclpy.init(context=self.context, args=list(args) if args else None,
                    domain_id=domain_id)
-        self.node = Node('servo_commander', context=self.context,
-                         parameter_overrides=[rclpy.parameter.Parameter(
-                             'use_sim_time', value=use_sim_time)],
-                         start_parameter_services=False)
-        self.topic = topic_in(namespace, 'input_angle')
-        self.publisher = self.node.create_publisher(Float64, self.topic, COMMAND_QOS)
+        try:  # (bad --ros-args fail in init above, a bad namespace here)
+            self.node = Node('servo_commander', context=self.context,
+                             parameter_overrides=[rclpy.parameter.Parameter(
+                                 'use_sim_time', value=use_sim_time)],
+                             start_parameter_services=False)
+            self.topic = topic_in(namespace, 'input_angle')
+            self.publisher = self.node.create_publisher(Float64, self.topic, COMMAND_QOS)
+        except BaseException:
+            rclpy.try_shutdown(context=self.context)
+            raise
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 

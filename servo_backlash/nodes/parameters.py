@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import math
 from typing import Any
 
+from servo_backlash.core.params import LIMITS
+
 __all__ = [
     'ParamSpec', 'PLANT_PHYSICS', 'PLANT_PARAMETERS', 'ANALYSIS_PARAMETERS', 'RECORDED_TOPICS',
     'declare_all', 'values_of',
@@ -74,14 +76,14 @@ class ParamSpec:
 
 PLANT_PHYSICS = (
     ParamSpec('velocity_constant', 4.0, '1/s', 'K',
-              'Velocity constant of the loop, eq. (1); must be > 0.', minimum=0.0),
+              'Velocity constant of the loop, eq. (1).', *LIMITS['velocity_constant']),
     ParamSpec('motor_time_constant', 1.0, 's', 'T_m',
-              'Motor time constant, eq. (1); must be > 0.', minimum=0.0),
+              'Motor time constant, eq. (1).', *LIMITS['motor_time_constant']),
     ParamSpec('coulomb_friction', 2.5, 'rad/s', 'C',
               'Coulomb friction level of eq. (4), in normalised torque units (viscous = 1).',
-              minimum=0.0),
+              *LIMITS['coulomb_friction']),
     ParamSpec('backlash_half_width', 1.0, 'rad', 'alpha',
-              'Half-width of the backlash, eq. (3).', minimum=0.0),
+              'Half-width of the backlash, eq. (3).', *LIMITS['backlash_half_width']),
 )
 
 PLANT_PARAMETERS = PLANT_PHYSICS + (

@@ -28,11 +28,22 @@ def eq28_curves(params: PlantParams, phi_minus_one: FloatArray) -> tuple[FloatAr
     return np.array(decrement), np.array(period)
 
 
+def plot_formats() -> frozenset[str]:
+    """The file name suffixes (without the dot) matplotlib can write with the Agg backend."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return frozenset(FigureCanvasBase.get_supported_filetypes())
+
+
 def plot_replay(
         path: Path, params: PlantParams, time: FloatArray, motor_angle: FloatArray,
         load_angle: FloatArray, input_time: FloatArray, input_value: FloatArray,
         half_cycles: Sequence[AnalysedHalfCycle], title: str) -> None:
-    """Write the replay figure as a PNG (110 dpi)."""
+    """Write the replay figure to ``path`` (110 dpi; the format from its suffix, see
+    ``plot_formats``)."""
     import matplotlib
 
     matplotlib.use('Agg')

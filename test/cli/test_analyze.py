@@ -16,6 +16,7 @@ import math
 import os
 from pathlib import Path
 import pty
+import re
 import select
 import subprocess
 import sys
@@ -615,6 +616,25 @@ def test_outputs_never_overwrite(capsys: pytest.CaptureFixture[str], tmp_path: P
     assert outputs[existing].read_text() == 'keep me'
     other = outputs['plot' if existing == 'csv' else 'csv']
     assert not other.exists()
+
+
+@pytest.mark.parametrize(('plot', 'csv_name', 'match'), [
+    ('replay', None, r'--plot .*replay: the file name must end in one of .*\.pdf.*\.png'),
+    ('replay.xyz', None, r'--plot .*replay\.xyz: the file name must end in one of'),
+    ('same.png', 'same.png', r'--csv and --plot name the same file .*same\.png'),
+])
+def test_bad_plot_names_are_refused_before_any_output(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path, ours: dict[str, Path],
+        plot: str, csv_name: str | None, match: str) -> None:
+    """(matplotlib would add .png to a name without a suffix, past the overwrite check.)"""
+    (tmp_path / 'replay.png').write_text('keep me')
+    extra = ['--csv', tmp_path / csv_name] if csv_name else []
+    outcome = run(capsys, ours['ring'], '--plot', tmp_path / plot, *extra, '--json')
+    err = outcome.one_error_line()
+    assert re.search(match, err), err
+    assert outcome.out == ''  # refused before the JSON document
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['replay.png']
+    assert (tmp_path / 'replay.png').read_text() == 'keep me'
 
 
 def test_unwritable_plot_is_one_line(capsys: pytest.CaptureFixture[str], tmp_path: Path,

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from servo_backlash.cli import demo
-from servo_backlash.cli.main import main
+from servo_backlash.cli.main import build_parser, main
 from servo_backlash.core.halfcycles import half_cycles_from_events
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.simulate import step_response
@@ -218,3 +218,44 @@ def test_no_free_domain_id_is_one_line(capsys: pytest.CaptureFixture[str],
     err = capsys.readouterr().err
     assert err.endswith('other runs hold their leases; pass --domain-id\n')
     assert err.count('\n') == 1
+
+
+@pytest.mark.parametrize(('argv', 'message'), [
+    (['--friction-ratios', '0', '1e308'],
+     'servo-backlash: error: --friction-ratios 1e+308: coulomb_friction (C) must be in '),
+    (['--out', 'a_file'], 'servo-backlash: error: --out a_file exists and is not a directory'),
+])
+def test_bad_cases_are_refused_before_anything_starts(
+        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
+        argv: list[str], message: str) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / 'a_file').write_text('keep me')
+    started: list[int] = []
+    monkeypatch.setattr(demo, 'run_demo', lambda args, domain_id: started.append(domain_id))
+    assert main(['demo', *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(message) and err.count('\n') == 1, err
+    assert started == [] and sorted(p.name for p in tmp_path.iterdir()) == ['a_file']
+
+
+@pytest.mark.parametrize(('flag', 'value', 'range_text'), [
+    ('--publish-rate', '1e308', 'in [1, 10000]'),
+    ('--time-scale', '1e4', 'in [0.01, 1000]'),
+    ('--gain', '1e20', 'in [1e-06, 1e+06]'),
+    ('--backlash', '0', 'in (0, 1e+06]'),
+])
+def test_node_ranges_are_checked_by_the_parser(
+        capsys: pytest.CaptureFixture[str], flag: str, value: str, range_text: str) -> None:
+    """(The plant would refuse them at start-up, and the demo would wait out its timeout.)"""
+    with pytest.raises(SystemExit) as exited:
+        main(['demo', flag, value])
+    assert exited.value.code == 2
+    assert f'argument {flag}: must be {range_text}, got {value!r}' in capsys.readouterr().err
+
+
+def test_the_plant_takes_any_step_the_demo_commands() -> None:
+    """--step beyond the plant's default input_limit (1000 rad) raises the limit to it."""
+    for argv, limit in ((['--step', '2000'], 2000.0), (['--step=-1e4'], 1e4), ([], 1000.0)):
+        args = build_parser().parse_args(['demo', *argv])
+        plant, _ = demo._node_args(args, PlantParams())
+        assert f'input_limit:={limit!r}' in plant

@@ -185,6 +185,23 @@ def test_step_without_subscriber_is_one_line(capsys: pytest.CaptureFixture[str],
     assert 2.0 <= elapsed < 12.0
 
 
+@pytest.mark.parametrize(('argv', 'start'), [
+    (['step', '1', '--ns', '/a//b'], "--ns '/a//b': Invalid topic name"),
+    (['steps', '0:1', '--ns', '1abc'], "--ns '1abc': Invalid topic name"),
+    (['step', '1', '--ros-args', '--bogus'], '--ros-args --bogus: unknown ROS arguments'),
+    (['step', '1', '--ros-args', '-r'], '--ros-args -r: failed to initialize rcl'),
+])
+def test_bad_namespace_or_ros_args_is_one_line(
+        capfd: pytest.CaptureFixture[str], ros_domain_id: int, argv: list[str],
+        start: str) -> None:
+    del ros_domain_id  # (a private domain, though nothing gets that far)
+    assert main(argv) == 2
+    out, err = capfd.readouterr()
+    ours = [line for line in err.splitlines() if line.startswith('servo-backlash')]
+    assert out == '' and 'Traceback' not in err
+    assert len(ours) == 1 and ours[0].startswith(f'servo-backlash: error: {start}'), err
+
+
 def test_steps_arrive_at_their_sim_times(capsys: pytest.CaptureFixture[str],
                                          ros_domain_id: int, tmp_path: Path) -> None:
     """The plant owns time (publish_clock); the schedule runs on /clock. At 1x real time:

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from servo_backlash.core.params import PlantParams
+from servo_backlash.core.params import LIMITS, PlantParams
 
 
 @pytest.mark.parametrize(('name', 'value', 'match'), [
@@ -17,10 +17,22 @@ from servo_backlash.core.params import PlantParams
     ('coulomb_friction', math.inf, r'coulomb_friction must be finite, got inf'),
     ('backlash_half_width', -math.inf, r'backlash_half_width must be finite'),
     ('motor_time_constant', 'abc', r"motor_time_constant must be a real number, got 'abc'"),
+    ('velocity_constant', 1e20, r'velocity_constant \(K\) must be in \[1e-06, 1e\+06\] '
+     r'\(params.LIMITS\), got 1e\+20'),
+    ('velocity_constant', 1e-7, r'velocity_constant \(K\) must be in \[1e-06, 1e\+06\]'),
+    ('motor_time_constant', 1e-300, r'motor_time_constant \(T_m\) must be in \[1e-06'),
+    ('coulomb_friction', 1e308, r'coulomb_friction \(C\) must be in \[0, 1e\+06\]'),
+    ('backlash_half_width', 2e6, r'backlash_half_width \(alpha\) must be in \[0, 1e\+06\]'),
 ])
 def test_invalid_parameter_is_named(name: str, value: object, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         PlantParams(**{name: value})  # type: ignore[arg-type]
+
+
+def test_the_limits_themselves_are_valid() -> None:
+    low = PlantParams(*(LIMITS[name][0] or 1.0 for name in LIMITS))
+    high = PlantParams(*(LIMITS[name][1] for name in LIMITS))
+    assert low.velocity_constant == 1e-6 and high.backlash_half_width == 1e6
 
 
 @pytest.mark.parametrize(('friction', 'backlash'), [(0.0, 0.0), (0.0, 1.0), (1.0, 0.0)])

@@ -1,0 +1,116 @@
+"""Shared CLI helpers: ``write_file`` (never half-written, never overwritten) and the model
+flags' ranges."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+import errno
+from pathlib import Path
+
+import pytest
+
+from servo_backlash.cli.common import gain_float, model_float, write_file
+from servo_backlash.cli.main import CliError
+from servo_backlash.core.params import LIMITS
+
+
+def full_disk_after(text: str) -> Callable[[Path], None]:
+    """A ``write`` that writes ``text`` into the file, then fails as a full disk does."""
+    def write(target: Path) -> None:
+        with target.open('x') as handle:
+            handle.write(text)
+            handle.flush()
+            raise OSError(errno.ENOSPC, 'No space left on device')
+    return write
+
+
+def test_a_finished_file_appears_under_its_name(tmp_path: Path) -> None:
+    path = tmp_path / 'out.csv'
+    write_file(path, lambda target: target.write_text('a,b\n'))
+    assert path.read_text() == 'a,b\n'
+    assert [p.name for p in tmp_path.iterdir()] == ['out.csv']
+
+
+@pytest.mark.parametrize('replace', [False, True])
+def test_a_failed_write_leaves_nothing_behind(tmp_path: Path, replace: bool) -> None:
+    path = tmp_path / 'out.csv'
+    with pytest.raises(CliError, match=r'cannot write .*out\.csv: No space left on device'):
+        write_file(path, full_disk_after('half a ro'), replace=replace)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_replacement_keeps_the_old_file(tmp_path: Path) -> None:
+    path = tmp_path / 'fig.csv'
+    path.write_text('the good one\n')
+    with pytest.raises(CliError, match='cannot write'):
+        write_file(path, full_disk_after('half'), replace=True)
+    assert path.read_text() == 'the good one\n'
+    assert [p.name for p in tmp_path.iterdir()] == ['fig.csv']
+    write_file(path, lambda target: target.write_text('new\n'), replace=True)
+    assert path.read_text() == 'new\n'
+
+
+@pytest.mark.parametrize('existing', ['file', 'dangling symlink'])
+def test_an_existing_name_is_never_overwritten(tmp_path: Path, existing: str) -> None:
+    path = tmp_path / 'out.csv'
+    if existing == 'file':
+        path.write_text('keep me')
+    else:
+        path.symlink_to(tmp_path / 'nowhere')
+    calls: list[Path] = []
+    with pytest.raises(CliError, match=r'out\.csv exists; refusing to overwrite it'):
+        write_file(path, calls.append)
+    assert calls == []
+    assert path.is_symlink() or path.read_text() == 'keep me'
+
+
+def test_a_name_taken_while_writing_is_not_overwritten(tmp_path: Path) -> None:
+    path = tmp_path / 'out.csv'
+
+    def write(target: Path) -> None:
+        target.write_text('ours')
+        path.write_text('theirs')  # another process got there first
+
+    with pytest.raises(CliError, match='exists; refusing to overwrite it'):
+        write_file(path, write)
+    assert path.read_text() == 'theirs'
+    assert [p.name for p in tmp_path.iterdir()] == ['out.csv']
+
+
+def test_other_errors_pass_through_and_clean_up(tmp_path: Path) -> None:
+    def write(target: Path) -> None:
+        target.write_text('partial')
+        raise ValueError('format not supported')
+
+    with pytest.raises(ValueError, match='format not supported'):
+        write_file(tmp_path / 'plot.png', write)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_temporary_file_keeps_the_suffix(tmp_path: Path) -> None:
+    """(matplotlib picks the format from it.)"""
+    seen: list[Path] = []
+
+    def write(target: Path) -> None:
+        seen.append(target)
+        target.write_text('<svg/>')
+
+    write_file(tmp_path / 'plot.svg', write)
+    assert seen[0].suffix == '.svg' and seen[0].name.startswith('.plot.')
+    assert seen[0].parent == tmp_path
+
+
+@pytest.mark.parametrize('name', sorted(LIMITS))
+def test_model_flags_take_exactly_the_model_limits(name: str) -> None:
+    low, high = LIMITS[name]
+    parse = model_float(name)
+    assert parse(repr(low)) == low and parse(repr(high)) == high
+    for outside in (high * 10.0, -1.0, low / 10.0 if low > 0.0 else -1e-300):
+        with pytest.raises(argparse.ArgumentTypeError, match=r'must be in \['):
+            parse(repr(outside))
+
+
+def test_gain_zero_is_refused() -> None:
+    with pytest.raises(argparse.ArgumentTypeError, match=r"must be in \[1e-06, 1e\+06\], got '0'"):
+        gain_float('0')
