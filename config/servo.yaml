@@ -5,10 +5,10 @@
 # (a test holds them equal).
 /**/servo_plant:
   ros__parameters:
-    velocity_constant: 4.0        # K [1/s], eq. (1), > 0
-    motor_time_constant: 1.0      # T_m [s], eq. (1), > 0
-    coulomb_friction: 2.5         # C [rad/s], eq. (4), >= 0
-    backlash_half_width: 1.0      # alpha [rad], eq. (3), >= 0
+    velocity_constant: 4.0        # K [1/s], eq. (1), in [1e-6, 1e6]
+    motor_time_constant: 1.0      # T_m [s], eq. (1), in [1e-6, 1e6]
+    coulomb_friction: 2.5         # C [rad/s], eq. (4), in [0, 1e6]
+    backlash_half_width: 1.0      # alpha [rad], eq. (3), in [0, 1e6]
     publish_rate: 500.0           # joint_states samples per second [Hz]
     initial_motor_angle: 0.0      # theta_m(0) [rad]
     initial_load_angle: 0.0       # theta_o(0) [rad], |theta_m - theta_o| <= alpha

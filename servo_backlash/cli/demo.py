@@ -176,8 +176,13 @@ def run_case(args: argparse.Namespace, ratio: float, run_dir: Path, domain_id: i
                                   str(run_dir / f'{name}_analysis.log')) as analysis, \
             Commander(use_sim_time=not args.real_time, domain_id=domain_id) as commander:
         try:
-            commander.wait_for_subscriber(args.timeout, count=2)
+            commander.wait_for_subscriber(
+                args.timeout, count=2, alive=lambda: plant.running() and analysis.running())
         except NoSubscriber as error:
+            for node, process in (('plant', plant), ('analysis', analysis)):
+                if not process.running():
+                    raise CliError(f'the {node} node exited at start-up; see '
+                                   f'{run_dir / f"{name}_{node}.log"}') from None
             raise CliError(str(error)) from None
         watch = _AnalysisWatch(commander)
         try:

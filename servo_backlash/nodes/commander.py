@@ -7,7 +7,7 @@ command-line run never loses its command.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 import time
 
 import rclpy
@@ -80,11 +80,14 @@ class Commander:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=min(0.05, max(end - time.monotonic(), 0.0)))
 
-    def wait_for_subscriber(self, timeout: float, count: int = 1) -> None:
+    def wait_for_subscriber(self, timeout: float, count: int = 1,
+                            alive: Callable[[], bool] | None = None) -> None:
         """Block until ``input_angle`` has ``count`` subscribers; NoSubscriber after
-        ``timeout`` s."""
+        ``timeout`` s, or at once when ``alive()`` (the nodes we started) turns False."""
         end = time.monotonic() + timeout
         while self.publisher.get_subscription_count() < count:
+            if alive is not None and not alive():
+                raise NoSubscriber(f'a node exited before subscribing to {self.topic}')
             if time.monotonic() >= end:
                 raise NoSubscriber(
                     f'no subscriber on {self.topic} after {timeout:g} s: is the plant running '

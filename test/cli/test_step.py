@@ -185,6 +185,18 @@ def test_step_without_subscriber_is_one_line(capsys: pytest.CaptureFixture[str],
     assert 2.0 <= elapsed < 12.0
 
 
+def test_waiting_for_subscribers_stops_when_our_nodes_die(ros_domain_id: int) -> None:
+    """The demo's start-up wait: a node it started has exited, so nobody will subscribe."""
+    from servo_backlash.nodes.commander import Commander, NoSubscriber
+
+    with Commander(domain_id=ros_domain_id) as commander:
+        started = time.monotonic()
+        with pytest.raises(NoSubscriber, match='a node exited before subscribing to '
+                           '/input_angle'):
+            commander.wait_for_subscriber(30.0, count=2, alive=lambda: False)
+    assert time.monotonic() - started < 5.0
+
+
 @pytest.mark.parametrize(('argv', 'start'), [
     (['step', '1', '--ns', '/a//b'], "--ns '/a//b': Invalid topic name"),
     (['steps', '0:1', '--ns', '1abc'], "--ns '1abc': Invalid topic name"),
