@@ -18,7 +18,8 @@ from servo_backlash.core.params import LIMITS, PlantParams
 
 __all__ = [
     'finite_float', 'bounded_float', 'positive_float', 'nonnegative_float', 'positive_int',
-    'model_float', 'gain_float', 'time_constant_float', 'friction_float', 'backlash_float',
+    'model_float', 'step_float', 'STEP_LIMIT', 'gain_float', 'time_constant_float',
+    'friction_float', 'backlash_float',
     'add_plant_arguments', 'plant_params_from_args', 'print_json', 'write_file',
 ]
 
@@ -47,6 +48,11 @@ def bounded_float(test: Callable[[float], bool], what: str) -> Callable[[str], f
 
 positive_float = bounded_float(lambda v: v > 0.0, '> 0')
 nonnegative_float = bounded_float(lambda v: v >= 0.0, '>= 0')
+
+
+# |θi| [rad] the step flags take: K·θe stays far from overflow (1e308 gave -inf silently).
+STEP_LIMIT = 1e9
+step_float = bounded_float(lambda v: abs(v) <= STEP_LIMIT, f'within ±{STEP_LIMIT:g}')
 
 
 def model_float(name: str) -> Callable[[str], float]:

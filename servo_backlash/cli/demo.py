@@ -26,10 +26,10 @@ from typing import Any
 
 from servo_backlash.cli.common import (
     bounded_float,
-    finite_float,
     gain_float,
     nonnegative_float,
     positive_float,
+    step_float,
     time_constant_float,
 )
 from servo_backlash.cli.main import CliError
@@ -68,7 +68,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--friction-ratios', type=nonnegative_float, nargs='+',
                         default=[0.0, 2.5], metavar='C_OVER_ALPHA',
                         help='C/alpha of each case (default 0 2.5)')
-    parser.add_argument('--step', type=finite_float, default=10.0,
+    parser.add_argument('--step', type=step_float, default=10.0,
                         help='input step θi [rad] (default 10 = 10 alpha)')
     parser.add_argument('--duration', type=positive_float, default=25.0,
                         help='simulated seconds after the step (default 25)')

@@ -8,11 +8,11 @@ from typing import Any
 
 from servo_backlash.cli.common import (
     add_plant_arguments,
-    finite_float,
     nonnegative_float,
     plant_params_from_args,
     positive_float,
     print_json,
+    step_float,
     write_file,
 )
 from servo_backlash.cli.main import CliError
@@ -30,7 +30,7 @@ def register(subparsers: Any) -> None:
         description='Step θi at t = 0 with motor and load at rest at 0; print the motor extrema '
         '(exact velocity zeros) and the half cycles (eq. 28 decrement, half period).')
     add_plant_arguments(parser)
-    parser.add_argument('--step', type=finite_float, default=10.0,
+    parser.add_argument('--step', type=step_float, default=10.0,
                         help='input step θi [rad] (default %(default)s)')
     parser.add_argument('--duration', type=nonnegative_float, default=40.0,
                         help='simulated time [s] (default %(default)s)')

@@ -425,6 +425,7 @@ def test_output_into_a_missing_directory_is_one_line(
     (['--gain', '1e20'], '--gain'),  # outside params.LIMITS: ~1e9 events a second
     (['--time-constant', '1e-300'], '--time-constant'),
     (['--backlash', '1e308'], '--backlash'),
+    (['--step', '1e308'], '--step'),  # (K·θe would overflow: -inf)
 ], ids=lambda value: ' '.join(value) if isinstance(value, list) else None)
 def test_bad_flags_exit_2_with_one_line(
         capsys: pytest.CaptureFixture[str], flags: list[str], named: str) -> None:
