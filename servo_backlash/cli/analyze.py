@@ -229,7 +229,13 @@ def command(args: argparse.Namespace) -> int:
     if args.csv is not None:
         _write_csv(args.csv, report.doc['half_cycles'])
     if args.plot is not None:
-        write_file(args.plot, lambda target: plot_report(report, target))
+        def plot(target: Path) -> None:
+            try:
+                plot_report(report, target)
+            except (RuntimeError, ValueError) as error:  # a writer matplotlib lacks here
+                raise CliError(f'cannot plot {args.plot}: {error}') from None
+
+        write_file(args.plot, plot)
     if series.truncated:
         problems = '; '.join(series.problems) or 'damaged'
         print(f'servo-backlash: warning: {path} is truncated ({problems}); analysed what '

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 from contextlib import suppress
+import errno
 import json
 import math
 import os
@@ -14,7 +15,7 @@ import sys
 from typing import Any
 
 from servo_backlash.cli.main import CliError
-from servo_backlash.core.params import LIMITS, PlantParams
+from servo_backlash.core.params import INPUT_LIMIT, LIMITS, PlantParams
 
 __all__ = [
     'finite_float', 'bounded_float', 'positive_float', 'nonnegative_float', 'positive_int',
@@ -50,8 +51,8 @@ positive_float = bounded_float(lambda v: v > 0.0, '> 0')
 nonnegative_float = bounded_float(lambda v: v >= 0.0, '>= 0')
 
 
-# |θi| [rad] the step flags take: K·θe stays far from overflow (1e308 gave -inf silently).
-STEP_LIMIT = 1e9
+# |θi| [rad] the step flags take (params.INPUT_LIMIT).
+STEP_LIMIT = INPUT_LIMIT
 step_float = bounded_float(lambda v: abs(v) <= STEP_LIMIT, f'within ±{STEP_LIMIT:g}')
 
 
@@ -124,6 +125,18 @@ def print_json(value: Any) -> None:
     sys.stdout.write('\n')
 
 
+def _publish_new(temporary: Path, path: Path) -> None:
+    """``temporary`` renamed to ``path``, which must not exist (FileExistsError)."""
+    try:
+        os.link(temporary, path)  # fails if path appeared meanwhile: never overwrites
+    except OSError as error:
+        if error.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.ENOSYS):
+            raise
+        # No hard links here (vfat, some FUSE/SMB mounts): claim the name, then move in.
+        os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644))
+        os.replace(temporary, path)
+
+
 def write_file(path: Path, write: Callable[[Path], object], *, replace: bool = False) -> None:
     """``write(temporary)`` into a hidden sibling of ``path`` with the same suffix, then the
     finished file takes the name ``path``: nobody ever sees it half-written, and a failure
@@ -135,14 +148,13 @@ def write_file(path: Path, write: Callable[[Path], object], *, replace: bool = F
     """
     if not replace and os.path.lexists(path):
         raise CliError(f'{path} exists; refusing to overwrite it')
-    temporary = path.with_name(
-        f'.{path.stem}.{os.getpid()}-{secrets.token_hex(4)}.partial{path.suffix}')
+    temporary = path.with_name(f'.sb-{secrets.token_hex(6)}{path.suffix}')
     try:
         write(temporary)
         if replace:
-            os.replace(temporary, path)
+            os.replace(temporary, path)  # (a symlink at path is replaced, not followed)
         else:
-            os.link(temporary, path)  # fails if path appeared meanwhile: never overwrites
+            _publish_new(temporary, path)
     except FileExistsError:
         raise CliError(f'{path} exists; refusing to overwrite it') from None
     except OSError as error:

@@ -7,7 +7,7 @@ import argparse
 from collections.abc import Sequence
 from typing import Any
 
-from servo_backlash.cli.common import finite_float, positive_float
+from servo_backlash.cli.common import finite_float, positive_float, step_float
 from servo_backlash.cli.main import CliError
 
 __all__ = ['register', 'command_step', 'command_steps', 'open_commander', 'parse_schedule']
@@ -23,7 +23,7 @@ def parse_schedule(text: str) -> list[tuple[float, float]]:
         if not sep:
             raise CliError(f'schedule item {item.strip()!r} is not TIME:VALUE')
         try:
-            time, value = finite_float(time_text.strip()), finite_float(value_text.strip())
+            time, value = finite_float(time_text.strip()), step_float(value_text.strip())
         except argparse.ArgumentTypeError as error:
             raise CliError(f'schedule item {item.strip()!r}: {error}') from None
         if time < 0.0 or (steps and time < steps[-1][0]):
@@ -43,7 +43,7 @@ def register(subparsers: Any) -> None:
     parser = subparsers.add_parser(
         'step', parents=[common], help='publish one input angle θi',
         description='Publish θi once on input_angle after the plant is discovered.')
-    parser.add_argument('value', type=finite_float, help='θi [rad]')
+    parser.add_argument('value', type=step_float, help='θi [rad]')
     parser.set_defaults(handler=lambda a: command_step(a.value, a.ns, a.timeout, a.ros_args))
     parser = subparsers.add_parser(
         'steps', parents=[common], help='publish a schedule of input angles',
@@ -68,7 +68,9 @@ def open_commander(namespace: str, ros_args: Sequence[str], use_sim_time: bool =
         raise CliError(f'--ns {namespace!r}: {str(error).splitlines()[0]}') from None
     except RuntimeError as error:  # rclpy's RCLError, UnknownROSArgsError: the --ros-args
         unknown = 'unknown ROS arguments ' if type(error).__name__ == 'UnknownROSArgsError' else ''
-        raise CliError(f'{" ".join(ros_args)}: {unknown}{str(error).splitlines()[0]}') from None
+        where = ' '.join(ros_args) if ros_args else 'cannot start ROS'
+        first = str(error).splitlines()[0].split(', at /')[0]  # (not rcl's source location)
+        raise CliError(f'{where}: {unknown}{first}') from None
 
 
 def command_step(value: float, namespace: str = '', timeout: float = 15.0,

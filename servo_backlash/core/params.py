@@ -5,11 +5,14 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 import math
 
-__all__ = ['LIMITS', 'PlantParams', 'check_finite']
+__all__ = ['INPUT_LIMIT', 'LIMITS', 'PlantParams', 'check_finite']
 
 # The range of each parameter [its unit], beyond which the closed forms stop being meaningful in
 # floating point: a contact frequency sqrt(K/T_m) of up to 1e6 rad/s, time scales from 1 µs to
 # 12 days, angles and friction levels up to 1e6. (K = 1e20 would mean ~1e9 events per second.)
+# The largest |θi| [rad] our front ends take (CLI steps, the plant's input_limit): K·θe stays
+# far from overflow (θi = 1e308 gave -inf).
+INPUT_LIMIT = 1e9
 LIMITS: dict[str, tuple[float, float]] = {
     'velocity_constant': (1e-6, 1e6),
     'motor_time_constant': (1e-6, 1e6),
@@ -60,8 +63,8 @@ class PlantParams:
                 raise ValueError(f'{name} ({symbol}) must be {bound}, got {value!r}')
             low, high = LIMITS[name]
             if not low <= value <= high:
-                raise ValueError(f'{name} ({symbol}) must be in [{low:g}, {high:g}] '
-                                 f'(params.LIMITS), got {value!r}')
+                raise ValueError(f'{name} ({symbol}) must be in [{low:g}, {high:g}], '
+                                 f'got {value!r}')
             object.__setattr__(self, name, value)
 
     @property

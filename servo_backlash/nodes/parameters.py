@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import math
 from typing import Any
 
-from servo_backlash.core.params import LIMITS
+from servo_backlash.core.params import INPUT_LIMIT, LIMITS
 
 __all__ = [
     'ParamSpec', 'PLANT_PHYSICS', 'PLANT_PARAMETERS', 'ANALYSIS_PARAMETERS', 'RECORDED_TOPICS',
@@ -99,7 +99,7 @@ PLANT_PARAMETERS = PLANT_PHYSICS + (
               'Input angle at start-up and after reset.', read_only=True),
     ParamSpec('input_limit', 1000.0, 'rad', '',
               'Largest |theta_i| accepted on input_angle; larger commands are rejected.',
-              minimum=0.0),
+              minimum=0.0, maximum=INPUT_LIMIT),
     ParamSpec('publish_clock', False, '', '',
               'The plant owns time: publish /clock and run time_scale times faster than '
               'real time (other nodes set use_sim_time).', read_only=True),

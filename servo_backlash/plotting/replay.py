@@ -29,13 +29,14 @@ def eq28_curves(params: PlantParams, phi_minus_one: FloatArray) -> tuple[FloatAr
 
 
 def plot_formats() -> frozenset[str]:
-    """The file name suffixes (without the dot) matplotlib can write with the Agg backend."""
+    """The file name suffixes (without the dot) matplotlib writes with the Agg backend on its
+    own (pgf needs a LaTeX installation: left out)."""
     import matplotlib
 
     matplotlib.use('Agg')
     from matplotlib.backend_bases import FigureCanvasBase
 
-    return frozenset(FigureCanvasBase.get_supported_filetypes())
+    return frozenset(FigureCanvasBase.get_supported_filetypes()) - {'pgf'}
 
 
 def plot_replay(

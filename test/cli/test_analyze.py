@@ -637,6 +637,18 @@ def test_bad_plot_names_are_refused_before_any_output(
     assert (tmp_path / 'replay.png').read_text() == 'keep me'
 
 
+def test_plot_formats_by_suffix(capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                                ours: dict[str, Path]) -> None:
+    """Any suffix matplotlib writes on its own (not pgf: that needs LaTeX)."""
+    from servo_backlash.plotting.replay import plot_formats
+
+    assert {'png', 'svg', 'pdf'} <= plot_formats() and 'pgf' not in plot_formats()
+    plot = tmp_path / 'replay.svg'
+    assert run(capsys, ours['ring'], '--plot', plot, '--quiet').code == 0
+    assert plot.read_text().lstrip().startswith('<?xml')
+    assert [p.name for p in tmp_path.iterdir()] == ['replay.svg']
+
+
 def test_unwritable_plot_is_one_line(capsys: pytest.CaptureFixture[str], tmp_path: Path,
                                      ours: dict[str, Path]) -> None:
     err = run(capsys, ours['ring'], '--plot', tmp_path / 'no' / 'such' / 'dir.png',

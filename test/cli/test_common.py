@@ -6,10 +6,12 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 import errno
+import os
 from pathlib import Path
 
 import pytest
 
+from servo_backlash.cli import common
 from servo_backlash.cli.common import gain_float, model_float, write_file
 from servo_backlash.cli.main import CliError
 from servo_backlash.core.params import LIMITS
@@ -78,6 +80,29 @@ def test_a_name_taken_while_writing_is_not_overwritten(tmp_path: Path) -> None:
     assert [p.name for p in tmp_path.iterdir()] == ['out.csv']
 
 
+@pytest.mark.parametrize('code', [errno.EPERM, errno.EOPNOTSUPP])
+def test_without_hard_links_the_name_is_claimed_then_moved_into(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, code: int) -> None:
+    """(vfat, some FUSE and SMB mounts refuse os.link.)"""
+    def no_links(source: object, target: object) -> None:
+        raise OSError(code, os.strerror(code))
+
+    monkeypatch.setattr(common.os, 'link', no_links)
+    path = tmp_path / 'out.csv'
+    write_file(path, lambda target: target.write_text('done\n'))
+    assert path.read_text() == 'done\n'
+    assert [p.name for p in tmp_path.iterdir()] == ['out.csv']
+
+    def someone_else_first(target: Path) -> None:
+        target.write_text('ours')
+        path.with_name('taken.csv').write_text('theirs')
+
+    with pytest.raises(CliError, match='taken.csv exists; refusing to overwrite it'):
+        write_file(tmp_path / 'taken.csv', someone_else_first)
+    assert (tmp_path / 'taken.csv').read_text() == 'theirs'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['out.csv', 'taken.csv']
+
+
 def test_other_errors_pass_through_and_clean_up(tmp_path: Path) -> None:
     def write(target: Path) -> None:
         target.write_text('partial')
@@ -97,7 +122,8 @@ def test_the_temporary_file_keeps_the_suffix(tmp_path: Path) -> None:
         target.write_text('<svg/>')
 
     write_file(tmp_path / 'plot.svg', write)
-    assert seen[0].suffix == '.svg' and seen[0].name.startswith('.plot.')
+    assert seen[0].suffix == '.svg' and seen[0].name.startswith('.sb-')
+    assert len(seen[0].name) == len('.sb-') + 12 + len('.svg')  # short: long names still fit
     assert seen[0].parent == tmp_path
 
 

@@ -441,11 +441,11 @@ def test_bad_flags_exit_2_with_one_line(
 def test_a_grid_too_large_for_memory_is_one_line(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = tmp_path / 'samples.csv'
-    assert exit_status(['simulate', '--duration', '1e9', '--output', str(path)]) == 2
+    assert exit_status(['simulate', '--duration', '1e12', '--output', str(path)]) == 2
     out, err = capsys.readouterr()
     assert out == '' and err.count('\n') == 1 and 'Traceback' not in err
-    assert err.startswith('servo-backlash: error: 1e+12 samples (3.73e+04 GiB')
-    assert err.rstrip().endswith('lower the duration (1000000000.0 s) or the rate (1000.0 Hz)')
+    assert err.startswith('servo-backlash: error: 1e+15 samples (3.73e+07 GiB')
+    assert err.rstrip().endswith('lower the duration (1000000000000.0 s) or the rate (1000.0 Hz)')
     assert not path.exists()
 
 

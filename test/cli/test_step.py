@@ -197,6 +197,18 @@ def test_waiting_for_subscribers_stops_when_our_nodes_die(ros_domain_id: int) ->
     assert time.monotonic() - started < 5.0
 
 
+@pytest.mark.parametrize('argv', [['step', '1e308'], ['steps', '0:1, 1:1e10']])
+def test_inputs_beyond_the_input_limit_are_refused(
+        capsys: pytest.CaptureFixture[str], argv: list[str]) -> None:
+    """(|θi| <= params.INPUT_LIMIT = 1e9, which is also the most input_limit may be.)"""
+    try:
+        code = main(argv)  # steps: the schedule's error
+    except SystemExit as error:  # step: argparse's
+        code = int(str(error.code))
+    err = capsys.readouterr().err
+    assert code == 2 and 'must be within ±1e+09' in err and err.count('\n') == 1, err
+
+
 @pytest.mark.parametrize(('argv', 'start'), [
     (['step', '1', '--ns', '/a//b'], "--ns '/a//b': Invalid topic name"),
     (['steps', '0:1', '--ns', '1abc'], "--ns '1abc': Invalid topic name"),

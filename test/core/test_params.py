@@ -17,8 +17,8 @@ from servo_backlash.core.params import LIMITS, PlantParams
     ('coulomb_friction', math.inf, r'coulomb_friction must be finite, got inf'),
     ('backlash_half_width', -math.inf, r'backlash_half_width must be finite'),
     ('motor_time_constant', 'abc', r"motor_time_constant must be a real number, got 'abc'"),
-    ('velocity_constant', 1e20, r'velocity_constant \(K\) must be in \[1e-06, 1e\+06\] '
-     r'\(params.LIMITS\), got 1e\+20'),
+    ('velocity_constant', 1e20, r'velocity_constant \(K\) must be in \[1e-06, 1e\+06\], '
+     r'got 1e\+20'),
     ('velocity_constant', 1e-7, r'velocity_constant \(K\) must be in \[1e-06, 1e\+06\]'),
     ('motor_time_constant', 1e-300, r'motor_time_constant \(T_m\) must be in \[1e-06'),
     ('coulomb_friction', 1e308, r'coulomb_friction \(C\) must be in \[0, 1e\+06\]'),
@@ -30,9 +30,10 @@ def test_invalid_parameter_is_named(name: str, value: object, match: str) -> Non
 
 
 def test_the_limits_themselves_are_valid() -> None:
-    low = PlantParams(*(LIMITS[name][0] or 1.0 for name in LIMITS))
-    high = PlantParams(*(LIMITS[name][1] for name in LIMITS))
-    assert low.velocity_constant == 1e-6 and high.backlash_half_width == 1e6
+    low = PlantParams(**{name: bounds[0] for name, bounds in LIMITS.items()})
+    high = PlantParams(**{name: bounds[1] for name, bounds in LIMITS.items()})
+    assert low.as_dict() == {name: bounds[0] for name, bounds in LIMITS.items()}
+    assert high.as_dict() == {name: bounds[1] for name, bounds in LIMITS.items()}
 
 
 @pytest.mark.parametrize(('friction', 'backlash'), [(0.0, 0.0), (0.0, 1.0), (1.0, 0.0)])

@@ -119,9 +119,11 @@ def test_bad_simulation_requests(kwargs: dict[str, Any], match: str, engine: str
 
 
 @pytest.mark.parametrize(('duration', 'rate', 'samples', 'gib'), [
-    (1e9, 1e3, '1e+12', '3.73e+04'),  # refused before allocating: over 2**48 samples
+    (1e12, 1e3, '1e+15', '3.73e+07'),  # refused before allocating: over 2**48 samples
     (1e300, 1e300, 'inf', 'inf'),  # (no int of that)
-    (1.4e11, 1e3, '1.4e+14', '5.22e+06'),  # under the limit: numpy's allocation fails
+    # Under that limit: 5.6 PB, beyond the 128 TiB of a 47-bit address space, so numpy's
+    # allocation fails whatever the kernel's overcommit policy.
+    (1.4e11, 1e3, '1.4e+14', '5.22e+06'),
 ])
 @pytest.mark.parametrize('engine', ENGINES)
 def test_a_grid_too_large_for_memory_is_a_clear_error(
