@@ -11,6 +11,7 @@ from servo_backlash.cli.common import (
     nonnegative_float,
     plant_params_from_args,
     positive_float,
+    positive_int,
     print_json,
     step_float,
     write_file,
@@ -19,7 +20,7 @@ from servo_backlash.cli.main import CliError
 from servo_backlash.core.halfcycles import half_cycles_from_events
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import MotorMode
-from servo_backlash.core.simulate import ENGINES, SimulationResult, step_response
+from servo_backlash.core.simulate import ENGINES, MAX_EVENTS, SimulationResult, step_response
 
 __all__ = ['register', 'command', 'summary']
 
@@ -43,9 +44,13 @@ def register(subparsers: Any) -> None:
         '--engine', choices=ENGINES, default='python',
         help="'compiled': the numba kernel, faster on long runs; its first use compiles for "
         '5-15 s and caches the result in $XDG_CACHE_HOME or ~/.cache (default %(default)s)')
+    parser.add_argument(
+        '--max-events', type=positive_int, default=MAX_EVENTS,
+        help='event budget: a run with more stops with an error (default %(default)s)')
     parser.set_defaults(handler=lambda args: command(
         plant_params_from_args(args), step=args.step, duration=args.duration, rate=args.rate,
-        output=args.output, as_json=args.json, engine=args.engine))
+        output=args.output, as_json=args.json, engine=args.engine,
+        max_events=args.max_events))
 
 
 def summary(result: SimulationResult) -> dict[str, Any]:
@@ -97,13 +102,16 @@ def _print_table(doc: dict[str, Any]) -> None:
 
 def command(
         params: PlantParams, *, step: float, duration: float, rate: float,
-        output: Path | None = None, as_json: bool = False, engine: str = 'python') -> int:
+        output: Path | None = None, as_json: bool = False, engine: str = 'python',
+        max_events: int = MAX_EVENTS) -> int:
     if output is not None and output.exists():
         raise CliError(f'{output} exists; refusing to overwrite it')
     try:
-        result = step_response(params, step, duration, rate, engine=engine)
+        result = step_response(params, step, duration, rate, engine=engine,
+                               max_events=max_events)
     except (RuntimeError, MemoryError) as error:  # no working numba for --engine compiled;
-        raise CliError(str(error)) from None  # an event cascade; a grid too large for memory
+        # an event cascade; over the event budget; a grid too large for memory
+        raise CliError(str(error)) from None
     if output is not None:
         write_csv(result, output)
     doc = summary(result)

@@ -21,7 +21,7 @@ from servo_backlash.core.plant import (
     side_coupling,
 )
 
-__all__ = ['SimulationResult', 'simulate', 'step_response', 'ENGINES']
+__all__ = ['SimulationResult', 'simulate', 'step_response', 'ENGINES', 'MAX_EVENTS']
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -75,6 +75,18 @@ def _schedule(
     return steps
 
 
+# The default event budget of a run: a fast, lightly damped contact (K = 1e6, T_m = 1e-3 s,
+# C = 0: 90 s and 790 MB for 40 s) is refused after this many events, not after minutes and
+# gigabytes. The paper's runs have tens; a sustained oscillation at K = 10 about 5 a second.
+MAX_EVENTS = 1_000_000
+
+
+def _too_many_events(plant_time: float, params: PlantParams, max_events: int) -> str:
+    rate = math.sqrt(params.velocity_constant / params.motor_time_constant)
+    return (f'more than {max_events} events by t = {plant_time:.6g} s (contact oscillates at '
+            f'up to sqrt(K/T_m) = {rate:.3g} rad/s): shorten the duration or raise max_events')
+
+
 # 2**48 samples (10 PiB of columns): far beyond any memory, and exact as a float.
 _SAMPLES_LIMIT = float(2**48)
 
@@ -92,6 +104,7 @@ def simulate(
         rate: float,
         initial: PlantState | None = None,
         engine: str = 'python',
+        max_events: int = MAX_EVENTS,
 ) -> SimulationResult:
     """Simulate eqs. (1)-(4) exactly and sample the result.
 
@@ -107,12 +120,14 @@ def simulate(
             times faster on long runs; the first call on a machine compiles for 5-15 s, later
             processes load the machine code from a disk cache in ~1 s; samples equal to
             rounding, events to the last bit up to the libm; needs numba).
+        max_events: the run's event budget (see MAX_EVENTS).
 
     Raises:
         ValueError: a bad argument (nothing is simulated).
         MemoryError: the sample grid (duration x rate samples, 40 bytes each) does not fit in
             memory, with the sizes in the message.
-        RuntimeError: engine 'compiled' without a working numba.
+        RuntimeError: engine 'compiled' without a working numba; more than ``max_events``
+            events.
     """
     if engine not in ENGINES:
         raise ValueError(f'engine must be one of {ENGINES}, got {engine!r}')
@@ -122,6 +137,8 @@ def simulate(
         raise ValueError(f'duration must be >= 0, got {duration!r}')
     if rate <= 0.0:
         raise ValueError(f'rate must be > 0, got {rate!r}')
+    if not isinstance(max_events, int) or max_events < 1:
+        raise ValueError(f'max_events must be an integer >= 1, got {max_events!r}')
     plant = Plant(params, initial)
     t0 = plant.time
     t_end = t0 + duration
@@ -140,7 +157,7 @@ def simulate(
     times = table[0]
     columns = dict(zip(('input', 'motor', 'velocity', 'load'), table[1:], strict=True))
     if engine == 'compiled':  # the kernel fills the table, the sample times first
-        events, final = _run_compiled(plant, steps, t_end, rate, table)
+        events, final = _run_compiled(plant, steps, t_end, rate, table, max_events)
         return SimulationResult(
             params=params, t=times, input_angle=columns['input'],
             motor_angle=columns['motor'], motor_velocity=columns['velocity'],
@@ -168,6 +185,8 @@ def simulate(
             index += 1
         else:
             plant.advance(plant.next_event_time)
+        if len(plant.events) > max_events:
+            raise RuntimeError(_too_many_events(plant.time, params, max_events))
     final = plant.advance(t_end)
     return SimulationResult(
         params=params, t=times, input_angle=columns['input'], motor_angle=columns['motor'],
@@ -177,7 +196,7 @@ def simulate(
 
 def _run_compiled(
         plant: Plant, steps: list[tuple[float, float]], t_end: float, rate: float,
-        table: FloatArray,
+        table: FloatArray, max_events: int,
 ) -> tuple[tuple[Event, ...], PlantState]:
     """The loop of ``simulate`` by kernel.py, from the plant's initial state, into ``table``
     (rows t, θi, θm, θm', θo); the events (the plant's own first) and the final state."""
@@ -188,7 +207,8 @@ def _run_compiled(
     initial = _kernel_state(plant)
     step_times = np.array([t for t, _ in steps], dtype=float)
     step_values = np.array([v for _, v in steps], dtype=float)
-    room = _KERNEL_EVENT_ROOM + 4 * len(steps)
+    budget = max(1, max_events - len(plant.events))  # (the table holds the kernel's events)
+    room = min(_KERNEL_EVENT_ROOM + 4 * len(steps), budget)
     while True:
         state = initial.copy()
         events = np.empty((room, kernel.EVENT_FIELDS))
@@ -197,7 +217,10 @@ def _run_compiled(
         status = run(params, state, step_times, step_values, t_end, rate, table, events,
                      counts, final)
         if status == kernel.FULL:
-            room *= 8
+            if room >= budget:
+                raise RuntimeError(_too_many_events(
+                    float(state[kernel.TIME]), plant.params, max_events))
+            room = min(room * 8, budget)
             continue
         if status == kernel.CASCADE:
             raise RuntimeError(f'event cascade at t = {float(state[kernel.TIME])!r}: kernel '
@@ -246,6 +269,7 @@ def _kernel_state(plant: Plant) -> FloatArray:
 
 def step_response(
         params: PlantParams, step: float, duration: float, rate: float,
-        engine: str = 'python') -> SimulationResult:
+        engine: str = 'python', max_events: int = MAX_EVENTS) -> SimulationResult:
     """θi stepped from 0 to ``step`` [rad] at t = 0, motor and load at rest at 0."""
-    return simulate(params, [0.0], [step], duration, rate, engine=engine)
+    return simulate(params, [0.0], [step], duration, rate, engine=engine,
+                    max_events=max_events)

@@ -449,6 +449,14 @@ def test_a_grid_too_large_for_memory_is_one_line(
     assert not path.exists()
 
 
+def test_over_the_event_budget_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ['simulate', '--gain', '10', '--friction', '0', '--max-events', '10']
+    assert exit_status(argv) == 2
+    out, err = capsys.readouterr()
+    assert out == '' and err.count('\n') == 1
+    assert err.startswith('servo-backlash: error: more than 10 events by t = ')
+
+
 def test_compiled_engine_without_numba_is_one_line(
         capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
     def no_numba() -> None:

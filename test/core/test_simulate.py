@@ -118,6 +118,28 @@ def test_bad_simulation_requests(kwargs: dict[str, Any], match: str, engine: str
         simulate(PlantParams(), **call)
 
 
+@pytest.mark.parametrize('engine', ENGINES)
+def test_the_event_budget_is_exact(engine: str) -> None:
+    """A sustained oscillation (K = 10, C = 0): a budget of exactly its event count runs, one
+    fewer stops with the time reached; both engines count alike."""
+    params = PlantParams(10.0, 1.0, 0.0, 1.0)
+    count = len(step_response(params, 10.0, 40.0, 10.0, engine=engine).events)
+    assert count > 50
+    whole = step_response(params, 10.0, 40.0, 10.0, engine=engine, max_events=count)
+    assert len(whole.events) == count
+    last = whole.events[-1].time
+    expected = (f'more than {count - 1} events by t = {last:.6g} s (contact oscillates at up '
+                'to sqrt(K/T_m) = 3.16 rad/s): shorten the duration or raise max_events')
+    with pytest.raises(RuntimeError, match=f'^{re.escape(expected)}$'):
+        step_response(params, 10.0, 40.0, 10.0, engine=engine, max_events=count - 1)
+
+
+@pytest.mark.parametrize('max_events', [0, -1, 2.5, '10'])
+def test_a_bad_event_budget_is_refused(max_events: Any) -> None:
+    with pytest.raises(ValueError, match='max_events must be an integer >= 1'):
+        simulate(PlantParams(), [0.0], [1.0], 1.0, 10.0, max_events=max_events)
+
+
 @pytest.mark.parametrize(('duration', 'rate', 'samples', 'gib'), [
     (1e12, 1e3, '1e+15', '3.73e+07'),  # refused before allocating: over 2**48 samples
     (1e300, 1e300, 'inf', 'inf'),  # (no int of that)
