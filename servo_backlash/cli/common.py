@@ -132,9 +132,14 @@ def _publish_new(temporary: Path, path: Path) -> None:
     except OSError as error:
         if error.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.ENOSYS):
             raise
-        # No hard links here (vfat, some FUSE/SMB mounts): claim the name, then move in.
+        # No hard links here (vfat, some FUSE/SMB mounts): claim the name (an empty file
+        # for a moment), then move in.
         os.close(os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644))
-        os.replace(temporary, path)
+        try:
+            os.replace(temporary, path)
+        except OSError:
+            path.unlink()  # the claim goes too: no empty file left behind
+            raise
 
 
 def write_file(path: Path, write: Callable[[Path], object], *, replace: bool = False) -> None:
