@@ -10,7 +10,6 @@ import argparse
 import csv
 from dataclasses import dataclass
 import math
-import os
 from pathlib import Path
 import sys
 from typing import Any
@@ -23,6 +22,7 @@ from servo_backlash.cli.common import (
     friction_float,
     gain_float,
     print_json,
+    refuse_existing,
     time_constant_float,
     write_file,
 )
@@ -200,9 +200,7 @@ def plot_report(report: ReplayReport, path: Path) -> None:
 
 
 def command(args: argparse.Namespace) -> int:
-    for out in (args.csv, args.plot):
-        if out is not None and os.path.lexists(out):
-            raise CliError(f'{out} exists; refusing to overwrite it')
+    refuse_existing(args.csv, args.plot)
     if args.plot is not None:
         from servo_backlash.plotting.replay import plot_formats
 

@@ -19,9 +19,10 @@ from servo_backlash.core.params import INPUT_LIMIT, LIMITS, PlantParams
 
 __all__ = [
     'finite_float', 'bounded_float', 'positive_float', 'nonnegative_float', 'positive_int',
-    'model_float', 'step_float', 'STEP_LIMIT', 'gain_float', 'time_constant_float',
+    'range_float', 'model_float', 'step_float', 'gain_float', 'time_constant_float',
     'friction_float', 'backlash_float',
-    'add_plant_arguments', 'plant_params_from_args', 'print_json', 'write_file',
+    'add_plant_arguments', 'plant_params_from_args', 'print_json', 'refuse_existing',
+    'write_file',
 ]
 
 
@@ -51,16 +52,19 @@ positive_float = bounded_float(lambda v: v > 0.0, '> 0')
 nonnegative_float = bounded_float(lambda v: v >= 0.0, '>= 0')
 
 
-# |θi| [rad] the step flags take (params.INPUT_LIMIT).
-STEP_LIMIT = INPUT_LIMIT
-step_float = bounded_float(lambda v: abs(v) <= STEP_LIMIT, f'within ±{STEP_LIMIT:g}')
+# |θi| [rad] the step flags take.
+step_float = bounded_float(lambda v: abs(v) <= INPUT_LIMIT, f'within ±{INPUT_LIMIT:g}')
+
+
+def range_float(low: float, high: float) -> Callable[[str], float]:
+    """argparse type: a number in [low, high]."""
+    return bounded_float(lambda v: low <= v <= high, f'in [{low:g}, {high:g}]')
 
 
 def model_float(name: str) -> Callable[[str], float]:
     """argparse type for the PlantParams field ``name``: within params.LIMITS (and > 0 for
     K and T_m, whose lower limit is above 0)."""
-    low, high = LIMITS[name]
-    return bounded_float(lambda v: low <= v <= high, f'in [{low:g}, {high:g}]')
+    return range_float(*LIMITS[name])
 
 
 gain_float = model_float('velocity_constant')
@@ -125,6 +129,14 @@ def print_json(value: Any) -> None:
     sys.stdout.write('\n')
 
 
+def refuse_existing(*paths: Path | None) -> None:
+    """CliError for the first of ``paths`` (None: skipped) that exists, a dangling symlink
+    included: outputs are never overwritten (checked before the work, and by ``write_file``)."""
+    for path in paths:
+        if path is not None and os.path.lexists(path):
+            raise CliError(f'{path} exists; refusing to overwrite it')
+
+
 def _publish_new(temporary: Path, path: Path) -> None:
     """``temporary`` renamed to ``path``, which must not exist (FileExistsError)."""
     try:
@@ -151,8 +163,8 @@ def write_file(path: Path, write: Callable[[Path], object], *, replace: bool = F
     Errors: CliError naming ``path`` (``write``'s own exceptions other than OSError pass
     through, the temporary file removed all the same).
     """
-    if not replace and os.path.lexists(path):
-        raise CliError(f'{path} exists; refusing to overwrite it')
+    if not replace:
+        refuse_existing(path)
     temporary = path.with_name(f'.sb-{secrets.token_hex(6)}{path.suffix}')
     try:
         write(temporary)

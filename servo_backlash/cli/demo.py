@@ -29,6 +29,7 @@ from servo_backlash.cli.common import (
     gain_float,
     nonnegative_float,
     positive_float,
+    range_float,
     step_float,
     time_constant_float,
 )
@@ -47,7 +48,7 @@ def _plant_range(name: str) -> Callable[[str], float]:
     """argparse type: within the plant parameter ``name``'s range (parameters.py)."""
     low, high = _PLANT_SPEC[name].minimum, _PLANT_SPEC[name].maximum
     assert low is not None and high is not None
-    return bounded_float(lambda v: low <= v <= high, f'in [{low:g}, {high:g}]')
+    return range_float(low, high)
 
 
 # α > 0: the cases are given as C/α.
@@ -156,14 +157,18 @@ class _AnalysisWatch:
         self.commander.node.destroy_subscription(self._subscription)
 
 
+def case_params(args: argparse.Namespace, ratio: float) -> PlantParams:
+    """The model of the case C/α = ``ratio`` (ValueError if out of range)."""
+    return PlantParams(args.gain, args.time_constant, ratio * args.backlash, args.backlash)
+
+
 def run_case(args: argparse.Namespace, ratio: float, run_dir: Path, domain_id: int) -> DemoCase:
     from servo_backlash.cli.analyze import analyze_file, plot_report
     from servo_backlash.cli.main import build_parser
     from servo_backlash.nodes.commander import Commander, NoSubscriber
     from servo_backlash.nodes.launch import NodeProcess, ros_environment
 
-    alpha = args.backlash
-    params = PlantParams(args.gain, args.time_constant, ratio * alpha, alpha)
+    params = case_params(args, ratio)
     name = f'K{args.gain:g}_C{ratio:g}'
     recording = run_dir / f'{name}.mcap'
     plant_args, analysis_args = _node_args(args, params)
@@ -228,7 +233,7 @@ def command(args: argparse.Namespace) -> int:
         raise CliError(f'--domain-id must be in 0..101, got {args.domain_id}')
     for ratio in args.friction_ratios:  # every case's model, before anything starts
         try:
-            PlantParams(args.gain, args.time_constant, ratio * args.backlash, args.backlash)
+            case_params(args, ratio)
         except ValueError as error:
             raise CliError(f'--friction-ratios {ratio:g}: {error}') from None
     if args.out.exists() and not args.out.is_dir():

@@ -13,6 +13,7 @@ from servo_backlash.cli.common import (
     positive_float,
     positive_int,
     print_json,
+    refuse_existing,
     step_float,
     write_file,
 )
@@ -104,8 +105,7 @@ def command(
         params: PlantParams, *, step: float, duration: float, rate: float,
         output: Path | None = None, as_json: bool = False, engine: str = 'python',
         max_events: int = MAX_EVENTS) -> int:
-    if output is not None and output.exists():
-        raise CliError(f'{output} exists; refusing to overwrite it')
+    refuse_existing(output)
     try:
         result = step_response(params, step, duration, rate, engine=engine,
                                max_events=max_events)

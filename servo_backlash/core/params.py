@@ -7,12 +7,13 @@ import math
 
 __all__ = ['INPUT_LIMIT', 'LIMITS', 'PlantParams', 'check_finite']
 
-# The range of each parameter [its unit], beyond which the closed forms stop being meaningful in
-# floating point: a contact frequency sqrt(K/T_m) of up to 1e6 rad/s, time scales from 1 µs to
-# 12 days, angles and friction levels up to 1e6. (K = 1e20 would mean ~1e9 events per second.)
 # The largest |θi| [rad] our front ends take (CLI steps, the plant's input_limit): K·θe stays
 # far from overflow (θi = 1e308 gave -inf).
 INPUT_LIMIT = 1e9
+
+# The range of each parameter [its unit], beyond which the closed forms stop being meaningful in
+# floating point: a contact frequency sqrt(K/T_m) of up to 1e6 rad/s, time scales from 1 µs to
+# 12 days, angles and friction levels up to 1e6. (K = 1e20 would mean ~1e9 events per second.)
 LIMITS: dict[str, tuple[float, float]] = {
     'velocity_constant': (1e-6, 1e6),
     'motor_time_constant': (1e-6, 1e6),
