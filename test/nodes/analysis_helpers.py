@@ -99,6 +99,12 @@ def expected_half_cycles(
     return rows
 
 
+def all_matched(subscriptions: Sequence[Subscription]) -> bool:
+    """Every one of ``subscriptions`` has matched a publisher (reader-side counts: the
+    writer's side matches in the same discovery exchange, usually within milliseconds)."""
+    return all(sub.get_publisher_count() > 0 for sub in subscriptions)
+
+
 def node_env(ros_env: Mapping[str, str], log_dir: Path) -> dict[str, str]:
     """``ros_env`` plus the repo root on PYTHONPATH and ROS logs under ``log_dir``."""
     env = dict(ros_env)
@@ -302,7 +308,7 @@ class Watcher:
         def ready() -> bool:
             status = self.analysis_status()
             return (self.input_pub.get_subscription_count() >= 2 and bool(self.descriptions)
-                    and all(sub.get_publisher_count() > 0 for sub in self._streams)
+                    and all_matched(self._streams)
                     and bool(self.predictions) and len(self.joint_states) >= 3
                     and status is not None and status['source'] == source)
         self.wait_for(ready, f'plant and analysis to be ready (source {source})',

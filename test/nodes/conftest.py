@@ -44,7 +44,7 @@ from std_srvs.srv import Trigger
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from analysis_helpers import node_env  # noqa: E402
+from analysis_helpers import all_matched, node_env  # noqa: E402
 from ros_calls import call_service, parameter_msgs  # noqa: E402
 
 from servo_backlash.nodes.domains import held_fds  # noqa: E402
@@ -312,7 +312,7 @@ class Listener:
         first message move on until it comes (``start_clock``)."""
         streams = self._streams if samples else self._streams[1:]
         return (self.input_pub.get_subscription_count() > 0
-                and all(sub.get_publisher_count() > 0 for sub in streams))
+                and all_matched(streams))
 
     def wait_ready(self, samples: bool = True, timeout: float = READY_TIMEOUT_S) -> Description:
         """Wait for the latched description, the topics matched (see ``matched``) and (if
