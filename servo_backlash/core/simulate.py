@@ -20,8 +20,11 @@ from servo_backlash.core.plant import (
     PlantState,
     side_coupling,
 )
+from servo_backlash.core.sensor import Encoder
 
-__all__ = ['SimulationResult', 'simulate', 'step_response', 'ENGINES', 'MAX_EVENTS']
+__all__ = [
+    'SimulationResult', 'simulate', 'simulate_at', 'step_response', 'ENGINES', 'MAX_EVENTS',
+]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -105,6 +108,7 @@ def simulate(
         initial: PlantState | None = None,
         engine: str = 'python',
         max_events: int = MAX_EVENTS,
+        encoder: Encoder | None = None,
 ) -> SimulationResult:
     """Simulate eqs. (1)-(4) exactly and sample the result.
 
@@ -121,6 +125,8 @@ def simulate(
             processes load the machine code from a disk cache in ~1 s; samples equal to
             rounding, events to the last bit up to the libm; needs numba).
         max_events: the run's event budget (see MAX_EVENTS).
+        encoder: the position sensor (``core.sensor``): motor_angle and load_angle are then its
+            readings (noise, quantisation); velocities and the event log stay exact.
 
     Raises:
         ValueError: a bad argument (nothing is simulated).
@@ -155,16 +161,57 @@ def simulate(
     except MemoryError:
         raise MemoryError(_too_many(count, duration, rate)) from None
     times = table[0]
-    columns = dict(zip(('input', 'motor', 'velocity', 'load'), table[1:], strict=True))
     if engine == 'compiled':  # the kernel fills the table, the sample times first
         events, final = _run_compiled(plant, steps, t_end, rate, table, max_events)
-        return SimulationResult(
-            params=params, t=times, input_angle=columns['input'],
-            motor_angle=columns['motor'], motor_velocity=columns['velocity'],
-            load_angle=columns['load'], events=events, final=final)
+        return _result(params, table, events, final, encoder)
     times[:] = np.arange(count, dtype=float)
     times /= rate
     times += t0
+    final = _fill(plant, steps, table, t_end, max_events, uniform=True)
+    return _result(params, table, tuple(plant.events), final, encoder)
+
+
+def simulate_at(
+        params: PlantParams,
+        input_times: Sequence[float],
+        input_values: Sequence[float],
+        times: npt.ArrayLike,
+        initial: PlantState | None = None,
+        max_events: int = MAX_EVENTS,
+        encoder: Encoder | None = None,
+) -> SimulationResult:
+    """``simulate`` sampled at given instants (e.g. a recording's jittered stamps).
+
+    Args:
+        times: sample times [s], non-decreasing, none before the initial time; the run ends
+            at the last one.
+        the rest: as ``simulate`` (Python engine).
+    """
+    if not isinstance(max_events, int) or max_events < 1:
+        raise ValueError(f'max_events must be an integer >= 1, got {max_events!r}')
+    grid = np.array(times, dtype=float).ravel()
+    if grid.size and not np.all(np.isfinite(grid)):
+        raise ValueError('sample times must be finite')
+    if grid.size > 1 and np.any(np.diff(grid) < 0.0):
+        raise ValueError('sample times must not decrease')
+    plant = Plant(params, initial)
+    t0 = plant.time
+    if grid.size and grid[0] < t0:
+        raise ValueError(f'sample time {grid[0]!r} is before the start {t0!r}')
+    steps = _schedule(input_times, input_values, t0)
+    table = np.empty((5, grid.size))
+    table[0] = grid
+    t_end = float(grid[-1]) if grid.size else t0
+    final = _fill(plant, steps, table, t_end, max_events, uniform=False)
+    return _result(params, table, tuple(plant.events), final, encoder)
+
+
+def _fill(plant: Plant, steps: list[tuple[float, float]], table: FloatArray, t_end: float,
+          max_events: int, uniform: bool) -> PlantState:
+    """Run ``plant`` through the schedule to ``t_end``, filling rows 1-4 (θi, θm, θm', θo) of
+    ``table`` at the times of row 0; the final state."""
+    times = table[0]
+    columns = dict(zip(('input', 'motor', 'velocity', 'load'), table[1:], strict=True))
     done = 0
     index = 0
     while True:
@@ -174,7 +221,7 @@ def simulate(
         if upto > done:
             plant.sample_into(
                 times[done:upto], columns['motor'][done:upto], columns['velocity'][done:upto],
-                columns['load'][done:upto], uniform=True)
+                columns['load'][done:upto], uniform=uniform)
             columns['input'][done:upto] = plant.input_angle
             done = upto
         if boundary > t_end:
@@ -186,12 +233,17 @@ def simulate(
         else:
             plant.advance(plant.next_event_time)
         if len(plant.events) > max_events:
-            raise RuntimeError(_too_many_events(plant.time, params, max_events))
-    final = plant.advance(t_end)
+            raise RuntimeError(_too_many_events(plant.time, plant.params, max_events))
+    return plant.advance(t_end)
+
+
+def _result(params: PlantParams, table: FloatArray, events: tuple[Event, ...],
+            final: PlantState, encoder: Encoder | None) -> SimulationResult:
+    if encoder is not None and not encoder.exact:
+        table[2], table[4] = encoder.reader().read(table[2], table[4])
     return SimulationResult(
-        params=params, t=times, input_angle=columns['input'], motor_angle=columns['motor'],
-        motor_velocity=columns['velocity'], load_angle=columns['load'],
-        events=tuple(plant.events), final=final)
+        params=params, t=table[0], input_angle=table[1], motor_angle=table[2],
+        motor_velocity=table[3], load_angle=table[4], events=events, final=final)
 
 
 def _run_compiled(
@@ -269,7 +321,8 @@ def _kernel_state(plant: Plant) -> FloatArray:
 
 def step_response(
         params: PlantParams, step: float, duration: float, rate: float,
-        engine: str = 'python', max_events: int = MAX_EVENTS) -> SimulationResult:
+        engine: str = 'python', max_events: int = MAX_EVENTS,
+        encoder: Encoder | None = None) -> SimulationResult:
     """θi stepped from 0 to ``step`` [rad] at t = 0, motor and load at rest at 0."""
     return simulate(params, [0.0], [step], duration, rate, engine=engine,
-                    max_events=max_events)
+                    max_events=max_events, encoder=encoder)
