@@ -11,7 +11,8 @@ from strategies import params_strategy, schedule_strategy
 
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import EventKind, MotorMode, Plant, PlantState
-from servo_backlash.core.simulate import ENGINES, simulate, step_response
+from servo_backlash.core.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.simulate import ENGINES, simulate, simulate_at, step_response
 
 
 def _contact_or_separation_between(events: tuple, t0: float, t1: float) -> bool:
@@ -162,3 +163,93 @@ def test_initial_state_with_velocity(engine: str) -> None:
     result = simulate(PlantParams(4.0, 1.0, 0.0, 1.0), [], [], 5.0, 10.0, start, engine=engine)
     assert result.motor_velocity[0] == 3.0
     assert result.events == () or result.events[0].kind is not EventKind.BREAKAWAY
+
+
+# --- simulate_at: exact samples at given instants; the encoder option ---------------------
+
+_AT_PARAMS = PlantParams(velocity_constant=4.0, motor_time_constant=1.0,
+                         coulomb_friction=2.5, backlash_half_width=1.0)
+
+
+def _jittered(rate: float, duration: float, seed: int) -> np.ndarray:
+    grid = np.arange(int(duration * rate) + 1) / rate
+    jitter = np.random.default_rng(seed).uniform(-0.2e-3, 0.2e-3, grid.size)
+    jitter[0] = 0.0
+    return np.sort(grid + jitter)
+
+
+@pytest.mark.parametrize('schedule', [([0.0], [10.0]), ([0.0, 3.2, 7.1], [10.0, -4.0, 2.5])])
+def test_simulate_at_samples_each_instant_exactly(
+        schedule: tuple[list[float], list[float]]) -> None:
+    times = _jittered(1000.0, 12.0, seed=3)
+    result = simulate_at(_AT_PARAMS, *schedule, times)
+    assert np.array_equal(result.t, times)
+    # Judge: a Plant advanced to each sample time in turn, its state there.
+    plant = Plant(_AT_PARAMS)
+    index = 0
+    steps = list(zip(*schedule, strict=True))
+    for k in range(0, times.size, 97):
+        while index < len(steps) and steps[index][0] <= times[k]:
+            plant.advance(steps[index][0])
+            plant.set_input(steps[index][1])
+            index += 1
+        state = plant.advance(float(times[k]))
+        scale = 1.0 + abs(state.motor_angle)
+        assert abs(result.motor_angle[k] - state.motor_angle) <= 1e-12 * scale
+        assert abs(result.load_angle[k] - state.load_angle) <= 1e-12 * scale
+        assert abs(result.motor_velocity[k] - state.motor_velocity) <= 1e-12 * scale
+        assert result.input_angle[k] == state.input_angle
+    # The same run on a grid gives the same events, to the bit.
+    grid = simulate(_AT_PARAMS, *schedule, duration=float(times[-1]), rate=1000.0)
+    assert [(e.kind, e.time) for e in grid.events] == [(e.kind, e.time) for e in result.events]
+
+
+@pytest.mark.parametrize(('times', 'match'), [
+    ([0.0, 2.0, 1.0], 'must not decrease'),
+    ([0.0, math.nan], 'finite'),
+    ([-1.0, 0.0], 'before the start'),
+])
+def test_simulate_at_refuses_bad_times(times: list[float], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        simulate_at(_AT_PARAMS, [0.0], [1.0], times)
+
+
+def test_encoder_readings_are_counts_near_the_exact_angle_and_events_stay_exact() -> None:
+    exact = step_response(_AT_PARAMS, 10.0, duration=8.0, rate=1000.0)
+    encoder = Encoder(resolution=TWELVE_BIT, noise=3e-4, seed=11)
+    measured = step_response(_AT_PARAMS, 10.0, duration=8.0, rate=1000.0, encoder=encoder)
+    assert measured.events == exact.events
+    assert np.array_equal(measured.motor_velocity, exact.motor_velocity)
+    for column in ('motor_angle', 'load_angle'):
+        reading, truth = getattr(measured, column), getattr(exact, column)
+        counts = reading / TWELVE_BIT
+        assert np.max(np.abs(counts - np.round(counts))) <= 1e-9  # whole counts
+        error = reading - truth
+        # noise (σ = 0.3 mrad) then rounding (|e| <= q/2 = 0.77 mrad): never beyond 6σ + q/2
+        assert np.max(np.abs(error)) <= 6 * 3e-4 + TWELVE_BIT / 2
+    noisy = step_response(_AT_PARAMS, 10.0, duration=8.0, rate=1000.0,
+                          encoder=Encoder(noise=3e-4, seed=11))
+    error = np.concatenate([noisy.motor_angle - exact.motor_angle,
+                            noisy.load_angle - exact.load_angle])
+    assert np.std(error) == pytest.approx(3e-4, rel=0.05)  # 16 002 draws: ±1.1 % is 2σ
+    assert abs(np.mean(error)) <= 3 * 3e-4 / math.sqrt(error.size)
+    counted = step_response(_AT_PARAMS, 10.0, duration=8.0, rate=1000.0,
+                            encoder=Encoder(resolution=TWELVE_BIT))
+    assert np.max(np.abs(counted.motor_angle - exact.motor_angle)) <= TWELVE_BIT / 2 * (1 + 1e-9)
+    again = step_response(_AT_PARAMS, 10.0, duration=8.0, rate=1000.0, encoder=encoder)
+    assert np.array_equal(again.motor_angle, measured.motor_angle)
+    other = step_response(_AT_PARAMS, 10.0, duration=8.0, rate=1000.0,
+                          encoder=Encoder(TWELVE_BIT, 3e-4, seed=12))
+    assert not np.array_equal(other.motor_angle, measured.motor_angle)
+
+
+@pytest.mark.parametrize(('field', 'value', 'match'), [
+    ('resolution', -1e-3, 'resolution must be finite and >= 0'),
+    ('noise', math.inf, 'noise must be finite and >= 0'),
+    ('noise', 'x', 'noise must be a number'),
+    ('seed', -1, 'seed must be an integer >= 0'),
+    ('seed', 1.5, 'seed must be an integer >= 0'),
+])
+def test_encoder_refuses_bad_settings(field: str, value: Any, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        Encoder(**{field: value})
