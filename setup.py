@@ -21,6 +21,7 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE_NAME}']),
         (f'share/{PACKAGE_NAME}', ['package.xml']),
         (f'share/{PACKAGE_NAME}/config', sorted(glob('config/*.yaml'))),
+        (f'share/{PACKAGE_NAME}/launch', sorted(glob('launch/*.launch.py'))),
     ],
     # Deliberately empty. On a full ROS 2 install rclpy and the message packages come from apt
     # (rosdep, through package.xml's exec_depends) and pip must not pull ros-jazzy-* wheels over

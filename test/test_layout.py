@@ -31,12 +31,13 @@ ENTRY_POINTS = {
 }
 EXEC_DEPENDS = (
     'rclpy', 'std_msgs', 'sensor_msgs', 'std_srvs', 'diagnostic_msgs', 'rosgraph_msgs',
-    'builtin_interfaces', 'rcl_interfaces', 'ament_index_python',
+    'builtin_interfaces', 'rcl_interfaces', 'ament_index_python', 'launch', 'launch_ros',
     'python3-numpy', 'python3-scipy', 'python3-matplotlib', 'python3-yaml',
 )
 # A yaml file added to the copy, so that the config/*.yaml rule is exercised whatever config/
 # holds in the repo.
 PROBE_YAML = 'layout_probe.yaml'
+LAUNCH_FILE = 'servo.launch.py'
 BUILD_TIMEOUT_S = 120
 
 
@@ -44,7 +45,7 @@ def copy_source(destination: Path) -> Path:
     """Copy what a clone holds of the package (no venv, caches or build output)."""
     ignore = shutil.ignore_patterns('__pycache__', '*.pyc', '*.egg-info', 'build')
     destination.mkdir(parents=True)
-    for name in ('servo_backlash', 'resource', 'config'):
+    for name in ('servo_backlash', 'resource', 'config', 'launch'):
         if (REPO / name).is_dir():
             shutil.copytree(REPO / name, destination / name, ignore=ignore)
     # pyproject.toml too: a [project] table in it would change what setuptools installs.
@@ -73,6 +74,10 @@ def yaml_names(source: Path) -> list[str]:
     return sorted(path.name for path in (source / 'config').glob('*.yaml'))
 
 
+def launch_names(source: Path) -> list[str]:
+    return sorted(path.name for path in (source / 'launch').glob('*'))
+
+
 def assert_ros_layout(prefix: Path, source: Path) -> None:
     """What `ros2 run` / ament_index need under an install prefix."""
     lib = prefix / 'lib' / PACKAGE
@@ -84,6 +89,11 @@ def assert_ros_layout(prefix: Path, source: Path) -> None:
     assert (share / 'package.xml').read_bytes() == (source / 'package.xml').read_bytes()
     assert PROBE_YAML in yaml_names(source)
     assert yaml_names(share) == yaml_names(source)
+    # `ros2 launch servo_backlash servo.launch.py` looks in share/servo_backlash (any folder).
+    assert launch_names(source) == [LAUNCH_FILE]
+    assert launch_names(share) == launch_names(source)
+    assert (share / 'launch' / LAUNCH_FILE).read_bytes() == (
+        source / 'launch' / LAUNCH_FILE).read_bytes()
 
 
 @dataclass(frozen=True)
@@ -142,6 +152,7 @@ def test_install_record_lists_executables_and_data(setup_py_install: SetupPyInst
     expected = {prefix / 'lib' / PACKAGE / name for name in ENTRY_POINTS} | {
         prefix / 'share' / PACKAGE / 'package.xml',
         prefix / 'share' / PACKAGE / 'config' / PROBE_YAML,
+        prefix / 'share' / PACKAGE / 'launch' / LAUNCH_FILE,
         prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PACKAGE,
     }
     assert expected <= recorded, expected - recorded
