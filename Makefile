@@ -24,17 +24,19 @@ PYTEST := $(BIN)/pytest -p no:cacheprovider
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
 .DEFAULT_GOAL := help
-.PHONY: help venv install demo test lint typecheck bench soak figures clean distclean
+.PHONY: help venv install demo test test-fast lint typecheck bench soak figures docs clean distclean
 
 help:
 	@echo 'make venv       create .venv and install requirements-dev.txt + the package (editable)'
 	@echo 'make demo       run servo-backlash demo'
 	@echo 'make test       ruff check, mypy (package, bench, tests), pytest (all run; any failure fails)'
+	@echo 'make test-fast  pytest without the tests that start ROS (-m "not ros"): while editing core'
 	@echo 'make lint       ruff check'
 	@echo 'make typecheck  mypy over the package, bench/ and test/ (one run per test folder)'
 	@echo 'make bench      run every bench/bench_*.py in turn'
 	@echo 'make soak       pytest -m soak (the long tests left out of make test)'
 	@echo 'make figures    servo-backlash figures --out figures'
+	@echo 'make docs       regenerate the parameter tables of docs/ros-interface.md'
 	@echo 'make clean      remove build, cache and colcon output (keeps .venv and figures/)'
 	@echo 'make distclean  clean, and remove .venv too'
 
@@ -77,6 +79,11 @@ test: $(STAMP)
 	if [ -n "$$failed" ]; then echo "make test: FAILED:$$failed" >&2; exit 1; fi; \
 	echo 'make test: ruff, mypy and pytest passed'
 
+# The tests that start no ROS participant (core, recording, CLI without nodes): seconds, not
+# minutes. A -m here replaces addopts' 'not soak', so both terms are given.
+test-fast: $(STAMP)
+	$(PYTEST) -m 'not ros and not soak' $(PYTEST_ARGS)
+
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
@@ -97,6 +104,10 @@ soak: $(STAMP)
 
 figures: $(STAMP)
 	$(BIN)/servo-backlash figures --out figures
+
+# Regenerate the parameter tables of docs/ros-interface.md from nodes/parameters.py.
+docs: $(STAMP)
+	$(BIN)/python -m servo_backlash.nodes.param_docs --update docs/ros-interface.md
 
 clean:
 	rm -rf build install log *.egg-info .pytest_cache .mypy_cache .ruff_cache .hypothesis

@@ -26,9 +26,16 @@ SUBCOMMANDS = (
     'figures',
     'nodes',
     'step',
+    'watch',
     'analyze',
+    'recover',
+    'identify',
     'demo',
 )
+
+# Subcommands registered by a module of another name (the others: module name = subcommand).
+# Only a shortcut: a subcommand not found here or in SUBCOMMANDS builds the whole parser.
+MODULE_OF = {'steps': 'step', 'plant': 'nodes', 'analysis': 'nodes'}
 
 PROG = 'servo-backlash'
 
@@ -44,7 +51,10 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f'{self.prog}: error: {message}\n')
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser of every subcommand, or (``only``, a module of SUBCOMMANDS) of that module's
+    alone: each subcommand module imports what its options need (numpy, the core), which a
+    command such as ``step`` need not pay for."""
     parser = _Parser(
         prog=PROG,
         description='Servomechanism with Coulomb friction and backlash: exact simulation, '
@@ -54,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
     subparsers = parser.add_subparsers(
         dest='subcommand', metavar='SUBCOMMAND', parser_class=_Parser)
     subparsers.required = True
-    for name in SUBCOMMANDS:
+    for name in SUBCOMMANDS if only is None else (only,):
         importlib.import_module(f'servo_backlash.cli.{name}').register(subparsers)
     return parser
 
@@ -67,7 +77,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if '--ros-args' in args_list:
         cut = args_list.index('--ros-args')
         args_list, ros_args = args_list[:cut], args_list[cut:]
-    parser = build_parser()
+    named = next((arg for arg in args_list if not arg.startswith('-')), '')
+    module = MODULE_OF.get(named, named)
+    parser = build_parser(module if module in SUBCOMMANDS and '--version' not in args_list
+                          else None)
     args = parser.parse_args(args_list)
     args.ros_args = ros_args
     try:

@@ -5,12 +5,21 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+import re
+import sys
+import time
 from typing import Any
 
 from servo_backlash.cli.common import finite_float, positive_float, step_float
 from servo_backlash.cli.main import CliError
 
+PLANT_NODE = 'servo_plant'  # (servo_backlash.nodes.commander.PLANT_NODE, without rclpy)
+
 __all__ = ['register', 'command_step', 'command_steps', 'open_commander', 'parse_schedule']
+
+# Arguments that argparse must take as values, not options: '-1e3', '-.5', '-1:5, 2:0'.
+# (argparse's own test is for plain '-1' and '-1.5' only.)
+NUMBER_LIKE = re.compile(r'^-\.?\d')
 
 
 def parse_schedule(text: str) -> list[tuple[float, float]]:
@@ -37,33 +46,56 @@ def parse_schedule(text: str) -> list[tuple[float, float]]:
 def register(subparsers: Any) -> None:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument('--ns', default='', metavar='NAMESPACE',
-                        help='the plant\'s namespace, e.g. /servo (default: root)')
+                        help='the plant\'s namespace, e.g. /servo (default: root; a '
+                        '--ros-args -r __ns:=NS remap does the same)')
     common.add_argument('--timeout', type=positive_float, default=15.0,
-                        help='seconds to wait for the plant to be discovered (default 15)')
+                        help='seconds to wait for the plant to be discovered, and again for '
+                        'it to confirm the commands (default 15)')
+    common.add_argument('--plant-node', default=PLANT_NODE, metavar='NAME',
+                        help=f'the plant\'s node name in the namespace (default {PLANT_NODE})')
+    common.add_argument('--wait-for', action='append', default=[], metavar='NODE',
+                        help='a node (name in the namespace, or /full/name) whose input_angle '
+                        'subscription must match too, e.g. servo_analysis; repeatable')
+    common.add_argument('--verbose', '-v', action='store_true',
+                        help='say which subscribers were waited for and how long each phase '
+                        'took (on stderr)')
     parser = subparsers.add_parser(
         'step', parents=[common], help='publish one input angle θi',
-        description='Publish θi once on input_angle after the plant is discovered.')
+        description='Publish θi once on input_angle once the plant (and every other '
+        'subscriber already discovered) has matched; confirm that the plant applied it.')
     parser.add_argument('value', type=step_float, help='θi [rad]')
-    parser.set_defaults(handler=lambda a: command_step(a.value, a.ns, a.timeout, a.ros_args))
+    parser._negative_number_matcher = NUMBER_LIKE
+    parser.set_defaults(handler=lambda a: command_step(
+        a.value, a.ns, a.timeout, a.ros_args, a.plant_node, a.verbose, a.wait_for))
     parser = subparsers.add_parser(
         'steps', parents=[common], help='publish a schedule of input angles',
         description='Publish θi at the given times [s] after discovery, against the node '
-        'clock (sim time with --use-sim-time).')
+        'clock (sim time with --use-sim-time); confirm that the plant applied each.')
     parser.add_argument('schedule', help='"TIME:VALUE, ...", e.g. "0:10, 8:0, 16:5"')
     parser.add_argument('--use-sim-time', action='store_true',
                         help='time the schedule by /clock (the plant\'s publish_clock mode)')
+    parser._negative_number_matcher = NUMBER_LIKE
     parser.set_defaults(handler=lambda a: command_steps(
-        parse_schedule(a.schedule), a.ns, a.timeout, a.use_sim_time, a.ros_args))
+        parse_schedule(a.schedule), a.ns, a.timeout, a.use_sim_time, a.ros_args,
+        a.plant_node, a.verbose, a.wait_for))
 
 
-def open_commander(namespace: str, ros_args: Sequence[str], use_sim_time: bool = False) -> Any:
-    """A Commander; CliError for a namespace that is not a ROS name or bad --ros-args."""
+def open_commander(namespace: str, ros_args: Sequence[str], use_sim_time: bool = False,
+                   plant_node: str = PLANT_NODE) -> Any:
+    """A Commander; CliError for a namespace or node name that is not a ROS name or bad
+    --ros-args."""
     from rclpy.exceptions import NameValidationException
+    from rclpy.validate_node_name import validate_node_name
 
     from servo_backlash.nodes.commander import Commander
 
     try:
-        return Commander(namespace, use_sim_time=use_sim_time, args=ros_args)
+        validate_node_name(plant_node)
+    except NameValidationException as error:
+        raise CliError(f'--plant-node {plant_node!r}: {str(error).splitlines()[0]}') from None
+    try:
+        return Commander(namespace, use_sim_time=use_sim_time, args=ros_args,
+                         plant_node=plant_node)
     except NameValidationException as error:
         raise CliError(f'--ns {namespace!r}: {str(error).splitlines()[0]}') from None
     except RuntimeError as error:  # rclpy's RCLError, UnknownROSArgsError: the --ros-args
@@ -73,32 +105,82 @@ def open_commander(namespace: str, ros_args: Sequence[str], use_sim_time: bool =
         raise CliError(f'{where}: {unknown}{first}') from None
 
 
-def command_step(value: float, namespace: str = '', timeout: float = 15.0,
-                 ros_args: Sequence[str] = ()) -> int:
+def _note(verbose: bool, text: str) -> None:
+    if verbose:
+        print(text, file=sys.stderr, flush=True)
+
+
+def _wait_for_plant(commander: Any, timeout: float, verbose: bool,
+                    wait_for: Sequence[str]) -> None:
+    """The plant, the ``wait_for`` nodes and every subscriber discovered so far matched
+    (CliError if not)."""
     from servo_backlash.nodes.commander import NoSubscriber
 
-    with open_commander(namespace, ros_args) as commander:
-        try:
-            commander.wait_for_subscriber(timeout)
-        except NoSubscriber as error:
-            raise CliError(str(error)) from None
+    _note(verbose, f'waiting up to {timeout:g} s for the plant {commander.plant} on '
+          f'{commander.topic}')
+    started = time.monotonic()
+    try:
+        names = commander.wait_for_plant(timeout, also=wait_for)
+    except NoSubscriber as error:
+        raise CliError(str(error)) from None
+    waited = ', '.join(f'{name} (plant)' if name == commander.plant else name for name in names)
+    how = ('its input_change events' if commander.follows_events else
+           'DDS acknowledgement (the plant publishes no events)')
+    _note(verbose, f'matched after {time.monotonic() - started:.2f} s; waited for {len(names)} '
+          f'subscriber(s): {waited}; confirming by {how}')
+
+
+def _report(commander: Any, deliveries: Sequence[Any], started: float, verbose: bool) -> int:
+    """One error line per command the plant did not apply; the exit status (0: all applied,
+    or acknowledged where the plant publishes no events)."""
+    applied = sum(delivery.applied for delivery in deliveries)
+    _note(verbose, f'{applied} of {len(deliveries)} applied by the plant after '
+          f'{time.monotonic() - started:.2f} s')
+    failed = 0
+    for delivery in deliveries:
+        if delivery.applied or (delivery.acknowledged and not commander.follows_events):
+            continue
+        failed += 1
+        if delivery.acknowledged:
+            reason = (f'reached {commander.plant} but was not applied there: beyond its '
+                      'input_limit, or before its clock is valid (use_sim_time without '
+                      '/clock); see inputs_rejected in its /diagnostics and its log')
+        else:
+            reason = f'was not delivered to {commander.plant}'
+        print(f'servo-backlash: error: input_angle = {delivery.value!r} rad {reason}',
+              file=sys.stderr)
+    return 1 if failed else 0
+
+
+def _confirmation(commander: Any) -> str:
+    return (f'applied by {commander.plant}' if commander.follows_events else
+            'acknowledged (the plant publishes no events to confirm it applied it)')
+
+
+def command_step(value: float, namespace: str = '', timeout: float = 15.0,
+                 ros_args: Sequence[str] = (), plant_node: str = PLANT_NODE,
+                 verbose: bool = False, wait_for: Sequence[str] = ()) -> int:
+    """Publish θi = ``value`` [rad] once the plant has matched; 0 once it applied it."""
+    with open_commander(namespace, ros_args, plant_node=plant_node) as commander:
+        _wait_for_plant(commander, timeout, verbose, wait_for)
+        started = time.monotonic()
         commander.send(value)
-        acked = commander.wait_acknowledged()
-        print(f'sent input_angle = {value!r} rad on {commander.topic}'
-              f'{"" if acked else " (not acknowledged)"}')
-    return 0 if acked else 1
+        deliveries = commander.confirm(timeout)
+        status = _report(commander, deliveries, started, verbose)
+        if status == 0:
+            print(f'sent input_angle = {value!r} rad on {commander.topic}: '
+                  f'{_confirmation(commander)}')
+    return status
 
 
 def command_steps(schedule: Sequence[tuple[float, float]], namespace: str = '',
                   timeout: float = 15.0, use_sim_time: bool = False,
-                  ros_args: Sequence[str] = ()) -> int:
-    from servo_backlash.nodes.commander import NoSubscriber
-
-    with open_commander(namespace, ros_args, use_sim_time) as commander:
-        try:
-            commander.wait_for_subscriber(timeout)
-        except NoSubscriber as error:
-            raise CliError(str(error)) from None
+                  ros_args: Sequence[str] = (), plant_node: str = PLANT_NODE,
+                  verbose: bool = False, wait_for: Sequence[str] = ()) -> int:
+    """Publish each (time [s], θi [rad]) at its time after discovery (the node clock); 0 once
+    the plant applied every command."""
+    with open_commander(namespace, ros_args, use_sim_time, plant_node) as commander:
+        _wait_for_plant(commander, timeout, verbose, wait_for)
         if use_sim_time:
             try:
                 commander.wait_until(1e-9, timeout)  # the first /clock message
@@ -113,8 +195,12 @@ def command_steps(schedule: Sequence[tuple[float, float]], namespace: str = '',
             except TimeoutError as error:
                 raise CliError(str(error)) from None
             commander.send(value)
-            print(f't = {commander.now() - start:.3f} s: sent input_angle = {value!r} rad')
-        acked = commander.wait_acknowledged()
-        if not acked:
-            print('not every command was acknowledged')
-    return 0 if acked else 1
+            print(f't = {commander.now() - start:.3f} s: sent input_angle = {value!r} rad',
+                  flush=True)
+        started = time.monotonic()
+        deliveries = commander.confirm(timeout)
+        status = _report(commander, deliveries, started, verbose)
+        if status == 0:
+            print(f'{len(deliveries)} command(s) on {commander.topic}: '
+                  f'{_confirmation(commander)}')
+    return status

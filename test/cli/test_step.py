@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+import functools
 from pathlib import Path
 import threading
 import time
@@ -22,7 +23,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from servo_backlash.cli.main import CliError, main
+from servo_backlash.cli.main import build_parser, CliError, main
 from servo_backlash.cli.step import parse_schedule
 from servo_backlash.nodes.launch import NodeProcess, ros_environment
 
@@ -61,6 +62,36 @@ def test_parse_schedule(text: str, expected: list[tuple[float, float]]) -> None:
 def test_parse_schedule_rejects(text: str, match: str) -> None:
     with pytest.raises(CliError, match=f'^{match}'):
         parse_schedule(text)
+
+
+@pytest.mark.parametrize(('argv', 'attribute', 'expected'), [
+    (['step', '-1e3'], 'value', -1000.0),
+    (['step', '-.5', '--ns', '/servo'], 'value', -0.5),
+    (['step', '--ns', '/servo', '-2.5E-1'], 'value', -0.25),
+    (['step', '-7'], 'value', -7.0),
+    (['steps', '-1:5'], 'schedule', '-1:5'),
+    (['steps', '-0.5:1, 2:3', '--timeout', '3'], 'schedule', '-0.5:1, 2:3'),
+])
+def test_negative_numbers_are_values_not_options(
+        argv: list[str], attribute: str, expected: object) -> None:
+    assert getattr(build_parser('step').parse_args(argv), attribute) == expected
+
+
+@pytest.mark.parametrize(('argv', 'message'), [
+    (['steps', '-1:5'], "schedule times must be >= 0 and not decrease: '-1:5'"),
+    (['step', '-1e10'], 'argument value: must be within ±1e+09'),
+    (['step', '-x'], 'the following arguments are required: value'),
+])
+def test_negative_arguments_get_their_own_error(
+        capsys: pytest.CaptureFixture[str], argv: list[str], message: str) -> None:
+    """Rejected before any ROS participant starts, for what is wrong with the value."""
+    try:
+        code = main(argv)
+    except SystemExit as error:  # argparse's errors
+        code = int(str(error.code))
+    out, err = capsys.readouterr()
+    assert (code, out) == (2, '')
+    assert err.startswith('servo-backlash') and message in err and err.count('\n') == 1, err
 
 
 def test_malformed_schedule_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
@@ -154,14 +185,17 @@ def plant_and_listener(domain_id: int, log_dir: Path, namespace: str,
         assert plant.stop() == 0, (log_dir / 'plant.log').read_text()
 
 
+@pytest.mark.parametrize('where', [['--ns', '/servo'], ['--ros-args', '-r', '__ns:=/servo']])
 def test_step_reaches_the_plant(capsys: pytest.CaptureFixture[str], ros_domain_id: int,
-                                tmp_path: Path) -> None:
+                                tmp_path: Path, where: list[str]) -> None:
+    """``--ns`` and a ``__ns`` remap put the command under the plant's namespace alike."""
     with plant_and_listener(ros_domain_id, tmp_path, '/servo') as (plant, listener):
         assert listener.input_changes() == []
-        code = main(['step', '2.0', '--ns', '/servo', '--timeout', str(DISCOVERY_TIMEOUT_S)])
+        code = main(['step', '2.0', '--timeout', str(DISCOVERY_TIMEOUT_S), *where])
         out, err = capsys.readouterr()
         assert (code, err) == (0, '')
-        assert out == 'sent input_angle = 2.0 rad on /servo/input_angle\n'
+        assert out == ('sent input_angle = 2.0 rad on /servo/input_angle: applied by '
+                       '/servo/servo_plant\n')
         listener.wait_for(lambda: bool(listener.input_changes()), 'the input_change event',
                           15.0, plant)
         (when, value), = listener.input_changes()
@@ -180,7 +214,8 @@ def test_step_without_subscriber_is_one_line(capsys: pytest.CaptureFixture[str],
     elapsed = time.monotonic() - started
     out, err = capsys.readouterr()
     assert (code, out) == (2, '')
-    assert err.startswith('servo-backlash: error: no subscriber on /input_angle after 2 s')
+    assert err.startswith('servo-backlash: error: the plant /servo_plant did not subscribe to '
+                          '/input_angle within 2 s')
     assert err.count('\n') == 1
     assert 2.0 <= elapsed < 12.0
 
@@ -193,7 +228,7 @@ def test_waiting_for_subscribers_stops_when_our_nodes_die(ros_domain_id: int) ->
         started = time.monotonic()
         with pytest.raises(NoSubscriber, match='a node exited before subscribing to '
                            '/input_angle'):
-            commander.wait_for_subscriber(30.0, count=2, alive=lambda: False)
+            commander.wait_for_plant(30.0, also=('servo_analysis',), alive=lambda: False)
     assert time.monotonic() - started < 5.0
 
 
@@ -236,7 +271,8 @@ def test_steps_arrive_at_their_sim_times(capsys: pytest.CaptureFixture[str],
                      '--timeout', str(DISCOVERY_TIMEOUT_S)])
         out, err = capsys.readouterr()
         assert (code, err) == (0, '')
-        lines = out.splitlines()
+        *lines, last = out.splitlines()
+        assert last == '3 command(s) on /input_angle: applied by /servo_plant'
         assert [line.split(': ', 1)[1] for line in lines] == [
             f'sent input_angle = {value!r} rad' for value in (10.0, 0.0, 5.0)]
         printed = [float(line.split()[2]) for line in lines]  # 't = 8.004 s: ...'
@@ -258,7 +294,7 @@ def test_steps_with_sim_time_but_no_clock_is_one_line(
 
     context = Context()
     rclpy.init(context=context)
-    node = rclpy.create_node('fake_plant', context=context)
+    node = rclpy.create_node('servo_plant', context=context)  # (no events: acknowledged)
     node.create_subscription(Float64, '/input_angle', lambda msg: None, RELIABLE)
     try:
         started = time.monotonic()
@@ -272,3 +308,190 @@ def test_steps_with_sim_time_but_no_clock_is_one_line(
     assert err == ('servo-backlash: error: no /clock message within 3 s (--use-sim-time): '
                    'is the plant running with publish_clock:=true?\n')
     assert 3.0 <= elapsed < 30.0  # discovery (up to 3 s) and then the 3 s wait for /clock
+
+
+# --- whom the command waits for, and what it confirms ----------------------------------------
+
+class Received:
+    """The values a subscriber got, with a wait for them."""
+
+    def __init__(self) -> None:
+        self.values: list[float] = []
+        self._condition = threading.Condition()
+
+    def add(self, value: float) -> None:
+        with self._condition:
+            self.values.append(value)
+            self._condition.notify_all()
+
+    def wait_for(self, count: int, timeout: float = 15.0) -> list[float]:
+        with self._condition:
+            self._condition.wait_for(lambda: len(self.values) >= count, timeout)
+            return list(self.values)
+
+
+@contextmanager
+def subscriber(node_name: str, namespace: str = '/') -> Iterator[Received]:
+    """A node other than the plant subscribed to ``input_angle`` (a recorder, or a foreign
+    plant), spun by a thread; what it received."""
+    from std_msgs.msg import Float64
+
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node(node_name, namespace=namespace, context=context)
+    received = Received()
+
+    def on_input(msg: Float64) -> None:
+        received.add(msg.data)
+
+    node.create_subscription(Float64, 'input_angle', on_input, RELIABLE)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    thread = threading.Thread(target=lambda: _spin_quietly(executor, context), daemon=True)
+    thread.start()
+    try:
+        yield received
+    finally:
+        executor.shutdown(timeout_sec=5.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        thread.join(10.0)
+
+
+def _spin_quietly(executor: SingleThreadedExecutor, context: Context) -> None:
+    try:
+        executor.spin()
+    except Exception:  # the context was shut down under the wait
+        if context.ok():
+            raise
+
+
+@pytest.mark.parametrize(('namespace', 'ros_args', 'topic', 'plant'), [
+    ('', [], '/input_angle', '/servo_plant'),
+    ('/servo', [], '/servo/input_angle', '/servo/servo_plant'),
+    ('servo/', [], '/servo/input_angle', '/servo/servo_plant'),
+    ('', ['--ros-args', '-r', '__ns:=/servo'], '/servo/input_angle', '/servo/servo_plant'),
+    ('/other', ['--ros-args', '-r', '__ns:=/servo'], '/servo/input_angle',
+     '/servo/servo_plant'),
+    ('', ['--ros-args', '-r', 'input_angle:=/rig/theta_i'], '/rig/theta_i', '/servo_plant'),
+])
+def test_the_topic_follows_the_namespace_and_remaps(
+        ros_domain_id: int, namespace: str, ros_args: list[str], topic: str,
+        plant: str) -> None:
+    """(A ``__ns`` remap wins over ``--ns``, as for any ROS node given both.)"""
+    from servo_backlash.nodes.commander import Commander
+
+    del ros_domain_id  # (a private domain for the participant)
+    with Commander(namespace, args=ros_args) as commander:
+        assert (commander.topic, commander.plant) == (topic, plant)
+
+
+def test_a_recorder_alone_is_not_the_plant(capsys: pytest.CaptureFixture[str],
+                                           ros_domain_id: int) -> None:
+    """Only a recorder-like subscriber (another node name): nothing is published, exit 2."""
+    del ros_domain_id  # the private domain: only this test's subscriber is there
+    with subscriber('recorder') as received:
+        code = main(['step', '1.0', '--timeout', '3'])
+    out, err = capsys.readouterr()
+    assert (code, out, received.values) == (2, '', [])
+    assert err == ('servo-backlash: error: the plant /servo_plant did not subscribe to '
+                   '/input_angle within 3 s: is the plant running (servo-backlash plant / ros2 '
+                   'run servo_backlash plant_node) in this ROS_DOMAIN_ID and namespace? '
+                   '(subscribers seen: /recorder)\n')
+
+
+def test_a_plant_of_another_name_without_events_is_acknowledged(
+        capsys: pytest.CaptureFixture[str], ros_domain_id: int) -> None:
+    """``--plant-node``: a foreign plant that publishes no events; DDS acknowledgement."""
+    del ros_domain_id
+    with subscriber('rig_driver', '/rig') as received:
+        code = main(['step', '-1e3', '--ns', '/rig', '--plant-node', 'rig_driver',
+                     '--timeout', str(DISCOVERY_TIMEOUT_S)])
+        out, err = capsys.readouterr()
+        assert (code, err) == (0, '')
+        assert out == ('sent input_angle = -1000.0 rad on /rig/input_angle: acknowledged (the '
+                       'plant publishes no events to confirm it applied it)\n')
+        assert received.wait_for(1) == [-1000.0]
+
+
+def test_a_value_the_plant_rejects_is_an_error(capsys: pytest.CaptureFixture[str],
+                                               ros_domain_id: int, tmp_path: Path) -> None:
+    """Beyond the plant's input_limit: delivered, not applied; exit 1 with one line."""
+    with plant_and_listener(ros_domain_id, tmp_path, '', '-p', 'input_limit:=5.0') as (
+            plant, listener):
+        code = main(['step', '7', '--timeout', str(DISCOVERY_TIMEOUT_S)])
+        out, err = capsys.readouterr()
+        assert (code, out) == (1, '')
+        assert err == ('servo-backlash: error: input_angle = 7.0 rad reached /servo_plant but '
+                       'was not applied there: beyond its input_limit, or before its clock is '
+                       'valid (use_sim_time without /clock); see inputs_rejected in its '
+                       '/diagnostics and its log\n')
+        assert listener.input_changes() == []
+
+
+def test_verbose_names_every_subscriber_waited_for(
+        capsys: pytest.CaptureFixture[str], ros_domain_id: int, tmp_path: Path) -> None:
+    with plant_and_listener(ros_domain_id, tmp_path, '/servo') as (plant, listener), \
+            subscriber('recorder', '/servo') as received:
+        listener.wait_for(
+            lambda: listener.node.count_subscribers('/servo/input_angle') >= 2,
+            'the recorder to be discovered', DISCOVERY_TIMEOUT_S, plant)
+        code = main(['steps', '0:-1.5', '--ns', '/servo', '--verbose',
+                     '--timeout', str(DISCOVERY_TIMEOUT_S)])
+        out, err = capsys.readouterr()
+        assert code == 0, err
+        assert out.splitlines()[-1] == ('1 command(s) on /servo/input_angle: applied by '
+                                        '/servo/servo_plant')
+        lines = err.splitlines()
+        assert lines[0] == (f'waiting up to {DISCOVERY_TIMEOUT_S:g} s for the plant '
+                            '/servo/servo_plant on /servo/input_angle')
+        assert 'waited for 2 subscriber(s): /servo/servo_plant (plant), /servo/recorder; ' \
+            'confirming by its input_change events' in lines[1], err
+        assert lines[2].startswith('1 of 1 applied by the plant after ') and len(lines) == 3, err
+        assert [value for _, value in listener.input_changes()] == [-1.5]
+        assert received.wait_for(1) == [-1.5]
+
+
+# --- the race of issue 13: plant and a recording analysis node, step after step ---------------
+
+def recorded_inputs(path: Path, topic: str) -> list[float]:
+    """The θi of every ``topic`` message in the MCAP file (read by mcap_ros2, the judge)."""
+    from mcap_ros2.reader import read_ros2_messages
+
+    return [float(message.ros_msg.data)
+            for message in read_ros2_messages(str(path), topics=[topic])]
+
+
+def has_changes(listener: EventListener, count: int) -> bool:
+    return len(listener.input_changes()) >= count
+
+
+def test_every_step_reaches_the_plant_and_the_recording(
+        capsys: pytest.CaptureFixture[str], ros_domain_id: int, tmp_path: Path) -> None:
+    """Ten steps in a row, a new value each: each is applied by the plant (its input_change
+    event) and every one is in the analysis node's recording (the analysis node's recording
+    subscription was often matched first, and a step published to it alone). The recorder is
+    named with ``--wait-for``: DDS discovers one participant up to ~2 s after another here."""
+    env = ros_environment(ros_domain_id)
+    env['ROS_LOG_DIR'] = str(tmp_path / 'ros_log')
+    recording = tmp_path / 'race.mcap'
+    values = [0.5 * k - 2.0 for k in range(10)]  # a new value each time, negative ones too
+    with NodeProcess('analysis', ['-r', '__ns:=/servo', '-p', f'output_dir:={tmp_path}',
+                                  '-p', f'file_name:={recording.name}'],
+                     env, str(tmp_path / 'analysis.log')) as analysis, \
+            plant_and_listener(ros_domain_id, tmp_path, '/servo') as (plant, listener):
+        listener.wait_for(
+            lambda: listener.node.count_subscribers('/servo/input_angle') >= 2,
+            'the analysis node to subscribe to input_angle', DISCOVERY_TIMEOUT_S, plant)
+        for count, value in enumerate(values, start=1):
+            code = main(['step', repr(value), '--ns', '/servo', '--wait-for', 'servo_analysis',
+                         '--timeout', str(DISCOVERY_TIMEOUT_S)])
+            out, err = capsys.readouterr()
+            assert (code, err) == (0, ''), f'step {count}: {err}'
+            assert out.endswith(': applied by /servo/servo_plant\n'), out
+            listener.wait_for(functools.partial(has_changes, listener, count),
+                              f'input_change {count}', 15.0, plant)
+            assert listener.input_changes()[-1][1] == value
+        assert analysis.running()
+        assert analysis.stop() == 0, (tmp_path / 'analysis.log').read_text()
+    assert recorded_inputs(recording, '/servo/input_angle') == values

@@ -1,0 +1,121 @@
+"""``servo-backlash watch``: the plant's state and each half cycle as they are published, for a
+namespace (the live view for installs without ros2cli: ``ros2 topic echo`` of joint_states,
+throttled, and of half_cycle)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+import sys
+import time
+from typing import Any
+
+from servo_backlash.cli.common import positive_float, print_json
+from servo_backlash.cli.main import CliError
+
+__all__ = ['register', 'command_watch', 'state_line', 'half_cycle_line']
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        'watch', help='print the plant\'s state and each half cycle as published',
+        description='Follow joint_states (throttled to --rate lines a second) and the '
+        'analysis node\'s half_cycle records in a namespace until Ctrl-C or --duration.')
+    parser.add_argument('--ns', default='', metavar='NAMESPACE',
+                        help='the nodes\' namespace, e.g. /servo (default: root)')
+    parser.add_argument('--duration', type=positive_float, default=None, metavar='S',
+                        help='stop after S seconds of wall time (default: until Ctrl-C)')
+    parser.add_argument('--rate', type=positive_float, default=4.0, metavar='HZ',
+                        help='state lines per second at most (default 4)')
+    parser.add_argument('--json', action='store_true',
+                        help='one JSON object per line (JSON Lines), "kind": "state" or '
+                        '"half_cycle"')
+    parser.set_defaults(handler=lambda a: command_watch(
+        a.ns, a.duration, a.rate, a.json, a.ros_args))
+
+
+def state_line(state: Any) -> str:
+    """One readable line of a PlantState."""
+    when = (f't = {state.time:.3f} s' if state.time is not None
+            else f'stamp {state.stamp:.3f} s')
+    return (f'{when}: motor {state.motor_angle:.6f} rad, load {state.load_angle:.6f} rad, '
+            f'motor velocity {state.motor_velocity:.6f} rad/s')
+
+
+def half_cycle_line(record: Any) -> str:
+    """One readable line of a HalfCycleRecord (measured vs the paper's eq. 28)."""
+    v = record.values
+
+    def number(name: str, form: str) -> str:
+        return format(v[name], form) if name in v else '?'
+
+    return (f'half cycle {number("t_start", ".6f")} -> {number("t_end", ".6f")} s: '
+            f'phi {number("amplitude", ".6g")}, decrement {number("decrement", ".6g")} '
+            f'(eq. 28: {number("predicted_decrement", ".6g")}), T/2 '
+            f'{number("half_period", ".6f")} s (predicted '
+            f'{number("predicted_half_period", ".6f")} s), theta_i '
+            f'{number("input_angle", "g")} rad')
+
+
+class _Printer:
+    """Prints states (at most ``rate`` a second of wall time) and every half cycle."""
+
+    def __init__(self, rate: float, as_json: bool) -> None:
+        self._period = 1.0 / rate
+        self._json = as_json
+        self._last = -float('inf')
+
+    def state(self, state: Any) -> None:
+        now = time.monotonic()
+        if now - self._last < self._period:
+            return
+        self._last = now
+        if self._json:
+            print_json({'kind': 'state', 'stamp': state.stamp, 'time': state.time,
+                        'motor_angle': state.motor_angle, 'load_angle': state.load_angle,
+                        'motor_velocity': state.motor_velocity,
+                        'load_velocity': state.load_velocity})
+        else:
+            print(state_line(state))
+        sys.stdout.flush()
+
+    def half_cycle(self, record: Any) -> None:
+        if self._json:
+            print_json({'kind': 'half_cycle', 'stamp': record.stamp, **record.values})
+        else:
+            print(half_cycle_line(record))
+        sys.stdout.flush()
+
+
+def command_watch(namespace: str = '', duration: float | None = None, rate: float = 4.0,
+                  as_json: bool = False, ros_args: Sequence[str] = ()) -> int:
+    """Print until ``duration`` [s] of wall time has passed, or Ctrl-C; 0 either way."""
+    from rclpy.exceptions import NameValidationException
+
+    from servo_backlash.nodes.watcher import Watcher
+
+    printer = _Printer(rate, as_json)
+    try:
+        watcher = Watcher(namespace, printer.state, printer.half_cycle, args=ros_args)
+    except NameValidationException as error:
+        raise CliError(f'--ns {namespace!r}: {str(error).splitlines()[0]}') from None
+    except RuntimeError as error:  # rclpy's RCLError, UnknownROSArgsError: the --ros-args
+        where = ' '.join(ros_args) if ros_args else 'cannot start ROS'
+        raise CliError(f'{where}: {str(error).splitlines()[0].split(", at /")[0]}') from None
+    end = None if duration is None else time.monotonic() + duration
+    announced: dict[str, int] = {}
+    with watcher:
+        topics = ', '.join(watcher.publishers())
+        print(f'watching {topics} (Ctrl-C to stop)', file=sys.stderr, flush=True)
+        try:
+            while end is None or time.monotonic() < end:
+                watcher.spin_once(0.05 if end is None else
+                                  max(0.0, min(0.05, end - time.monotonic())))
+                counts = watcher.publishers()
+                if counts != announced:
+                    announced = counts
+                    print('publishers: ' + ', '.join(
+                        f'{topic} {count}' for topic, count in counts.items()),
+                        file=sys.stderr, flush=True)
+        except KeyboardInterrupt:
+            pass
+    return 0

@@ -1,0 +1,161 @@
+"""A small rclpy client that follows a plant and its analysis (used by ``servo-backlash watch``).
+
+It subscribes, in its own context, to the namespace's ``joint_states`` (best effort, so that it
+matches a plant publishing reliably as well as one with ``joint_states_qos:=sensor_data``),
+``half_cycle`` (the analysis node's records) and the latched ``plant_description`` (for the
+plant's time origin), and hands each message on as plain Python values.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+import math
+
+from diagnostic_msgs.msg import DiagnosticStatus
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    qos_profile_sensor_data,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from rclpy.signals import SignalHandlerOptions
+from rclpy.validate_full_topic_name import validate_full_topic_name
+from sensor_msgs.msg import JointState
+
+from servo_backlash.nodes.commander import topic_in
+
+__all__ = ['HalfCycleRecord', 'PlantState', 'Watcher']
+
+_NS = 1_000_000_000
+RECORDS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                         history=HistoryPolicy.KEEP_LAST)
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """One joint_states sample: ``stamp`` [s, header stamp]; ``time`` [s since the plant's
+    time origin t = 0, None before its plant_description came]; angles θm, θo [rad] and
+    velocities θm', θo' [rad/s] (NaN where the message lacks them)."""
+
+    stamp: float
+    time: float | None
+    motor_angle: float
+    load_angle: float
+    motor_velocity: float
+    load_velocity: float
+
+
+@dataclass(frozen=True)
+class HalfCycleRecord:
+    """One half_cycle message: ``stamp`` [s] and its named values (amplitude φ, decrement Δ,
+    predicted_decrement (eq. 28), half_period T/2 [s], t_start/t_end [s], input_angle θi
+    [rad], ...: the analysis node's layout, name[i] -> position[i])."""
+
+    stamp: float
+    values: dict[str, float]
+
+
+def _stamp(msg: JointState) -> int:
+    return int(msg.header.stamp.sec) * _NS + int(msg.header.stamp.nanosec)
+
+
+def _joint(msg: JointState, name: str, field: Sequence[float]) -> float:
+    try:
+        return float(field[list(msg.name).index(name)])
+    except (ValueError, IndexError):
+        return math.nan
+
+
+class Watcher:
+    """Subscriptions to a plant's ``joint_states`` and its analysis' ``half_cycle``.
+
+    Args:
+        namespace: the nodes' namespace ('' for the root; a ``__ns:=`` remap in ``args``
+            overrides it).
+        on_state: called with each joint_states sample.
+        on_half_cycle: called with each half_cycle record.
+        args: ROS arguments (``--ros-args ...``).
+        motor_joint, load_joint: the JointState names of θm and θo.
+    """
+
+    def __init__(self, namespace: str, on_state: Callable[[PlantState], None],
+                 on_half_cycle: Callable[[HalfCycleRecord], None], *,
+                 args: Sequence[str] | None = None, motor_joint: str = 'motor',
+                 load_joint: str = 'load') -> None:
+        self._on_state = on_state
+        self._on_half_cycle = on_half_cycle
+        self._joints = (motor_joint, load_joint)
+        self._origin_ns: int | None = None
+        validate_full_topic_name(topic_in(namespace, 'joint_states'))  # NameValidationException
+        self.context = Context()
+        rclpy.init(context=self.context, args=list(args) if args else None,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            self.node = Node('servo_watch', context=self.context,
+                             namespace=topic_in(namespace, '')[:-1] or '/',
+                             start_parameter_services=False)
+            self.joint_states = self.node.create_subscription(
+                JointState, 'joint_states', self._joint_state, qos_profile_sensor_data)
+            self.half_cycle = self.node.create_subscription(
+                JointState, 'half_cycle', self._half_cycle, RECORDS_QOS)
+            self.node.create_subscription(
+                DiagnosticStatus, 'plant_description', self._description, LATCHED_QOS)
+        except BaseException:
+            rclpy.try_shutdown(context=self.context)
+            raise
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def __enter__(self) -> Watcher:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self.context.ok():
+            self.executor.shutdown()
+            self.node.destroy_node()
+            rclpy.try_shutdown(context=self.context)
+
+    def spin_once(self, timeout: float) -> None:
+        """Handle the messages that arrive within ``timeout`` [s]."""
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def publishers(self) -> dict[str, int]:
+        """Matched publishers per subscribed topic (full names)."""
+        return {subscription.topic_name: subscription.get_publisher_count()
+                for subscription in (self.joint_states, self.half_cycle)}
+
+    def _description(self, msg: DiagnosticStatus) -> None:
+        for item in msg.values:
+            if item.key == 'time_origin_ns':
+                try:
+                    self._origin_ns = int(item.value)
+                except ValueError:
+                    pass
+
+    def _joint_state(self, msg: JointState) -> None:
+        stamp = _stamp(msg)
+        motor, load = self._joints
+        self._on_state(PlantState(
+            stamp=stamp / _NS,
+            time=None if self._origin_ns is None else (stamp - self._origin_ns) / _NS,
+            motor_angle=_joint(msg, motor, msg.position),
+            load_angle=_joint(msg, load, msg.position),
+            motor_velocity=_joint(msg, motor, msg.velocity),
+            load_velocity=_joint(msg, load, msg.velocity)))
+
+    def _half_cycle(self, msg: JointState) -> None:
+        self._on_half_cycle(HalfCycleRecord(
+            stamp=_stamp(msg) / _NS,
+            values={str(name): float(value)
+                    for name, value in zip(msg.name, msg.position, strict=False)}))
