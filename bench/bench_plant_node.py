@@ -87,7 +87,7 @@ TIME_SCALE_TARGET = 20.0
 RELIABLE = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-PLANT_DIAGNOSTIC = 'servo_plant: simulation'
+PLANT_DIAGNOSTIC = '/servo_plant: simulation'  # the plant's fully qualified name (root)
 
 
 @dataclass

@@ -17,6 +17,10 @@
     publish_clock: false          # the plant owns time and publishes /clock
     time_scale: 1.0               # simulated s per wall s with publish_clock
     joint_states_qos: reliable    # reliable | sensor_data
+    encoder_resolution: 0.0       # q [rad per count] of joint_states, 0: exact (2π/4096: 12 bit)
+    position_noise: 0.0           # sigma [rad] of white noise before quantisation, 0: none
+    noise_seed: 0                 # seed of that noise (reproducible)
+    publish_velocity: true        # false: joint_states positions only (velocity, effort empty)
 
 /**/servo_analysis:
   ros__parameters:
@@ -28,6 +32,7 @@
     backlash_half_width: 1.0      # alpha [rad] (only with model_override)
     motor_joint: motor            # JointState name of theta_m
     load_joint: load              # JointState name of theta_o
+    noise_level: 0.0              # sigma [rad] of the samples; 0: estimated from the data
     record: true                  # record to MCAP
     output_dir: recordings        # created if missing
     file_name: ''                 # '' -> servo_<date>_<time>.mcap; never overwritten

@@ -16,7 +16,18 @@ Outputs:
 * ``predictions`` (diagnostic_msgs/DiagnosticStatus, latched, once per parameter set): the
   describing-function and exact limit cycles for the current model (computed by a worker
   thread: they take up to a second, which the executor must not spend).
-* ``/diagnostics``: half cycles found, source in use, plant restarts, recording state.
+* ``/diagnostics`` (1 Hz of wall time, also on sim time; stamped with the node's clock): a
+  status named ``<fully qualified node name>: half cycles``: half cycles found, source in use,
+  plant restarts, recording state.
+
+QoS: a subscription that meets a publisher it cannot match (a best-effort ``joint_states``
+under ``joint_states_qos:=sensor_data``, a volatile writer of a latched topic) is made again
+with what that publisher offers, so the analysis and the recording get its messages.
+
+Start-up refuses with one line (and leaves no file): an empty ``motor_joint``/``load_joint``,
+a ``file_name`` that is not a plain name inside ``output_dir``, a topic in ``record_topics``
+that is not a valid ROS name. The node logs one ``ready:`` line (name, ROS_DOMAIN_ID, topics)
+and one line while it waits for /clock.
 """
 
 from __future__ import annotations
@@ -25,6 +36,7 @@ from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from datetime import datetime
 import functools
+import inspect
 import math
 from pathlib import Path
 import sys
@@ -32,6 +44,8 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import QoSRequestedIncompatibleQoSInfo, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -44,9 +58,12 @@ from servo_backlash.core.online import AnalysedHalfCycle, HalfCycleAnalyzer
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.roots import refine_root
 from servo_backlash.nodes import messages
+from servo_backlash.nodes.clock_watch import ClockWatch, ready_line
 from servo_backlash.nodes.parameters import (
     ANALYSIS_PARAMETERS,
+    coerce_integer_overrides,
     declare_all,
+    doubles_from_integers,
     PLANT_PHYSICS,
     values_of,
 )
@@ -77,6 +94,17 @@ KNOWN_TYPES = {
     'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray', 'clock': 'rosgraph_msgs/msg/Clock',
 }
 LATCHED_TOPICS = frozenset({'plant_description', 'predictions'})
+# The sample analysis takes the noise level when this core's HalfCycleAnalyzer has it.
+_TAKES_NOISE_LEVEL = 'noise_level' in inspect.signature(HalfCycleAnalyzer.__init__).parameters
+
+
+def check_file_name(name: str) -> str | None:
+    """Why ``name`` cannot be a recording's file name inside output_dir, or None: a plain
+    name (no directory part, not '.' or '..'), so that nothing is written elsewhere."""
+    if name in ('.', '..') or '/' in name or '\\' in name or '\0' in name:
+        return (f'file_name must be a plain file name inside output_dir (no directory, '
+                f'no "..", no "/"), got {name!r}')
+    return None
 
 
 def _type_name(msg_class: Any) -> str:
@@ -97,6 +125,7 @@ class ServoAnalysisNode(Node):
         super().__init__('servo_analysis', **kwargs)
         self._warn_event = Throttled(self.get_logger(), 5.0)
         self._warn_joints = Throttled(self.get_logger(), 5.0)
+        coerce_integer_overrides(self, ANALYSIS_PARAMETERS)
         try:
             declare_all(self, ANALYSIS_PARAMETERS)
         except Exception as error:
@@ -106,7 +135,18 @@ class ServoAnalysisNode(Node):
             reason = _SPECS[name].check(value) if not isinstance(value, list) else None
             if reason:
                 raise StartupError(reason)
+        reason = check_file_name(str(values['file_name']))
+        if reason:
+            raise StartupError(reason)
+        for name in values['record_topics']:
+            try:
+                self.resolve_topic_name(str(name))
+            except Exception as error:  # noqa: BLE001 - rclpy's RCLError: rcl's reason
+                detail = str(error).split(', at ')[0].removeprefix('failed to resolve name: ')
+                raise StartupError(
+                    f'record_topics: {name!r} is not a valid topic name: {detail}') from None
         self._values = values
+        self._fqn = self.get_fully_qualified_name()
         self._override: PlantParams | None = None
         if values['model_override']:
             try:
@@ -115,7 +155,7 @@ class ServoAnalysisNode(Node):
             except ValueError as error:
                 raise StartupError(str(error)) from None
         self._analyzer: HalfCycleAnalyzer | None = (
-            HalfCycleAnalyzer(self._override) if self._override else None)
+            self._new_analyzer(self._override) if self._override else None)
         self._origin_ns: int | None = None
         # plant_description as (params, time_origin_ns, parameter_set): the latest one, and
         # the one whose model is in use (None while model_override rules).
@@ -126,6 +166,15 @@ class ServoAnalysisNode(Node):
         self._stats = {'half_cycles': 0, 'plant_restarts': 0, 'recorded': 0}
         self._recording_error = ''
         self._recorder = self._open_recorder() if values['record'] else None
+        try:
+            self._start_serving()
+        except BaseException:
+            if self._recorder is not None:  # a failed start-up leaves no file behind
+                self._recorder.discard()
+            raise
+
+    def _start_serving(self) -> None:
+        """Publishers, subscriptions, timers and callbacks (after the recorder opened)."""
         # The predictions take 0.1 s to over 1 s of CPU (the core's root finder imports scipy
         # on first use): a worker thread computes and publishes them, in order, so that the
         # executor goes on taking messages (a stall that long overflowed the subscription
@@ -133,6 +182,8 @@ class ServoAnalysisNode(Node):
         self._predictor = ThreadPoolExecutor(max_workers=1, thread_name_prefix='predictions')
         self._predictor.submit(refine_root, lambda x: x, -1.0, 1.0)  # that import, now
         self._raw_topics: dict[str, str] = {}
+        self._subscriptions_of: dict[str, Any] = {}  # topic -> its raw subscription
+        self._incompatible: set[str] = set()  # topics to subscribe to again, compatibly
 
         self._half_cycle_pub = self.create_publisher(JointState, 'half_cycle', RELIABLE)
         self._decrement_pub = self.create_publisher(Float64, 'decrement', RELIABLE)
@@ -153,19 +204,40 @@ class ServoAnalysisNode(Node):
         if self._override is not None:
             self._publish_predictions(self._override)
             self._record_model(self._override, {'model_source': 'model_override'})
+        # Housekeeping on the steady clock: 1 Hz of wall time also on sim time (whose rate is
+        # time_scale, or 0 while /clock pauses).
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self._recorder is not None:
             self._subscribe_recorded()
-            self.create_timer(1.0, self._subscribe_recorded)
-            self.create_timer(0.25, self._flush)
+            self.create_timer(1.0, self._subscribe_recorded, clock=steady)
+            self.create_timer(0.25, self._flush, clock=steady)
+        self.add_pre_set_parameters_callback(
+            lambda parameters: doubles_from_integers(parameters, ANALYSIS_PARAMETERS))
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._events_publisher = False
         self._refresh_source()
-        self.create_timer(1.0, self._refresh_source)
-        self.create_timer(1.0, self._on_diagnostics)
+        self.create_timer(1.0, self._refresh_source, clock=steady)
+        self.create_timer(1.0, self._on_diagnostics, clock=steady)
+        self.create_timer(0.1, self._resubscribe_incompatible, clock=steady)
+        self.get_logger().info(ready_line(self, [
+            *self._handlers, 'half_cycle', 'decrement', 'half_period', 'predictions',
+            '/diagnostics']))
+        self._clock_watch = ClockWatch(self)
+        self.create_timer(1.0, self._clock_watch.check, clock=steady)
+        self._clock_watch.check()
+
+    def _new_analyzer(self, params: PlantParams) -> HalfCycleAnalyzer:
+        """The analyzer for ``params``, with noise_level (None: estimated from the data) when
+        the core takes it."""
+        options: dict[str, Any] = {}
+        if _TAKES_NOISE_LEVEL:
+            options['noise_level'] = float(self._values['noise_level']) or None
+        return HalfCycleAnalyzer(params, **options)
 
     def _validate_parameters(self, parameters: Sequence[Parameter]) -> SetParametersResult:
-        """Veto a bad value or batch with the reason; nothing changes then."""
+        """Veto a bad value with the reason; nothing of the call changes (rclpy: once per
+        parameter for SetParameters, once per batch for SetParametersAtomically)."""
         merged = dict(self._values)
         for parameter in parameters:
             spec = _SPECS.get(parameter.name)
@@ -183,6 +255,8 @@ class ServoAnalysisNode(Node):
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, parameters: Sequence[Parameter]) -> None:
+        if any(parameter.name == 'use_sim_time' for parameter in parameters):
+            self._clock_watch.check(changed=True)
         for parameter in parameters:
             if parameter.name in _SPECS:
                 self._values[parameter.name] = parameter.value
@@ -191,7 +265,7 @@ class ServoAnalysisNode(Node):
             if params != self._override:
                 self._override = params
                 if self._analyzer is None:
-                    self._analyzer = HalfCycleAnalyzer(params)
+                    self._analyzer = self._new_analyzer(params)
                 else:
                     self._analyzer.set_params(params)
                 self._publish_predictions(params)
@@ -252,9 +326,53 @@ class ServoAnalysisNode(Node):
             return
         self._raw_topics[topic] = msgtype
         qos = LATCHED if topic.rsplit('/', 1)[-1] in LATCHED_TOPICS else RELIABLE
-        self.create_subscription(
+        self._create_raw_subscription(topic, msgtype, self._compatible(topic, qos))
+
+    def _create_raw_subscription(self, topic: str, msgtype: str, qos: QoSProfile) -> None:
+        callbacks = SubscriptionEventCallbacks(
+            incompatible_qos=functools.partial(self._on_incompatible, topic))
+        self._subscriptions_of[topic] = self.create_subscription(
             _message_class(msgtype), topic, functools.partial(self._on_raw, topic), qos,
-            raw=True)
+            raw=True, event_callbacks=callbacks)
+
+    def _compatible(self, topic: str, qos: QoSProfile) -> QoSProfile:
+        """``qos`` relaxed to what the topic's known publishers offer: best effort if one
+        of them is best effort (e.g. joint_states_qos:=sensor_data), volatile if one of them
+        is volatile. A best-effort reader matches reliable writers too."""
+        offered = self.get_publishers_info_by_topic(topic)
+        reliability, durability = qos.reliability, qos.durability
+        if any(info.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+               for info in offered):
+            reliability = ReliabilityPolicy.BEST_EFFORT
+        if any(info.qos_profile.durability == DurabilityPolicy.VOLATILE for info in offered):
+            durability = DurabilityPolicy.VOLATILE
+        if (reliability, durability) == (qos.reliability, qos.durability):
+            return qos
+        return QoSProfile(depth=qos.depth, reliability=reliability, durability=durability)
+
+    def _on_incompatible(self, topic: str, info: QoSRequestedIncompatibleQoSInfo) -> None:
+        """A publisher our reader cannot match (say, best effort): subscribe again (see
+        ``_resubscribe_incompatible``; not from inside the subscription's own callback)."""
+        del info
+        self._incompatible.add(topic)
+
+    def _resubscribe_incompatible(self) -> None:
+        """Replace the subscriptions that met an incompatible publisher by compatible ones
+        (``_compatible``), logging the change once per topic."""
+        while self._incompatible:
+            topic = self._incompatible.pop()
+            old = self._subscriptions_of.get(topic)
+            if old is None:
+                continue
+            qos = self._compatible(topic, old.qos_profile)
+            if (qos.reliability, qos.durability) == (
+                    old.qos_profile.reliability, old.qos_profile.durability):
+                continue  # the publisher left again, or a mismatch this node cannot relax
+            self.destroy_subscription(old)
+            self._create_raw_subscription(topic, self._raw_topics[topic], qos)
+            self.get_logger().info(
+                f'{topic}: subscribed {qos.reliability.name.lower()}, '
+                f'{qos.durability.name.lower()} (what its publisher offers)')
 
     def _subscribe_recorded(self) -> None:
         """Record the topics of record_topics whose type is known (retried at 1 Hz)."""
@@ -352,7 +470,7 @@ class ServoAnalysisNode(Node):
     def _use_plant_model(self, params: PlantParams, origin_ns: int, parameter_set: int) -> None:
         self._model_in_use = (params, origin_ns, parameter_set)
         if self._analyzer is None:
-            self._analyzer = HalfCycleAnalyzer(params)
+            self._analyzer = self._new_analyzer(params)
         else:
             self._analyzer.set_params(params)
         self._publish_predictions(params)
@@ -397,13 +515,17 @@ class ServoAnalysisNode(Node):
             return
         self._mode = 'samples'
         names = list(msg.name)
-        try:
-            motor = names.index(str(self._values['motor_joint']))
-            load = names.index(str(self._values['load_joint']))
-        except ValueError:
+        wanted = (str(self._values['motor_joint']), str(self._values['load_joint']))
+        missing = [name for name in wanted if name not in names]
+        if missing:
             self._warn_joints.warning(
-                f'joint_states lacks the joints {self._values["motor_joint"]!r} / '
-                f'{self._values["load_joint"]!r}')
+                f'joint_states lacks the joint{"s" if len(missing) > 1 else ""} '
+                f'{" and ".join(map(repr, missing))} (it has {", ".join(map(repr, names))})')
+            return
+        motor, load = names.index(wanted[0]), names.index(wanted[1])
+        if len(msg.position) <= max(motor, load):
+            self._warn_joints.warning(
+                f'joint_states has {len(msg.position)} positions for {len(names)} names')
             return
         ns = messages.stamp_ns(msg.header.stamp)
         if self._origin_ns is None:
@@ -459,7 +581,7 @@ class ServoAnalysisNode(Node):
             level, message = DiagnosticStatus.WARN, 'waiting for plant_description'
         files = self._recorder.files if self._recorder is not None else []
         status = DiagnosticStatus(
-            level=level, name='servo_analysis: half cycles', hardware_id='servo_analysis',
+            level=level, name=f'{self._fqn}: half cycles', hardware_id='servo_analysis',
             message=message, values=messages.key_values({
                 'half_cycles': str(self._stats['half_cycles']), 'source': self._mode,
                 'plant_restarts': str(self._stats['plant_restarts']),

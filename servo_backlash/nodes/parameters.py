@@ -15,7 +15,7 @@ from servo_backlash.core.params import INPUT_LIMIT, LIMITS
 
 __all__ = [
     'ParamSpec', 'PLANT_PHYSICS', 'PLANT_PARAMETERS', 'ANALYSIS_PARAMETERS', 'RECORDED_TOPICS',
-    'declare_all', 'values_of',
+    'declare_all', 'values_of', 'doubles_from_integers', 'coerce_integer_overrides',
 ]
 
 Value = float | int | bool | str | tuple[str, ...]
@@ -34,6 +34,7 @@ class ParamSpec:
         minimum, maximum: inclusive range for numbers (None: unbounded).
         read_only: only settable at start-up.
         choices: allowed values for strings.
+        non_empty: a string that must not be empty.
     """
 
     name: str
@@ -45,6 +46,7 @@ class ParamSpec:
     maximum: float | None = None
     read_only: bool = False
     choices: tuple[str, ...] = ()
+    non_empty: bool = False
 
     @property
     def type_name(self) -> str:
@@ -69,6 +71,8 @@ class ParamSpec:
                 return f'{self.name} must be >= {self.minimum:g}, got {value!r}'
             if self.maximum is not None and number > self.maximum:
                 return f'{self.name} must be <= {self.maximum:g}, got {value!r}'
+        if self.non_empty and value == '':
+            return f'{self.name} must not be empty'
         if self.choices and value not in self.choices:
             return f'{self.name} must be one of {", ".join(self.choices)}; got {value!r}'
         return None
@@ -109,6 +113,19 @@ PLANT_PARAMETERS = PLANT_PHYSICS + (
     ParamSpec('joint_states_qos', 'reliable', '', '',
               'QoS of joint_states: reliable (depth 100) or sensor_data (best effort).',
               read_only=True, choices=('reliable', 'sensor_data')),
+    ParamSpec('encoder_resolution', 0.0, 'rad', 'q',
+              'Encoder counts of joint_states: readings rounded to the nearest multiple of q '
+              '(a fixed zero at 0 rad), motor and load alike; 0: exact.',
+              minimum=0.0, maximum=1.0, read_only=True),
+    ParamSpec('position_noise', 0.0, 'rad', 'sigma',
+              'Standard deviation of white Gaussian noise added to each joint_states angle '
+              'before the quantisation; 0: none.', minimum=0.0, maximum=1.0, read_only=True),
+    ParamSpec('noise_seed', 0, '', '',
+              'Seed of the noise (the same seed gives the noise of simulate --seed).',
+              minimum=0, maximum=2**62, read_only=True),
+    ParamSpec('publish_velocity', True, '', '',
+              'Fill joint_states velocity and effort; false: positions only, as from a '
+              'position encoder.', read_only=True),
 )
 
 
@@ -126,8 +143,13 @@ ANALYSIS_PARAMETERS = (
               'Use this node\'s model parameters instead of the plant\'s plant_description '
               '(for a foreign plant).'),
 ) + PLANT_PHYSICS + (
-    ParamSpec('motor_joint', 'motor', '', '', 'JointState name of the motor angle.'),
-    ParamSpec('load_joint', 'load', '', '', 'JointState name of the load angle.'),
+    ParamSpec('motor_joint', 'motor', '', '', 'JointState name of the motor angle.',
+              non_empty=True),
+    ParamSpec('load_joint', 'load', '', '', 'JointState name of the load angle.',
+              non_empty=True),
+    ParamSpec('noise_level', 0.0, 'rad', 'sigma',
+              'Noise of the joint_states angles for the sample analysis; 0: estimated from '
+              'the data.', minimum=0.0, maximum=1.0, read_only=True),
     ParamSpec('record', True, '', '', 'Record the topics in record_topics to MCAP.',
               read_only=True),
     ParamSpec('output_dir', 'recordings', '', '',
@@ -174,3 +196,29 @@ def declare_all(node: Any, specs: Sequence[ParamSpec]) -> None:
 def values_of(node: Any, specs: Sequence[ParamSpec]) -> dict[str, Any]:
     """Current values of ``specs`` on a node, by name."""
     return {spec.name: node.get_parameter(spec.name).value for spec in specs}
+
+
+def doubles_from_integers(parameters: Sequence[Any], specs: Sequence[ParamSpec]) -> list[Any]:
+    """``parameters`` (rclpy ``Parameter``s) with an INTEGER value of a double spec as the
+    DOUBLE of that value (``-p velocity_constant:=4`` means 4.0); the others unchanged.
+
+    A pre-set-parameters callback (rclpy calls it before the type check) and the start-up
+    overrides use it: a double parameter then takes an integer like a float, never a type
+    change."""
+    from rclpy.parameter import Parameter
+
+    doubles = {spec.name for spec in specs if isinstance(spec.default, float)}
+    return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            if p.name in doubles and p.type_ == Parameter.Type.INTEGER else p
+            for p in parameters]
+
+
+def coerce_integer_overrides(node: Any, specs: Sequence[ParamSpec]) -> None:
+    """Before ``declare_all``: integer start-up values (``-p``, a params file) of double specs
+    become doubles. rclpy keeps the start-up values in ``Node._parameter_overrides`` (a dict
+    name -> Parameter, the same attribute since Foxy) and declares with them unchanged."""
+    overrides = getattr(node, '_parameter_overrides', None)
+    if not isinstance(overrides, dict):
+        return
+    for parameter in doubles_from_integers(list(overrides.values()), specs):
+        overrides[parameter.name] = parameter

@@ -23,6 +23,17 @@ initial state with a new time origin (``clock_jumps_back`` in /diagnostics). Wit
 ``publish_clock`` the plant owns time: it publishes /clock, runs ``time_scale`` times faster
 than real time and publishes its samples on a fixed grid of 1/publish_rate simulated seconds.
 
+Sensor: ``joint_states`` positions go through ``core.sensor.Encoder`` (``encoder_resolution``,
+``position_noise``, ``noise_seed``; the noise stream of ``simulate(..., encoder=)`` for the same
+seed, two draws a sample); ``publish_velocity:=false`` leaves velocity and effort empty. The
+``events`` stay exact.
+
+Names and logs: the /diagnostics status is named ``<fully qualified node name>: simulation``;
+the node logs one ``ready:`` line (name, ROS_DOMAIN_ID, topics) once its clock is valid, one
+line while it waits for /clock (use_sim_time, at start-up or set at run time), and, with
+publish_clock, a warning while another node publishes /clock too. An integer given for a
+double parameter (``-p velocity_constant:=4``, at start-up or at run time) is that double.
+
 Pacing: one sample per timer tick, stamped with the tick's clock reading (or, with a backlog of
 commands, the earlier instant up to which they are applied); a tick delayed by
 more than a period (the process not scheduled) is not repeated: rcl timers skip missed periods,
@@ -56,9 +67,18 @@ from std_srvs.srv import Trigger
 
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event, Plant, PlantState
+from servo_backlash.core.sensor import Encoder
 from servo_backlash.nodes import messages
+from servo_backlash.nodes.clock_watch import ClockWatch, ready_line
 from servo_backlash.nodes.intake import CommandIntake
-from servo_backlash.nodes.parameters import declare_all, PLANT_PARAMETERS, PLANT_PHYSICS, values_of
+from servo_backlash.nodes.parameters import (
+    coerce_integer_overrides,
+    declare_all,
+    doubles_from_integers,
+    PLANT_PARAMETERS,
+    PLANT_PHYSICS,
+    values_of,
+)
 from servo_backlash.nodes.runner import run_node, StartupError
 from servo_backlash.nodes.throttle import Throttled
 from servo_backlash.recording.cdr_encode import JointStateEncoder
@@ -100,6 +120,7 @@ class ServoPlantNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('servo_plant', **kwargs)
+        coerce_integer_overrides(self, PLANT_PARAMETERS)
         try:
             declare_all(self, PLANT_PARAMETERS)
         except Exception as error:  # rclpy's InvalidParameter*Exception: name + reason
@@ -122,6 +143,13 @@ class ServoPlantNode(Node):
                 f'initial_load_angle = {load!r} rad does not fit initial_motor_angle = '
                 f'{motor!r} rad: {error}') from None
         self._input_limit = float(values['input_limit'])
+        try:
+            encoder = Encoder(float(values['encoder_resolution']),
+                              float(values['position_noise']), int(values['noise_seed']))
+        except ValueError as error:
+            raise StartupError(str(error)) from None
+        self._reader = None if encoder.exact else encoder.reader()
+        self._publish_velocity = bool(values['publish_velocity'])
         self._owns_time = bool(values['publish_clock'])
         self._time_scale = float(values['time_scale'])
         rate = float(values['publish_rate'])
@@ -143,6 +171,7 @@ class ServoPlantNode(Node):
         self._max_interval = 0.0
         self._window = (wall.monotonic(), 0.0)  # (wall time, sim time) of the last report
         self._steady_start = wall.monotonic_ns()
+        self._fqn = self.get_fully_qualified_name()
 
         qos = qos_profile_sensor_data if values['joint_states_qos'] == 'sensor_data' else (
             RELIABLE)
@@ -159,20 +188,32 @@ class ServoPlantNode(Node):
         self._warn_input = Throttled(self.get_logger(), 1.0)
         self._warn_clock = Throttled(self.get_logger(), 1.0)
         self.create_service(Trigger, 'reset', self._on_reset)
+        self.add_pre_set_parameters_callback(
+            lambda parameters: doubles_from_integers(parameters, PLANT_PARAMETERS))
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._clock_watch = ClockWatch(self)
+        self._warn_clocks = Throttled(self.get_logger(), 10.0)
+        topics = ['joint_states', 'events', 'plant_description', '/diagnostics', 'input_angle']
+        if self._clock_pub is not None:
+            topics.append('/clock')
+        self._ready_line = ready_line(self, topics)
         if self._owns_time:
-            steady = Clock(clock_type=ClockType.STEADY_TIME)
             tick = max(self._period_ns / self._time_scale / _NS, 0.002)
             self._tick_s = tick
             self._origin_ns = 0
             self._publish_description()
             self.create_timer(tick, self._on_tick, clock=steady)
             self.create_timer(1.0, self._on_diagnostics, clock=steady)
+            self.get_logger().info(self._ready_line)
         else:
             self._tick_s = self._period_ns / _NS
             self.create_timer(self._tick_s, self._on_tick)
             self.create_timer(1.0, self._on_diagnostics)
+            self._clock_watch.check()  # the ready line follows with the first valid reading
+        # On the steady clock: says when the node waits for /clock, and counts /clock writers.
+        self.create_timer(1.0, self._on_watch, clock=steady)
         if self._tick_s > _POLL_S or self.get_parameter('use_sim_time').value:
             # Ticks further apart than the poll period, or paced by /clock (which may pause):
             # commands are also taken on the steady clock, so they never wait for a tick.
@@ -191,6 +232,7 @@ class ServoPlantNode(Node):
                 return None  # use_sim_time before the first /clock message
             self._origin_ns = now
             self._publish_description()
+            self.get_logger().info(self._ready_line)
         elif now < self._clock_ns:
             self._restart_timeline(now)
         self._clock_ns = now
@@ -256,9 +298,17 @@ class ServoPlantNode(Node):
         self._stats['samples'] += 1
         state = plant.state
         sec, nanosec = divmod(ns, _NS)
-        self._joint_pub.publish(self._joint_encoder.encode(
-            sec, nanosec, (state.motor_angle, state.load_angle),
-            (state.motor_velocity, state.load_velocity), (plant.drive(), plant.friction())))
+        position = (state.motor_angle, state.load_angle)
+        if self._reader is not None:  # the sensor: joint_states only, events stay exact
+            position = self._reader.read_one(*position)
+        if self._publish_velocity:
+            self._joint_pub.publish(self._joint_encoder.encode(
+                sec, nanosec, position, (state.motor_velocity, state.load_velocity),
+                (plant.drive(), plant.friction())))
+        else:
+            msg = JointState(name=list(messages.JOINT_NAMES), position=list(position))
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+            self._joint_pub.publish(msg)
         self._publish_events(budgeted=True)
 
     def _catch_up_grid(self, now: int) -> None:
@@ -434,7 +484,9 @@ class ServoPlantNode(Node):
         return response
 
     def _validate_parameters(self, parameters: Sequence[Parameter]) -> SetParametersResult:
-        """Veto a bad value or a bad batch as a whole, with the reason (nothing changes)."""
+        """Veto a bad value with the reason; nothing of the call changes. rclpy calls this once
+        per parameter for SetParameters (the good ones of a request apply, each alone) and
+        once for the whole batch for SetParametersAtomically (one bad value: none apply)."""
         merged = {name: self.get_parameter(name).value for name in _PHYSICS}
         for parameter in parameters:
             spec = _SPECS.get(parameter.name)
@@ -456,6 +508,8 @@ class ServoPlantNode(Node):
 
     def _apply_parameters(self, parameters: Sequence[Parameter]) -> None:
         names = {parameter.name for parameter in parameters}
+        if 'use_sim_time' in names:
+            self._clock_watch.check(changed=True)
         if not names & {'input_limit', *_PHYSICS}:
             return
         now = self._now_ns()
@@ -471,6 +525,19 @@ class ServoPlantNode(Node):
         if now is not None:
             self._advance(now)
             self._publish_description()
+
+    def _on_watch(self) -> None:
+        """Steady 1 Hz: a line when the node waits for /clock (use_sim_time without one) and
+        when it comes; with publish_clock, a warning while another node publishes /clock."""
+        self._clock_watch.check()
+        if self._clock_pub is not None:
+            topic = self._clock_pub.topic_name
+            writers = self.count_publishers(topic)
+            if writers > 1:
+                self._warn_clocks.warning(
+                    f'{writers} nodes publish {topic}: another plant with publish_clock (or '
+                    'a simulator) runs in this domain; nodes with use_sim_time see both '
+                    'clocks mixed')
 
     def _publish_description(self) -> None:
         assert self._origin_ns is not None
@@ -493,7 +560,7 @@ class ServoPlantNode(Node):
         if stats['ticks'] and stats['late_ticks'] > 0.05 * stats['ticks']:
             level, message = DiagnosticStatus.WARN, 'more than 5% of ticks late'
         status = DiagnosticStatus(
-            level=level, name='servo_plant: simulation', hardware_id='servo_plant',
+            level=level, name=f'{self._fqn}: simulation', hardware_id='servo_plant',
             message=message, values=messages.key_values({
                 'sim_time': state.time, 'time_since_last_sample': sim_now - state.time,
                 'ticks': str(stats['ticks']), 'late_ticks': str(stats['late_ticks']),

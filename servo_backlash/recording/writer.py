@@ -371,6 +371,23 @@ class McapRecorder:
         """Same as ``finish()``."""
         return self.finish()
 
+    def discard(self) -> None:
+        """Stop and delete every file this recorder created (idempotent; later calls raise
+        RecordingError). For a start-up that fails after the recorder was opened: nothing is
+        left behind. Only this recorder's own files go: it never opened an existing one."""
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join()
+        with self._lock:
+            self._finished = True
+            try:
+                self._stream.close()
+            except OSError:
+                pass
+            for path in self._files:
+                path.unlink(missing_ok=True)
+            self._files.clear()
+
     def __enter__(self) -> McapRecorder:
         return self
 

@@ -14,7 +14,8 @@ independently of servo_backlash.nodes.messages.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import AbstractContextManager, contextmanager
 import math
 import os
 from pathlib import Path
@@ -23,7 +24,7 @@ import subprocess
 import sys
 import threading
 import time
-from typing import Any, TypeVar
+from typing import Any, TYPE_CHECKING, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
@@ -45,19 +46,24 @@ from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event
 from servo_backlash.nodes.domains import held_fds
 
+if TYPE_CHECKING:
+    from conftest import StartNode
+
 __all__ = [
     'AnalysisProcess', 'Watcher', 'isolation_args', 'node_env', 'stamp_ns', 'values',
     'record_of', 'expected_half_cycles', 'finite_close', 'HALF_CYCLE_FIELDS', 'NODE_CODE', 'NS',
-    'READY_TIMEOUT_S',
+    'READY_TIMEOUT_S', 'PLANT_FAST', 'StartAnalysis', 'recording_args', 'running',
 ]
 
 REPO = Path(__file__).resolve().parents[2]
 NODE_CODE = 'from servo_backlash.nodes.analysis_node import main; main()'
+# The plant owning time: /clock, 10x real time, a 100 Hz grid of samples.
+PLANT_FAST = ('-p', 'publish_clock:=true', '-p', 'time_scale:=10.0', '-p', 'publish_rate:=100.0')
 NS = 1_000_000_000
 READY_TIMEOUT_S = 40.0  # two node start-ups, DDS discovery, the latched messages
 WAIT_TIMEOUT_S = 30.0
 STOP_TIMEOUT_S = 20.0
-ANALYSIS_STATUS = 'servo_analysis: half cycles'
+ANALYSIS_STATUS = 'servo_analysis: half cycles'  # after the node's namespace and a '/'
 # The half_cycle record as the analysis node's docstring lists it (name[i] -> position[i]).
 HALF_CYCLE_FIELDS = (
     'amplitude', 'decrement', 'predicted_decrement', 'decrement_error', 'half_period',
@@ -278,7 +284,7 @@ class Watcher:
     def analysis_status(self) -> dict[str, str] | None:
         """The values of the latest analysis diagnostics status (None before the first)."""
         found = [s for array in list(self.diagnostics) for s in array.status
-                 if s.name == ANALYSIS_STATUS]
+                 if s.name == self.name(ANALYSIS_STATUS)]
         return values(found[-1]) if found else None
 
     def stamps(self) -> list[int]:
@@ -354,3 +360,26 @@ def finite_close(a: float, b: float, tolerance: float) -> bool:
         return math.isnan(a) and math.isnan(b)
     return abs(a - b) <= tolerance
 
+
+
+StartAnalysis = Callable[..., AbstractContextManager[AnalysisProcess]]
+
+
+def recording_args(directory: Path, *extra: str) -> list[str]:
+    return ['-p', 'use_sim_time:=true', '-p', f'output_dir:={directory}',
+            '-p', 'file_name:=run.mcap', *extra]
+
+
+@contextmanager
+def running(plant_node: StartNode, analysis_node: StartAnalysis, watcher: Watcher,
+            plant_args: Sequence[str], analysis_args: Sequence[str], source: str,
+            clean: bool = True) -> Iterator[tuple[Any, AnalysisProcess]]:
+    """Plant and analysis started together in the watcher's namespace, ready (see
+    Watcher.wait_ready)."""
+    isolation = isolation_args(watcher.namespace)
+    with plant_node(*isolation, *PLANT_FAST, *plant_args) as plant, \
+            analysis_node(*isolation, *analysis_args, clean=clean) as analysis:
+        watcher.watch('plant_node', plant)
+        watcher.watch('analysis_node', analysis)
+        watcher.wait_ready(source)
+        yield plant, analysis

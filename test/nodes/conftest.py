@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass
+import itertools
 import os
 from pathlib import Path
 import signal
@@ -44,7 +45,13 @@ from std_srvs.srv import Trigger
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from analysis_helpers import all_matched, node_env  # noqa: E402
+from analysis_helpers import (  # noqa: E402
+    all_matched,
+    AnalysisProcess,
+    node_env,
+    StartAnalysis,
+    Watcher,
+)
 from ros_calls import call_service, parameter_msgs  # noqa: E402
 
 from servo_backlash.nodes.domains import held_fds  # noqa: E402
@@ -56,7 +63,7 @@ READY_TIMEOUT_S = 30.0  # start-up, DDS discovery and the latched description
 WAIT_TIMEOUT_S = 20.0  # any other condition
 STOP_TIMEOUT_S = 15.0
 _NS = 1_000_000_000
-PLANT_DIAGNOSTIC = 'servo_plant: simulation'
+PLANT_DIAGNOSTIC = 'servo_plant: simulation'  # after the node's namespace and a '/'
 
 RELIABLE = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(
@@ -274,7 +281,7 @@ class Listener:
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            if status.name == PLANT_DIAGNOSTIC:
+            if status.name == self.name(PLANT_DIAGNOSTIC):
                 self._record(self.diagnostics, _values(status))
 
     def _on_clock(self, msg: Clock) -> None:
@@ -415,3 +422,45 @@ def run_plant_node(ros_env: dict[str, str], tmp_path: Path) -> RunNode:
             capture_output=True, text=True, timeout=60, pass_fds=held_fds())
 
     return run
+
+
+# --- fixtures ---------------------------------------------------------------------------------
+@pytest.fixture
+def analysis_node(ros_env: dict[str, str], tmp_path: Path) -> StartAnalysis:
+    """``with analysis_node('-p', 'x:=1') as process:`` runs the node with those ROS arguments
+    (stopped by SIGINT at the end of the block). With ``clean=True`` (default) it asserts
+    exit status 0 and no traceback afterwards."""
+    count = 0
+
+    @contextmanager
+    def start(*ros_args: str, clean: bool = True) -> Iterator[AnalysisProcess]:
+        nonlocal count
+        count += 1
+        log_dir = tmp_path / f'analysis{count}'
+        process = AnalysisProcess(ros_args, node_env(ros_env, log_dir), log_dir)
+        try:
+            yield process
+        finally:
+            process.stop()
+        if clean:
+            assert process.popen.returncode == 0, process.stderr()
+            assert 'Traceback' not in process.stderr(), process.stderr()
+
+    return start
+
+
+_namespaces = itertools.count(1)
+
+
+@pytest.fixture
+def namespace() -> str:
+    """A namespace no other test (of this run or of a concurrent one) uses."""
+    return f'/analysis_test_{os.getpid()}_{next(_namespaces)}'
+
+
+@pytest.fixture
+def watcher(ros_domain_id: int, namespace: str) -> Iterator[Watcher]:
+    del ros_domain_id  # requested for its environment (the private ROS_DOMAIN_ID)
+    node = Watcher(namespace)
+    yield node
+    node.close()

@@ -11,11 +11,8 @@ test's nodes live in a namespace of their own as well (analysis_helpers.isolatio
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import AbstractContextManager, contextmanager
-import itertools
+from collections.abc import Sequence
 import math
-import os
 from pathlib import Path
 import signal
 import statistics
@@ -33,16 +30,17 @@ sys.path.insert(0, str(Path(__file__).parent))
 sys.path.insert(0, str(Path(__file__).parents[1] / 'recording'))
 
 from analysis_helpers import (  # noqa: E402
-    AnalysisProcess,
     expected_half_cycles,
     finite_close,
     HALF_CYCLE_FIELDS,
     isolation_args,
-    node_env,
     NS,
     READY_TIMEOUT_S,
     record_of,
+    recording_args,
+    running,
     stamp_ns,
+    StartAnalysis,
     values,
     Watcher,
 )
@@ -60,7 +58,6 @@ if TYPE_CHECKING:
 
 pytestmark = pytest.mark.ros
 
-PLANT_FAST = ('-p', 'publish_clock:=true', '-p', 'time_scale:=10.0', '-p', 'publish_rate:=100.0')
 PERIOD_NS = 10_000_000  # 1/publish_rate
 DEFAULTS = PlantParams(4.0, 1.0, 2.5, 1.0)  # the plant's defaults: K = 4, C/α = 2.5
 PHYSICS = ('velocity_constant', 'motor_time_constant', 'coulomb_friction', 'backlash_half_width')
@@ -68,71 +65,6 @@ STEP = 10.0  # θi [rad]
 EXACT = 1e-9
 # The sample path at 100 Hz with velocities (test/core/test_extrema.py): Δ and T/2 [s].
 SAMPLE_DECREMENT_TOL, SAMPLE_HALF_PERIOD_TOL = 1e-6, 1e-4
-
-StartAnalysis = Callable[..., AbstractContextManager[AnalysisProcess]]
-
-
-# --- fixtures ---------------------------------------------------------------------------------
-@pytest.fixture
-def analysis_node(ros_env: dict[str, str], tmp_path: Path) -> StartAnalysis:
-    """``with analysis_node('-p', 'x:=1') as process:`` runs the node with those ROS arguments
-    (stopped by SIGINT at the end of the block). With ``clean=True`` (default) it asserts
-    exit status 0 and no traceback afterwards."""
-    count = 0
-
-    @contextmanager
-    def start(*ros_args: str, clean: bool = True) -> Iterator[AnalysisProcess]:
-        nonlocal count
-        count += 1
-        log_dir = tmp_path / f'analysis{count}'
-        process = AnalysisProcess(ros_args, node_env(ros_env, log_dir), log_dir)
-        try:
-            yield process
-        finally:
-            process.stop()
-        if clean:
-            assert process.popen.returncode == 0, process.stderr()
-            assert 'Traceback' not in process.stderr(), process.stderr()
-
-    return start
-
-
-_namespaces = itertools.count(1)
-
-
-@pytest.fixture
-def namespace() -> str:
-    """A namespace no other test (of this run or of a concurrent one) uses."""
-    return f'/analysis_test_{os.getpid()}_{next(_namespaces)}'
-
-
-@pytest.fixture
-def watcher(ros_domain_id: int, namespace: str) -> Iterator[Watcher]:
-    del ros_domain_id  # requested for its environment (the private ROS_DOMAIN_ID)
-    node = Watcher(namespace)
-    yield node
-    node.close()
-
-
-def recording_args(directory: Path, *extra: str) -> list[str]:
-    return ['-p', 'use_sim_time:=true', '-p', f'output_dir:={directory}',
-            '-p', 'file_name:=run.mcap', *extra]
-
-
-@contextmanager
-def running(plant_node: StartNode, analysis_node: StartAnalysis, watcher: Watcher,
-            plant_args: Sequence[str], analysis_args: Sequence[str], source: str,
-            clean: bool = True) -> Iterator[tuple[Any, AnalysisProcess]]:
-    """Plant and analysis started together in the watcher's namespace, ready (see
-    Watcher.wait_ready)."""
-    isolation = isolation_args(watcher.namespace)
-    with plant_node(*isolation, *PLANT_FAST, *plant_args) as plant, \
-            analysis_node(*isolation, *analysis_args, clean=clean) as analysis:
-        watcher.watch('plant_node', plant)
-        watcher.watch('analysis_node', analysis)
-        watcher.wait_ready(source)
-        yield plant, analysis
-
 
 # --- references -------------------------------------------------------------------------------
 def params_of(status: Any) -> PlantParams:

@@ -49,7 +49,7 @@ class Watcher:
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            if status.name.startswith('servo_analysis'):
+            if status.name == '/servo_analysis: half cycles':  # its fully qualified name
                 level = status.level
                 level = int.from_bytes(level) if isinstance(level, bytes) else int(level)
                 values = {item.key: item.value for item in status.values}
@@ -71,7 +71,7 @@ def run_until_error(output_dir: Path, ros_domain_id: int, log_dir: Path) -> tupl
             NodeProcess('analysis', analysis_args, env, str(log_dir / 'analysis.log')) \
             as analysis, Commander(use_sim_time=True, domain_id=ros_domain_id) as commander:
         watcher = Watcher(commander)
-        commander.wait_for_subscriber(60.0, count=2)
+        commander.wait_for_plant(60.0, also=('servo_analysis',))
         watcher.wait(lambda: any(d['level'] == 2 for d in watcher.diagnostics),
                      'an ERROR on /diagnostics')
         error = next(d for d in watcher.diagnostics if d['level'] == 2)

@@ -199,7 +199,7 @@ BAD_VALUES = [
     ('coulomb_friction', -0.5, 'coulomb_friction'),
     ('backlash_half_width', -math.inf, 'backlash_half_width'),
     ('velocity_constant', 'abc', 'type'),
-    ('coulomb_friction', 3, 'type'),  # an integer for a double
+    ('coulomb_friction', True, 'type'),  # a bool for a double (an integer is taken)
     ('input_limit', -1.0, 'input_limit'),
     ('publish_rate', 100.0, 'publish_rate'),  # read-only
     ('joint_states_qos', 'sensor_data', 'joint_states_qos'),  # read-only

@@ -47,7 +47,7 @@ def test_soak(tmp_path: Path, ros_domain_id: int) -> None:
     with NodeProcess('plant', plant_args, env, str(tmp_path / 'plant.log')) as plant, \
             NodeProcess('analysis', analysis_args, env, str(tmp_path / 'analysis.log')) \
             as analysis, Commander(domain_id=ros_domain_id) as commander:
-        commander.wait_for_subscriber(60.0, count=2)
+        commander.wait_for_plant(60.0, also=('servo_analysis',))
         start = time.monotonic()
         memory_start: dict[int, int] = {}
         steps = 0

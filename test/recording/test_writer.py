@@ -293,3 +293,24 @@ def test_rosbags_takes_the_file_itself_not_a_bare_directory(tmp_path: Path) -> N
         assert [c.msgtype for c in reader.connections] == ['std_msgs/msg/Float64']
     with pytest.raises(FileNotFoundError, match='Expected metadata file'):
         Reader(folder)
+
+
+@pytest.mark.parametrize(('messages', 'rotate'), [(0, False), (3, False), (400, True)])
+def test_discard_deletes_the_recorders_own_files_and_nothing_else(
+        tmp_path: Path, messages: int, rotate: bool) -> None:
+    neighbour = tmp_path / 'other.mcap'
+    neighbour.write_bytes(b'not ours')
+    recorder = McapRecorder(tmp_path / 'run.mcap', background_flush=True,
+                            max_bytes=1024 if rotate else None, fsync=False)
+    recorder.add_channel('/input_angle', 'std_msgs/msg/Float64')
+    for index in range(messages):
+        recorder.write('/input_angle', float64_cdr(float(index)), log_time_ns(index))
+    recorder.flush()
+    created = recorder.files
+    assert (len(created) > 1) is rotate and all(path.exists() for path in created)
+    recorder.discard()
+    recorder.discard()  # idempotent
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['other.mcap']
+    assert neighbour.read_bytes() == b'not ours' and recorder.files == []
+    with pytest.raises(RecordingError, match='is finished'):
+        recorder.write('/input_angle', float64_cdr(1.0), log_time_ns(1))
