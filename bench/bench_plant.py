@@ -4,8 +4,9 @@ The six step responses of Fig. 12 (K in {4, 2} x C/α in {0, 2.5, 4}, T_m = 1 s,
 θi stepped by 10 rad at t = 0, 40 s sampled at 1 kHz) are run twice in this process:
 
 * ours: ``servo_backlash.core.simulate.step_response`` (closed-form pieces, exact events) with
-  engine='compiled' (kernel.py, numba; compiled before timing) -- and, for information, with
-  the default engine='python' (the Plant object, event by event);
+  engine='compiled' (kernel.py's state machine and run loop compiled by numba; compiled before
+  timing) -- and, for information, with the default engine='python' (the same functions run
+  as plain Python, each piece sampled by numpy);
 * reference: an independent hybrid-mode driver written here on ``scipy.integrate.solve_ivp``
   (DOP853, rtol 1e-12, atol 1e-12). In each mode it integrates that mode's smooth ODE (eq. 1 with
   the load frozen in the gap, or coupled by θo = θm - s*α, eq. 3, and F = s*C, eq. 4) up to a

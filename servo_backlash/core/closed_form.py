@@ -1,7 +1,7 @@
 """The closed forms of eq. (1) between events, as plain scalar functions.
 
-One source for the formulas that ``pieces.py`` (the plant, one event at a time) and
-``kernel.py`` (the compiled whole-run simulation) both use. Everything here takes and returns
+One source for the formulas of the state machine (``kernel.py``, compiled by numba or run as
+plain Python) and of the samplers (``kernel.py``, ``pieces.py``). Everything here takes and returns
 floats and uses only ``math``, so numba can compile it unchanged; ``direction`` (s) is +1 or -1
 and may come as an int or a float.
 
@@ -20,7 +20,7 @@ __all__ = [
     'NO_EVENT', 'VELOCITY_ZERO_CODE', 'CONTACT_CODE', 'phi2', 'ulp_bracket', 'gap_state',
     'gap_velocity', 'gap_travel_terms', 'gap_travel', 'gap_velocity_zero_tau', 'gap_next_event',
     'contact_terms', 'contact_state', 'contact_next_event', 'PHI2_SERIES_LIMIT',
-    'OVERDAMPED_SPLIT', 'ANCHOR_STEP_LIMIT']
+    'OVERDAMPED_SPLIT', 'ANCHOR_STEP_LIMIT', 'ANCHOR_BLOCK', 'anchors_hold']
 
 NO_EVENT = 0
 VELOCITY_ZERO_CODE = 1
@@ -35,10 +35,21 @@ PHI2_SERIES_LIMIT = 0.125
 # exponentials would lose log10(1/(μτ)) digits near critical damping, where μ -> 0); above it
 # that difference, which cannot overflow and loses at most coth(1) = 1.3 ulp.
 OVERDAMPED_SPLIT = 1.0
-# Sampling by anchors (pieces.py, kernel.py) steps each sample over the rounding ε <= ulp(t) of
+# Sampling by anchors (kernel.py, pieces.py) steps each sample over the rounding ε <= ulp(t) of
 # its grid time by a second-order Taylor step; it is used only where ε/(the piece's time scale)
 # <= this, which leaves (1e-6)³/6 of the amplitude. Elsewhere samples are evaluated one by one.
 ANCHOR_STEP_LIMIT = 1e-6
+# Samples per block of anchored sampling: transcendentals at one anchor per block.
+ANCHOR_BLOCK = 64
+
+
+def anchors_hold(count: int, first: float, last: float, rate: float) -> bool:
+    """Whether ``count`` samples of a uniform grid from ``first`` to ``last`` [s] may be
+    sampled by anchors: two blocks at least, and the rounding of the grid times
+    (<= 2.3e-16*|t|) short against the time scale 1/rate [s] of the piece."""
+    if count < 2 * ANCHOR_BLOCK:
+        return False
+    return max(abs(first), abs(last)) * 2.3e-16 * rate <= ANCHOR_STEP_LIMIT
 
 
 def phi2(x: float) -> float:

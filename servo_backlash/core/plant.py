@@ -1,9 +1,11 @@
 """The servo of eqs. (1)-(4) as an exact hybrid system: ``Plant.advance(t)`` and friends.
 
-The plant moves from one closed-form piece (``pieces.py``) to the next at events located to
+The plant moves from one closed-form piece (``closed_form.py``) to the next at events located to
 rounding error: a velocity zero (the motor stops: it sticks if |K*θe| <= C, eq. 4, else it
 reverses), the motor reaching the far side of the gap (contact, eq. 3), contact lost when the
 velocity reverses (separation), and input or parameter changes (breakaway when |K*θe| > C).
+The transitions are those of ``kernel.py`` (its plain-Python build); ``Plant`` holds their
+state vector, places a user-given state into the gap, and turns event rows into ``Event``.
 
 Every piece keeps its own origin, so the state at a time does not depend on how the interval up
 to it was cut into ``advance`` calls.
@@ -16,25 +18,19 @@ from enum import Enum
 import math
 
 import numpy as np
+import numpy.typing as npt
 
+from servo_backlash.core import kernel
 from servo_backlash.core.params import check_finite, PlantParams
-from servo_backlash.core.pieces import (
-    CONTACT,
-    ContactPiece,
-    GapPiece,
-    Piece,
-    StuckPiece,
-    Times,
-    VELOCITY_ZERO,
-)
 
 __all__ = ['MotorMode', 'Coupling', 'EventKind', 'PlantState', 'Event', 'Plant', 'motor_mode',
-           'side_coupling']
+           'side_coupling', 'event_from_row', 'EXTREMUM_KINDS', 'RESTART_KINDS']
+
+FloatArray = npt.NDArray[np.float64]
+Times = float | FloatArray
 
 # Relative tolerance for "the motor is at the side of the gap" in a user-given state.
 _SIDE_RTOL = 64 * 2.0 ** -52
-_MAX_EVENTS_AT_ONE_INSTANT = 64
-_SCALAR_SAMPLES = 16
 
 
 class MotorMode(str, Enum):
@@ -70,6 +66,10 @@ class EventKind(str, Enum):
 
 
 EXTREMUM_KINDS = frozenset({EventKind.REVERSAL, EventKind.STICK})
+# Events after which the motion starts afresh from the state at that instant.
+RESTART_KINDS = frozenset({EventKind.INPUT_CHANGE, EventKind.PARAMETER_CHANGE, EventKind.RESET})
+# The kinds by their codes in kernel.py's event rows.
+_KIND_OF_CODE = tuple(EventKind(name) for name in kernel.EVENT_KIND_NAMES)
 
 
 @dataclass(frozen=True)
@@ -117,10 +117,6 @@ class Event:
     state: PlantState
 
 
-def _side(coupling: Coupling) -> int:
-    return {Coupling.PUSHING_UP: 1, Coupling.PUSHING_DOWN: -1, Coupling.GAP: 0}[coupling]
-
-
 def motor_mode(direction: float) -> MotorMode:
     """The friction state of a motor moving in ``direction`` (s: +1, -1, or 0 when stuck)."""
     if direction > 0:
@@ -135,6 +131,14 @@ def side_coupling(side: float) -> Coupling:
     return Coupling.PUSHING_DOWN if side < 0 else Coupling.GAP
 
 
+def event_from_row(row: tuple[float, ...] | list[float]) -> Event:
+    """An event row of kernel.py (time, kind code, θm, θm', θo, θi, direction, side) as an
+    ``Event``."""
+    time, code, theta, omega, load, value, direction, side = row
+    return Event(time, _KIND_OF_CODE[int(code)], PlantState(
+        time, theta, omega, load, value, motor_mode(direction), side_coupling(side)))
+
+
 class Plant:
     """The servo of eqs. (1)-(4), integrated exactly.
 
@@ -147,13 +151,13 @@ class Plant:
 
     def __init__(self, params: PlantParams, state: PlantState | None = None) -> None:
         self._params = params
+        self._p = kernel.param_vector(params)
         self._initial = state if state is not None else PlantState()
-        self.events: list[Event] = []
-        self._time = 0.0
-        self._input = 0.0
-        self._load = 0.0  # θo while in the gap (in contact it follows θm)
-        self._side = 0  # +1/-1: the side of the gap the motor touches, 0: inside the gap
-        self._piece: Piece = StuckPiece(0.0, 0.0, 0.0, 0)
+        # kernel.py's state vector; its event rows not yet turned into Event; the log.
+        self._st = [0.0] * kernel.STATE_SIZE
+        self._rows: list[tuple[float, ...]] = []
+        self._counts: list[float] = [0, 0, math.inf]
+        self._events: list[Event] = []
         self._start(self._initial)
 
     # --- public interface -------------------------------------------------------------------
@@ -163,67 +167,60 @@ class Plant:
 
     @property
     def time(self) -> float:
-        return self._time
+        return self._st[kernel.TIME]
+
+    @property
+    def events(self) -> list[Event]:
+        """Every event logged (since the last ``pop_events``), in order."""
+        if self._rows:
+            self._events.extend(event_from_row(row) for row in self._rows)
+            self._rows.clear()
+        return self._events
 
     @property
     def next_event_time(self) -> float:
         """Absolute time of the next event of the current piece [s] (inf if none)."""
-        return self._piece.event_time
+        return kernel.event_time(self._st)
 
     @property
     def state(self) -> PlantState:
-        return self.state_at(self._time)
+        return self.state_at(self._st[kernel.TIME])
 
     def state_at(self, time: float) -> PlantState:
         """State at ``time`` within the current piece (``time`` <= next_event_time)."""
-        theta, omega = self._piece.evaluate(time - self._piece.t0)
-        return self._make_state(time, float(theta), float(omega))
+        st = self._st
+        theta, omega = kernel.piece_state(st, time - st[kernel.T0])
+        side = st[kernel.SIDE]
+        load = theta - side * self._p[kernel.P_ALPHA] if side else st[kernel.LOAD]
+        return PlantState(time, theta, omega, load, st[kernel.INPUT],
+                          motor_mode(st[kernel.DIRECTION]), side_coupling(side))
 
     def sample(self, times: Times) -> tuple[Times, Times, Times]:
-        """(θm, θm', θo) at ``times`` inside the current piece, vectorised over an array."""
-        piece = self._piece
-        offset = self._side * self._params.backlash_half_width
-        theta: Times
-        omega: Times
-        if isinstance(times, np.ndarray) and times.size <= _SCALAR_SAMPLES:
-            # numpy's per-call overhead dominates for a few samples: evaluate one by one.
-            pairs = [piece.evaluate(float(t) - piece.t0) for t in times]
-            theta = np.array([p[0] for p in pairs], dtype=float)
-            omega = np.array([p[1] for p in pairs], dtype=float)
-        else:
-            theta, omega = piece.evaluate(times - piece.t0)
-        load = theta - offset if self._side else theta * 0.0 + self._load
-        return theta, omega, load
+        """(θm, θm', θo) at ``times`` [s] inside the current piece (a float, or an ascending
+        array)."""
+        if not isinstance(times, np.ndarray):
+            state = self.state_at(float(times))
+            return state.motor_angle, state.motor_velocity, state.load_angle
+        motor, velocity, load = (np.empty(times.size) for _ in range(3))
+        self.sample_into(times, motor, velocity, load)
+        return motor, velocity, load
 
-    def sample_into(self, times: Times, motor: Times, velocity: Times, load: Times,
-                    uniform: bool = False) -> None:
-        """``sample`` written into the arrays ``motor``, ``velocity`` and ``load`` (as long as
-        ``times``, ascending; ``uniform``: equally spaced up to rounding, as a sample grid)."""
-        assert isinstance(times, np.ndarray)
-        assert isinstance(motor, np.ndarray) and isinstance(velocity, np.ndarray)
-        assert isinstance(load, np.ndarray)
-        piece = self._piece
-        if times.size <= _SCALAR_SAMPLES:
-            for k, t in enumerate(times.tolist()):
-                motor[k], velocity[k] = piece.evaluate(t - piece.t0)
-        else:
-            np.subtract(times, piece.t0, out=load)  # τ, before load is due
-            piece.fill(load, motor, velocity, uniform)
-        if self._side:
-            np.subtract(motor, self._side * self._params.backlash_half_width, out=load)
-        else:
-            load.fill(self._load)
+    def sample_into(self, times: FloatArray, motor: FloatArray, velocity: FloatArray,
+                    load: FloatArray, uniform: bool = False) -> None:
+        """(θm, θm', θo) at ``times`` (ascending; ``uniform``: equally spaced up to rounding,
+        as a sample grid) inside the current piece, written into the arrays ``motor``,
+        ``velocity`` and ``load`` (as long as ``times``)."""
+        kernel.sample(self._st, self._p, times, 0, times.size, uniform, np.empty(times.size),
+                      motor, velocity, load)
 
     @property
     def input_angle(self) -> float:
         """θi [rad] now."""
-        return self._input
+        return self._st[kernel.INPUT]
 
-    def hybrid_state(self) -> tuple[Piece, float, int]:
-        """What the plant holds beyond ``state``, for the compiled engine (kernel.py): the
-        current closed-form piece, θo [rad] as kept while in the gap, and the side of the gap
-        the motor touches (+1 upper, -1 lower, 0 inside)."""
-        return self._piece, self._load, self._side
+    def machine_state(self) -> list[float]:
+        """A copy of kernel.py's state vector (for ``kernel.run_schedule`` from this state)."""
+        return list(self._st)
 
     def advance(self, to_time: float) -> PlantState:
         """Integrate exactly up to ``to_time`` [s], handling every event on the way; the state
@@ -234,23 +231,18 @@ class Plant:
     def run_until(self, to_time: float) -> None:
         """``advance`` without building the state (the plant node's hot path)."""
         to_time = check_finite('time', to_time)
-        if to_time < self._time:
-            raise ValueError(f'time must not go backwards: {to_time!r} < {self._time!r}')
-        same_instant = 0
-        while self._piece.has_event_by(to_time):
-            event_time = self._piece.event_time
-            same_instant = same_instant + 1 if event_time == self._time else 0
-            if same_instant > _MAX_EVENTS_AT_ONE_INSTANT:
-                raise RuntimeError(f'event cascade at t = {event_time!r}: {self._piece!r}')
-            self._time = event_time
-            self._handle_event()
-        self._time = to_time
+        st = self._st
+        if to_time < st[kernel.TIME]:
+            raise ValueError(
+                f'time must not go backwards: {to_time!r} < {st[kernel.TIME]!r}')
+        if kernel.run_until(st, self._p, self._rows, self._counts, to_time) != kernel.OK:
+            raise RuntimeError(
+                f'event cascade at t = {st[kernel.T0] + st[kernel.EVENT_TAU]!r}: state {st!r}')
 
     def set_input(self, input_angle: float) -> None:
         """Set θi [rad] from the current time on (advance to the instant first)."""
-        value = check_finite('input_angle', input_angle)
-        self._input = value
-        self._restart(EventKind.INPUT_CHANGE)
+        self._st[kernel.INPUT] = check_finite('input_angle', input_angle)
+        kernel.restart(self._st, self._p, self._rows, self._counts, kernel.K_INPUT_CHANGE)
 
     def set_params(self, params: PlantParams) -> None:
         """Change the constants at the current time. θm and θm' never jump; θo is kept unless
@@ -263,16 +255,18 @@ class Plant:
         if abs(offset) > alpha:
             load = state.motor_angle - math.copysign(alpha, offset)
         self._params = params
-        self._load = load
-        self._side = self._touching_side(state.motor_angle, load, self._piece.direction)
-        self._restart(EventKind.PARAMETER_CHANGE)
+        self._p = kernel.param_vector(params)
+        st = self._st
+        st[kernel.LOAD] = load
+        st[kernel.SIDE] = self._touching_side(state.motor_angle, load, st[kernel.DIRECTION])
+        kernel.restart(st, self._p, self._rows, self._counts, kernel.K_PARAMETER_CHANGE)
 
     def reset(self, state: PlantState | None = None, time: float | None = None) -> None:
         """Back to ``state``, by default to the initial state at ``time`` [s] (default: the
         current time; may be earlier). The initial state's θo moves to the nearest side of
         the gap if the current α no longer holds it (``set_params``' rule)."""
         if state is None:
-            target = replace(self._initial, time=self._time if time is None else time)
+            target = replace(self._initial, time=self.time if time is None else time)
             alpha = self._params.backlash_half_width
             offset = target.motor_angle - target.load_angle
             if abs(offset) > alpha:
@@ -280,26 +274,33 @@ class Plant:
                     target, load_angle=target.motor_angle - math.copysign(alpha, offset))
         else:
             target = state
-        self._start(target, EventKind.RESET)
+        self._start(target, kernel.K_RESET)
 
     def pop_events(self) -> list[Event]:
         """The events logged since the last call, removed from the log."""
-        events, self.events = self.events, []
+        events = self.events
+        self._events = []
         return events
 
     def drive(self) -> float:
         """K*θe [rad/s]: the drive of eq. (1) at the current time."""
-        return self._params.velocity_constant * (self._input - self._current_load())
+        st = self._st
+        load = st[kernel.LOAD]
+        if st[kernel.SIDE]:
+            theta, _ = kernel.piece_state(st, st[kernel.TIME] - st[kernel.T0])
+            load = theta - st[kernel.SIDE] * self._p[kernel.P_ALPHA]
+        return self._params.velocity_constant * (st[kernel.INPUT] - load)
 
     def friction(self) -> float:
         """F of eq. (4) at the current time [rad/s]: ±C while moving, the balancing value
         (= K*θe, |F| <= C) while stuck."""
-        if self._piece.direction:
-            return self._piece.direction * self._params.coulomb_friction
+        direction = self._st[kernel.DIRECTION]
+        if direction:
+            return direction * self._params.coulomb_friction
         return self.drive()
 
     # --- internals --------------------------------------------------------------------------
-    def _start(self, state: PlantState, kind: EventKind | None = None) -> None:
+    def _start(self, state: PlantState, kind: int = kernel.NO_LOG) -> None:
         time = check_finite('time', state.time)
         theta = check_finite('motor_angle', state.motor_angle)
         omega = check_finite('motor_velocity', state.motor_velocity)
@@ -310,122 +311,21 @@ class Plant:
             raise ValueError(
                 f'|motor_angle - load_angle| = {abs(theta - load)!r} exceeds the backlash '
                 f'half-width {alpha!r}')
-        self._time, self._input, self._load = time, value, load
         direction = 0 if omega == 0.0 else (1 if omega > 0.0 else -1)
-        self._side = self._touching_side(theta, load, direction)
-        if self._side:
-            self._load = theta - self._side * alpha
-        self._piece = StuckPiece(time, theta, 0.0, 0)
-        self._begin(theta, omega, kind)
+        side = self._touching_side(theta, load, direction)
+        st = self._st
+        st[kernel.TIME], st[kernel.INPUT], st[kernel.SIDE] = time, value, side
+        st[kernel.LOAD] = theta - side * alpha if side else load
+        kernel.stick(st, theta)
+        kernel.begin(st, self._p, self._rows, self._counts, theta, omega, kind)
 
-    def _touching_side(self, theta: float, load: float, direction: int) -> int:
+    def _touching_side(self, theta: float, load: float, direction: float) -> int:
         """+1/-1 if the motor touches that side of the gap (and may push it), else 0."""
         alpha = self._params.backlash_half_width
         if alpha == 0.0:
-            return direction if direction else 1
+            return int(direction) if direction else 1
         tol = _SIDE_RTOL * max(alpha, abs(theta), abs(load))
         for side in (1, -1):
             if abs(theta - load - side * alpha) <= tol and direction in (0, side):
                 return side
         return 0
-
-    def _current_load(self) -> float:
-        if self._side:
-            theta, _ = self._piece.evaluate(self._time - self._piece.t0)
-            return float(theta) - self._side * self._params.backlash_half_width
-        return self._load
-
-    def _restart(self, kind: EventKind) -> None:
-        """Start a new piece from the current state (after an input or parameter change)."""
-        theta, omega = self._piece.evaluate(self._time - self._piece.t0)
-        if self._side:
-            self._load = float(theta) - self._side * self._params.backlash_half_width
-        self._begin(float(theta), float(omega), kind)
-
-    def _begin(self, theta: float, omega: float, kind: EventKind | None) -> None:
-        was_stuck = self._piece.direction == 0
-        if kind is not None:
-            self._log(kind, theta, omega)
-        if omega != 0.0:
-            self._move(theta, omega, 1 if omega > 0.0 else -1)
-            return
-        direction = self._rest_direction(theta)
-        if direction == 0:
-            self._piece = StuckPiece(self._time, theta, 0.0, 0)
-        else:
-            first = EventKind.BREAKAWAY if was_stuck else None
-            self._move(theta, 0.0, direction, first)
-
-    def _rest_direction(self, theta: float) -> int:
-        """At rest at θ: 0 if the motor sticks (|K*θe| <= C, eq. 4), else the drive's sign."""
-        p = self._params
-        load = theta - self._side * p.backlash_half_width if self._side else self._load
-        drive = p.velocity_constant * (self._input - load)
-        if abs(drive) <= p.coulomb_friction:
-            return 0
-        return 1 if drive > 0.0 else -1
-
-    def _move(
-            self, theta: float, omega: float, direction: int,
-            first: EventKind | None = None) -> None:
-        """Start moving in ``direction``; log ``first`` then, if it happens, the separation."""
-        p = self._params
-        alpha = p.backlash_half_width
-        separated = False
-        if self._side and self._side != direction:
-            if alpha == 0.0:
-                self._side = direction
-            else:
-                self._load = theta - self._side * alpha
-                self._side = 0
-                separated = True
-        if self._side:
-            self._piece = ContactPiece(
-                self._time, theta, omega, direction,
-                velocity_constant=p.velocity_constant, time_constant=p.motor_time_constant,
-                equilibrium=self._input + direction * (alpha - p.dead_band))
-        else:
-            terminal = p.velocity_constant * (self._input - self._load) - (
-                direction * p.coulomb_friction)
-            far_side = self._load + direction * alpha
-            self._piece = GapPiece(
-                self._time, theta, omega, direction,
-                time_constant=p.motor_time_constant, terminal_velocity=terminal,
-                contact_distance=max(direction * (far_side - theta), 0.0))
-        if first is not None:
-            self._log(first, theta, omega)
-        if separated:
-            self._log(EventKind.SEPARATION, theta, omega)
-
-    def _handle_event(self) -> None:
-        piece = self._piece
-        theta_value, omega_value = piece.evaluate(piece.event_tau)
-        theta, omega = float(theta_value), float(omega_value)
-        direction = piece.direction
-        if piece.event_kind == CONTACT:
-            theta = self._load + direction * self._params.backlash_half_width
-            self._side = direction
-            if omega * direction > 0.0:
-                self._move(theta, omega, direction)
-                self._log(EventKind.CONTACT, theta, omega)
-                return
-            self._log(EventKind.CONTACT, theta, 0.0)
-        assert piece.event_kind in (CONTACT, VELOCITY_ZERO), piece
-        # A velocity zero: an extremum of θm, then a stick or a reversal.
-        direction = self._rest_direction(theta)
-        if direction == 0:
-            self._piece = StuckPiece(self._time, theta, 0.0, 0)
-            self._log(EventKind.STICK, theta, 0.0)
-        else:
-            self._move(theta, 0.0, direction, EventKind.REVERSAL)
-
-    def _log(self, kind: EventKind, theta: float, omega: float) -> None:
-        """Record an event with the state just after it (mode from the current piece)."""
-        self.events.append(Event(self._time, kind, self._make_state(self._time, theta, omega)))
-
-    def _make_state(self, time: float, theta: float, omega: float) -> PlantState:
-        d = self._piece.direction
-        load = theta - self._side * self._params.backlash_half_width if self._side else (
-            self._load)
-        return PlantState(time, theta, omega, load, self._input, motor_mode(d),
-                          side_coupling(self._side))

@@ -5,15 +5,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 import math
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from servo_backlash.core import kernel
 from servo_backlash.core.params import check_finite, PlantParams
-from servo_backlash.core.pieces import ContactPiece, GapPiece, VELOCITY_ZERO
 from servo_backlash.core.plant import (
     Event,
+    event_from_row,
     EXTREMUM_KINDS,
     motor_mode,
     Plant,
@@ -119,11 +120,11 @@ def simulate(
         duration: length of the run [s] after the initial time.
         rate: samples per second [Hz]; samples at t0 + k/rate, k = 0 .. floor(duration*rate).
         initial: the initial state (default at rest at 0, t0 = 0).
-        engine: 'python' (the ``Plant``, event by event, numpy per piece) or 'compiled' (the
-            same state machine and closed forms compiled by numba, ``kernel.py``: several
-            times faster on long runs; the first call on a machine compiles for 5-15 s, later
-            processes load the machine code from a disk cache in ~1 s; samples equal to
-            rounding, events to the last bit up to the libm; needs numba).
+        engine: 'python' (``kernel.py``'s state machine and run loop as plain Python, numpy
+            per piece) or 'compiled' (the same compiled by numba: several times faster on
+            long runs; the first call on a machine compiles for 5-15 s, later processes load
+            the machine code from a disk cache in ~1 s; samples equal to rounding, events to
+            the last bit up to the libm; needs numba).
         max_events: the run's event budget (see MAX_EVENTS).
         encoder: the position sensor (``core.sensor``): motor_angle and load_angle are then its
             readings (noise, quantisation); velocities and the event log stay exact.
@@ -160,15 +161,15 @@ def simulate(
         table = np.empty((5, count))
     except MemoryError:
         raise MemoryError(_too_many(count, duration, rate)) from None
-    times = table[0]
-    if engine == 'compiled':  # the kernel fills the table, the sample times first
+    if engine == 'compiled':  # the kernel sets the sample times too
         events, final = _run_compiled(plant, steps, t_end, rate, table, max_events)
-        return _result(params, table, events, final, encoder)
-    times[:] = np.arange(count, dtype=float)
-    times /= rate
-    times += t0
-    final = _fill(plant, steps, table, t_end, max_events, uniform=True)
-    return _result(params, table, tuple(plant.events), final, encoder)
+    else:
+        times = table[0]
+        times[:] = np.arange(count, dtype=float)
+        times /= rate
+        times += t0
+        events, final = _run(plant, steps, t_end, table, max_events, uniform=True)
+    return _result(params, table, events, final, encoder)
 
 
 def simulate_at(
@@ -202,39 +203,23 @@ def simulate_at(
     table = np.empty((5, grid.size))
     table[0] = grid
     t_end = float(grid[-1]) if grid.size else t0
-    final = _fill(plant, steps, table, t_end, max_events, uniform=False)
-    return _result(params, table, tuple(plant.events), final, encoder)
+    events, final = _run(plant, steps, t_end, table, max_events, uniform=False)
+    return _result(params, table, events, final, encoder)
 
 
-def _fill(plant: Plant, steps: list[tuple[float, float]], table: FloatArray, t_end: float,
-          max_events: int, uniform: bool) -> PlantState:
-    """Run ``plant`` through the schedule to ``t_end``, filling rows 1-4 (θi, θm, θm', θo) of
-    ``table`` at the times of row 0; the final state."""
-    times = table[0]
-    columns = dict(zip(('input', 'motor', 'velocity', 'load'), table[1:], strict=True))
-    done = 0
-    index = 0
-    while True:
-        t_input = steps[index][0] if index < len(steps) else math.inf
-        boundary = min(t_input, plant.next_event_time)
-        upto = int(np.searchsorted(times, boundary, side='left'))
-        if upto > done:
-            plant.sample_into(
-                times[done:upto], columns['motor'][done:upto], columns['velocity'][done:upto],
-                columns['load'][done:upto], uniform=uniform)
-            columns['input'][done:upto] = plant.input_angle
-            done = upto
-        if boundary > t_end:
-            break
-        if t_input <= plant.next_event_time:
-            plant.advance(t_input)
-            plant.set_input(steps[index][1])
-            index += 1
-        else:
-            plant.advance(plant.next_event_time)
-        if len(plant.events) > max_events:
-            raise RuntimeError(_too_many_events(plant.time, plant.params, max_events))
-    return plant.advance(t_end)
+def _run(plant: Plant, steps: list[tuple[float, float]], t_end: float, table: FloatArray,
+         max_events: int, uniform: bool) -> tuple[tuple[Event, ...], PlantState]:
+    """``kernel.run_schedule`` as plain Python from the plant's state through the schedule to
+    ``t_end``, filling rows 1-4 (θi, θm, θm', θo) of ``table`` at the times of row 0; the
+    events (the plant's own first) and the final state."""
+    state = plant.machine_state()
+    rows: list[tuple[float, ...]] = []
+    counts: list[float] = [0, 0, max(1, max_events - len(plant.events))]
+    final = [0.0, 0.0]
+    status = kernel.run_schedule(
+        kernel.param_vector(plant.params), state, [t for t, _ in steps],
+        [v for _, v in steps], t_end, uniform, 0.0, table, rows, counts, final)
+    return _finish(plant, status, state, rows, final, t_end, max_events)
 
 
 def _result(params: PlantParams, table: FloatArray, events: tuple[Event, ...],
@@ -250,73 +235,45 @@ def _run_compiled(
         plant: Plant, steps: list[tuple[float, float]], t_end: float, rate: float,
         table: FloatArray, max_events: int,
 ) -> tuple[tuple[Event, ...], PlantState]:
-    """The loop of ``simulate`` by kernel.py, from the plant's initial state, into ``table``
-    (rows t, θi, θm, θm', θo); the events (the plant's own first) and the final state."""
+    """``_run`` by the compiled ``kernel.run_schedule`` on the grid of ``rate`` [Hz], which it
+    writes into row 0; its event table grows by re-running from the start when it fills up, up
+    to the event budget."""
     run = kernel.compiled_simulation()
-    p = plant.params
-    params = np.array([p.velocity_constant, p.motor_time_constant, p.coulomb_friction,
-                       p.backlash_half_width, p.dead_band])
-    initial = _kernel_state(plant)
+    params = np.array(kernel.param_vector(plant.params))
+    initial = np.array(plant.machine_state())
     step_times = np.array([t for t, _ in steps], dtype=float)
     step_values = np.array([v for _, v in steps], dtype=float)
-    budget = max(1, max_events - len(plant.events))  # (the table holds the kernel's events)
+    budget = max(1, max_events - len(plant.events))
     room = min(_KERNEL_EVENT_ROOM + 4 * len(steps), budget)
     while True:
         state = initial.copy()
         events = np.empty((room, kernel.EVENT_FIELDS))
-        counts = np.zeros(2, dtype=np.int64)
+        counts = np.array([0, 0, room], dtype=np.int64)
         final = np.empty(2)
-        status = run(params, state, step_times, step_values, t_end, rate, table, events,
-                     counts, final)
-        if status == kernel.FULL:
-            if room >= budget:
-                raise RuntimeError(_too_many_events(
-                    float(state[kernel.TIME]), plant.params, max_events))
-            room = min(room * 8, budget)
-            continue
-        if status == kernel.CASCADE:
-            raise RuntimeError(f'event cascade at t = {float(state[kernel.TIME])!r}: kernel '
-                               f'state {state.tolist()!r}')
-        break
-    log = list(plant.events)
-    for time, code, theta, omega, load, value, direction, side in (
-            events[:int(counts[kernel.N_EVENTS])].tolist()):
-        log.append(Event(time, kernel.EVENT_KINDS[int(code)], PlantState(
-            time, theta, omega, load, value, motor_mode(direction), side_coupling(side))))
-    side = float(state[kernel.SIDE])
-    theta, omega = float(final[0]), float(final[1])
-    load = theta - side * p.backlash_half_width if side else float(state[kernel.LOAD])
-    return tuple(log), PlantState(
-        t_end, theta, omega, load, float(state[kernel.INPUT]),
-        motor_mode(float(state[kernel.DIRECTION])), side_coupling(side))
+        status = run(params, state, step_times, step_values, t_end, True, rate, table,
+                     events, counts, final)
+        if status != kernel.FULL or room >= budget:
+            break
+        room = min(room * 8, budget)
+    rows = events[:int(counts[kernel.N_EVENTS])].tolist()
+    return _finish(plant, status, state.tolist(), rows, final.tolist(), t_end, max_events)
 
 
-def _kernel_state(plant: Plant) -> FloatArray:
-    """The plant's hybrid state as kernel.py's state vector."""
-    piece, load, side = plant.hybrid_state()
-    state = np.zeros(kernel.STATE_SIZE)
-    state[kernel.TIME], state[kernel.INPUT] = plant.time, plant.input_angle
-    state[kernel.LOAD], state[kernel.SIDE] = load, side
-    state[kernel.T0], state[kernel.THETA0] = piece.t0, piece.theta0
-    state[kernel.OMEGA0], state[kernel.DIRECTION] = piece.omega0, piece.direction
-    state[kernel.KIND] = kernel.STUCK_PIECE
-    state[kernel.EVENT_TAU], state[kernel.EVENT_CODE] = math.inf, kernel.NO_EVENT
-    if isinstance(piece, GapPiece):
-        state[kernel.KIND] = kernel.GAP_PIECE
-        state[kernel.COEF_A] = piece.time_constant
-        state[kernel.COEF_B] = piece.terminal_velocity
-        state[kernel.COEF_C] = piece.contact_distance
-    elif isinstance(piece, ContactPiece):
-        state[kernel.KIND] = kernel.CONTACT_PIECE
-        state[kernel.COEF_A] = piece.velocity_constant
-        state[kernel.COEF_B] = piece.time_constant
-        state[kernel.COEF_C] = piece.equilibrium
-    if piece.event_kind:
-        state[kernel.EVENT_TAU] = piece.event_tau
-        state[kernel.EVENT_CODE] = (
-            kernel.VELOCITY_ZERO_CODE if piece.event_kind == VELOCITY_ZERO
-            else kernel.CONTACT_CODE)
-    return state
+def _finish(plant: Plant, status: int, state: list[float], rows: list[Any], final: list[float],
+            t_end: float, max_events: int) -> tuple[tuple[Event, ...], PlantState]:
+    """The events and final state of a run of ``kernel.run_schedule`` (RuntimeError if it
+    stopped: over the event budget, or a cascade)."""
+    if status == kernel.FULL:
+        raise RuntimeError(_too_many_events(state[kernel.TIME], plant.params, max_events))
+    if status == kernel.CASCADE:
+        raise RuntimeError(f'event cascade at t = {state[kernel.TIME]!r}: kernel state '
+                           f'{state!r}')
+    side = state[kernel.SIDE]
+    theta, omega = final
+    load = theta - side * plant.params.backlash_half_width if side else state[kernel.LOAD]
+    return tuple(plant.events) + tuple(event_from_row(row) for row in rows), PlantState(
+        t_end, theta, omega, load, state[kernel.INPUT], motor_mode(state[kernel.DIRECTION]),
+        side_coupling(side))
 
 
 def step_response(

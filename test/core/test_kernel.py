@@ -1,4 +1,5 @@
-"""The compiled engine (kernel.py) against the paper and against the Python engine (plant.py)."""
+"""kernel.py: the lazy contact location; the compiled build against the paper, a 60-digit oracle,
+a Plant advanced sample by sample, and the plain-Python build."""
 
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ from servo_backlash.core.simulate import (
 )
 
 EXTREMA = (EventKind.REVERSAL, EventKind.STICK)
+POSITIVE = st.floats(1e-3, 1e3)
 STATE_FIELDS = ('time', 'motor_angle', 'motor_velocity', 'load_angle', 'input_angle')
 COLUMNS = ('input_angle', 'motor_angle', 'motor_velocity', 'load_angle')
 
@@ -68,6 +70,71 @@ def assert_same_run(python: SimulationResult, compiled: SimulationResult) -> Non
             scale = 1.0 + float(np.max(np.abs(x)))
             extra = conditioning if name in ('motor_angle', 'load_angle') else 0.0
             assert float(np.max(np.abs(x - y))) <= 1e-12 * scale + extra, name
+
+
+def gap_state(t0: float, direction: int, speed: float, time_constant: float, terminal: float,
+              distance: float) -> list[float]:
+    """A state vector moving in the gap from θm = 0 at t0 with its contact not yet located."""
+    state = [0.0] * kernel.STATE_SIZE
+    state[kernel.TIME] = state[kernel.T0] = t0
+    state[kernel.KIND], state[kernel.DIRECTION] = kernel.GAP_PIECE, direction
+    state[kernel.OMEGA0] = direction * speed
+    state[kernel.COEF_A], state[kernel.COEF_B] = time_constant, terminal
+    state[kernel.COEF_C] = distance
+    state[kernel.EVENT_TAU], state[kernel.EVENT_CODE] = math.nan, kernel.UNLOCATED
+    return state
+
+
+@settings(max_examples=400, deadline=None)
+@given(direction=st.sampled_from([1, -1]), time_constant=POSITIVE,
+       speed=st.floats(0.0, 1e3), terminal=st.floats(-1e3, 1e3),
+       distance=st.floats(0.0, 10.0), t0=st.floats(-1e3, 1e3),
+       fraction=st.floats(0.0, 3.0))
+def test_has_event_by_equals_the_located_event(
+        direction: int, time_constant: float, speed: float, terminal: float, distance: float,
+        t0: float, fraction: float) -> None:
+    def piece() -> list[float]:
+        return gap_state(t0, direction, speed, time_constant, terminal, distance)
+
+    located = kernel.event_time(piece())
+    scale = located - t0 if math.isfinite(located) and located > t0 else time_constant
+    for horizon in (t0 + fraction * scale, located, math.nextafter(located, -math.inf)):
+        if not math.isfinite(horizon):
+            continue
+        assert kernel.has_event_by(piece(), horizon) == (located <= horizon), (
+            horizon, located)
+
+
+def test_a_contact_far_ahead_is_not_located_before_it_is_due() -> None:
+    state = gap_state(0.0, 1, 1.0, 1.0, 1.0, 1.5)
+    assert not kernel.has_event_by(state, 0.01)
+    assert state[kernel.EVENT_CODE] == kernel.UNLOCATED
+    assert kernel.has_event_by(state, 10.0)
+    assert state[kernel.EVENT_CODE] == kernel.CONTACT_CODE
+    assert abs(kernel.event_time(state) - 1.5) < 1e-15  # unit speed from the start: travel = τ
+
+
+def test_a_burst_of_short_steps_locates_the_contact_once(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A Plant commanded and advanced every 2 ms (a 500 Hz node fed a command a tick) through
+    a long gap crossing: each command starts a new gap piece, yet the root finding of the
+    contact runs only in the step that holds it."""
+    calls = []
+    locate = kernel.gap_next_event
+
+    def counted(*args: float) -> tuple[float, int]:
+        calls.append(args)
+        return locate(*args)
+
+    monkeypatch.setattr(kernel, 'gap_next_event', counted)
+    plant = Plant(PlantParams(4.0, 1.0, 0.0, 10.0))
+    steps = 0
+    while not any(e.kind is EventKind.CONTACT for e in plant.events):
+        plant.set_input(1.0)
+        steps += 1
+        plant.run_until(steps * 0.002)
+    assert steps > 100
+    assert len(calls) == 1
 
 
 def peak_start(params: PlantParams, phi: float) -> PlantState:
@@ -182,9 +249,10 @@ def test_samples_equal_the_plant_state_at_their_times(
         engine: str, params: PlantParams, start: PlantState, times: list[float],
         values: list[float], duration: float, rate: float) -> None:
     """Anchored sampling (both engines) against the closed forms at each sample's own time,
-    to 1e-12 of the motion in the run plus a few ulp of the values: once 5e-7 off at
-    t = 1.7e9 s (block offsets off by ulp(t)), 5e-12 in the slow gap and 1e-9 from rest
-    (cancellations), 2e-9 for the fast pieces at the epoch (Taylor step too long)."""
+    to 1e-12 of the motion in the run plus a few ulp of the values. The cases catch block
+    offsets taken as exact at t = 1.7e9 s (off by ulp(t): 5e-7), cancellations in the slow
+    gap (5e-12) and from rest (1e-9), and a Taylor step too long for fast pieces at the epoch
+    (2e-9)."""
     result = simulate(params, times, values, duration, rate, start, engine=engine)
     expected = plant_samples(params, start, times, values, result.t)
     for got, want in zip((result.motor_angle, result.motor_velocity, result.load_angle),
