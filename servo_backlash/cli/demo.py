@@ -22,7 +22,7 @@ import os
 from pathlib import Path
 import sys
 import time
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 from servo_backlash.cli.common import (
     bounded_float,
@@ -37,6 +37,9 @@ from servo_backlash.cli.main import CliError
 from servo_backlash.core.params import LIMITS, PlantParams
 from servo_backlash.nodes.domains import cycle_from, DOMAIN_COUNT, lease_domain_id
 from servo_backlash.nodes.parameters import PLANT_PARAMETERS
+
+if TYPE_CHECKING:
+    from servo_backlash.recording.analyze import RecordingAnalysis
 
 __all__ = ['register', 'command', 'DemoCase']
 
@@ -91,12 +94,12 @@ def register(subparsers: Any) -> None:
 
 @dataclass(frozen=True)
 class DemoCase:
-    """One run of the demo: its model, files and replay report."""
+    """One run of the demo: its model, files and replay analysis."""
 
     params: PlantParams
     recording: Path
     plot: Path
-    report: Any  # cli.analyze.ReplayReport
+    analysis: RecordingAnalysis
 
 
 def _node_args(args: argparse.Namespace, params: PlantParams) -> tuple[list[str], list[str]]:
@@ -133,8 +136,8 @@ class _AnalysisWatch:
             DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
 
     def _on_diagnostics(self, msg: Any) -> None:
-        for status in msg.status:
-            if not status.name.startswith('servo_analysis'):
+        for status in msg.status:  # named '<node name>: half cycles' (fully qualified)
+            if status.hardware_id != 'servo_analysis' and 'servo_analysis' not in status.name:
                 continue
             stamp = msg.header.stamp
             self.clock = max(self.clock, stamp.sec + stamp.nanosec * 1e-9)
@@ -163,8 +166,7 @@ def case_params(args: argparse.Namespace, ratio: float) -> PlantParams:
 
 
 def run_case(args: argparse.Namespace, ratio: float, run_dir: Path, domain_id: int) -> DemoCase:
-    from servo_backlash.cli.analyze import analyze_file, plot_report
-    from servo_backlash.cli.main import build_parser
+    from servo_backlash.cli.analyze import analyze_or_fail, plot_analysis
     from servo_backlash.nodes.commander import Commander, NoSubscriber
     from servo_backlash.nodes.launch import NodeProcess, ros_environment
 
@@ -181,8 +183,8 @@ def run_case(args: argparse.Namespace, ratio: float, run_dir: Path, domain_id: i
                                   str(run_dir / f'{name}_analysis.log')) as analysis, \
             Commander(use_sim_time=not args.real_time, domain_id=domain_id) as commander:
         try:
-            commander.wait_for_subscriber(
-                args.timeout, count=2, alive=lambda: plant.running() and analysis.running())
+            commander.wait_for_plant(args.timeout, also=('servo_analysis',),
+                                     alive=lambda: plant.running() and analysis.running())
         except NoSubscriber as error:
             for node, process in (('plant', plant), ('analysis', analysis)):
                 if not process.running():
@@ -196,11 +198,12 @@ def run_case(args: argparse.Namespace, ratio: float, run_dir: Path, domain_id: i
             watch.close()
         if analysis.stop() != 0:
             raise CliError(f'the analysis node failed; see {run_dir / (name + "_analysis.log")}')
-    parsed = build_parser().parse_args(['analyze', str(recording), '--quiet'])
-    report = analyze_file(parsed)
+    from servo_backlash.recording.analyze import AnalyzeOptions
+
+    replayed = analyze_or_fail(recording, AnalyzeOptions())
     plot = run_dir / f'{name}.png'
-    plot_report(report, plot)
-    return DemoCase(params, recording, plot, report)
+    plot_analysis(replayed, plot)
+    return DemoCase(params, recording, plot, replayed)
 
 
 def _run_step(args: argparse.Namespace, commander: Any, watch: _AnalysisWatch, plant: Any,
@@ -266,10 +269,10 @@ def run_demo(args: argparse.Namespace, domain_id: int) -> int:
     for case in cases:
         print(f'\n=== K = {case.params.velocity_constant:g}, C/alpha = '
               f'{case.params.friction_ratio:g} (recording {case.recording})')
-        print_table(case.report.doc)
+        print_table(case.analysis.document())
     comparison = run_dir / 'comparison.png'
     from servo_backlash.plotting.demo import plot_comparison
-    plot_comparison(comparison, [(c.params, c.report) for c in cases], args.step)
+    plot_comparison(comparison, [(c.params, c.analysis) for c in cases], args.step)
     print('\nWhat it shows: backlash alone lets the servo ring (each half cycle keeps most of '
           'its amplitude); Coulomb friction damps it and stops it inside the dead band C/K.')
     print(f'\nfiles in {run_dir}:')

@@ -74,9 +74,9 @@ def _print_text(doc: dict[str, Any]) -> None:
         print(f"  amplitude = {c['amplitude']:.9f} rad  T/2 = {c['half_period']:.9f} s  {kind}")
     if not doc['exact_limit_cycles']:
         print('  none')
-    print(f"{'n':>8} {'M':>14} {'omega_r [rad/s]':>16}")
-    for p in doc['peaks']:
-        print(f"{p['n']:8.4f} {p['M']:14.6g} {p['omega_r']:16.9f}")
+    print(f"{'n':>19} {'M':>16} {'omega_r [rad/s]':>16}")
+    for p in doc['peaks']:  # n exactly as used, M and omega_r to 10 significant digits
+        print(f"{repr(p['n']):>19} {p['M']:16.10g} {p['omega_r']:16.10g}")
 
 
 def command(

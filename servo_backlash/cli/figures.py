@@ -24,13 +24,24 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(handler=lambda args: command(args.out))
 
 
+def _blocker(out: Path) -> Path | None:
+    """The first of ``out`` and its parents that exists and is not a directory."""
+    for candidate in (out, *out.parents):
+        if candidate.exists() or candidate.is_symlink():
+            return None if candidate.is_dir() else candidate
+    return None
+
+
 def command(out: Path) -> int:
+    blocker = _blocker(out)
+    if blocker == out:
+        raise CliError(f'--out {out} exists and is not a directory')
+    if blocker is not None:
+        raise CliError(f'--out {out}: {blocker} is a file, not a directory')
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise CliError(f'cannot create {out}: {error.strerror}') from None
-    if not out.is_dir():
-        raise CliError(f'{out} is not a directory')
     from servo_backlash.plotting.paper_figures import plot_panel
 
     for panel in all_figures():

@@ -1,7 +1,14 @@
-"""``servo-backlash simulate``: the exact step response, its extrema and half cycles."""
+"""``servo-backlash simulate``: the exact step response, its extrema and half cycles.
+
+With ``--encoder-resolution`` / ``--position-noise`` / ``--seed`` the CSV's motor and load
+angle columns are encoder readings (``core.sensor.Encoder``: white Gaussian noise, then
+rounding to the nearest count of a fixed zero, motor and load independently); the velocity
+column, the extrema and the half cycles stay exact.
+"""
 
 from __future__ import annotations
 
+import argparse
 import csv
 from pathlib import Path
 from typing import Any
@@ -21,6 +28,7 @@ from servo_backlash.cli.main import CliError
 from servo_backlash.core.halfcycles import half_cycles_from_events
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import MotorMode
+from servo_backlash.core.sensor import Encoder
 from servo_backlash.core.simulate import ENGINES, MAX_EVENTS, SimulationResult, step_response
 
 __all__ = ['register', 'command', 'summary']
@@ -41,6 +49,16 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--output', type=Path, metavar='FILE.csv',
                         help='write the samples t, θi, θm, θm\', θo as CSV (never overwrites)')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
+    sensor = parser.add_argument_group(
+        'encoder (the --output angle columns; default exact)')
+    sensor.add_argument('--encoder-resolution', type=nonnegative_float, default=0.0,
+                        metavar='RAD', help='rad per count (0: not quantised; a 12-bit '
+                        'encoder: 0.00153398)')
+    sensor.add_argument('--position-noise', type=nonnegative_float, default=0.0,
+                        metavar='SIGMA', help='σ [rad] of white Gaussian noise, added before '
+                        'the quantisation')
+    sensor.add_argument('--seed', type=seed_int, default=0,
+                        help='noise seed (the same seed gives the same readings; default 0)')
     parser.add_argument(
         '--engine', choices=ENGINES, default='python',
         help="'compiled': the numba kernel, faster on long runs; its first use compiles for "
@@ -51,7 +69,19 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(handler=lambda args: command(
         plant_params_from_args(args), step=args.step, duration=args.duration, rate=args.rate,
         output=args.output, as_json=args.json, engine=args.engine,
-        max_events=args.max_events))
+        max_events=args.max_events, encoder=Encoder(
+            args.encoder_resolution, args.position_noise, args.seed)))
+
+
+def seed_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected an integer >= 0, got {text!r}') from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'expected an integer >= 0, got {text!r}')
+    return value
 
 
 def summary(result: SimulationResult) -> dict[str, Any]:
@@ -104,11 +134,15 @@ def _print_table(doc: dict[str, Any]) -> None:
 def command(
         params: PlantParams, *, step: float, duration: float, rate: float,
         output: Path | None = None, as_json: bool = False, engine: str = 'python',
-        max_events: int = MAX_EVENTS) -> int:
+        max_events: int = MAX_EVENTS, encoder: Encoder | None = None) -> int:
+    if output is not None and output.is_dir():
+        raise CliError(f'--output {output} is a directory; give a file name, e.g. '
+                       f'{output / "samples.csv"}')
     refuse_existing(output)
     try:
         result = step_response(params, step, duration, rate, engine=engine,
-                               max_events=max_events)
+                               max_events=max_events,
+                               encoder=None if encoder is None or encoder.exact else encoder)
     except (RuntimeError, MemoryError) as error:  # no working numba for --engine compiled;
         # an event cascade; over the event budget; a grid too large for memory
         raise CliError(str(error)) from None

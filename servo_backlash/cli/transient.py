@@ -47,8 +47,14 @@ def transient(params: PlantParams, phis: Sequence[float]) -> list[dict[str, Any]
     return rows
 
 
-def _cell(value: float | None) -> str:
-    return f'{value:12.9f}' if value is not None else f"{'-':>12}"
+def _cell(value: float | None, width: int = 12, decimals: int = 9) -> str:
+    """Fixed point where that fits and shows the value, else ``width - 3`` significant
+    digits (1e+300, 1e-150); '-' for None."""
+    if value is None:
+        return f"{'-':>{width}}"
+    if value == 0.0 or 10.0 ** -(decimals - 3) <= abs(value) < 10.0 ** (width - decimals - 2):
+        return f'{value:{width}.{decimals}f}'
+    return f'{value:{width}.{width - 3}g}'
 
 
 def command(params: PlantParams, *, phis: Sequence[float], as_json: bool = False) -> int:
@@ -61,6 +67,6 @@ def command(params: PlantParams, *, phis: Sequence[float], as_json: bool = False
         return 0
     print(f"{'phi':>10} {'Delta':>12} {'t2 [s]':>12} {'t3 [s]':>12} {'T/2 [s]':>12}  outcome")
     for r in rows:
-        print(f"{r['phi']:10.5f} {_cell(r['decrement'])} {_cell(r['t2'])} {_cell(r['t3'])} "
-              f"{_cell(r['half_period'])}  {r['outcome']}")
+        print(f"{_cell(r['phi'], 10, 5)} {_cell(r['decrement'])} {_cell(r['t2'])} "
+              f"{_cell(r['t3'])} {_cell(r['half_period'])}  {r['outcome']}")
     return 0

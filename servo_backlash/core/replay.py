@@ -12,7 +12,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+import inspect
 import math
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -23,7 +25,7 @@ from servo_backlash.core.plant import Event
 
 __all__ = [
     'ReplayAnalysis', 'LimitCycleSummary', 'RestSummary', 'analyze_samples', 'analyze_events',
-    'summarize',
+    'summarize', 'detector_supports', 'sample_analysis', 'SampleAnalysis',
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -113,12 +115,58 @@ def _shift(analysed: AnalysedHalfCycle, offset: float) -> AnalysedHalfCycle:
         m, t_start=m.t_start + offset, t_end=m.t_end + offset))
 
 
+def detector_supports(*names: str) -> bool:
+    """Whether HalfCycleAnalyzer takes the keyword arguments ``names`` (noise_level,
+    observe: the noise-aware sample detector)."""
+    parameters = inspect.signature(HalfCycleAnalyzer).parameters
+    return all(name in parameters for name in names)
+
+
+@dataclass(frozen=True)
+class SampleAnalysis:
+    """Half cycles from samples and the noise the detector worked with.
+
+    Attributes:
+        half_cycles: in order.
+        noise_sigma: σ [rad] of the position noise (given or estimated); NaN if unknown.
+        noise_quantum: the count q [rad] found in the data (0: not quantised); NaN if unknown.
+    """
+
+    half_cycles: tuple[AnalysedHalfCycle, ...]
+    noise_sigma: float
+    noise_quantum: float
+
+
 def analyze_samples(
         params: PlantParams, time: FloatArray, motor_angle: FloatArray, load_angle: FloatArray,
         motor_velocity: FloatArray | None, input_time: FloatArray, input_value: FloatArray,
-        initial_input: float = 0.0) -> list[AnalysedHalfCycle]:
-    """Half cycles from samples; input changes take effect at their (log) times."""
-    analyzer = HalfCycleAnalyzer(params, initial_input)
+        initial_input: float = 0.0, noise_level: float | None = None,
+        observe: str = 'motor') -> list[AnalysedHalfCycle]:
+    """Half cycles from samples (``sample_analysis``'s, as a list)."""
+    return list(sample_analysis(
+        params, time, motor_angle, load_angle, motor_velocity, input_time, input_value,
+        initial_input, noise_level, observe).half_cycles)
+
+
+def sample_analysis(
+        params: PlantParams, time: FloatArray, motor_angle: FloatArray, load_angle: FloatArray,
+        motor_velocity: FloatArray | None, input_time: FloatArray, input_value: FloatArray,
+        initial_input: float = 0.0, noise_level: float | None = None,
+        observe: str = 'motor') -> SampleAnalysis:
+    """Half cycles from samples; input changes take effect at their times [s].
+
+    ``noise_level`` [rad] (None: estimated by the detector) and ``observe`` ('motor', or
+    'load' when only θo is valid) go to a detector that takes them; without such a detector
+    a given ``noise_level`` is ignored and ``observe='load'`` is a ValueError.
+    """
+    factory: Any = HalfCycleAnalyzer  # the keywords below exist in the noise-aware detector
+    if detector_supports('noise_level', 'observe'):
+        analyzer = factory(params, initial_input, noise_level=noise_level, observe=observe)
+    elif observe != 'motor':
+        raise ValueError('the sample detector here needs the motor angle; this recording '
+                         'has only the load angle')
+    else:
+        analyzer = factory(params, initial_input)
     found = []
     k_input = 0
     velocity = motor_velocity if motor_velocity is not None and not np.all(
@@ -136,7 +184,13 @@ def analyze_samples(
             v if v is not None and math.isfinite(v) else None)
         if analysed is not None:
             found.append(analysed)
-    return found
+    flush = getattr(analyzer, 'flush', None)
+    if flush is not None:
+        found.extend(flush())
+    noise = getattr(analyzer, 'noise', None)
+    return SampleAnalysis(
+        tuple(found), math.nan if noise is None else float(noise.sigma),
+        math.nan if noise is None else float(noise.quantum))
 
 
 def summarize(

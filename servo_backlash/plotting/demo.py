@@ -4,17 +4,21 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from servo_backlash.core.params import PlantParams
 
+if TYPE_CHECKING:
+    from servo_backlash.recording.analyze import RecordingAnalysis
+
 __all__ = ['plot_comparison']
 
 
 def plot_comparison(
-        path: Path, cases: Sequence[tuple[PlantParams, Any]], step: float) -> None:
+        path: Path, cases: Sequence[tuple[PlantParams, RecordingAnalysis]],
+        step: float) -> None:
     """θo(t) of every case (top) and its measured Δ with the eq. (28) value (bottom)."""
     import matplotlib
 
@@ -25,15 +29,16 @@ def plot_comparison(
     figure, (top, bottom) = plt.subplots(2, 1, figsize=(9.0, 7.0), dpi=110)
     try:
         after_step = 0.0
-        for params, report in cases:
+        for params, analysis in cases:
             label = f'C/α = {params.friction_ratio:g}'
-            series = report.series
-            start = float(report.input_time[-1]) if report.input_time.size else 0.0
-            top.plot(report.time - start, series.load_angle, linewidth=1.2,
-                     label=f'θo, {label}')
-            if report.time.size:
-                after_step = max(after_step, float(report.time[-1]) - start)
-            cycles = report.analysis.half_cycles
+            rec = analysis.recording
+            start = float(rec.input_time[-1]) if rec.input_time.size else 0.0
+            if rec.load_angle is not None:
+                top.plot(rec.time - start, rec.load_angle, linewidth=1.2,
+                         label=f'θo, {label}')
+            if rec.time.size:
+                after_step = max(after_step, float(rec.time[-1]) - start)
+            cycles = analysis.half_cycles
             index = np.arange(1, len(cycles) + 1)
             line = bottom.plot(index, [c.measured.decrement for c in cycles], 'o',
                                label=f'Δ measured, {label}')[0]

@@ -13,7 +13,7 @@ from servo_backlash.core.online import AnalysedHalfCycle
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.transient import half_cycle
 
-__all__ = ['plot_replay', 'eq28_curves']
+__all__ = ['plot_replay', 'eq28_curves', 'plot_formats']
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -40,11 +40,14 @@ def plot_formats() -> frozenset[str]:
 
 
 def plot_replay(
-        path: Path, params: PlantParams, time: FloatArray, motor_angle: FloatArray,
-        load_angle: FloatArray, input_time: FloatArray, input_value: FloatArray,
-        half_cycles: Sequence[AnalysedHalfCycle], title: str) -> None:
+        path: Path, params: PlantParams, time: FloatArray, motor_angle: FloatArray | None,
+        load_angle: FloatArray | None, input_time: FloatArray, input_value: FloatArray,
+        half_cycles: Sequence[AnalysedHalfCycle], title: str,
+        initial_input: float | None = None) -> None:
     """Write the replay figure to ``path`` (110 dpi; the format from its suffix, see
-    ``plot_formats``)."""
+    ``plot_formats``). θi is drawn as steps: ``initial_input`` (if given) from the first
+    sample, then each ``input_value`` from its ``input_time``; an angle given as None (not
+    recorded) is left out."""
     import matplotlib
 
     matplotlib.use('Agg')
@@ -56,12 +59,14 @@ def plot_replay(
     dec_axes = figure.add_subplot(grid[1, 0])
     per_axes = figure.add_subplot(grid[1, 1])
     try:
-        if input_time.size:
-            end = max(float(time[-1]) if time.size else 0.0, float(input_time[-1]))
-            angles.step(np.append(input_time, end), np.append(input_value, input_value[-1]),
-                        where='post', color='0.4', linewidth=1.0, label='θi (input)')
-        angles.plot(time, motor_angle, linewidth=1.2, label='θm (motor)')
-        angles.plot(time, load_angle, linewidth=1.2, label='θo (load)')
+        steps_t, steps_v = _input_steps(time, input_time, input_value, initial_input)
+        if steps_t.size:
+            angles.step(steps_t, steps_v, where='post', color='0.4', linewidth=1.0,
+                        label='θi (input)')
+        for angle, label, color in ((motor_angle, 'θm (motor)', 'C0'),
+                                    (load_angle, 'θo (load)', 'C1')):
+            if angle is not None:
+                angles.plot(time, angle, linewidth=1.2, label=label, color=color)
         for cycle in half_cycles:
             angles.axvline(cycle.measured.t_start, color='0.75', linewidth=0.7, linestyle=':')
         angles.set_xlabel('t [s]')
@@ -97,3 +102,17 @@ def plot_replay(
         figure.savefig(path)
     finally:
         plt.close(figure)
+
+
+def _input_steps(time: FloatArray, input_time: FloatArray, input_value: FloatArray,
+                 initial_input: float | None) -> tuple[FloatArray, FloatArray]:
+    """The θi step trace (instants, values), held to the last sample."""
+    steps_t, steps_v = list(input_time.tolist()), list(input_value.tolist())
+    if initial_input is not None and time.size and (
+            not steps_t or float(time[0]) < steps_t[0]):
+        steps_t.insert(0, float(time[0]))
+        steps_v.insert(0, initial_input)
+    if not steps_t:
+        return np.empty(0), np.empty(0)
+    end = max(float(time[-1]) if time.size else steps_t[-1], steps_t[-1])
+    return np.array([*steps_t, end]), np.array([*steps_v, steps_v[-1]])

@@ -1,4 +1,5 @@
-"""Minimal CDR decoding of std_msgs/Float64 and sensor_msgs/JointState, vectorised.
+"""Minimal CDR decoding of std_msgs/Float64 and sensor_msgs/JointState (vectorised) and of
+diagnostic_msgs/DiagnosticStatus (one message at a time).
 
 A serialized ROS 2 message is a 4-byte encapsulation header (``00 01`` little-endian CDR,
 ``00 00`` big-endian, then 2 option bytes) and the fields in order, each aligned to its own
@@ -25,7 +26,7 @@ from numpy.typing import NDArray
 from servo_backlash.recording.errors import RecordingError
 
 __all__ = ['JointLayout', 'joint_layout', 'decode_float64', 'decode_joint_states',
-           'JointBatch', 'record_fields', 'rows']
+           'JointBatch', 'record_fields', 'rows', 'decode_status']
 
 Int64Array = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
@@ -218,3 +219,41 @@ def _columns(layout: JointLayout, joint_names: Sequence[str], what: str) -> list
         raise RecordingError(f'{what}: JointState has {len(layout.names)} names but '
                              f'{layout.position_count} positions')
     return columns
+
+
+def decode_status(data: bytes, what: str) -> tuple[str, dict[str, str]]:
+    """(name, values as key -> value) of one serialized diagnostic_msgs/DiagnosticStatus.
+
+    The fields are ``byte level, string name, string message, string hardware_id,
+    KeyValue[] values`` with ``KeyValue{string key, string value}``.
+    """
+    if len(data) < 4 or data[0] != 0 or data[1] > 1:
+        raise RecordingError(f'{what}: not little- or big-endian CDR')
+    u32 = struct.Struct('<I' if data[1] == 1 else '>I')
+    position = 5  # the header (4) and the level byte
+
+    def take_string() -> str:
+        nonlocal position
+        position = (position - 4 + 3) // 4 * 4 + 4
+        (length,) = u32.unpack_from(data, position)
+        position += 4
+        if length == 0 or position + length > len(data):
+            raise RecordingError(f'{what}: malformed DiagnosticStatus CDR')
+        text = bytes(data[position:position + length - 1]).decode()
+        position += length
+        return text
+
+    try:
+        name = take_string()
+        take_string()  # message
+        take_string()  # hardware_id
+        position = (position - 4 + 3) // 4 * 4 + 4
+        (count,) = u32.unpack_from(data, position)
+        position += 4
+        values: dict[str, str] = {}
+        for _ in range(count):
+            key = take_string()
+            values[key] = take_string()
+    except (struct.error, UnicodeDecodeError) as error:
+        raise RecordingError(f'{what}: malformed DiagnosticStatus CDR ({error})') from None
+    return name, values

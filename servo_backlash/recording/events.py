@@ -9,7 +9,7 @@ live messages, the replay command for recorded ones).
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 import os
 from typing import Any
@@ -19,7 +19,7 @@ from servo_backlash.core.plant import Coupling, Event, EventKind, MotorMode, Pla
 
 __all__ = [
     'event_from_values', 'description_from_values', 'PlantDescription', 'RecordedEvents',
-    'read_events',
+    'read_events', 'events_from_records',
 ]
 
 
@@ -40,14 +40,17 @@ class PlantDescription:
     params: PlantParams
     time_origin_ns: int
     parameter_set: int
+    input_limit: float | None = None  # [rad] the largest |θi| the plant takes, if stated
 
 
 def description_from_values(values: Mapping[str, str]) -> PlantDescription:
     params = PlantParams(
         float(values['velocity_constant']), float(values['motor_time_constant']),
         float(values['coulomb_friction']), float(values['backlash_half_width']))
+    limit = values.get('input_limit')
     return PlantDescription(
-        params, int(values['time_origin_ns']), int(values['parameter_set']))
+        params, int(values['time_origin_ns']), int(values['parameter_set']),
+        None if limit is None else float(limit))
 
 
 @dataclass(frozen=True)
@@ -99,3 +102,28 @@ def read_events(
     except Exception:  # noqa: BLE001 - any damage ends the stream; what was read stays
         truncated = True
     return RecordedEvents(tuple(events), tuple(descriptions), truncated)
+
+
+def events_from_records(
+        events: Sequence[tuple[int, bytes]], descriptions: Sequence[tuple[int, bytes]],
+) -> RecordedEvents:
+    """The events and descriptions of raw DiagnosticStatus records (log time [ns], CDR),
+    as ``read_series(..., statuses=True)`` keeps them; a record that does not decode is
+    skipped and marks the result truncated."""
+    from servo_backlash.recording.cdr import decode_status
+    from servo_backlash.recording.errors import RecordingError
+
+    truncated = False
+    found: list[tuple[int, Event]] = []
+    described: list[tuple[int, PlantDescription]] = []
+    for records, into_events in ((events, True), (descriptions, False)):
+        for log_ns, data in records:
+            try:
+                name, values = decode_status(data, 'DiagnosticStatus')
+                if into_events:
+                    found.append((log_ns, event_from_values(name, values)))
+                else:
+                    described.append((log_ns, description_from_values(values)))
+            except (RecordingError, KeyError, ValueError):
+                truncated = True
+    return RecordedEvents(tuple(found), tuple(described), truncated)

@@ -12,6 +12,11 @@ typed topic is a RecordingError listing what the file holds. ``motor_topic`` wit
 ``load_topic`` (std_msgs/Float64 each) replace the JointState source; their samples are
 paired in log-time order (the longer one is cut) and ``sample_time`` is NaN.
 
+Joints: ``joint_names`` is (motor, load); a None entry is a joint the file does not hold
+(its angles are NaN). With ``statuses=True`` the raw CDR of every
+diagnostic_msgs/DiagnosticStatus message (the plant's events and description) is kept per
+topic in ``status_records``, so one pass serves the events too.
+
 Damaged files are read as far as they are readable (see mcap_scan) and give
 ``truncated=True``; a file that is not MCAP raises RecordingError.
 """
@@ -19,7 +24,7 @@ Damaged files are read as far as they are readable (see mcap_scan) and give
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import os
 from pathlib import Path
 from typing import Any
@@ -36,6 +41,7 @@ __all__ = ['ReplaySeries', 'read_series', 'resolve_topic', 'JOINT_STATE', 'FLOAT
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 FLOAT64 = 'std_msgs/msg/Float64'
+STATUS = 'diagnostic_msgs/msg/DiagnosticStatus'
 FloatArray = NDArray[np.float64]
 Int64Array = NDArray[np.int64]
 
@@ -63,6 +69,8 @@ class ReplaySeries:
         metadata: the file's Metadata records, by name.
         truncated: the file was not finished or is damaged; what was readable is here.
         problems: why it counts as truncated.
+        status_records: per DiagnosticStatus topic, (log time [ns], CDR bytes) of each
+            message in file order (only with ``statuses=True``).
     """
 
     path: str
@@ -84,6 +92,8 @@ class ReplaySeries:
     metadata: Mapping[str, Mapping[str, str]]
     truncated: bool
     problems: tuple[str, ...]
+    status_records: Mapping[str, tuple[tuple[int, bytes], ...]] = field(
+        default_factory=dict)
 
 
 class _Parts:
@@ -98,15 +108,28 @@ class _Parts:
 
 
 class _Sink:
-    def __init__(self, joint_names: Sequence[str], want_joints: bool) -> None:
-        self.joint_names = tuple(joint_names)
+    def __init__(self, joint_names: Sequence[str | None], want_joints: bool,
+                 statuses: bool = False) -> None:
+        self.joint_names = tuple(name for name in joint_names if name is not None)
+        self.columns = [k for k, name in enumerate(joint_names) if name is not None]
         self.want_joints = want_joints
+        self.statuses = statuses
         self.parts: dict[str, _Parts] = {}
+        self.status: dict[str, list[tuple[int, bytes]]] = {}
 
     def __call__(self, info: ChannelInfo, buffer: NDArray[np.uint8],
                  offsets: Int64Array) -> None:
         msgtype = _msgtype(info)
-        if info.message_encoding != 'cdr' or msgtype not in (JOINT_STATE, FLOAT64):
+        if info.message_encoding != 'cdr':
+            return
+        if msgtype == STATUS and self.statuses:
+            log_ns, starts, sizes = record_fields(buffer, offsets)
+            kept = self.status.setdefault(info.topic, [])
+            for when, first, size in zip(log_ns.tolist(), starts.tolist(), sizes.tolist(),
+                                         strict=True):
+                kept.append((int(when), buffer[first:first + size].tobytes()))
+            return
+        if msgtype not in (JOINT_STATE, FLOAT64):
             return
         if msgtype == JOINT_STATE and not self.want_joints:
             return
@@ -121,12 +144,20 @@ class _Sink:
                 batch = decode_joint_states(buffer, starts, sizes, self.joint_names,
                                             info.topic)
                 parts.stamp_ns.append(batch.stamp_ns)
-                parts.values.append(batch.position)
-                parts.velocity.append(batch.velocity)
+                parts.values.append(self._widen(batch.position))
+                parts.velocity.append(self._widen(batch.velocity))
         except RecordingError as error:
             parts.error = error
             return
         parts.log_ns.append(log_ns)
+
+    def _widen(self, values: FloatArray) -> FloatArray:
+        """(messages, 2) motor/load columns, NaN for a joint not recorded."""
+        if len(self.columns) == 2:
+            return values
+        out = np.full((values.shape[0], 2), np.nan)
+        out[:, self.columns] = values
+        return out
 
 
 def _msgtype(info: ChannelInfo) -> str:
@@ -206,25 +237,28 @@ def read_series(
     path: str | os.PathLike[str],
     *,
     joint_topic: str | None = None,
-    joint_names: Sequence[str] = ('motor', 'load'),
+    joint_names: Sequence[str | None] = ('motor', 'load'),
     motor_topic: str | None = None,
     load_topic: str | None = None,
     input_topic: str | None = None,
     start: float | None = None,
     end: float | None = None,
     progress: Progress | None = None,
+    statuses: bool = False,
 ) -> ReplaySeries:
     """Read the motor and load angles and the input of one MCAP recording.
 
-    ``joint_names``: the (motor, load) joint names in the JointState. ``progress(done,
+    ``joint_names``: the (motor, load) joint names in the JointState (None: not
+    recorded). ``progress(done,
     total)`` is called with byte counts as the file is read.
     """
-    if len(joint_names) != 2:
-        raise ValueError(f'joint_names must be (motor, load), got {joint_names!r}')
+    if len(joint_names) != 2 or all(name is None for name in joint_names):
+        raise ValueError(f'joint_names must be (motor, load), at least one named, got '
+                         f'{tuple(joint_names)!r}')
     separate = motor_topic is not None or load_topic is not None
     if separate and (motor_topic is None or load_topic is None or joint_topic is not None):
         raise ValueError('give motor_topic and load_topic together, without joint_topic')
-    sink = _Sink(joint_names, want_joints=not separate)
+    sink = _Sink(joint_names, want_joints=not separate, statuses=statuses)
     result = scan(path, sink, progress)
     present = {info.topic: _msgtype(info) for info in result.channels.values()}
     origin = result.first_log_ns or 0
@@ -257,7 +291,8 @@ def read_series(
         load_topic=load_name, input_topic=input_name,
         topics=tuple(sorted(present.items())), message_counts=counts,
         metadata=result.metadata, truncated=not result.complete,
-        problems=tuple(result.problems))
+        problems=tuple(result.problems),
+        status_records={topic: tuple(kept) for topic, kept in sink.status.items()})
 
 
 class _Window:

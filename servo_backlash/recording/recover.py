@@ -74,11 +74,12 @@ def recover_file(source: str | os.PathLike[str],
                  destination: str | os.PathLike[str]) -> RecoveryReport:
     """Copy what is readable of ``source`` into the new complete file ``destination``.
 
-    Raises RecordingError if ``source`` is not MCAP, FileExistsError if ``destination``
-    exists.
+    Raises RecordingError if ``source`` is not MCAP or cannot be read, FileExistsError if
+    ``destination`` exists (left untouched). On any failure the new file is deleted.
     """
     target = Path(destination)
-    with McapRecorder(target, fsync=True) as recorder:
+    recorder = McapRecorder(target, fsync=True)
+    try:
         copier = _Copier(recorder)
         result = scan(source, copier.sink, batch_end=copier.batch_end)
         for name, values in result.metadata.items():
@@ -87,6 +88,10 @@ def recover_file(source: str | os.PathLike[str],
             'path': str(source), 'library': result.library or '',
             'complete': str(result.complete).lower(), 'problems': '; '.join(result.problems),
             'messages': str(copier.messages)})
+        recorder.finish()
+    except BaseException:
+        recorder.discard()
+        raise
     topics = tuple(sorted({info.topic for info in result.channels.values()}))
     return RecoveryReport(target, copier.messages, topics, result.complete,
                           tuple(result.problems))

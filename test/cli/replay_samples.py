@@ -169,3 +169,58 @@ def write_recording(
         for log_ns, name, data in records:
             recorder.write(name, data, log_ns)
     return path
+
+
+JOINT_STATE_DEF = """std_msgs/Header header
+string[] name
+float64[] position
+float64[] velocity
+float64[] effort
+================================================================================
+MSG: std_msgs/Header
+builtin_interfaces/Time stamp
+string frame_id
+================================================================================
+MSG: builtin_interfaces/Time
+int32 sec
+uint32 nanosec
+"""
+
+
+def jittered_times(duration: float, rate: float, jitter: float = 2e-4, seed: int = 5) -> Any:
+    """Nominal instants k/rate [s] each moved by a uniform ±``jitter`` s (sorted, >= 0)."""
+    nominal = np.arange(int(duration * rate) + 1) / rate
+    moved = nominal + np.random.default_rng(seed).uniform(-jitter, jitter, nominal.size)
+    return np.sort(np.clip(moved, 0.0, None))
+
+
+def write_foreign_layout(
+        path: Path, result: SimulationResult, *, stamp_base_ns: int = T0_NS,
+        inputs: Inputs = ((0.0, STEP),), seed: int = 3) -> tuple[Any, Any]:
+    """A hardware-like MCAP (mcap_ros2 writer): /rig/joint_states holds [j1, spare, j1_motor]
+    positions only (velocity and effort empty), stamped ``stamp_base_ns`` + the sample's own
+    instant; logged 2..8 ms later (transport delay), in log order, which is not stamp order;
+    the input on the Float64 topic /rig/setpoint. Returns (stamps [ns], log times [ns])."""
+    from mcap_ros2.writer import Writer as Ros2Writer
+
+    delay = np.random.default_rng(seed).integers(2_000_000, 8_000_001, result.t.size)
+    offsets = np.array([ns(float(t)) for t in result.t], dtype=np.int64)
+    stamps = stamp_base_ns + offsets
+    logs = T0_NS + offsets + delay
+    with path.open('xb') as stream:
+        writer = Ros2Writer(stream)
+        joint = writer.register_msgdef('sensor_msgs/msg/JointState', JOINT_STATE_DEF)
+        floats = writer.register_msgdef('std_msgs/msg/Float64', 'float64 data')
+        for at, value in inputs:
+            writer.write_message('/rig/setpoint', floats, {'data': value},
+                                 log_time=T0_NS + ns(at))
+        for k in np.argsort(logs, kind='stable'):
+            stamp = int(stamps[k])
+            writer.write_message('/rig/joint_states', joint, {
+                'header': {'stamp': {'sec': stamp // _NS, 'nanosec': stamp % _NS},
+                           'frame_id': ''},
+                'name': ['j1', 'spare', 'j1_motor'],
+                'position': [float(result.load_angle[k]), 7.0, float(result.motor_angle[k])],
+                'velocity': [], 'effort': []}, log_time=int(logs[k]))
+        writer.finish()
+    return stamps, logs

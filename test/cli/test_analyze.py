@@ -29,9 +29,11 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 
 from replay_samples import (  # noqa: E402
+    jittered_times,
     model_metadata,
     STEP,
     write_float_topics,
+    write_foreign_layout,
     write_recording,
     write_rosbags,
 )
@@ -41,8 +43,14 @@ from servo_backlash.core.describing import describing_limit_cycles  # noqa: E402
 from servo_backlash.core.halfcycles import half_cycles_from_events, HalfCycle  # noqa: E402
 from servo_backlash.core.limit_cycle import exact_limit_cycles  # noqa: E402
 from servo_backlash.core.params import PlantParams  # noqa: E402
-from servo_backlash.core.plant import EventKind  # noqa: E402
-from servo_backlash.core.simulate import simulate, SimulationResult  # noqa: E402
+from servo_backlash.core.plant import (  # noqa: E402
+    Coupling,
+    Event,
+    EventKind,
+    MotorMode,
+    PlantState,
+)
+from servo_backlash.core.simulate import simulate, simulate_at, SimulationResult  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 EXACT = 1e-12
@@ -52,7 +60,8 @@ LEAD_S = 0.5  # write_recording: the file's log axis is the core's time + 0.5 s
 ROW_KEYS = {'t_start', 't_end', 'amplitude', 'decrement', 'half_period', 'predicted_decrement',
             'predicted_half_period', 'input_angle', 'outcome'}
 SUMMARY_KEYS = {'source', 'params', 'half_cycle_count', 'sustained_oscillation', 'limit_cycle',
-                'rest', 'file', 'truncated'}
+                'rest', 'file', 'truncated', 'reason', 'observe', 'input_source',
+                'final_input', 'rejected_inputs', 'time_source', 'sample_count', 'noise'}
 
 RING = PlantParams(4.0, 1.0, 0.0, 1.0)  # Fig. 12a, C/α = 0
 FRICTION = PlantParams(4.0, 1.0, 2.5, 1.0)  # Fig. 12a, C/α = 2.5
@@ -72,6 +81,18 @@ class Outcome:
         assert self.out == ''
         assert self.err.endswith('\n') and self.err.count('\n') == 1, self.err
         assert self.err.startswith('servo-backlash: error: ')
+        return self.err
+
+    def json_error(self, code: int = 2) -> str:
+        """``--json`` run that failed: one error line on stderr and, on stdout, exactly one
+        JSON document whose 'error' is that line's message."""
+        assert self.code == code, (self.code, self.out, self.err)
+        assert self.err.endswith('\n') and self.err.count('\n') == 1, self.err
+        assert self.err.startswith('servo-backlash: error: ')
+        assert self.out.endswith('\n') and self.out.count('\n') == 1, self.out
+        doc = json.loads(self.out)
+        assert doc == {'error': self.err.removeprefix('servo-backlash: error: ').rstrip('\n'),
+                       'half_cycles': [], 'summary': None}
         return self.err
 
 
@@ -435,6 +456,8 @@ def make_bad_file(kind: str, tmp_path: Path) -> Path:
         path.write_bytes(b'\x89MCAP0\r\n' + np.random.default_rng(4).bytes(3000))
     elif kind == 'directory':
         path.mkdir()
+    elif kind == 'device':
+        return Path('/dev/null')
     return path
 
 
@@ -445,6 +468,7 @@ def make_bad_file(kind: str, tmp_path: Path) -> Path:
     ('magic_then_garbage', 'truncated'),
     ('directory', 'is a directory'),
     ('missing', 'no such file'),
+    ('device', 'is a character device, not a regular file'),
 ])
 def test_bad_file_is_one_line(capsys: pytest.CaptureFixture[str], tmp_path: Path, kind: str,
                               match: str) -> None:
@@ -630,9 +654,8 @@ def test_bad_plot_names_are_refused_before_any_output(
     (tmp_path / 'replay.png').write_text('keep me')
     extra = ['--csv', tmp_path / csv_name] if csv_name else []
     outcome = run(capsys, ours['ring'], '--plot', tmp_path / plot, *extra, '--json')
-    err = outcome.one_error_line()
+    err = outcome.json_error()
     assert re.search(match, err), err
-    assert outcome.out == ''  # refused before the JSON document
     assert sorted(p.name for p in tmp_path.iterdir()) == ['replay.png']
     assert (tmp_path / 'replay.png').read_text() == 'keep me'
 
@@ -718,3 +741,234 @@ def test_model_from_a_recorded_plant_description(
     assert doc['summary']['params'] == result.params.as_dict()
     other = run_json(capsys, path, '--friction', '0.5')  # a flag still wins
     assert other['summary']['params']['coulomb_friction'] == 0.5
+
+
+# --- the input history the plant accepted (issue 13 §2) ---------------------------------------
+
+def test_input_from_the_events_when_the_topic_lost_it(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path,
+        runs: dict[str, SimulationResult]) -> None:
+    """The recording missed the input_angle message; the plant's input_change event has it:
+    the motor rests inside the dead band (not 'outside, error -10.2 rad')."""
+    result = runs['friction']
+    path = write_recording(tmp_path / 'r.mcap', result, inputs=(), lead_s=LEAD_S,
+                           metadata=model_metadata(result.params))
+    for source in ('auto', 'samples'):
+        summary = run_json(capsys, path, '--source', source)['summary']
+        assert summary['input_source'] == 'events'
+        rest = summary['rest']
+        assert rest['input_angle'] == STEP
+        assert rest['steady_state_error'] == STEP - result.final.load_angle
+        assert rest['within_dead_band'] is True
+
+
+@pytest.mark.parametrize(('rejected', 'limit'), [(5000.0, '1000.0'), (math.nan, None),
+                                                 (-math.inf, None)])
+def test_a_rejected_topic_value_is_never_the_input(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path, runs: dict[str, SimulationResult],
+        rejected: float, limit: str | None) -> None:
+    """No events: the topic's last value is one the plant refuses (beyond input_limit, NaN)."""
+    result = runs['friction']
+    metadata = model_metadata(result.params)
+    if limit is not None:
+        metadata['servo_backlash']['input_limit'] = limit
+    path = write_recording(tmp_path / 'r.mcap', result, inputs=((0.0, STEP), (15.0, rejected)),
+                           lead_s=LEAD_S, metadata=metadata, events=False)
+    summary = run_json(capsys, path)['summary']
+    assert summary['input_source'] == 'topic' and summary['rejected_inputs'] == 1
+    assert summary['final_input'] == STEP
+    assert summary['rest']['input_angle'] == STEP
+    assert summary['rest']['within_dead_band'] is True
+
+
+def with_reset(result: SimulationResult, at: float, rate: float = RATE) -> SimulationResult:
+    """``result`` cut at ``at`` s, then a reset to the initial state (θi = 0) held to the
+    end: the plant's reset service as the events record it."""
+    from dataclasses import replace
+
+    keep = result.t < at
+    rest = PlantState(at, 0.0, 0.0, 0.0, 0.0, MotorMode.STUCK, Coupling.GAP)
+    events = tuple(e for e in result.events if e.time < at) + (
+        Event(at, EventKind.RESET, rest),)
+    tail = np.arange(np.ceil(at * rate), result.t[-1] * rate + 1) / rate
+    zeros = np.zeros(tail.size)
+    return replace(
+        result, t=np.concatenate([result.t[keep], tail]),
+        motor_angle=np.concatenate([result.motor_angle[keep], zeros]),
+        load_angle=np.concatenate([result.load_angle[keep], zeros]),
+        motor_velocity=np.concatenate([result.motor_velocity[keep], zeros]), events=events)
+
+
+def test_after_a_reset_the_summary_shows_the_reset_input(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path,
+        runs: dict[str, SimulationResult]) -> None:
+    from servo_backlash.plotting.replay import _input_steps
+    from servo_backlash.recording.analyze import analyze_recording
+
+    result = with_reset(runs['friction'], 12.0)
+    path = write_recording(tmp_path / 'r.mcap', result, lead_s=LEAD_S,
+                           metadata=model_metadata(result.params))
+    rest = run_json(capsys, path)['summary']['rest']
+    assert rest['input_angle'] == 0.0 and rest['motor_angle'] == 0.0
+    assert rest['time'] == pytest.approx(12.0 + LEAD_S, abs=1e-9)
+    assert rest['steady_state_error'] == 0.0 and rest['within_dead_band'] is True
+    recording = analyze_recording(path).recording
+    steps_t, steps_v = _input_steps(recording.time, recording.input_time,
+                                    recording.input_value, recording.initial_input)
+    assert steps_v[-1] == 0.0 and steps_t[-2] == pytest.approx(12.0 + LEAD_S, abs=1e-9)
+    assert STEP in steps_v  # the step before the reset is drawn too
+
+
+# --- --json in every outcome -----------------------------------------------------------------
+
+def test_json_without_half_cycle_is_one_document_with_the_reason(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """K = 2, C/α = 4 (Fig. 12b): no half cycle; exit 1, the reason in the document, and the
+    CSV (header only) and the plot are written all the same."""
+    result = step_run(PlantParams(2.0, 1.0, 4.0, 1.0))
+    path = write_rosbags(tmp_path / 'bag', result)
+    table_csv, plot = tmp_path / 'c.csv', tmp_path / 'p.png'
+    outcome = run(capsys, path, *ROSBAGS_ARGS, *model_flags(result.params), '--json',
+                  '--csv', table_csv, '--plot', plot)
+    assert outcome.code == 1
+    assert outcome.err.count('\n') == 1 and 'no half cycle' in outcome.err
+    assert outcome.out.count('\n') == 1
+    doc = json.loads(outcome.out)
+    assert doc['half_cycles'] == []
+    summary = doc['summary']
+    assert summary['reason'] == f'no half cycle ({result.t.size} samples read)'
+    assert summary['rest']['within_dead_band'] is True
+    with table_csv.open(newline='') as handle:
+        reader = csv.DictReader(handle)
+        assert list(reader) == [] and set(reader.fieldnames or ()) == ROW_KEYS
+    assert plot.stat().st_size > 10_000
+
+
+def test_json_error_is_one_document(capsys: pytest.CaptureFixture[str],
+                                    tmp_path: Path) -> None:
+    outcome = run(capsys, tmp_path / 'missing.mcap', *model_flags(RING), '--json')
+    assert 'no such file' in outcome.json_error()
+
+
+# --- foreign layouts (issue 14 §4) -------------------------------------------------------------
+
+@pytest.fixture(scope='module')
+def jittered_run() -> SimulationResult:
+    """The friction case sampled exactly at 1 kHz instants jittered by ±0.2 ms."""
+    return simulate_at(FRICTION, [0.0], [STEP], jittered_times(12.0, 1000.0))
+
+
+def test_hardware_layout_reads_with_the_names_only(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path,
+        jittered_run: SimulationResult) -> None:
+    """Three joints, positions only, stamps with jitter, 2..8 ms transport delay (log order
+    is not stamp order), namespaced joint_states, a Float64 input named setpoint."""
+    path = tmp_path / 'hw.mcap'
+    write_foreign_layout(path, jittered_run)
+    doc = run_json(capsys, path, '--joint-names', 'j1_motor', 'j1', '--input-topic',
+                   'setpoint', *model_flags(FRICTION))
+    assert doc['summary']['time_source'] == 'stamp'
+    assert_same_half_cycles(doc['half_cycles'], exact_half_cycles(jittered_run),
+                            decrement=1e-5, time=1e-3, amplitude=1e-4)
+
+
+def test_load_encoder_only(capsys: pytest.CaptureFixture[str], tmp_path: Path,
+                           jittered_run: SimulationResult) -> None:
+    """``--joint-names - j1``: the half cycles of the load motion, or (with a detector that
+    cannot observe the load) one clear line."""
+    from servo_backlash.core.replay import detector_supports
+
+    path = tmp_path / 'hw.mcap'
+    write_foreign_layout(path, jittered_run)
+    argv = [path, '--joint-names', '-', 'j1', '--input-topic', 'setpoint',
+            *model_flags(FRICTION)]
+    if not detector_supports('observe'):
+        assert 'has only the load angle' in run(capsys, *argv).one_error_line()
+        return
+    doc = run_json(capsys, *argv)
+    assert doc['summary']['observe'] == 'load' and doc['half_cycles']
+    assert doc['summary']['rest']['load_angle'] == jittered_run.final.load_angle
+
+
+def test_no_joint_named_is_refused(capsys: pytest.CaptureFixture[str],
+                                   ours: dict[str, Path]) -> None:
+    err = run(capsys, ours['ring'], '--joint-names', '-', '-').one_error_line()
+    assert 'name at least one' in err
+
+
+# --- noisy, quantised hardware-like samples (issue 14 §2 through the replay pipeline) ----------
+
+@pytest.mark.parametrize('seed', [0, 1, 2])
+@pytest.mark.parametrize('observe', ['motor', 'load'])
+def test_noisy_encoder_recording_gives_the_exact_half_cycles(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path, seed: int, observe: str) -> None:
+    """12-bit encoder, σ = 0.3 mrad, 1 kHz ±0.2 ms stamps, 2..8 ms transport delay, three
+    joints, positions only: the half cycles of the same run's exact events (issue 14's
+    α = 1 targets: t_start 2 ms, Δ 5e-4, T/2 2 ms; the load alone: the count and Δ), and a
+    rest inside the dead band."""
+    from servo_backlash.core.sensor import Encoder, TWELVE_BIT
+
+    result = simulate_at(FRICTION, [0.0], [STEP], jittered_times(12.0, 1000.0, seed=seed),
+                         encoder=Encoder(TWELVE_BIT, 3e-4, seed))
+    path = tmp_path / 'noisy.mcap'
+    write_foreign_layout(path, result, seed=seed)
+    names = ['j1_motor', 'j1'] if observe == 'motor' else ['-', 'j1']
+    doc = run_json(capsys, path, '--joint-names', *names, '--input-topic', 'setpoint',
+                   *model_flags(FRICTION))
+    exact = exact_half_cycles(result)
+    rows = doc['half_cycles']
+    assert doc['summary']['observe'] == observe
+    noise = doc['summary']['noise']
+    assert noise['quantum'] == pytest.approx(TWELVE_BIT, rel=1e-6)
+    assert noise['sigma'] == pytest.approx(3e-4, rel=0.25)
+    if observe == 'motor':
+        assert_same_half_cycles(rows, exact, decrement=5e-4, time=2e-3, amplitude=5e-4,
+                                stop_time=2e-3)
+    else:
+        assert len(rows) == len(exact)
+        for row, cycle in zip(rows, exact, strict=True):
+            assert row['decrement'] == pytest.approx(cycle.decrement, abs=1e-3)
+    rest = doc['summary']['rest']
+    assert rest is not None and rest['within_dead_band'] is True
+    assert rest['load_angle'] == pytest.approx(result.final.load_angle, abs=TWELVE_BIT + 2e-3)
+    assert rest['time'] == pytest.approx(stick_time(result), abs=0.05)
+
+
+def test_noise_level_is_passed_to_the_detector(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--noise-level S`` reaches HalfCycleAnalyzer(noise_level=S); absent, None."""
+    from servo_backlash.core import replay
+
+    result = simulate_at(FRICTION, [0.0], [STEP], jittered_times(8.0, 500.0))
+    path = tmp_path / 'hw.mcap'
+    write_foreign_layout(path, result)
+    seen: list[object] = []
+    real = replay.HalfCycleAnalyzer
+
+    def spy(*args: Any, **kwargs: Any) -> Any:
+        seen.append(kwargs.get('noise_level', 'absent'))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(replay, 'HalfCycleAnalyzer', spy)
+    monkeypatch.setattr(replay, 'detector_supports', lambda *names: True)
+    argv = [path, '--joint-names', 'j1_motor', 'j1', '--input-topic', 'setpoint',
+            *model_flags(FRICTION)]
+    run_json(capsys, *argv, '--noise-level', '0.002')
+    run_json(capsys, *argv)
+    assert seen == [0.002, None]
+
+
+def test_window_after_the_last_event_rests_by_the_samples(
+        capsys: pytest.CaptureFixture[str], ours: dict[str, Path],
+        runs: dict[str, SimulationResult]) -> None:
+    """The friction run sticks at 5.7 s: a window from 10 s holds no event and no half cycle;
+    the motor is at rest there, inside the dead band, at the run's final angles."""
+    outcome = run(capsys, ours['friction'], '--start', 10, '--json')
+    assert outcome.code == 1
+    summary = json.loads(outcome.out)['summary']
+    assert summary['source'] == 'events' and summary['half_cycle_count'] == 0
+    rest = summary['rest']
+    final = runs['friction'].final
+    assert rest['motor_angle'] == final.motor_angle and rest['load_angle'] == final.load_angle
+    assert rest['within_dead_band'] is True and rest['input_angle'] == STEP

@@ -62,7 +62,26 @@ def test_paper_friction_levels_predict_no_limit_cycle(
 def test_text_output(capsys: pytest.CaptureFixture[str]) -> None:
     assert command(PlantParams(10.0, 1.0, 0.0, 1.0), n_values=[0.3]) == 0
     out = capsys.readouterr().out
-    assert 'stable' in out and 'unstable' in out and '0.3000' in out
+    assert 'stable' in out and 'unstable' in out and '0.3 ' in out
+
+
+@pytest.mark.parametrize('n_values', [
+    ['0.6000314093151563', '0.60003'],  # two peaks 4e-6 apart: two different rows
+    ['0.05', '0.5', '0.95'],
+    ['0.123456789012'],
+])
+def test_table_holds_what_the_json_has(capsys: pytest.CaptureFixture[str],
+                                       n_values: list[str]) -> None:
+    doc = run_json(capsys, ['describe', *FLAGS, '--n', *n_values, '--json'])
+    assert isinstance(doc, dict)
+    assert main(['describe', *FLAGS, '--n', *n_values]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    header = next(k for k, line in enumerate(lines) if line.split()[:2] == ['n', 'M'])
+    rows = [[float(v) for v in line.split()] for line in lines[header + 1:]]
+    assert len(rows) == len(doc['peaks'])
+    for row, peak in zip(rows, doc['peaks'], strict=True):
+        assert row == pytest.approx([peak['n'], peak['M'], peak['omega_r']], rel=1e-9)
+    assert [row[0] for row in rows] == [float(v) for v in n_values]
 
 
 def test_zero_backlash_is_a_cli_error() -> None:

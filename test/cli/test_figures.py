@@ -88,3 +88,17 @@ def test_out_that_is_a_file_is_one_line_error(tmp_path: Path) -> None:
     assert done.returncode == 2
     lines = done.stderr.splitlines()
     assert len(lines) == 1 and str(target) in lines[0] and 'Traceback' not in done.stderr
+
+
+@pytest.mark.parametrize(('layout', 'message'), [
+    ('file', '--out {out} exists and is not a directory'),
+    ('under_file', '--out {out}: {base}/file is a file, not a directory'),
+])
+def test_out_names_the_real_problem(tmp_path: Path, layout: str, message: str) -> None:
+    (tmp_path / 'file').write_text('keep me')
+    out = tmp_path / 'file' if layout == 'file' else tmp_path / 'file' / 'figs'
+    done = subprocess.run([sys.executable, '-c', RUN_CLI, 'figures', '--out', str(out)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and done.stdout == ''
+    assert done.stderr == f'servo-backlash: error: {message.format(out=out, base=tmp_path)}\n'
+    assert (tmp_path / 'file').read_text() == 'keep me'

@@ -467,3 +467,83 @@ def test_compiled_engine_without_numba_is_one_line(
     out, err = capsys.readouterr()
     assert out == ''
     assert err.count('\n') == 1 and 'needs numba' in err and 'Traceback' not in err
+
+
+def test_output_that_is_a_directory_names_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert exit_status(['simulate', '--duration', '1', '--output', str(tmp_path)]) == 2
+    out, err = capsys.readouterr()
+    assert out == '' and err.count('\n') == 1
+    assert f'--output {tmp_path} is a directory' in err
+    assert list(tmp_path.iterdir()) == []
+
+
+# --- the encoder (issue 14 §1) -------------------------------------------------------------
+
+def read_samples(path: Path) -> Any:
+    with path.open(newline='') as handle:
+        rows = list(csv.reader(handle))
+    assert rows[0] == CSV_HEADER
+    return np.array([[float(value) for value in row] for row in rows[1:]])
+
+
+@pytest.mark.parametrize(('resolution', 'noise'), [
+    (2 * math.pi / 4096, 0.0), (0.0, 3e-4), (2 * math.pi / 4096, 3e-4), (0.01, 0.002),
+])
+def test_encoder_readings_in_the_csv(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                     resolution: float, noise: float) -> None:
+    """Angles: whole counts of ``resolution`` within q/2 + 6σ of the exact angles, the
+    noise of σ; velocity column, extrema and half cycles stay exact (the encoder-free run)."""
+    params = PlantParams(4.0, 1.0, 2.5, 1.0)
+    exact = step_response(params, STEP, 8.0, RATE)
+    path = tmp_path / 's.csv'
+    argv = ['simulate', '--gain', '4', '--friction', '2.5', '--duration', '8',
+            '--encoder-resolution', repr(resolution), '--position-noise', repr(noise),
+            '--seed', '11', '--output', str(path), '--json']
+    assert exit_status(argv) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert exit_status(['simulate', '--gain', '4', '--friction', '2.5', '--duration', '8',
+                        '--json']) == 0
+    assert doc == json.loads(capsys.readouterr().out)  # the exact summary, unchanged
+    data = read_samples(path)
+    np.testing.assert_array_equal(data[:, 3], exact.motor_velocity)
+    for column, values in ((data[:, 2], exact.motor_angle), (data[:, 4], exact.load_angle)):
+        error = column - values
+        assert np.max(np.abs(error)) <= resolution / 2 + 6 * noise + EXACT
+        if resolution > 0:
+            counts = column / resolution
+            np.testing.assert_allclose(counts, np.round(counts), rtol=0, atol=1e-6)
+        if noise > 0 and resolution < noise:
+            assert np.std(error) == pytest.approx(math.hypot(noise, resolution / 12**0.5),
+                                                  rel=0.1)
+        if noise == 0:  # rounding to the nearest count
+            np.testing.assert_allclose(column, np.round(values / resolution) * resolution,
+                                       rtol=0, atol=EXACT)
+
+
+def test_encoder_seed_reproduces_the_readings(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    runs = []
+    for name, seed in (('a', 1), ('b', 1), ('c', 2)):
+        path = tmp_path / f'{name}.csv'
+        assert exit_status(['simulate', '--duration', '2', '--position-noise', '1e-3',
+                            '--seed', str(seed), '--output', str(path)]) == 0
+        runs.append(read_samples(path))
+    capsys.readouterr()
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert np.any(runs[0][:, 2] != runs[2][:, 2])
+
+
+@pytest.mark.parametrize(('flags', 'named'), [
+    (['--encoder-resolution', '-1'], '--encoder-resolution'),
+    (['--position-noise', 'nan'], '--position-noise'),
+    (['--seed', '-3'], '--seed'),
+    (['--seed', '1.5'], '--seed'),
+])
+def test_bad_encoder_flags_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                        flags: list[str], named: str) -> None:
+    path = tmp_path / 's.csv'
+    assert exit_status(['simulate', '--duration', '1', *flags, '--output', str(path)]) == 2
+    out, err = capsys.readouterr()
+    assert out == '' and err.count('\n') == 1 and named in err
+    assert not path.exists()

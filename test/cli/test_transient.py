@@ -62,6 +62,25 @@ def test_text_output(capsys: pytest.CaptureFixture[str]) -> None:
     assert 'sticks' in out and 'oscillates' in out
 
 
+@pytest.mark.parametrize('phis', [[1e300], [1e20, 1.5], [100000.5, 2.0]])
+def test_table_of_extreme_phis_is_sane(capsys: pytest.CaptureFixture[str],
+                                       phis: list[float]) -> None:
+    """Every cell within its column (no 300-digit number) and equal to the JSON value to
+    the digits shown."""
+    params = PlantParams(4.0, 1.0, 0.0, 1.0)
+    assert command(params, phis=phis, as_json=True) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert command(params, phis=phis) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 1 + len(phis)
+    assert all(len(line) <= len(lines[0]) + 4 for line in lines[1:]), lines
+    for line, row in zip(lines[1:], rows, strict=True):
+        cells = line.split()
+        assert cells[-1] == row['outcome']
+        expected = [row[key] for key in ('phi', 'decrement', 't2', 't3', 'half_period')]
+        assert [float(c) for c in cells[:5]] == pytest.approx(expected, rel=1e-6, abs=1e-9)
+
+
 def test_zero_backlash_is_a_cli_error() -> None:
     with pytest.raises(CliError, match='alpha'):
         command(PlantParams(10.0, 1.0, 0.0, 0.0), phis=[2.0])

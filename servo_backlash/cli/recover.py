@@ -1,0 +1,66 @@
+"""``servo-backlash recover IN.mcap OUT.mcap``: a killed or damaged recording made whole.
+
+Copies every readable message of IN (raw CDR, times, sequence numbers, schemas, channels
+with their QoS, Metadata) into the new complete file OUT (``recording.recover_file``), which
+rosbags and ``ros2 bag`` then read. IN is never modified; an existing OUT is never touched.
+Exit status: 0 copied (IN was complete or not), 2 a bad argument or unreadable IN.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from servo_backlash.cli.common import print_json
+from servo_backlash.cli.main import CliError
+
+__all__ = ['register', 'command']
+
+
+def register(subparsers: Any) -> argparse.ArgumentParser:
+    parser = subparsers.add_parser(
+        'recover', help='rewrite a killed or damaged MCAP recording as a complete file',
+        description='Copy what is readable of a recording cut by a kill (no summary or '
+        'footer) or damaged into a new complete MCAP file; the source is not modified and '
+        'an existing output is never overwritten.')
+    parser.add_argument('source', type=Path, help='the recording to recover')
+    parser.add_argument('destination', type=Path, help='the new file (must not exist)')
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.set_defaults(handler=command)
+    return parser
+
+
+def command(args: argparse.Namespace) -> int:
+    from servo_backlash.recording.analyze import check_file
+    from servo_backlash.recording.errors import RecordingError
+    from servo_backlash.recording.recover import recover_file
+
+    source, destination = args.source, args.destination
+    try:
+        check_file(source)
+    except RecordingError as error:
+        raise CliError(str(error).replace(': not an MCAP recording', '')) from None
+    if destination.exists() or destination.is_symlink():
+        raise CliError(f'{destination} exists; refusing to overwrite it')
+    parent = destination.parent
+    if not parent.is_dir():
+        raise CliError(f'cannot write {destination}: {parent} is not a directory')
+    try:
+        report = recover_file(source, destination)
+    except FileExistsError:
+        raise CliError(f'{destination} exists; refusing to overwrite it') from None
+    except (RecordingError, OSError) as error:
+        text = str(error)
+        raise CliError(text if str(source) in text else f'{source}: {text}') from None
+    doc = {'source': str(source), 'destination': str(report.destination),
+           'messages': report.messages, 'topics': list(report.topics),
+           'source_complete': report.source_complete, 'problems': list(report.problems)}
+    if args.json:
+        print_json(doc)
+    else:
+        state = 'complete' if report.source_complete else (
+            f'damaged: {"; ".join(report.problems) or "unfinished"}')
+        print(f'{destination}: {report.messages} messages on {len(report.topics)} topics '
+              f'copied from {source} ({state})')
+    return 0

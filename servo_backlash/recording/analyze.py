@@ -1,0 +1,317 @@
+"""``analyze_recording``: the half cycles of one recording and how its run ended, typed.
+
+One call reads the file once (``load_recording``), takes the model from the options or the
+file, finds the half cycles from the plant's exact events or from the samples
+(``core.replay``), and decides the ending: at rest (from the exact events when they are the
+source, else ``core.extrema.rest_onset`` on the samples where that exists, else the last two
+samples being equal), a sustained oscillation, or neither. The ``analyze`` command, the demo
+and notebooks call it alike; ``RecordingAnalysis.document()`` is the JSON the command prints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import inspect
+import math
+import os
+from pathlib import Path
+import stat
+from typing import Any
+
+import numpy as np
+
+from servo_backlash.core.online import AnalysedHalfCycle
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.plant import MotorMode
+from servo_backlash.core.replay import (
+    analyze_events,
+    ReplayAnalysis,
+    sample_analysis,
+    SampleAnalysis,
+    summarize,
+)
+from servo_backlash.recording.errors import RecordingError
+from servo_backlash.recording.load import load_recording, Recording, RecordingOptions
+from servo_backlash.recording.mcap_scan import Progress
+from servo_backlash.recording.reader import resolve_topic, STATUS
+
+__all__ = ['AnalyzeOptions', 'RecordingAnalysis', 'analyze_recording', 'AnalysisError',
+           'MissingModel', 'MODEL_QUANTITIES', 'ROW_KEYS', 'SOURCES']
+
+SOURCES = ('auto', 'events', 'samples')
+MODEL_QUANTITIES = ('velocity_constant', 'motor_time_constant', 'coulomb_friction',
+                    'backlash_half_width')
+ROW_KEYS = ('t_start', 't_end', 'amplitude', 'decrement', 'half_period', 'predicted_decrement',
+            'predicted_half_period', 'input_angle', 'outcome')
+
+
+class AnalysisError(RecordingError):
+    """A recording that cannot be analysed as asked; the message names the file."""
+
+
+class MissingModel(AnalysisError):
+    """The model is neither given nor in the file; ``missing`` names the quantities."""
+
+    def __init__(self, message: str, missing: tuple[str, ...]) -> None:
+        super().__init__(message)
+        self.missing = missing
+
+
+class BadStoredModel(AnalysisError):
+    """A stored model value that is not a number; ``quantity`` names it."""
+
+    def __init__(self, message: str, quantity: str) -> None:
+        super().__init__(message)
+        self.quantity = quantity
+
+
+@dataclass(frozen=True)
+class AnalyzeOptions:
+    """How to analyse a recording.
+
+    Attributes:
+        recording: topics, joints and window (``RecordingOptions``).
+        source: 'auto' (the exact events when the file has usable ones, else the samples),
+            'events' or 'samples'.
+        velocity_constant [1/s] K, motor_time_constant [s] T_m, coulomb_friction [rad/s] C,
+            backlash_half_width [rad] α: the model; None takes the file's.
+        noise_level: σ [rad] of the angle noise for the sample detector (None: estimated).
+    """
+
+    recording: RecordingOptions = field(default_factory=RecordingOptions)
+    source: str = 'auto'
+    velocity_constant: float | None = None
+    motor_time_constant: float | None = None
+    coulomb_friction: float | None = None
+    backlash_half_width: float | None = None
+    noise_level: float | None = None
+
+
+@dataclass(frozen=True)
+class RecordingAnalysis:
+    """What one recording holds: its data, the model used and the replay analysis.
+
+    Attributes:
+        recording: the data read (``Recording``).
+        params: the model used.
+        replay: half cycles and ending (``core.replay.ReplayAnalysis``).
+        observe: 'motor' or 'load': the angle the half cycles are of.
+        reason: why there is no half cycle (None when there is one).
+        noise_sigma, noise_quantum: σ [rad] and count q [rad] the sample detector used
+            (given or found; NaN when the half cycles come from the exact events).
+    """
+
+    recording: Recording
+    params: PlantParams
+    replay: ReplayAnalysis
+    observe: str
+    reason: str | None
+    noise_sigma: float = math.nan
+    noise_quantum: float = math.nan
+
+    @property
+    def half_cycles(self) -> tuple[AnalysedHalfCycle, ...]:
+        return self.replay.half_cycles
+
+    @property
+    def source(self) -> str:
+        return self.replay.source
+
+    def rows(self) -> list[dict[str, object]]:
+        """One dict per half cycle with the ``ROW_KEYS``."""
+        rows = []
+        for cycle in self.half_cycles:
+            doc = cycle.as_dict()
+            rows.append({key: doc[key] for key in ROW_KEYS})
+        return rows
+
+    def document(self) -> dict[str, object]:
+        """The JSON document: ``half_cycles`` (rows) and ``summary``."""
+        rec = self.recording
+        return {'half_cycles': self.rows(), 'summary': {
+            **self.replay.summary_dict(), 'file': rec.path, 'truncated': rec.truncated,
+            'reason': self.reason, 'observe': self.observe, 'input_source': rec.input_source,
+            'final_input': rec.final_input(), 'rejected_inputs': rec.rejected_inputs,
+            'time_source': rec.time_source, 'sample_count': rec.sample_count,
+            'noise': None if math.isnan(self.noise_sigma) else {
+                'sigma': self.noise_sigma, 'quantum': self.noise_quantum}}}
+
+
+def check_file(path: Path) -> None:
+    """AnalysisError unless ``path`` is a non-empty regular file."""
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise AnalysisError(f'{path}: no such file') from None
+    except OSError as error:
+        raise AnalysisError(f'{path}: {error.strerror or error}') from None
+    if stat.S_ISDIR(mode):
+        inside = ', '.join(sorted(p.name for p in path.glob('*.mcap'))) or 'none'
+        raise AnalysisError(f'{path} is a directory; give an .mcap file (.mcap files in '
+                            f'it: {inside})')
+    if not stat.S_ISREG(mode):
+        kind = ('a character device' if stat.S_ISCHR(mode) else 'a block device'
+                if stat.S_ISBLK(mode) else 'a pipe' if stat.S_ISFIFO(mode) else 'a socket'
+                if stat.S_ISSOCK(mode) else 'special')
+        raise AnalysisError(f'{path} is {kind}, not a regular file: not an MCAP recording')
+    if os.stat(path).st_size == 0:
+        raise AnalysisError(f'{path} is empty (0 bytes): not an MCAP recording')
+
+
+def model(options: AnalyzeOptions, stored: dict[str, str], path: str) -> PlantParams:
+    """The model: each quantity from ``options``, else from ``stored`` (the file's)."""
+    values: dict[str, float] = {}
+    for name in MODEL_QUANTITIES:
+        given = getattr(options, name)
+        if given is not None:
+            values[name] = given
+        elif name in stored:
+            try:
+                values[name] = float(stored[name])
+            except ValueError:
+                raise BadStoredModel(f'{path}: servo_backlash metadata {name} = '
+                                     f'{stored[name]!r} is not a number', name) from None
+    missing = tuple(name for name in MODEL_QUANTITIES if name not in values)
+    if missing:
+        raise MissingModel(f'{path} has no servo_backlash metadata nor plant_description '
+                           f'with the model; give {", ".join(missing)}', missing)
+    try:
+        return PlantParams(**values)
+    except ValueError as error:
+        raise AnalysisError(f'{path}: {error}') from None
+
+
+def analyze_recording(path: str | os.PathLike[str], options: AnalyzeOptions | None = None,
+                      progress: Progress | None = None) -> RecordingAnalysis:
+    """Read ``path`` once and analyse it (AnalysisError / RecordingError: one line, naming
+    the file; nothing is written)."""
+    options = options or AnalyzeOptions()
+    if options.source not in SOURCES:
+        raise ValueError(f'source must be one of {", ".join(SOURCES)}, got {options.source!r}')
+    check_file(Path(path))
+    try:
+        rec = load_recording(path, options.recording, progress)
+    except (RecordingError, ValueError) as error:
+        text = str(error)
+        raise AnalysisError(text if text.startswith(str(path)) else f'{path}: {text}') from None
+    params = model(options, dict(rec.stored_model), rec.path)
+    source = _source(options, rec)
+    observe = 'motor' if rec.motor_angle is not None else 'load'
+    sigma = quantum = math.nan
+    if source == 'events':
+        found = analyze_events(params, rec.events)
+    else:
+        samples = _from_samples(options, rec, params, observe)
+        found = list(samples.half_cycles)
+        sigma, quantum = samples.noise_sigma, samples.noise_quantum
+    level = options.noise_level if options.noise_level is not None else (
+        None if math.isnan(sigma) else sigma)
+    replay = _ending(rec, params, source, found, observe, level)
+    return RecordingAnalysis(rec, params, replay, observe,
+                             None if found else _reason(options, rec), sigma, quantum)
+
+
+def _source(options: AnalyzeOptions, rec: Recording) -> str:
+    if options.source == 'samples':
+        return 'samples'
+    usable = rec.events_topic is not None and rec.events_in_file > 0
+    if options.source == 'events' and not usable:
+        requested = options.recording.events_topic or 'events'
+        present = dict(rec.topics)
+        named = resolve_topic(requested, present)
+        if named is not None and present[named] != STATUS:
+            raise AnalysisError(f'{rec.path}: topic {named} has type {present[named]}, '
+                                f'expected {STATUS}')
+        if rec.events_topic is None:
+            raise AnalysisError(f'{rec.path}: no {requested} topic; topics: '
+                                f'{", ".join(sorted(present))}')
+        raise AnalysisError(f'{rec.path}: no usable events on {rec.events_topic} (they need '
+                            'the plant_description for their time origin); try --source '
+                            'samples')
+    return 'events' if usable else 'samples'
+
+
+def _from_samples(options: AnalyzeOptions, rec: Recording, params: PlantParams,
+                  observe: str) -> SampleAnalysis:
+    nan = np.full(rec.time.size, np.nan)
+    motor = rec.motor_angle if rec.motor_angle is not None else nan
+    load = rec.load_angle if rec.load_angle is not None else nan
+    try:
+        return sample_analysis(
+            params, rec.time, motor, load, rec.motor_velocity, rec.input_time,
+            rec.input_value, rec.initial_input, noise_level=options.noise_level,
+            observe=observe)
+    except ValueError as error:
+        raise AnalysisError(f'{rec.path}: {error}') from None
+
+
+def _ending(rec: Recording, params: PlantParams, source: str,
+            found: list[AnalysedHalfCycle], observe: str,
+            noise_level: float | None) -> ReplayAnalysis:
+    """The ending: by the exact events in the window when they are the source, else (no
+    event in the window) by the samples."""
+    final_input = rec.final_input()
+    exact = source == 'events' and bool(rec.events)
+    if exact:
+        stopped = _exact_rest(rec)
+        if stopped is not None:
+            state = rec.events[-1][1].state
+            return summarize(params, source, found, stopped, state.motor_angle,
+                             state.load_angle, final_input, True)
+    if not rec.sample_count:
+        return summarize(params, source, found, math.nan, math.nan, math.nan, final_input,
+                         False)
+    angle = rec.motor_angle if observe == 'motor' else rec.load_angle
+    assert angle is not None
+    # The exact events say the motor still moves at the end; else the samples decide.
+    first = 0  # the final rest follows the last half cycle's start: the tail from there
+    if found:
+        first = max(int(np.searchsorted(rec.time, found[-1].measured.t_start)) - 1, 0)
+    onset = None if exact else _rest_onset(rec, angle, noise_level, params, first)
+    motor = math.nan if rec.motor_angle is None else float(rec.motor_angle[-1])
+    load = math.nan if rec.load_angle is None else float(rec.load_angle[-1])
+    stopped = float(rec.time[onset]) if onset is not None else float(rec.time[-1])
+    return summarize(params, source, found, stopped, motor, load, final_input,
+                     onset is not None)
+
+
+def _exact_rest(rec: Recording) -> float | None:
+    """When [s] the motor stopped for good by the exact events (the first of the final
+    run of events with a stuck motor at one angle: a stick, or a reset to rest), None if it
+    moves at the end."""
+    stopped: float | None = None
+    angle = math.nan
+    for offset, event in rec.events:
+        state = event.state
+        if state.motor_mode is not MotorMode.STUCK:
+            stopped = None
+        elif stopped is None or state.motor_angle != angle:
+            stopped, angle = offset + event.time, state.motor_angle
+    return stopped
+
+
+def _rest_onset(rec: Recording, angle: np.ndarray, noise_level: float | None,
+                params: PlantParams, first: int = 0) -> int | None:
+    """Index of the first sample of the final rest, None if the motion has not stopped
+    (the samples from ``first`` on are examined)."""
+    from servo_backlash.core import extrema
+
+    rest_onset: Any = getattr(extrema, 'rest_onset', None)  # the noise-aware detector's
+    if rest_onset is not None:
+        extra = {'params': params} if 'params' in inspect.signature(
+            rest_onset).parameters else {}
+        onset = rest_onset(rec.time[first:], angle[first:], noise_level, **extra)
+        return None if onset is None else first + int(onset)
+    velocity = rec.motor_velocity
+    if angle.size < 2 or angle[-1] != angle[-2] or (
+            velocity is not None and velocity[-1] != 0.0):
+        return None
+    moved = np.flatnonzero(angle != angle[-1])
+    return int(moved[-1] + 1) if moved.size else 0
+
+
+def _reason(options: AnalyzeOptions, rec: Recording) -> str:
+    start, end = options.recording.start, options.recording.end
+    window = '' if start is None and end is None else f' between {start} s and {end} s'
+    damage = f'; the file is truncated: {"; ".join(rec.problems)}' if rec.truncated else ''
+    return f'no half cycle{window} ({rec.sample_count} samples read{damage})'

@@ -1,0 +1,259 @@
+"""``load_recording``: one MCAP recording as typed arrays on one time axis, in one pass.
+
+The time axis [s] counts from the log time of the file's earliest message. Samples are
+placed at their own ``header.stamp`` (jitter kept, ordered by stamp, not by log time) when
+every sample of a JointState source has a distinct stamp; otherwise (Float64 sources,
+missing or repeated stamps) at their log times. Stamps on another clock than the log times
+(the median log - stamp lag is over ``CLOCK_GAP`` s, e.g. sim time) are moved by that median
+lag, and the plant's events with them.
+
+The input schedule is the one the plant accepted: from its exact ``input_change`` and
+``reset`` events when the file has them (the plant's own account), else from the input
+topic without the values the plant rejects (NaN, ±inf, beyond ``input_limit`` when the
+plant_description or the metadata states it). ``start``/``end`` select [start, end) on the
+time axis; ``initial_input`` is θi in force at ``start``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from servo_backlash.core.plant import Event, EventKind
+from servo_backlash.recording.events import events_from_records, PlantDescription
+from servo_backlash.recording.mcap_scan import Progress
+from servo_backlash.recording.reader import read_series, ReplaySeries, resolve_topic, STATUS
+
+__all__ = ['RecordingOptions', 'Recording', 'load_recording', 'CLOCK_GAP']
+
+FloatArray = NDArray[np.float64]
+CLOCK_GAP = 1.0  # [s] a median log - stamp lag beyond this means another clock
+_INPUT_KINDS = (EventKind.INPUT_CHANGE, EventKind.RESET)
+
+
+@dataclass(frozen=True)
+class RecordingOptions:
+    """Which topics and joints hold the servo, and the window to keep.
+
+    Attributes:
+        joint_topic: sensor_msgs/JointState topic (None: ``joint_states``, also found under
+            one namespace).
+        joint_names: (motor, load) joint names in it; None for a joint not recorded.
+        motor_topic, load_topic: std_msgs/Float64 angle topics instead of a JointState.
+        input_topic: std_msgs/Float64 input θi topic (None: ``input_angle`` if present).
+        events_topic: the plant's DiagnosticStatus events (None: do not read events).
+        description_topic: the plant_description (model and time origin of the events).
+        start, end: the window [start, end) [s on the time axis]; None: open.
+    """
+
+    joint_topic: str | None = None
+    joint_names: tuple[str | None, str | None] = ('motor', 'load')
+    motor_topic: str | None = None
+    load_topic: str | None = None
+    input_topic: str | None = None
+    events_topic: str | None = 'events'
+    start: float | None = None
+    end: float | None = None
+    description_topic: str | None = 'plant_description'
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A recording's samples, accepted inputs and exact events in a window (arrays read-only).
+
+    Attributes:
+        path: the file read.
+        time: [s] sample instants on the time axis (module docstring), sorted.
+        motor_angle: θm [rad], None when not recorded; load_angle: θo [rad], likewise.
+        motor_velocity: θm' [rad/s], None when the messages carry no velocity.
+        input_time: [s] instants at which θi took a new value, in the window.
+        input_value: θi [rad] from then on (only values the plant accepted).
+        initial_input: θi [rad] in force at the window's start (0 if nothing before).
+        events: (offset [s] from the event's core time to the time axis, event) for each
+            exact event in the window, in order.
+        stored_model: the model the file states: its 'servo_backlash' metadata, else the
+            first plant_description's parameters (repr strings); empty if neither.
+        truncated: the file is damaged or unfinished (what was readable is here).
+        problems: why it counts as truncated.
+        input_source: 'events', 'topic' or 'none': where the input schedule came from.
+        rejected_inputs: input topic values left out as the plant rejects them.
+        input_limit: [rad] the plant's input_limit if the file states it, else None.
+        time_source: 'stamp' or 'log': what the sample instants are.
+        clock_offset: [s] added to stamps and event times to bring them to log time.
+        events_topic, description_topic, joint_topic, input_topic: the topics used (None:
+            absent); joint_topic is 'motor_topic,load_topic' for Float64 sources.
+        topics: (topic, message type) of every channel, sorted.
+        metadata: the file's Metadata records by name.
+        time_origin_ns: the log time [ns since the epoch] of the axis zero.
+        events_in_file: exact events with a time origin in the whole file (any window).
+    """
+
+    path: str
+    time: FloatArray
+    motor_angle: FloatArray | None
+    load_angle: FloatArray | None
+    motor_velocity: FloatArray | None
+    input_time: FloatArray
+    input_value: FloatArray
+    initial_input: float
+    events: tuple[tuple[float, Event], ...]
+    stored_model: Mapping[str, str]
+    truncated: bool
+    problems: tuple[str, ...]
+    input_source: str = 'none'
+    rejected_inputs: int = 0
+    input_limit: float | None = None
+    time_source: str = 'log'
+    clock_offset: float = 0.0
+    events_topic: str | None = None
+    description_topic: str | None = None
+    joint_topic: str | None = None
+    input_topic: str | None = None
+    topics: tuple[tuple[str, str], ...] = ()
+    metadata: Mapping[str, Mapping[str, str]] = field(default_factory=dict)
+    time_origin_ns: int = 0
+    events_in_file: int = 0
+
+    @property
+    def sample_count(self) -> int:
+        return int(self.time.size)
+
+    def final_input(self) -> float:
+        """θi [rad] in force at the window's end."""
+        return float(self.input_value[-1]) if self.input_value.size else self.initial_input
+
+
+def _frozen(values: NDArray[np.float64]) -> FloatArray:
+    out = np.ascontiguousarray(values, dtype=np.float64)
+    out.flags.writeable = False
+    return out
+
+
+def load_recording(path: str | os.PathLike[str], options: RecordingOptions | None = None,
+                   progress: Progress | None = None) -> Recording:
+    """Read ``path`` once (``progress(done, total)`` in bytes); RecordingError if it is not
+    a readable recording of the topics asked for, ValueError for contradictory options."""
+    options = options or RecordingOptions()
+    if (options.start is not None and options.end is not None
+            and not options.start < options.end):
+        raise ValueError(f'start ({options.start:g} s) must be before end ({options.end:g} s)')
+    series = read_series(
+        path, joint_topic=options.joint_topic, joint_names=options.joint_names,
+        motor_topic=options.motor_topic, load_topic=options.load_topic,
+        input_topic=options.input_topic, progress=progress, statuses=True)
+    present = dict(series.topics)
+    events_topic = _status_topic(options.events_topic, present)
+    description_topic = _status_topic(options.description_topic, present)
+    recorded = events_from_records(
+        series.status_records.get(events_topic, ()) if events_topic else (),
+        series.status_records.get(description_topic, ()) if description_topic else ())
+    descriptions = sorted(recorded.descriptions, key=lambda item: item[0])
+    time, order, time_source, clock_ns = _sample_axis(series)
+    metadata_model = dict(series.metadata.get('servo_backlash', {}))
+    stored = metadata_model or ({k: repr(v) for k, v in descriptions[0][1].params.as_dict(
+    ).items()} if descriptions else {})
+    limit = _input_limit(metadata_model, [d for _, d in descriptions])
+    timed = _timed_events(recorded.events, descriptions, series.time_origin_ns + clock_ns)
+    schedule_time, schedule_value, source, rejected = _schedule(series, timed, limit)
+    low = -math.inf if options.start is None else options.start
+    high = math.inf if options.end is None else options.end
+    keep = order[(time[order] >= low) & (time[order] < high)]
+    used = (schedule_time >= low) & (schedule_time < high)
+    before = schedule_value[schedule_time < low]
+    floats = options.motor_topic is not None
+    motor = floats or options.joint_names[0] is not None
+    load = floats or options.joint_names[1] is not None
+
+    def pick(values: FloatArray | None, recorded: bool) -> FloatArray | None:
+        return None if values is None or not recorded else _frozen(values[keep])
+
+    joint = series.motor_topic if series.motor_topic == series.load_topic else (
+        f'{series.motor_topic},{series.load_topic}')
+    return Recording(
+        path=str(Path(path)), time=_frozen(time[keep]),
+        motor_angle=pick(series.motor_angle, motor), load_angle=pick(series.load_angle, load),
+        motor_velocity=pick(series.motor_velocity, motor),
+        input_time=_frozen(schedule_time[used]), input_value=_frozen(schedule_value[used]),
+        initial_input=float(before[-1]) if before.size else 0.0,
+        events=tuple((offset, e) for offset, e in timed if low <= e.time + offset < high),
+        stored_model=stored, truncated=series.truncated or recorded.truncated,
+        problems=series.problems + (
+            ('an events record could not be decoded',) if recorded.truncated else ()),
+        input_source=source, rejected_inputs=rejected, input_limit=limit,
+        time_source=time_source, clock_offset=clock_ns * 1e-9, events_topic=events_topic,
+        description_topic=description_topic, joint_topic=joint,
+        input_topic=series.input_topic, topics=series.topics, metadata=series.metadata,
+        time_origin_ns=series.time_origin_ns, events_in_file=len(timed))
+
+
+def _status_topic(requested: str | None, present: Mapping[str, str]) -> str | None:
+    """The DiagnosticStatus topic ``requested`` names (None if absent or of another type)."""
+    if requested is None:
+        return None
+    topic = resolve_topic(requested, present)  # RecordingError if ambiguous
+    return topic if topic is not None and present[topic] == STATUS else None
+
+
+def _sample_axis(series: ReplaySeries) -> tuple[FloatArray, NDArray[np.intp], str, int]:
+    """(instants on the axis, the order that sorts them, 'stamp'/'log', clock lag [ns])."""
+    stamps = series.sample_time
+    if stamps.size and np.all(np.isfinite(stamps)):
+        order = np.argsort(stamps, kind='stable')
+        if stamps.size == 1 or np.all(np.diff(stamps[order]) > 0):
+            base = series.stamp_origin_ns - series.time_origin_ns
+            lag_ns = int(round(float(np.median(series.log_time - stamps)) * 1e9)) - base
+            clock_ns = lag_ns if abs(lag_ns) > CLOCK_GAP * 1e9 else 0
+            time = stamps + (base + clock_ns) * 1e-9
+            return time, order, 'stamp', clock_ns
+    log = series.log_time
+    return log, np.argsort(log, kind='stable'), 'log', 0
+
+
+def _input_limit(metadata: Mapping[str, str],
+                 descriptions: list[PlantDescription]) -> float | None:
+    for description in reversed(descriptions):
+        if description.input_limit is not None:
+            return description.input_limit
+    try:
+        return float(metadata['input_limit'])
+    except (KeyError, ValueError):
+        return None
+
+
+def _timed_events(events: tuple[tuple[int, Event], ...],
+                  descriptions: list[tuple[int, PlantDescription]],
+                  axis_zero_ns: int) -> list[tuple[float, Event]]:
+    """Each event with its offset: its time origin is that of the last plant_description
+    logged before it (the first one for events logged earlier); none without one."""
+    if not descriptions:
+        return []
+    logged = [log_ns for log_ns, _ in descriptions]
+    timed = []
+    for log_ns, event in sorted(events, key=lambda item: item[0]):
+        k = max(int(np.searchsorted(logged, log_ns, side='right')) - 1, 0)
+        timed.append(((descriptions[k][1].time_origin_ns - axis_zero_ns) * 1e-9, event))
+    return timed
+
+
+def _schedule(series: ReplaySeries, timed: list[tuple[float, Event]], limit: float | None
+              ) -> tuple[FloatArray, FloatArray, str, int]:
+    """(instants, values, source, rejected count) of the inputs the plant accepted."""
+    changes = [(e.time + offset, e.state.input_angle) for offset, e in timed
+               if e.kind in _INPUT_KINDS]
+    if changes:
+        return (np.array([t for t, _ in changes]), np.array([v for _, v in changes]),
+                'events', 0)
+    values = series.input_value
+    accepted = np.isfinite(values)
+    if limit is not None:
+        accepted &= np.abs(values) <= limit
+    order = np.argsort(series.input_time[accepted], kind='stable')
+    source = 'topic' if series.input_topic is not None else 'none'
+    return (series.input_time[accepted][order], values[accepted][order], source,
+            int(values.size - np.count_nonzero(accepted)))
