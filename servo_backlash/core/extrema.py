@@ -1,5 +1,10 @@
 """Motor extrema from samples alone (no event log): for recordings and foreign plants.
 
+Noisy or quantised positions (real encoders) go through ``turning.TurningDetector`` (hysteresis
+above the noise, a physical fit at each extremum and stop); ``HalfCycleAnalyzer`` picks the
+path. This module holds the two helpers of that path for whole arrays, ``estimate_noise``
+(``noise.py``) and ``rest_onset``, and the path for exact positions with velocities.
+
 Fed one sample at a time, ``SampleExtremumFinder`` reports each extremum of θm between samples:
 
 * with velocities (JointState.velocity): a sign change of θm' between two samples; the extremum
@@ -19,9 +24,60 @@ from __future__ import annotations
 
 from collections import deque
 
-from servo_backlash.core.halfcycles import Extremum
+import numpy as np
+import numpy.typing as npt
 
-__all__ = ['SampleExtremumFinder']
+from servo_backlash.core.halfcycles import Extremum
+from servo_backlash.core.noise import estimate_noise, NoiseEstimate
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.turning import Turn, TurningDetector
+
+__all__ = ['NoiseEstimate', 'SampleExtremumFinder', 'estimate_noise', 'rest_onset']
+
+# A generic model for a signal whose physics is not given: K/T_m = 1e-6 s^-2 makes the contact
+# shape s²/2 (a constant deceleration into the rest) to within 1e-7 relative over a second.
+_GENERIC = PlantParams(1.0, 1e6, 0.0, 0.0)
+GENERIC_HYSTERESES = 12.0
+
+
+def rest_onset(
+        time: npt.ArrayLike, angle: npt.ArrayLike, noise_level: float | None = None,
+        params: PlantParams | None = None) -> int | None:
+    """Index of the first sample of the final rest, or None if the signal still moves at the end.
+
+    The samples (times [s], motor angles [rad]) go through ``TurningDetector`` (hysteresis above
+    the noise: σ = ``noise_level`` [rad] if given, else estimated; the count always from the
+    data), with the shapes of ``params`` if given, else a constant deceleration as the shape of
+    the approach (fitted over readings within ``GENERIC_HYSTERESES``·h of the rest). The
+    final rest is its last stop, when no motion beyond the noise follows; the index is that of
+    the first sample at or after the stop's fitted onset. A signal that never moves beyond the
+    noise rests from index 0.
+    """
+    t = np.asarray(time, dtype=float).ravel()
+    x = np.asarray(angle, dtype=float).ravel()
+    if t.size != x.size:
+        raise ValueError(f'{t.size} times but {x.size} angles')
+    if t.size == 0:
+        return None
+    if params is None:  # the generic shape holds near the rest only: a narrower fit band
+        detector = TurningDetector(_GENERIC, noise_level, fit_hystereses=GENERIC_HYSTERESES)
+    else:
+        detector = TurningDetector(params, noise_level)
+    last: Turn | None = None
+    moved = False
+    for k in range(t.size):
+        for item in detector.feed(float(t[k]), float(x[k])):
+            if isinstance(item, Turn):
+                last = item
+    for item in detector.flush():
+        if isinstance(item, Turn):
+            last = item
+    moved = detector.moving or last is not None
+    if not moved:
+        return 0
+    if last is None or not last.stop or detector.moving:
+        return None
+    return int(np.searchsorted(t, last.time, side='left'))
 
 
 def _kinked_extremum(

@@ -1,28 +1,49 @@
 """Online half-cycle analysis: measured Δ and T/2 beside the paper's prediction (eq. 28).
 
 ``HalfCycleAnalyzer`` is fed either exact plant events (``on_event``) or samples
-(``on_sample``, extrema found by ``SampleExtremumFinder``), plus input and parameter changes.
-Each closed half cycle comes back as an ``AnalysedHalfCycle``: the measured half cycle and, for
-its starting amplitude φ and the current parameters, the closed-form decrement and half period
-of eqs. (21)-(28). The analysis node and the replay command both use this class unchanged.
+(``on_sample``), plus input and parameter changes. Each closed half cycle comes back as an
+``AnalysedHalfCycle``: the measured half cycle and, for its starting amplitude φ and the current
+parameters, the closed-form decrement and half period of eqs. (21)-(28). The analysis node and
+the replay command both use this class unchanged.
+
+Samples: one detector for every recording (``turning.TurningDetector``): the noise and the
+encoder's count are found from the data (or σ given), turning points need an excursion above
+the noise, and each extremum and stop is fitted with the model's shapes at the samples' own
+times. Exact positions that come with velocities take the velocity path of
+``extrema.SampleExtremumFinder`` instead.
+
+With ``observe='load'`` only θo is used. The load follows the motor while pushed and freezes
+the instant the motor turns (eq. 3), at θo = θm,peak ∓ α; so each rest of the load starts at a
+motor extremum: its onset is the extremum's time and θm = θo ± α (+ after the load rose, − after
+it fell) its angle. The half cycles are those of the motor between such extrema, with the load
+angles read and the motor angles so derived. A motor that sticks inside the gap after turning
+leaves no trace on the load: that chain ends at the turn, reported as final (a stop) once the
+load has rested 1.5 times the gap-crossing time t2 of eq. (21) for that extremum.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 import math
 
 from servo_backlash.core.extrema import SampleExtremumFinder
 from servo_backlash.core.halfcycles import (
+    Extremum,
     extremum_from_event,
     HalfCycle,
     HalfCycleTracker,
 )
+from servo_backlash.core.noise import NoiseEstimate
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event, EventKind, EXTREMUM_KINDS
 from servo_backlash.core.transient import half_cycle
+from servo_backlash.core.turning import Found, Mark, TurningDetector
 
-__all__ = ['AnalysedHalfCycle', 'HalfCycleAnalyzer', 'predict']
+__all__ = ['AnalysedHalfCycle', 'EXACT_SIGMA', 'HalfCycleAnalyzer', 'OBSERVED', 'predict']
+
+OBSERVED = ('motor', 'load')
+EXACT_SIGMA = 1e-7  # rad: positions whose noise is found below this count as exact
 
 _RESTARTS = frozenset({EventKind.INPUT_CHANGE, EventKind.PARAMETER_CHANGE, EventKind.RESET})
 
@@ -86,20 +107,55 @@ class HalfCycleAnalyzer:
     """Half cycles from events or samples, each with its prediction.
 
     Args:
-        params: the model (needed for α and for the prediction).
+        params: the model (needed for α, for the prediction and for the shapes of the fit).
         input_angle: θi at the start [rad].
+        noise_level: σ of the position noise [rad]; None: estimated from the data (the count
+            of a quantised encoder is always found from the data).
+        observe: 'motor' (θm valid) or 'load' (only θo valid: the motor angle may be NaN; each
+            half cycle is that of the motor, found from the load's rests, see the module doc).
+
+    Samples are used at their own times. While the first ``WARM_UP`` samples are held back for
+    the noise estimate nothing is reported; afterwards a half cycle comes back a bounded time
+    after its end (``turning.FIT_SECONDS`` for a reversal, when a stop is declared for a stop);
+    ``flush`` gives what the end of the data settles. When more than one half cycle is settled
+    by one sample, ``on_sample`` returns the first and the next samples the others.
     """
 
-    def __init__(self, params: PlantParams, input_angle: float = 0.0) -> None:
+    def __init__(self, params: PlantParams, input_angle: float = 0.0,
+                 noise_level: float | None = None, observe: str = 'motor') -> None:
+        if observe not in OBSERVED:
+            raise ValueError(f'observe must be one of {", ".join(OBSERVED)}, got {observe!r}')
+        if noise_level is not None and not (
+                isinstance(noise_level, (int, float)) and not isinstance(noise_level, bool)
+                and math.isfinite(noise_level) and noise_level >= 0.0):
+            raise ValueError(f'noise_level must be finite and >= 0 rad, got {noise_level!r}')
         self.params = params
         self.input_angle = input_angle
+        self.noise_level = None if noise_level is None else float(noise_level)
+        self.observe = observe
         self._tracker = HalfCycleTracker(params.backlash_half_width)
+        self._queue: deque[AnalysedHalfCycle] = deque()
+        self._new_detectors()
+
+    def _new_detectors(self) -> None:
         self._finder = SampleExtremumFinder()
+        self._detector = TurningDetector(
+            self.params, self.noise_level, self.observe == 'load', self.input_angle)
+        self._emit_input = self.input_angle  # θi of the turns the detector is settling
+        self._held: list[tuple[float, float, float, float | None] | float] | None = []
+        self._with_velocity = False
+
+    @property
+    def noise(self) -> NoiseEstimate | None:
+        """The noise the sample path uses (None before it is known)."""
+        return self._detector.noise
 
     def set_params(self, params: PlantParams) -> None:
         """New parameters: the chain restarts (a half cycle never spans two models)."""
+        self._queue.extend(self._settle(self._flush_samples()))
         self.params = params
-        self._restart()
+        self._tracker.restart(params.backlash_half_width)
+        self._new_detectors()
 
     def set_input(self, input_angle: float) -> None:
         """An input change: the chain restarts."""
@@ -111,14 +167,20 @@ class HalfCycleAnalyzer:
         self._restart()
 
     def _restart(self) -> None:
-        self._tracker.restart(self.params.backlash_half_width)
-        self._finder.restart()
+        if self._held is not None:
+            self._held.append(self.input_angle)
+        if self._with_velocity:
+            self._finder.restart()
+            self._tracker.restart(self.params.backlash_half_width)
+        else:
+            self._queue.extend(self._settle(self._detector.restart(self.input_angle)))
 
     def on_event(self, event: Event) -> AnalysedHalfCycle | None:
         """An exact plant event; returns the half cycle it closes, if any."""
         if event.kind in _RESTARTS:
             self.input_angle = event.state.input_angle
-            self._restart()
+            self._tracker.restart(self.params.backlash_half_width)
+            self._finder.restart()
             return None
         if event.kind not in EXTREMUM_KINDS:
             return None
@@ -127,12 +189,94 @@ class HalfCycleAnalyzer:
     def on_sample(
             self, time: float, motor_angle: float, load_angle: float,
             motor_velocity: float | None = None) -> AnalysedHalfCycle | None:
-        """A sample (θi is the last input set); returns the half cycle it closes, if any."""
-        extremum = self._finder.feed(
-            time, motor_angle, load_angle, self.input_angle, motor_velocity)
-        if extremum is None:
-            return None
-        return self._close(self._tracker.feed(extremum))
+        """A sample (θi is the last input set); returns a half cycle it settles, if any.
+
+        Velocities are used only with exact positions (a noise level of 0, given or found:
+        no count and σ <= ``EXACT_SIGMA``) and the motor observed; else positions alone.
+        """
+        if self._with_velocity:
+            extremum = self._finder.feed(
+                time, motor_angle, load_angle, self.input_angle, motor_velocity)
+            if extremum is not None:
+                self._queue.extend(self._pair(extremum))
+            return self._next()
+        if self.observe == 'load':
+            found = self._detector.feed(time, load_angle, motor_angle)
+        else:
+            found = self._detector.feed(time, motor_angle, load_angle)
+        if self._held is not None:
+            self._held.append((time, motor_angle, load_angle, motor_velocity))
+            if self._detector.noise is not None:
+                self._decide()
+                if self._with_velocity:
+                    return self._next()
+        if found:
+            self._queue.extend(self._settle(found))
+        return self._queue.popleft() if self._queue else None
+
+    def flush(self) -> list[AnalysedHalfCycle]:
+        """End of the data: every half cycle still waiting (a last reversal, a final stop)."""
+        found = list(self._queue)
+        self._queue.clear()
+        return found + self._settle(self._flush_samples())
+
+    def _flush_samples(self) -> Found:
+        if self._with_velocity:
+            return []
+        found = self._detector.flush()
+        if self._held is not None:
+            self._decide()
+        return [] if self._with_velocity else found
+
+    def _decide(self) -> None:
+        """The noise is known: keep the position path, or replay the held samples through
+        the velocity path (exact positions with velocities)."""
+        held, self._held = self._held, None
+        noise = self._detector.noise
+        assert held is not None and noise is not None
+        samples = [item for item in held if not isinstance(item, float)]
+        if not (self.observe == 'motor' and noise.quantum == 0.0
+                and noise.sigma <= EXACT_SIGMA and samples
+                and all(v is not None and math.isfinite(v) for *_, v in samples)):
+            return
+        self._with_velocity = True
+        self._tracker.restart(self.params.backlash_half_width)
+        self._queue.clear()
+        input_angle = self._emit_input
+        for item in held:
+            if isinstance(item, float):
+                input_angle = item
+                self._finder.restart()
+                self._tracker.restart(self.params.backlash_half_width)
+                continue
+            time, motor, load, velocity = item
+            extremum = self._finder.feed(time, motor, load, input_angle, velocity)
+            if extremum is not None:
+                self._queue.extend(self._pair(extremum))
+
+    def _settle(self, found: Found) -> list[AnalysedHalfCycle]:
+        out: list[AnalysedHalfCycle] = []
+        alpha = self.params.backlash_half_width
+        for item in found:
+            if isinstance(item, Mark):
+                self._emit_input = item.input_angle
+                self._tracker.restart(alpha)
+                continue
+            if self.observe == 'load':
+                extremum = Extremum(item.time, item.angle + item.sign * alpha, item.angle,
+                                    self._emit_input, final=item.stop)
+            else:
+                extremum = Extremum(item.time, item.angle, item.other, self._emit_input,
+                                    final=item.stop)
+            out += self._pair(extremum)
+        return out
+
+    def _pair(self, extremum: Extremum) -> list[AnalysedHalfCycle]:
+        closed = self._close(self._tracker.feed(extremum))
+        return [] if closed is None else [closed]
+
+    def _next(self) -> AnalysedHalfCycle | None:
+        return self._queue.popleft() if self._queue else None
 
     def _close(self, measured: HalfCycle | None) -> AnalysedHalfCycle | None:
         return None if measured is None else predict(self.params, measured)

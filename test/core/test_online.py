@@ -2,12 +2,15 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
-from servo_backlash.core.halfcycles import half_cycles_from_events
+from servo_backlash.core.halfcycles import half_cycles_from_events, HalfCycle
 from servo_backlash.core.online import HalfCycleAnalyzer
 from servo_backlash.core.params import PlantParams
-from servo_backlash.core.simulate import simulate
+from servo_backlash.core.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.simulate import simulate, simulate_at, SimulationResult
+from servo_backlash.core.turning import FIT_SECONDS
 
 
 @pytest.mark.parametrize(('gain', 'friction'), [(4.0, 2.5), (4.0, 0.0), (10.0, 0.0), (2.0, 1.0)])
@@ -54,3 +57,117 @@ def test_no_prediction_without_backlash() -> None:
     analysed = [a for a in map(HalfCycleAnalyzer(params).on_event, result.events) if a]
     assert analysed and all(a.outcome == 'not_applicable' for a in analysed)
     assert all(math.isnan(a.predicted_decrement) for a in analysed)
+
+
+# -- the sample path on noisy recordings (issue 14) -------------------------------------------
+
+
+def _noisy(params: PlantParams, input_times: list[float], inputs: list[float],
+           duration: float, seed: int) -> SimulationResult:
+    count = int(duration * 1000.0)
+    rng = np.random.default_rng(seed)
+    times = np.sort(np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count))
+    times[0] = 0.0
+    return simulate_at(params, input_times, inputs, times,
+                       encoder=Encoder(TWELVE_BIT, 3e-4, seed))
+
+
+def _feed(analyzer: HalfCycleAnalyzer, result: SimulationResult,
+          input_times: list[float], inputs: list[float]) -> list[tuple[float, HalfCycle]]:
+    """(time of the sample that returned it, half cycle), input changes at their times."""
+    found = []
+    j = 0
+    for k in range(result.t.size):
+        t = float(result.t[k])
+        while j < len(input_times) and input_times[j] <= t:
+            analyzer.set_input(inputs[j])
+            j += 1
+        item = analyzer.on_sample(t, float(result.motor_angle[k]), float(result.load_angle[k]))
+        if item is not None:
+            found.append((t, item.measured))
+    return found + [(math.inf, item.measured) for item in analyzer.flush()]
+
+
+@pytest.mark.parametrize('noise_level', [None, 3e-4])
+@pytest.mark.parametrize(('gain', 'friction'), [(4.0, 0.0), (10.0, 2.5), (2.0, 2.5)])
+def test_noisy_half_cycles_come_a_bounded_time_late(
+        gain: float, friction: float, noise_level: float | None) -> None:
+    """Each half cycle comes back at most FIT_SECONDS after the extreme reading of the reversal
+    that ends it (so up to FIT_SECONDS + 0.1 s after the fitted time; measured 2.06 s at most
+    on the grid of test_sample_accuracy), 3 s after a stop (measured 1.7 s at most); given or
+    estimated noise, the same half cycles as the events."""
+    params = PlantParams(gain, 1.0, friction, 1.0)
+    result = _noisy(params, [0.0], [10.0], 20.0, 4)
+    found = _feed(HalfCycleAnalyzer(params, 0.0, noise_level=noise_level), result, [0.0],
+                  [10.0])
+    exact = half_cycles_from_events(result.events, 1.0)
+    assert [c.final for _, c in found] == [c.final for c in exact] and exact
+    for (returned, cycle), true in zip(found, exact, strict=True):
+        assert abs(cycle.t_end - true.t_end) <= 2e-3
+        if returned < math.inf:
+            assert returned - cycle.t_end <= (3.0 if cycle.final else FIT_SECONDS + 0.1)
+
+
+def test_an_input_change_in_noisy_samples_restarts_the_chain() -> None:
+    params = PlantParams(4.0, 1.0, 0.0, 1.0)
+    times, inputs = [0.0, 8.0], [10.0, 0.0]
+    result = _noisy(params, times, inputs, 16.0, 6)
+    found = [c for _, c in _feed(HalfCycleAnalyzer(params), result, times, inputs)]
+    exact = half_cycles_from_events(result.events, 1.0)
+    assert len(found) == len(exact) >= 6
+    assert all(not (c.t_start < 8.0 < c.t_end) for c in found)
+    assert [c.input_angle for c in found] == [c.input_angle for c in exact]
+    for sampled, true in zip(found, exact, strict=True):
+        assert abs(sampled.decrement - true.decrement) <= 5e-4
+
+
+@pytest.mark.parametrize(('options', 'match'), [
+    ({'observe': 'side'}, 'observe must be one of motor, load'),
+    ({'noise_level': -1e-3}, 'noise_level must be finite and >= 0'),
+    ({'noise_level': math.nan}, 'noise_level must be finite and >= 0'),
+    ({'noise_level': True}, 'noise_level must be finite and >= 0'),
+])
+def test_bad_options_are_refused(options: dict[str, object], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        HalfCycleAnalyzer(PlantParams(4.0, 1.0, 0.0, 1.0), **options)  # type: ignore[arg-type]
+
+
+def test_load_only_reports_the_motor_extrema_from_the_load_rests() -> None:
+    """θo freezes at θm,peak ∓ α the instant the motor turns: the load-only half cycle has the
+    motor's times and angles (θm = θo ± α), and its load angles are the readings."""
+    params = PlantParams(4.0, 1.0, 2.5, 1.0)
+    result = _noisy(params, [0.0], [10.0], 12.0, 9)
+    analyzer = HalfCycleAnalyzer(params, 10.0, observe='load')
+    found = []
+    for k in range(result.t.size):
+        item = analyzer.on_sample(float(result.t[k]), math.nan, float(result.load_angle[k]))
+        if item is not None:
+            found.append(item.measured)
+    found += [item.measured for item in analyzer.flush()]
+    exact = half_cycles_from_events(result.events, 1.0)
+    assert len(found) == len(exact) == 2
+    for sampled, true in zip(found, exact, strict=True):
+        assert abs(sampled.t_start - true.t_start) <= 5e-3
+        assert abs(sampled.motor_start - true.motor_start) <= 1e-3
+        assert abs(sampled.load_start - true.load_start) <= 1e-3
+
+
+def test_missing_and_out_of_order_samples_change_nothing() -> None:
+    """NaN angles (a dropped reading), repeated and earlier stamps are skipped: the half
+    cycles are those of the clean stream."""
+    params = PlantParams(4.0, 1.0, 2.5, 1.0)
+    result = _noisy(params, [0.0], [10.0], 10.0, 2)
+    clean = [c for _, c in _feed(HalfCycleAnalyzer(params), result, [0.0], [10.0])]
+    analyzer = HalfCycleAnalyzer(params)
+    analyzer.set_input(10.0)
+    found = []
+    for k in range(result.t.size):
+        t, motor, load = float(result.t[k]), float(result.motor_angle[k]), float(
+            result.load_angle[k])
+        for args in ((t, motor, load), (t, motor + 1.0, load), (t - 0.5, motor, load),
+                     (t + 1e-5, math.nan, load)) if k % 7 == 3 else ((t, motor, load),):
+            item = analyzer.on_sample(*args)
+            if item is not None:
+                found.append(item.measured)
+    found += [item.measured for item in analyzer.flush()]
+    assert len(clean) == 2 and found == clean

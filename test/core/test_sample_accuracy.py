@@ -1,0 +1,90 @@
+"""Half cycles from noisy, quantised, jittered position samples against the exact events of the
+same run (issue 14 §2).
+
+Recordings from our sensor model: a 12-bit encoder (2π/4096 rad per count), white noise
+σ = 0.3 mrad before the rounding, 1 kHz with ±0.2 ms uniform stamp jitter, positions only.
+The judge is ``HalfCycleAnalyzer.on_event`` over the exact event log. bench/bench_samples.py
+measures the same over 20 seeds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from servo_backlash.core.halfcycles import HalfCycle
+from servo_backlash.core.online import HalfCycleAnalyzer
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.simulate import simulate_at, SimulationResult
+
+RATE = 1000.0
+JITTER = 2e-4
+SIGMA = 3e-4
+# C/α = 0 never rings out (K = 10) or shrinks below the noise (K = 2, 4: swings of a few counts
+# after 20 s at α = 0.05): those runs are cut at 20 s, the others have stopped by 30 s.
+DURATION = {(2.0, 0.0): 20.0, (4.0, 0.0): 20.0, (10.0, 0.0): 20.0}
+# α -> (t_start [s], Δ, T/2 [s]): the issue's targets for the motor
+MOTOR_TARGET = {1.0: (2e-3, 5e-4, 2e-3), 0.05: (10e-3, 5e-3, 10e-3)}
+# the load alone: its rest gives the motor's extremum; measured worst cases in the README
+LOAD_TARGET = {1.0: (10e-3, 5e-4, 15e-3), 0.05: (25e-3, 1e-2, 40e-3)}
+GRID = [(gain, ratio, alpha) for alpha in (1.0, 0.05) for gain in (2.0, 4.0, 10.0)
+        for ratio in (0.0, 2.5)]
+
+
+def recording(gain: float, ratio: float, alpha: float, seed: int) -> SimulationResult:
+    """A step of 10α from rest, sampled by the noisy encoder at jittered 1 kHz stamps."""
+    params = PlantParams(gain, 1.0, ratio * alpha, alpha)
+    duration = DURATION.get((gain, ratio), 30.0)
+    count = int(duration * RATE)
+    rng = np.random.default_rng(10_000 + seed)
+    times = np.arange(count) / RATE + rng.uniform(-JITTER, JITTER, count)
+    times[0] = 0.0
+    return simulate_at(params, [0.0], [10.0 * alpha], np.sort(times),
+                       encoder=Encoder(TWELVE_BIT, SIGMA, seed))
+
+
+def from_samples(result: SimulationResult, observe: str = 'motor') -> list[HalfCycle]:
+    params = result.params
+    analyzer = HalfCycleAnalyzer(params, float(result.input_angle[0]), observe=observe)
+    motor = result.motor_angle if observe == 'motor' else np.full(result.t.size, math.nan)
+    found = []
+    for k in range(result.t.size):
+        item = analyzer.on_sample(
+            float(result.t[k]), float(motor[k]), float(result.load_angle[k]))
+        if item is not None:
+            found.append(item.measured)
+    return found + [item.measured for item in analyzer.flush()]
+
+
+def exact(result: SimulationResult) -> list[HalfCycle]:
+    analyzer = HalfCycleAnalyzer(result.params)
+    return [item.measured for item in map(analyzer.on_event, result.events) if item]
+
+
+def worst(found: list[HalfCycle], truth: list[HalfCycle]) -> tuple[float, float, float]:
+    assert len(found) == len(truth) >= 1
+    assert [c.final for c in found] == [c.final for c in truth]
+    pairs = list(zip(found, truth, strict=True))
+    return (max(abs(a.t_start - b.t_start) for a, b in pairs),
+            max(abs(a.decrement - b.decrement) for a, b in pairs),
+            max(abs(a.half_period - b.half_period) for a, b in pairs))
+
+
+@pytest.mark.parametrize('seed', [0, 1])
+@pytest.mark.parametrize(('gain', 'ratio', 'alpha'), GRID)
+def test_motor_samples_give_the_exact_half_cycles(
+        gain: float, ratio: float, alpha: float, seed: int) -> None:
+    result = recording(gain, ratio, alpha, seed)
+    errors = worst(from_samples(result), exact(result))
+    for error, target in zip(errors, MOTOR_TARGET[alpha], strict=True):
+        assert error <= target
+
+
+@pytest.mark.parametrize(('gain', 'ratio', 'alpha'), GRID)
+def test_load_samples_give_the_motor_half_cycles(gain: float, ratio: float, alpha: float) -> None:
+    result = recording(gain, ratio, alpha, 5)
+    errors = worst(from_samples(result, 'load'), exact(result))
+    for error, target in zip(errors, LOAD_TARGET[alpha], strict=True):
+        assert error <= target
