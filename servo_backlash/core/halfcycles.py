@@ -21,11 +21,10 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 import math
 
-from servo_backlash.core.plant import Event, EventKind, EXTREMUM_KINDS
+from servo_backlash.core.plant import Event, EventKind, EXTREMUM_KINDS, RESTART_KINDS
 
 __all__ = ['Extremum', 'HalfCycle', 'HalfCycleTracker', 'half_cycles_from_events']
 
-_RESTART_KINDS = frozenset({EventKind.INPUT_CHANGE, EventKind.PARAMETER_CHANGE, EventKind.RESET})
 
 
 @dataclass(frozen=True)
@@ -128,7 +127,7 @@ def half_cycles_from_events(
     tracker = HalfCycleTracker(backlash_half_width)
     cycles = []
     for event in events:
-        if event.kind in _RESTART_KINDS:
+        if event.kind in RESTART_KINDS:
             tracker.restart()
         elif event.kind in EXTREMUM_KINDS:
             cycle = tracker.feed(extremum_from_event(event))

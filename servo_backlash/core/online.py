@@ -36,7 +36,7 @@ from servo_backlash.core.halfcycles import (
 )
 from servo_backlash.core.noise import NoiseEstimate
 from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Event, EventKind, EXTREMUM_KINDS
+from servo_backlash.core.plant import Event, EXTREMUM_KINDS, RESTART_KINDS
 from servo_backlash.core.transient import half_cycle
 from servo_backlash.core.turning import Found, Mark, TurningDetector
 
@@ -45,7 +45,6 @@ __all__ = ['AnalysedHalfCycle', 'EXACT_SIGMA', 'HalfCycleAnalyzer', 'OBSERVED', 
 OBSERVED = ('motor', 'load')
 EXACT_SIGMA = 1e-7  # rad: positions whose noise is found below this count as exact
 
-_RESTARTS = frozenset({EventKind.INPUT_CHANGE, EventKind.PARAMETER_CHANGE, EventKind.RESET})
 
 
 @dataclass(frozen=True)
@@ -177,7 +176,7 @@ class HalfCycleAnalyzer:
 
     def on_event(self, event: Event) -> AnalysedHalfCycle | None:
         """An exact plant event; returns the half cycle it closes, if any."""
-        if event.kind in _RESTARTS:
+        if event.kind in RESTART_KINDS:
             self.input_angle = event.state.input_angle
             self._tracker.restart(self.params.backlash_half_width)
             self._finder.restart()

@@ -12,9 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-import inspect
 import math
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -25,7 +23,7 @@ from servo_backlash.core.plant import Event
 
 __all__ = [
     'ReplayAnalysis', 'LimitCycleSummary', 'RestSummary', 'analyze_samples', 'analyze_events',
-    'summarize', 'detector_supports', 'sample_analysis', 'SampleAnalysis',
+    'summarize', 'sample_analysis', 'SampleAnalysis',
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -115,13 +113,6 @@ def _shift(analysed: AnalysedHalfCycle, offset: float) -> AnalysedHalfCycle:
         m, t_start=m.t_start + offset, t_end=m.t_end + offset))
 
 
-def detector_supports(*names: str) -> bool:
-    """Whether HalfCycleAnalyzer takes the keyword arguments ``names`` (noise_level,
-    observe: the noise-aware sample detector)."""
-    parameters = inspect.signature(HalfCycleAnalyzer).parameters
-    return all(name in parameters for name in names)
-
-
 @dataclass(frozen=True)
 class SampleAnalysis:
     """Half cycles from samples and the noise the detector worked with.
@@ -156,17 +147,10 @@ def sample_analysis(
     """Half cycles from samples; input changes take effect at their times [s].
 
     ``noise_level`` [rad] (None: estimated by the detector) and ``observe`` ('motor', or
-    'load' when only θo is valid) go to a detector that takes them; without such a detector
-    a given ``noise_level`` is ignored and ``observe='load'`` is a ValueError.
+    'load' when only θo is valid) go to the sample detector (``HalfCycleAnalyzer``).
     """
-    factory: Any = HalfCycleAnalyzer  # the keywords below exist in the noise-aware detector
-    if detector_supports('noise_level', 'observe'):
-        analyzer = factory(params, initial_input, noise_level=noise_level, observe=observe)
-    elif observe != 'motor':
-        raise ValueError('the sample detector here needs the motor angle; this recording '
-                         'has only the load angle')
-    else:
-        analyzer = factory(params, initial_input)
+    analyzer = HalfCycleAnalyzer(params, initial_input, noise_level=noise_level,
+                                 observe=observe)
     found = []
     k_input = 0
     velocity = motor_velocity if motor_velocity is not None and not np.all(
@@ -184,10 +168,8 @@ def sample_analysis(
             v if v is not None and math.isfinite(v) else None)
         if analysed is not None:
             found.append(analysed)
-    flush = getattr(analyzer, 'flush', None)
-    if flush is not None:
-        found.extend(flush())
-    noise = getattr(analyzer, 'noise', None)
+    found.extend(analyzer.flush())
+    noise = analyzer.noise
     return SampleAnalysis(
         tuple(found), math.nan if noise is None else float(noise.sigma),
         math.nan if noise is None else float(noise.quantum))

@@ -11,12 +11,10 @@ and notebooks call it alike; ``RecordingAnalysis.document()`` is the JSON the co
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import inspect
 import math
 import os
 from pathlib import Path
 import stat
-from typing import Any
 
 import numpy as np
 
@@ -294,20 +292,10 @@ def _rest_onset(rec: Recording, angle: np.ndarray, noise_level: float | None,
                 params: PlantParams, first: int = 0) -> int | None:
     """Index of the first sample of the final rest, None if the motion has not stopped
     (the samples from ``first`` on are examined)."""
-    from servo_backlash.core import extrema
+    from servo_backlash.core.extrema import rest_onset
 
-    rest_onset: Any = getattr(extrema, 'rest_onset', None)  # the noise-aware detector's
-    if rest_onset is not None:
-        extra = {'params': params} if 'params' in inspect.signature(
-            rest_onset).parameters else {}
-        onset = rest_onset(rec.time[first:], angle[first:], noise_level, **extra)
-        return None if onset is None else first + int(onset)
-    velocity = rec.motor_velocity
-    if angle.size < 2 or angle[-1] != angle[-2] or (
-            velocity is not None and velocity[-1] != 0.0):
-        return None
-    moved = np.flatnonzero(angle != angle[-1])
-    return int(moved[-1] + 1) if moved.size else 0
+    onset = rest_onset(rec.time[first:], angle[first:], noise_level, params=params)
+    return None if onset is None else first + int(onset)
 
 
 def _reason(options: AnalyzeOptions, rec: Recording) -> str:

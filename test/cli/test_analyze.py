@@ -874,17 +874,11 @@ def test_hardware_layout_reads_with_the_names_only(
 
 def test_load_encoder_only(capsys: pytest.CaptureFixture[str], tmp_path: Path,
                            jittered_run: SimulationResult) -> None:
-    """``--joint-names - j1``: the half cycles of the load motion, or (with a detector that
-    cannot observe the load) one clear line."""
-    from servo_backlash.core.replay import detector_supports
-
+    """``--joint-names - j1``: the half cycles of the load motion."""
     path = tmp_path / 'hw.mcap'
     write_foreign_layout(path, jittered_run)
     argv = [path, '--joint-names', '-', 'j1', '--input-topic', 'setpoint',
             *model_flags(FRICTION)]
-    if not detector_supports('observe'):
-        assert 'has only the load angle' in run(capsys, *argv).one_error_line()
-        return
     doc = run_json(capsys, *argv)
     assert doc['summary']['observe'] == 'load' and doc['half_cycles']
     assert doc['summary']['rest']['load_angle'] == jittered_run.final.load_angle
@@ -951,7 +945,6 @@ def test_noise_level_is_passed_to_the_detector(
         return real(*args, **kwargs)
 
     monkeypatch.setattr(replay, 'HalfCycleAnalyzer', spy)
-    monkeypatch.setattr(replay, 'detector_supports', lambda *names: True)
     argv = [path, '--joint-names', 'j1_motor', 'j1', '--input-topic', 'setpoint',
             *model_flags(FRICTION)]
     run_json(capsys, *argv, '--noise-level', '0.002')
