@@ -1,0 +1,231 @@
+"""``identify`` against the targets of issue 15, beside the fit a user would otherwise write.
+
+Records: ``simulate_at`` over 15 s of 1 kHz stamps jittered by ±0.2 ms, read through the
+project's encoder (12 bit, σ = 0.3 mrad, the seed of the case); T_m = 1 s; K ∈ {2, 4, 10},
+C/α ∈ {0, 1, 2.5}, α ∈ {1, 0.05}; a step of max(1, 4α) rad at 0.5 s (odd seeds: and a step
+back to -half of it at 7.5 s); both encoders and the load encoder alone; with
+``--random-zero`` each record starts at a random place on the count grid (the spread is a
+spread over encoder zeros: with the grid held, the quantisation error of one trajectory
+repeats across noise seeds). Targets: K, T_m, α
+within 0.1 % relative, C within 0.2 % of max(C, α); the spread covering the actual error in
+>= 90 % of cases; < 2 s and < 500 evaluations per record.
+
+Baseline (both encoders, the cases of seed 0 with C/α = 1): ``solve_ivp`` (RK45, rtol 1e-8)
+of eq. (1) with the friction smoothed, C*tanh(θm'/0.01), and the backlash smoothed, θo' =
+θm' * logistic((s*(θm - θo) - α)/1e-3) with s = tanh(θm'/0.01), fitted by ``least_squares``
+(at most 20 iterations) from the same data-derived start (``identify_start.data_start``).
+
+Run: ``.venv/bin/python bench/bench_identify.py [--seeds 3] [--baseline-cases 6]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+import itertools
+import math
+from pathlib import Path
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from scipy.integrate import solve_ivp  # noqa: E402
+from scipy.optimize import least_squares  # noqa: E402
+
+from servo_backlash.core.identify import identify, IdentifyOptions  # noqa: E402
+from servo_backlash.core.identify_start import data_start  # noqa: E402
+from servo_backlash.core.params import PlantParams  # noqa: E402
+from servo_backlash.core.plant import PlantState  # noqa: E402
+from servo_backlash.core.sensor import Encoder, TWELVE_BIT  # noqa: E402
+from servo_backlash.core.simulate import simulate_at  # noqa: E402
+
+NAMES = ('velocity_constant', 'motor_time_constant', 'coulomb_friction',
+         'backlash_half_width')
+SHORT = {'velocity_constant': 'K', 'motor_time_constant': 'T_m', 'coulomb_friction': 'C',
+         'backlash_half_width': 'alpha'}
+TARGET = {'velocity_constant': 1e-3, 'motor_time_constant': 1e-3, 'coulomb_friction': 2e-3,
+          'backlash_half_width': 1e-3}
+DURATION = 15.0
+
+
+@dataclass(frozen=True)
+class Case:
+    gain: float
+    ratio: float
+    alpha: float
+    seed: int
+    observe: str
+    zero: float = 0.0  # [rad] where the motion starts on the encoder's count grid
+
+    @property
+    def params(self) -> PlantParams:
+        return PlantParams(self.gain, 1.0, self.ratio * self.alpha, self.alpha)
+
+    @property
+    def steps(self) -> tuple[tuple[float, float], ...]:
+        size = max(1.0, 4.0 * self.alpha)
+        return ((0.5, size),) if self.seed % 2 == 0 else ((0.5, size), (7.5, -0.5 * size))
+
+
+def make_record(case: Case) -> tuple[Any, Any, Any]:
+    rng = np.random.default_rng(1000 + case.seed)
+    count = int(DURATION * 1000.0)
+    times = np.sort(np.clip(np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count),
+                            0.0, None))
+    run = simulate_at(case.params, [t for t, _ in case.steps],
+                      [case.zero + v for _, v in case.steps], times,
+                      initial=PlantState(0.0, case.zero, 0.0, case.zero, case.zero),
+                      encoder=Encoder(TWELVE_BIT, 3e-4, case.seed))
+    return times, run.motor_angle, run.load_angle
+
+
+def relative_errors(values: dict[str, float], truth: PlantParams) -> dict[str, float]:
+    out = {}
+    for name in NAMES:
+        true = getattr(truth, name)
+        scale = max(truth.coulomb_friction, truth.backlash_half_width) if (
+            name == 'coulomb_friction') else true
+        out[name] = abs(values[name] - true) / scale
+    return out
+
+
+def run_identify(case: Case) -> dict[str, Any]:
+    times, motor, load = make_record(case)
+    result = identify(times, motor if case.observe == 'both' else None, load,
+                      [t for t, _ in case.steps], [case.zero + v for _, v in case.steps],
+                      case.zero, options=IdentifyOptions(fit_time_shift=False))
+    values = {item.name: item.value for item in result.estimates}
+    errors = relative_errors(values, case.params)
+    covered = {}
+    for item in result.estimates:
+        true = getattr(case.params, item.name)
+        covered[item.name] = item.spread is not None and abs(item.value - true) <= item.spread
+    return {'errors': errors, 'covered': covered, 'seconds': result.seconds,
+            'evaluations': result.evaluations, 'warnings': len(result.warnings)}
+
+
+def _smooth_model(params: np.ndarray, times: Any, steps: tuple[tuple[float, float], ...],
+                  initial: tuple[float, float], initial_input: float) -> tuple[Any, Any]:
+    gain, time_constant, friction, alpha = (float(v) for v in params)
+    velocity_scale, gap_scale = 0.01, 1e-3
+
+    def rhs(_t: float, y: Any, value: float) -> list[float]:
+        theta, omega, load = y
+        sign = math.tanh(omega / velocity_scale)
+        accel = (gain * (value - load) - omega - friction * sign) / time_constant
+        push = 0.5 * (1.0 + math.tanh(0.5 * (sign * (theta - load) - alpha) / gap_scale))
+        return [omega, accel, omega * push]
+
+    edges = [float(times[0])] + [t for t, _ in steps] + [float(times[-1]) + 1e-9]
+    values = [initial_input] + [v for _, v in steps]
+    state = [initial[0], 0.0, initial[1]]
+    motor, load = np.empty(len(times)), np.empty(len(times))
+    for (begin, end), value in zip(itertools.pairwise(edges), values, strict=False):
+        inside = (times >= begin) & (times < end)
+        if end <= begin:
+            continue
+        wanted = np.append(times[inside], end)
+        solution = solve_ivp(rhs, (begin, end), state, args=(value,), method='RK45',
+                             rtol=1e-8, atol=1e-10, t_eval=wanted)
+        if solution.y.shape[1] != wanted.size:  # the integrator gave up: a large misfit
+            motor[inside], load[inside] = 1e3, 1e3
+            return motor, load
+        motor[inside], load[inside] = solution.y[0, :-1], solution.y[2, :-1]
+        state = list(solution.y[:, -1])
+    return motor, load
+
+
+def run_baseline(case: Case) -> dict[str, Any]:
+    times, motor, load = make_record(case)
+    steps = case.steps
+    start = data_start(times, motor, load, np.array([t for t, _ in steps]),
+                       np.array([case.zero + v for _, v in steps]), case.zero)
+    x0 = np.array([start.velocity_constant, start.motor_time_constant,
+                   max(start.coulomb_friction, 1e-6), max(start.backlash_half_width or 0.0,
+                                                         1e-6)])
+    before = times < steps[0][0]
+    initial = (float(np.median(motor[before])), float(np.median(load[before])))
+    steps = tuple((t, case.zero + v) for t, v in steps)
+    evaluations = [0]
+
+    def residuals(x: Any) -> Any:
+        evaluations[0] += 1
+        fitted_motor, fitted_load = _smooth_model(x, times, steps, initial, case.zero)
+        return np.concatenate([fitted_motor - motor, fitted_load - load])
+
+    began = time.perf_counter()
+    fit = least_squares(residuals, x0, bounds=([1e-6, 1e-6, 0.0, 0.0], np.inf), max_nfev=20,
+                        x_scale=np.maximum(x0, 1e-3))
+    seconds = time.perf_counter() - began
+    values = dict(zip(NAMES, fit.x.tolist(), strict=True))
+    return {'errors': relative_errors(values, case.params), 'seconds': seconds,
+            'evaluations': evaluations[0]}
+
+
+def _row(case: Case, outcome: dict[str, Any]) -> str:
+    errors = ' '.join(f'{SHORT[n]} {outcome["errors"][n]:8.1e}' for n in NAMES)
+    return (f'K={case.gain:<4g} C/a={case.ratio:<4g} a={case.alpha:<5g} seed={case.seed} '
+            f'{case.observe:<5} {errors}  {outcome["seconds"]:6.2f} s '
+            f'{outcome["evaluations"]:5d} ev')
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seeds', type=int, default=3)
+    parser.add_argument('--baseline-cases', type=int, default=6)
+    parser.add_argument('--random-zero', action='store_true',
+                        help='start each record at a random place on the count grid')
+    args = parser.parse_args()
+    rng = np.random.default_rng(77)
+    cases = [Case(k, r, a, seed, observe,
+                  float(rng.uniform(0.0, TWELVE_BIT)) if args.random_zero else 0.0)
+             for observe in ('both', 'load') for k in (2.0, 4.0, 10.0)
+             for r in (0.0, 1.0, 2.5) for a in (1.0, 0.05) for seed in range(args.seeds)]
+    outcomes = []
+    for case in cases:
+        outcome = run_identify(case)
+        outcomes.append((case, outcome))
+        print(_row(case, outcome), flush=True)
+    print()
+    print('identify, per observation: cases within the target / cases, spread coverage')
+    for observe in ('both', 'load'):
+        mine = [o for c, o in outcomes if c.observe == observe]
+        within = {n: sum(o['errors'][n] <= TARGET[n] for o in mine) for n in NAMES}
+        cover = {n: sum(o['covered'][n] for o in mine) for n in NAMES}
+        worst = {n: max(o['errors'][n] for o in mine) for n in NAMES}
+        seconds = sorted(o['seconds'] for o in mine)
+        evaluations = max(o['evaluations'] for o in mine)
+        print(f'  {observe}: ' + ', '.join(
+            f'{SHORT[n]} {within[n]}/{len(mine)} (worst {worst[n]:.1e}, covered '
+            f'{cover[n]}/{len(mine)})' for n in NAMES))
+        print(f'  {observe}: seconds median {seconds[len(seconds) // 2]:.2f}, max '
+              f'{seconds[-1]:.2f}; evaluations max {evaluations}; cases < 2 s: '
+              f'{sum(s < 2.0 for s in seconds)}/{len(seconds)}')
+    total = sum(sum(o['covered'].values()) for _, o in outcomes)
+    print(f'  spread covers the error in {total}/{4 * len(outcomes)} '
+          f'({100.0 * total / (4 * len(outcomes)):.1f} %) parameter estimates')
+    baseline_cases = [c for c in cases if c.observe == 'both' and c.seed == 0
+                      and c.ratio == 1.0][:args.baseline_cases]
+    if not baseline_cases:
+        return 0
+    print()
+    print('baseline: solve_ivp with tanh friction and smoothed backlash, least_squares')
+    mine_total, theirs_total = 0.0, 0.0
+    for case in baseline_cases:
+        theirs = run_baseline(case)
+        ours = dict(outcomes)[case]
+        mine_total += ours['seconds']
+        theirs_total += theirs['seconds']
+        print('  ours     ' + _row(case, ours))
+        print('  baseline ' + _row(case, theirs))
+    print(f'  time: ours {mine_total:.2f} s, baseline {theirs_total:.2f} s, ratio '
+          f'{theirs_total / mine_total:.1f}x')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

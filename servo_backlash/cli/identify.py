@@ -1,0 +1,224 @@
+"""``servo-backlash identify FILE.mcap``: K, T_m, C and α of the recorded servo.
+
+Reads the recording (``recording.load.load_recording``), fits the exact model to its angles
+(``core.identify.identify``) and prints a table, or with ``--json`` exactly one JSON document
+(an error too: ``{"error": ...}``). ``--params-out`` writes a ROS 2 params file for
+``servo-backlash plant --ros-args --params-file FILE``; ``--plot`` the measured and fitted
+angles with the residuals. Exit status: 0 done, 2 a bad argument, file or record.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import sys
+from typing import Any, TYPE_CHECKING
+
+from servo_backlash.cli.common import (
+    finite_float,
+    nonnegative_float,
+    print_json,
+    refuse_existing,
+    write_file,
+)
+from servo_backlash.cli.main import CliError
+
+if TYPE_CHECKING:
+    from servo_backlash.core.identify import IdentificationResult, IdentifyOptions
+    from servo_backlash.recording.load import Recording
+
+__all__ = ['register', 'command', 'params_yaml', 'parse_fixed', 'print_table']
+
+SYMBOLS = {'velocity_constant': ('K', '1/s'), 'motor_time_constant': ('T_m', 's'),
+           'coulomb_friction': ('C', 'rad/s'), 'backlash_half_width': ('alpha', 'rad'),
+           'time_shift': ('delta', 's')}
+
+
+def register(subparsers: Any) -> argparse.ArgumentParser:
+    parser = subparsers.add_parser(
+        'identify', help='fit K, T_m, C and alpha to an MCAP recording',
+        description='Fit the exact model (eqs. 1-4) to a recording: K, T_m, C, alpha, with a '
+        'time shift of the input and where the motor rests in the gap; no starting guess '
+        'needed.')
+    parser.add_argument('file', type=Path, help='the .mcap file')
+    topics = parser.add_argument_group('topics')
+    topics.add_argument('--joint-topic', help='sensor_msgs/JointState topic (default '
+                        'joint_states, found under a namespace when unambiguous)')
+    topics.add_argument('--joint-names', nargs=2, default=('motor', 'load'),
+                        metavar=('MOTOR', 'LOAD'), help='JointState names (default motor '
+                        'load); - for a joint not recorded (- LOAD: the load encoder only)')
+    topics.add_argument('--motor-topic', help='std_msgs/Float64 motor angle topic '
+                        '(with --load-topic, instead of a JointState)')
+    topics.add_argument('--load-topic', help='std_msgs/Float64 load angle topic')
+    topics.add_argument('--input-topic', help='std_msgs/Float64 input topic (default '
+                        'input_angle)')
+    topics.add_argument('--events-topic', default='events',
+                        help='the plant\'s exact events (default events)')
+    parser.add_argument('--observe', choices=('both', 'motor', 'load'),
+                        help='the angles to fit (default: those recorded)')
+    parser.add_argument('--start', type=finite_float,
+                        help='window start [s from the file\'s first log time]; the servo '
+                        'must be at rest there')
+    parser.add_argument('--end', type=finite_float, help='window end [s, same axis]')
+    parser.add_argument('--fix', action='append', default=[], metavar='NAME=VALUE',
+                        help='hold a parameter fixed (velocity_constant, motor_time_constant, '
+                        'coulomb_friction, backlash_half_width, time_shift); repeatable')
+    parser.add_argument('--noise-level', type=nonnegative_float, metavar='SIGMA',
+                        help='σ [rad] of the encoder noise (default: from the residuals)')
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.add_argument('--params-out', type=Path, metavar='FILE.yaml',
+                        help='write a params file for servo-backlash plant --ros-args '
+                        '--params-file FILE')
+    parser.add_argument('--plot', type=Path, metavar='FILE.png',
+                        help='write measured vs fitted angles and the residuals')
+    parser.add_argument('--quiet', action='store_true',
+                        help='print neither the table nor the progress lines')
+    parser.set_defaults(handler=command)
+    return parser
+
+
+def parse_fixed(items: list[str]) -> dict[str, float]:
+    """``NAME=VALUE`` strings as a mapping (CliError on a malformed one)."""
+    fixed: dict[str, float] = {}
+    for item in items:
+        name, sep, text = item.partition('=')
+        if not sep or name.strip() not in SYMBOLS:
+            raise CliError(f'--fix {item}: expected NAME=VALUE with NAME one of '
+                           f'{", ".join(SYMBOLS)}')
+        try:
+            fixed[name.strip()] = finite_float(text)
+        except (argparse.ArgumentTypeError, ValueError):
+            raise CliError(f'--fix {item}: {text!r} is not a finite number') from None
+    return fixed
+
+
+def params_yaml(result: IdentificationResult) -> str:
+    """A ROS 2 params file for the plant node ``servo_plant`` with the identified model and
+    the fitted starting state."""
+    p, state = result.params, result.initial
+    values = (('velocity_constant', p.velocity_constant),
+              ('motor_time_constant', p.motor_time_constant),
+              ('coulomb_friction', p.coulomb_friction),
+              ('backlash_half_width', p.backlash_half_width),
+              ('initial_motor_angle', state.motor_angle),
+              ('initial_load_angle', state.load_angle),
+              ('initial_input_angle', state.input_angle))
+    lines = ['# servo-backlash identify: the identified servo, for',
+             '#   servo-backlash plant --ros-args --params-file THIS_FILE',
+             '/**/servo_plant:', '  ros__parameters:']
+    lines += [f'    {name}: {float(value)!r}' for name, value in values]
+    return '\n'.join(lines) + '\n'
+
+
+def _options(args: argparse.Namespace, recording: Recording) -> IdentifyOptions:
+    from servo_backlash.core.identify import IdentifyOptions
+
+    return IdentifyOptions(
+        observe=args.observe or 'auto', fixed=parse_fixed(args.fix),
+        fit_time_shift=recording.input_source != 'events',
+        noise_level=args.noise_level)
+
+
+def _load(args: argparse.Namespace) -> Recording:
+    from servo_backlash.recording.errors import RecordingError
+    from servo_backlash.recording.load import load_recording, RecordingOptions
+
+    if args.start is not None and args.end is not None and not args.start < args.end:
+        raise CliError(f'--start ({args.start:g} s) must be before --end ({args.end:g} s)')
+    motor, load = (None if name == '-' else name for name in args.joint_names)
+    if motor is None and load is None:
+        raise CliError('--joint-names - -: name at least one of the motor and load joints')
+    options = RecordingOptions(
+        joint_topic=args.joint_topic, joint_names=(motor, load), motor_topic=args.motor_topic,
+        load_topic=args.load_topic, input_topic=args.input_topic,
+        events_topic=args.events_topic, start=args.start, end=args.end)
+    try:
+        return load_recording(args.file, options)
+    except (RecordingError, ValueError, OSError) as error:
+        text = str(error)
+        raise CliError(text if text.startswith(str(args.file)) else f'{args.file}: {text}'
+                       ) from None
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    refuse_existing(args.params_out, args.plot)
+    if args.params_out is not None and args.plot is not None and (
+            args.params_out.resolve() == args.plot.resolve()):
+        raise CliError(f'--params-out and --plot name the same file {args.plot}')
+    if args.plot is not None:
+        from servo_backlash.plotting.replay import plot_formats
+
+        formats = plot_formats()
+        if args.plot.suffix.lower().lstrip('.') not in formats:
+            raise CliError(f'--plot {args.plot}: the file name must end in one of '
+                           f'{", ".join("." + f for f in sorted(formats))}')
+
+
+def _identify(args: argparse.Namespace) -> tuple[Recording, IdentificationResult]:
+    from servo_backlash.core.identify import IdentificationError, identify
+
+    recording = _load(args)
+    options = _options(args, recording)
+    show = None if args.quiet or args.json else (
+        lambda line: print(line, file=sys.stderr, flush=True))
+    try:
+        result = identify(recording.time, recording.motor_angle, recording.load_angle,
+                          recording.input_time, recording.input_value,
+                          recording.initial_input, options, progress=show)
+    except IdentificationError as error:
+        raise CliError(f'{args.file}: {error}') from None
+    return recording, result
+
+
+def command(args: argparse.Namespace) -> int:
+    try:
+        parse_fixed(args.fix)
+        _check_outputs(args)
+        recording, result = _identify(args)
+    except CliError as error:
+        if args.json:
+            print_json({'error': str(error), 'parameters': None})
+        raise
+    if args.json:
+        print_json(result.as_dict())
+    elif not args.quiet:
+        print_table(result)
+    for line in result.warnings:
+        print(f'servo-backlash: warning: {line}', file=sys.stderr)
+    if args.params_out is not None:
+        text = params_yaml(result)
+        write_file(args.params_out, lambda target: target.write_text(text))
+    if args.plot is not None:
+        from servo_backlash.plotting.identify import plot_identification
+
+        def plot(target: Path) -> None:
+            try:
+                plot_identification(target, result, recording.time, recording.motor_angle,
+                                    recording.load_angle, f'{args.file.name}: identified')
+            except (RuntimeError, ValueError) as error:
+                raise CliError(f'cannot plot {args.plot}: {error}') from None
+
+        write_file(args.plot, plot)
+    if recording.truncated:
+        problems = '; '.join(recording.problems) or 'damaged'
+        print(f'servo-backlash: warning: {args.file} is truncated ({problems}); identified '
+              'from what was readable', file=sys.stderr)
+        return 2
+    return 0
+
+
+def print_table(result: IdentificationResult) -> None:
+    """The estimates for people: value, 95 % spread, unit."""
+    print(f"{'parameter':<22} {'symbol':<6} {'value':>14} {'spread (95 %)':>14}  unit")
+    for item in result.estimates + (result.time_shift,):
+        symbol, unit = SYMBOLS[item.name]
+        spread = 'fixed' if item.fixed else (
+            'unbounded' if item.spread is None else f'{item.spread:.3g}')
+        print(f'{item.name:<22} {symbol:<6} {item.value:14.8g} {spread:>14}  {unit}')
+    rms = ', '.join(f'{name} {value:.3g} rad' for name, value in (
+        ('motor', result.residual_rms_motor), ('load', result.residual_rms_load))
+        if value is not None)
+    print(f'observed: {result.observed}; residual rms: {rms}; noise σ '
+          f'{result.noise_level:.3g} rad, count {result.quantum:.3g} rad')
+    print(f'{result.evaluations} simulations in {result.seconds:.2f} s; spread: 95 % of a '
+          'linearised Monte Carlo over the encoder (noise, count zero), a lower bound')

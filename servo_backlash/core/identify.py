@@ -1,0 +1,420 @@
+"""Identify K, T_m, C and α of eqs. (1)-(4) from recorded angles: least squares of the exact
+simulation (``simulate_at`` at the samples' own times, driven by the recorded input schedule).
+
+The fitted vector holds the free ones of K [1/s] and T_m [s] (as logarithms), C [rad/s], α
+[rad], a time shift δ [s] of the input schedule against the sample stamps, and the starting
+place: θ0 [rad], the load angle at the window start (the motor angle when only the motor is
+observed), and u = (θm - θo)/α in [-1, 1], where the motor rests in the gap. The record must
+start at rest (velocity 0 at the window start).
+
+No guess is asked for: the start comes from the data (``identify_start.py``), candidates of
+α and u the data cannot give are scanned by simulation, then the fit runs over a growing
+window (continuation): first to one estimated oscillation period after the first input step,
+then doubling to the end. A short window has no phase to wrap and few stick-slip kinks.
+
+The spread of each parameter is a Monte Carlo over the encoder (``identify_spread.py``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+import math
+import time as clock
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import least_squares
+
+from servo_backlash.core.identify_problem import (
+    bounds,
+    candidates,
+    Data,
+    EVENT_BUDGET,
+    FIXABLE,
+    period,
+    PHYSICAL,
+    Problem,
+    TIME_SHIFT_LIMIT,
+)
+from servo_backlash.core.identify_spread import monte_carlo_spread, noise_sigma
+from servo_backlash.core.identify_start import count_zero, data_start, quantum_of
+from servo_backlash.core.params import LIMITS, PlantParams
+from servo_backlash.core.plant import PlantState
+from servo_backlash.core.simulate import simulate_at
+
+__all__ = ['IdentifyOptions', 'IdentificationError', 'IdentificationResult', 'Estimate',
+           'identify', 'PHYSICAL', 'OBSERVE', 'TIME_SHIFT_LIMIT', 'MIN_SAMPLES']
+
+FloatArray = npt.NDArray[np.float64]
+Progress = Callable[[str], None]
+
+OBSERVE = ('auto', 'both', 'motor', 'load')
+# Samples needed after the first input step of the window.
+MIN_SAMPLES = 50
+# least_squares' xtol = ftol = gtol on the intermediate and the final windows.
+_STAGE_TOLERANCE = 1e-5
+_FINAL_TOLERANCE = 1e-8
+# least_squares' max_nfev per window (its Jacobians cost len(free) more each).
+_STAGE_ITERATIONS = 40
+
+
+class IdentificationError(ValueError):
+    """The record cannot be identified (the message is one line for the user)."""
+
+
+@dataclass(frozen=True)
+class IdentifyOptions:
+    """What to fit and how.
+
+    Attributes:
+        observe: 'both', 'motor', 'load' (the angles the fit compares) or 'auto' (those given).
+        fixed: parameter name -> value held fixed (names of ``PHYSICAL`` and 'time_shift').
+        start, end: the window [s] on the sample time axis (None: the record's ends).
+        fit_time_shift: fit δ (else it is 0 unless fixed).
+        noise_level: σ of the encoder noise [rad] (None: estimated from the residuals).
+        replicas: Monte Carlo replicas of the spread.
+        seed: seed of the Monte Carlo.
+        max_evaluations: simulation budget of the fit.
+    """
+
+    observe: str = 'auto'
+    fixed: Mapping[str, float] = field(default_factory=dict)
+    start: float | None = None
+    end: float | None = None
+    fit_time_shift: bool = True
+    noise_level: float | None = None
+    replicas: int = 64
+    seed: int = 0
+    max_evaluations: int = 2000
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One fitted quantity: value, spread (95 % half-width of the linearised Monte Carlo over
+    the encoder, ``identify_spread.py``; None: not identifiable from the record) and whether
+    it was held fixed. The spread runs narrow (bench_identify.py: it covered 76-83 % of the
+    actual errors): a lower bound."""
+
+    name: str
+    value: float
+    spread: float | None
+    fixed: bool
+
+
+@dataclass(frozen=True)
+class IdentificationResult:
+    """What ``identify`` found.
+
+    Attributes:
+        params: the fitted model constants.
+        estimates: K, T_m, C, α (in that order) with their spreads.
+        time_shift: δ [s]: the input schedule applies at its times + δ.
+        initial: the fitted state at the window start (at rest).
+        input_times, input_values: the schedule as simulated (shifted, within the window).
+        window: (first, last) sample time of the fit [s].
+        residual_rms_motor, residual_rms_load: rms of measured - fitted [rad] (None: not
+            observed).
+        noise_level: σ of the encoder noise [rad]; quantum: q [rad per count] (0: none).
+        evaluations: simulations run; seconds: wall time of ``identify``.
+        observed: 'both', 'motor' or 'load'.
+        correlations: pairs of fitted names with |correlation| > 0.99 (Monte Carlo).
+        warnings: lines for the user.
+    """
+
+    params: PlantParams
+    estimates: tuple[Estimate, ...]
+    time_shift: Estimate
+    initial: PlantState
+    input_times: tuple[float, ...]
+    input_values: tuple[float, ...]
+    window: tuple[float, float]
+    residual_rms_motor: float | None
+    residual_rms_load: float | None
+    noise_level: float
+    quantum: float
+    evaluations: int
+    seconds: float
+    observed: str
+    correlations: tuple[tuple[str, str, float], ...]
+    warnings: tuple[str, ...]
+
+    def estimate(self, name: str) -> Estimate:
+        """The estimate of ``name`` (a ``PHYSICAL`` name or 'time_shift')."""
+        if name == 'time_shift':
+            return self.time_shift
+        return next(item for item in self.estimates if item.name == name)
+
+    def simulate(self, times: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """θm, θo [rad] of the fitted model at ``times`` [s] (>= the window start)."""
+        run = simulate_at(self.params, self.input_times, self.input_values, times,
+                          initial=self.initial, max_events=EVENT_BUDGET)
+        return run.motor_angle, run.load_angle
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready: parameters, time_shift, residual_rms, noise_level, ..."""
+        return {
+            'parameters': {item.name: {'value': item.value, 'spread': item.spread,
+                                       'fixed': item.fixed} for item in self.estimates},
+            'time_shift': {'value': self.time_shift.value, 'spread': self.time_shift.spread,
+                           'fixed': self.time_shift.fixed},
+            'residual_rms': {'motor': self.residual_rms_motor, 'load': self.residual_rms_load},
+            'noise_level': self.noise_level,
+            'quantum': self.quantum,
+            'evaluations': self.evaluations,
+            'seconds': self.seconds,
+            'observed': self.observed,
+            'window': list(self.window),
+            'initial': {'motor_angle': self.initial.motor_angle,
+                        'load_angle': self.initial.load_angle,
+                        'input_angle': self.initial.input_angle},
+            'warnings': list(self.warnings),
+        }
+
+
+def _check_inputs(times: npt.ArrayLike, motor: npt.ArrayLike | None,
+                  load: npt.ArrayLike | None, options: IdentifyOptions) -> tuple[
+                      FloatArray, FloatArray | None, FloatArray | None, str]:
+    if options.observe not in OBSERVE:
+        raise IdentificationError(f'observe must be one of {", ".join(OBSERVE)}, got '
+                                  f'{options.observe!r}')
+    t = np.asarray(times, dtype=float).ravel()
+    angles: dict[str, FloatArray | None] = {}
+    for name, given in (('motor', motor), ('load', load)):
+        wanted = options.observe in ('auto', 'both', name)
+        if given is None or not wanted:
+            if options.observe in ('both', name) and given is None:
+                raise IdentificationError(f'observe={options.observe} needs the {name} angle, '
+                                          'which the record does not have')
+            angles[name] = None
+            continue
+        array = np.asarray(given, dtype=float).ravel()
+        if array.size != t.size:
+            raise IdentificationError(f'{t.size} sample times but {array.size} {name} angles')
+        angles[name] = array
+    if angles['motor'] is None and angles['load'] is None:
+        raise IdentificationError('no angle to fit: give the motor angle, the load angle or both')
+    if t.size and not np.all(np.isfinite(t)):
+        raise IdentificationError('sample times must be finite')
+    if t.size > 1 and np.any(np.diff(t) < 0.0):
+        raise IdentificationError('sample times must not decrease')
+    observed = 'both' if angles['motor'] is not None and angles['load'] is not None else (
+        'motor' if angles['motor'] is not None else 'load')
+    return t, angles['motor'], angles['load'], observed
+
+
+def _check_fixed(options: IdentifyOptions) -> dict[str, float]:
+    fixed: dict[str, float] = {}
+    for name, value in options.fixed.items():
+        if name not in FIXABLE:
+            raise IdentificationError(f'cannot fix {name!r}: the names are {", ".join(FIXABLE)}')
+        number = float(value)
+        low, high = LIMITS.get(name, (-TIME_SHIFT_LIMIT, TIME_SHIFT_LIMIT))
+        if not (math.isfinite(number) and low <= number <= high) or (
+                name in ('velocity_constant', 'motor_time_constant') and number <= 0.0):
+            raise IdentificationError(f'{name} fixed at {value!r} is out of range '
+                                      f'[{low:g}, {high:g}]')
+        fixed[name] = number
+    if not options.fit_time_shift:
+        fixed.setdefault('time_shift', 0.0)
+    return fixed
+
+
+def _window(t: FloatArray, motor: FloatArray | None, load: FloatArray | None,
+            input_times: FloatArray, input_values: FloatArray, initial_input: float,
+            options: IdentifyOptions) -> tuple[Data, float]:
+    """The samples in the window and the time of its first input step."""
+    low = -math.inf if options.start is None else float(options.start)
+    high = math.inf if options.end is None else float(options.end)
+    keep = (t >= low) & (t <= high)
+    for angle in (motor, load):
+        if angle is not None:
+            keep &= np.isfinite(angle)
+    times = t[keep]
+    if times.size < MIN_SAMPLES:
+        raise IdentificationError(f'record too short: {times.size} samples in the window, '
+                                  f'{MIN_SAMPLES} needed')
+    t0 = float(times[0])
+    order = np.argsort(input_times, kind='stable')
+    input_times, input_values = input_times[order], input_values[order]
+    before = input_times <= t0
+    current = float(input_values[before][-1]) if np.any(before) else initial_input
+    steps = [(t_, v) for t_, v in zip(input_times[~before].tolist(),
+                                      input_values[~before].tolist(), strict=True)
+             if t_ <= float(times[-1])]
+    changes = []
+    value = current
+    for t_, v in steps:
+        if v != value:
+            changes.append(t_)
+        value = v
+    if not changes:
+        raise IdentificationError('no input step in the window: the fit needs the servo to '
+                                  'respond to a change of the input')
+    first = changes[0]
+    if np.count_nonzero(times > first) < MIN_SAMPLES:
+        raise IdentificationError(f'record too short: fewer than {MIN_SAMPLES} samples after '
+                                  f'the first input step at t = {first:.6g} s')
+    data = Data(times, None if motor is None else motor[keep],
+                 None if load is None else load[keep], input_times, input_values,
+                 initial_input)
+    return data, first
+
+
+def _rest_guess(data: Data, first: float, quantum: float) -> tuple[float | None,
+                                                                   float | None, float]:
+    """Medians of θm and θo before the first step, and the motion's span [rad]."""
+    rest = data.times < first
+    guesses: list[float | None] = []
+    span = 0.0
+    for angle in (data.motor, data.load):
+        if angle is None:
+            guesses.append(None)
+            continue
+        before = angle[rest]
+        guesses.append(float(np.median(before)) if before.size else float(angle[0]))
+        span = max(span, float(np.ptp(angle)))
+    return guesses[0], guesses[1], span
+
+
+def identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
+             load_angle: npt.ArrayLike | None, input_times: npt.ArrayLike,
+             input_values: npt.ArrayLike, initial_input: float = 0.0,
+             options: IdentifyOptions | None = None,
+             progress: Progress | None = None) -> IdentificationResult:
+    """Fit K, T_m, C, α (and δ, the starting place) to recorded angles.
+
+    Args:
+        times: sample times [s] (e.g. header stamps), non-decreasing.
+        motor_angle, load_angle: θm, θo [rad] at ``times`` (None: not recorded; NaN samples
+            are left out).
+        input_times, input_values: the input schedule θi [rad] from input_times[i] [s] on.
+        initial_input: θi [rad] before the first scheduled change.
+        options: see ``IdentifyOptions``.
+        progress: called with one line per continuation stage.
+
+    Raises:
+        IdentificationError: bad input (one line: no input step in the window, no motion, a
+            record too short, a parameter fixed out of range, ...).
+    """
+    began = clock.perf_counter()
+    options = options or IdentifyOptions()
+    t, motor, load, observed = _check_inputs(times, motor_angle, load_angle, options)
+    fixed = _check_fixed(options)
+    schedule_t = np.asarray(input_times, dtype=float).ravel()
+    schedule_v = np.asarray(input_values, dtype=float).ravel()
+    if schedule_t.size != schedule_v.size:
+        raise IdentificationError(f'input schedule: {schedule_t.size} times but '
+                                  f'{schedule_v.size} values')
+    if not (np.all(np.isfinite(schedule_t)) and np.all(np.isfinite(schedule_v))
+            and math.isfinite(initial_input)):
+        raise IdentificationError('the input schedule must be finite')
+    data, first = _window(t, motor, load, schedule_t, schedule_v, float(initial_input),
+                          options)
+    quanta = [quantum_of(angle) for angle in (data.motor, data.load) if angle is not None]
+    quantum = max(quanta)
+    motor0, load0, span = _rest_guess(data, first, quantum)
+    if span <= max(4.0 * quantum, 1e-9 * max(1.0, abs(load0 or motor0 or 0.0))):
+        raise IdentificationError('no motion: the recorded angles do not change beyond the '
+                                  'encoder resolution')
+    start = data_start(data.times, data.motor, data.load, data.input_times,
+                       data.input_values, data.initial_input)
+    values: dict[str, float] = {
+        'velocity_constant': start.velocity_constant,
+        'motor_time_constant': start.motor_time_constant,
+        'coulomb_friction': start.coulomb_friction,
+        'backlash_half_width': start.backlash_half_width or 0.0,
+        'time_shift': 0.0,
+        'initial_angle': load0 if load0 is not None else float(motor0 or 0.0),
+        'initial_offset': 0.0,
+    }
+    values.update(fixed)
+    size = max(span, quantum, 1e-12)
+    scale = {'coulomb_friction': max(values['coulomb_friction'], 0.01 * size
+                                     * values['velocity_constant']),
+             'backlash_half_width': max(values['backlash_half_width'], 0.01 * size),
+             'time_shift': 0.01 * period(values['velocity_constant'],
+                                          values['motor_time_constant']),
+             'initial_angle': max(quantum, 1e-3 * size), 'initial_offset': 1.0}
+    free = tuple(name for name in FIXABLE + ('initial_angle', 'initial_offset')
+                 if name not in fixed)
+    problem = Problem(data, free, fixed, scale)
+    oscillation = period(values['velocity_constant'], values['motor_time_constant'])
+    ends = []
+    horizon = oscillation
+    while first + horizon < float(data.times[-1]):
+        ends.append(first + horizon)
+        horizon *= 2.0
+    ends.append(float(data.times[-1]))
+    counts = [max(int(np.searchsorted(data.times, end, side='right')),
+                  int(np.searchsorted(data.times, first)) + MIN_SAMPLES) for end in ends]
+    counts = [min(count, data.times.size) for count in counts]
+    # Candidates for what the data cannot give: α (load alone) and where the motor rests.
+    starts = candidates(values, observed, motor0, load0, span, fixed)
+    best = min(starts, key=lambda c: float(np.sum(problem.residuals(
+        problem.to_z(c), counts[0]) ** 2)))
+    z = problem.to_z(best)
+    low, high = bounds(free, scale)
+    margin = np.where(np.isfinite(high - low), 1e-9 * (high - low), 0.0)
+    z = np.clip(z, low + margin, high - margin)
+    warnings: list[str] = []
+    fit: Any = None
+    for stage, count in enumerate(counts):
+        last = stage == len(counts) - 1
+        budget = options.max_evaluations - problem.evaluations
+        if budget <= len(free) + 1:
+            warnings.append(f'the fit stopped at its budget of {options.max_evaluations} '
+                            'evaluations before the full window')
+            break
+        tol = _FINAL_TOLERANCE if last else _STAGE_TOLERANCE
+        fit = least_squares(problem.residuals, z, bounds=(low, high), args=(count,),
+                            method='trf', tr_solver='exact' if last else 'lsmr',
+                            xtol=tol, ftol=tol, gtol=tol,
+                            max_nfev=max(1, min(_STAGE_ITERATIONS, budget // (len(free) + 1))))
+        z = fit.x
+        if progress is not None:
+            rms = math.sqrt(2.0 * fit.cost / fit.fun.size)
+            progress(f'identify: stage {stage + 1}/{len(counts)}, samples to '
+                     f't = {float(data.times[count - 1]):.4g} s, {problem.evaluations} '
+                     f'evaluations, rms {rms:.3g} rad')
+    assert fit is not None
+    final = problem.values(z)
+    fitted_motor, fitted_load = problem.simulate(final, data.times.size)
+    fitted = [f for f, a in ((fitted_motor, data.motor), (fitted_load, data.load))
+              if a is not None]
+    zeros = [count_zero(a, quantum) for a in (data.motor, data.load) if a is not None]
+    residual = np.concatenate([f - a for f, a in ((fitted_motor, data.motor),
+                                                  (fitted_load, data.load)) if a is not None])
+    sigma = options.noise_level if options.noise_level is not None else noise_sigma(
+        fitted, zeros, residual, quantum)
+    jacobian = fit.jac if fit.fun.size == residual.size else None
+    spreads, correlations, spread_notes = monte_carlo_spread(
+        problem, z, jacobian, fitted, sigma, quantum, options.replicas, options.seed)
+    warnings.extend(spread_notes)
+    params, state, input_t, input_v = problem.model(final)
+    estimates = tuple(Estimate(name, final[name], spreads.get(name), name in fixed)
+                      for name in PHYSICAL)
+    for item in estimates:
+        if not item.fixed and (item.spread is None or item.spread >= max(
+                abs(item.value), quantum)):
+            warnings.append(f'{item.name} is not identifiable from this record (spread '
+                            f'{item.spread if item.spread is not None else "unbounded"} vs '
+                            f'value {item.value:.4g})')
+    for first_name, second_name, rho in correlations:
+        warnings.append(f'{first_name} and {second_name} are strongly correlated '
+                        f'(correlation {rho:+.3f}): the record does not tell them apart well')
+    residual_parts = np.split(residual, len(fitted))
+    rms_values = [float(np.sqrt(np.mean(part ** 2))) for part in residual_parts]
+    rms_motor = rms_values[0] if data.motor is not None else None
+    rms_load = rms_values[-1] if data.load is not None else None
+    return IdentificationResult(
+        params=params, estimates=estimates,
+        time_shift=Estimate('time_shift', final['time_shift'], spreads.get('time_shift'),
+                            'time_shift' in fixed),
+        initial=state, input_times=tuple(input_t), input_values=tuple(input_v),
+        window=(float(data.times[0]), float(data.times[-1])),
+        residual_rms_motor=rms_motor, residual_rms_load=rms_load, noise_level=float(sigma),
+        quantum=quantum, evaluations=problem.evaluations,
+        seconds=clock.perf_counter() - began, observed=observed,
+        correlations=tuple(correlations), warnings=tuple(warnings))

@@ -1,0 +1,215 @@
+"""``servo-backlash identify``: recordings of the exact plant (our recorder's layout) in, the
+model that made them out; the params file it writes is taken by the plant node as it is."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+import re
+import sys
+from typing import Any
+
+import pytest
+import yaml
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from replay_samples import jittered_times, write_recording  # noqa: E402
+
+from servo_backlash.cli.main import main  # noqa: E402
+from servo_backlash.core.params import PlantParams  # noqa: E402
+from servo_backlash.core.sensor import Encoder, TWELVE_BIT  # noqa: E402
+from servo_backlash.core.simulate import simulate_at  # noqa: E402
+
+NAMES = ('velocity_constant', 'motor_time_constant', 'coulomb_friction',
+         'backlash_half_width')
+TRUTH = PlantParams(4.0, 1.0, 1.0, 1.0)
+STEP_AT, STEP = 0.5, 4.0
+
+
+def make_recording(path: Path, params: PlantParams = TRUTH,
+                   inputs: tuple[tuple[float, float], ...] = ((STEP_AT, STEP),),
+                   duration: float = 8.0, seed: int = 3) -> Path:
+    times = jittered_times(duration, 1000.0, seed=seed)
+    run = simulate_at(params, [t for t, _ in inputs], [v for _, v in inputs], times,
+                      encoder=Encoder(TWELVE_BIT, 3e-4, seed))
+    return write_recording(path, run, inputs=inputs)
+
+
+@pytest.fixture(scope='module')
+def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return make_recording(tmp_path_factory.mktemp('identify') / 'servo.mcap')
+
+
+def run_json(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, dict[str, Any],
+                                                                       str]:
+    code = main(['identify', *args, '--json'])
+    captured = capsys.readouterr()
+    lines = captured.out.splitlines()
+    assert len(lines) == 1, captured.out
+    return code, json.loads(lines[0]), captured.err
+
+
+@pytest.mark.parametrize(('joints', 'observed'), [
+    ((), 'both'),
+    (('--joint-names', '-', 'load'), 'load'),
+    (('--joint-names', 'motor', '-'), 'motor'),
+])
+def test_json_gives_the_model_of_the_recording(
+        recording: Path, capsys: pytest.CaptureFixture[str], joints: tuple[str, ...],
+        observed: str) -> None:
+    code, doc, _ = run_json(capsys, str(recording), *joints)
+    assert code == 0
+    assert doc['observed'] == observed
+    for name in NAMES:
+        entry = doc['parameters'][name]
+        true = getattr(TRUTH, name)
+        assert abs(entry['value'] - true) <= 1e-3 * true, (name, entry)
+        assert entry['spread'] is not None and 0.0 < entry['spread'] < 0.01 * true
+    # The schedule comes from the plant's exact input_change events: no shift is fitted.
+    assert doc['time_shift'] == {'value': 0.0, 'spread': None, 'fixed': True}
+    fitted = {'both': ('motor', 'load'), 'motor': ('motor',), 'load': ('load',)}[observed]
+    for side in ('motor', 'load'):
+        rms = doc['residual_rms'][side]
+        assert (rms is not None) == (side in fitted)
+        if rms is not None:
+            assert 3e-4 < rms < 1e-3  # σ = 0.3 mrad and the 1.5 mrad count
+    assert 2e-4 < doc['noise_level'] < 4e-4
+    assert doc['evaluations'] < 500 and doc['seconds'] > 0.0
+    assert isinstance(doc['warnings'], list)
+
+
+def test_table_params_file_and_plot(recording: Path, tmp_path: Path,
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    params_out, plot = tmp_path / 'servo.yaml', tmp_path / 'fit.png'
+    code = main(['identify', str(recording), '--params-out', str(params_out),
+                 '--plot', str(plot)])
+    captured = capsys.readouterr()
+    assert code == 0
+    assert 'velocity_constant' in captured.out and 'spread (95 %)' in captured.out
+    assert 'identify: stage 1/' in captured.err  # the progress lines
+    document = yaml.safe_load(params_out.read_text())
+    values = document['/**/servo_plant']['ros__parameters']
+    for name in NAMES:
+        assert isinstance(values[name], float)
+        assert abs(values[name] - getattr(TRUTH, name)) <= 1e-3 * getattr(TRUTH, name)
+    assert abs(values['initial_motor_angle'] - values['initial_load_angle']) <= (
+        values['backlash_half_width'])
+    assert values['initial_input_angle'] == 0.0
+    assert plot.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['fit.png', 'servo.yaml']
+
+
+def test_an_existing_output_is_never_overwritten(
+        recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    params_out = tmp_path / 'servo.yaml'
+    params_out.write_text('mine\n')
+    code = main(['identify', str(recording), '--params-out', str(params_out),
+                 '--plot', str(tmp_path / 'fit.png')])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.strip().splitlines() == [
+        f'servo-backlash: error: {params_out} exists; refusing to overwrite it']
+    assert params_out.read_text() == 'mine\n'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['servo.yaml']
+
+
+@pytest.mark.parametrize(('args', 'message'), [
+    (('--fix', 'gain=2'), '--fix gain=2: expected NAME=VALUE'),
+    (('--fix', 'coulomb_friction=abc'), "--fix coulomb_friction=abc: 'abc' is not a finite"),
+    (('--fix', 'coulomb_friction=-1'), 'coulomb_friction fixed at -1.0 is out of range'),
+    (('--start', '3', '--end', '2'), r'--start \(3 s\) must be before --end \(2 s\)'),
+    (('--start', '0.6', '--end', '1.03'), 'record too short'),
+    (('--plot', 'fit.nope'), 'the file name must end in one of'),
+])
+def test_bad_arguments_are_one_line_and_a_json_error(
+        recording: Path, capsys: pytest.CaptureFixture[str], args: tuple[str, ...],
+        message: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    code, doc, err = run_json(capsys, str(recording), *args)
+    assert code == 2
+    assert doc['parameters'] is None
+    assert re.search(message, doc['error'])
+    assert len(err.strip().splitlines()) == 1 and 'Traceback' not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_recording_without_an_input_step_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = make_recording(tmp_path / 'still.mcap', inputs=(), duration=2.0)
+    code, doc, _ = run_json(capsys, str(path))
+    assert code == 2
+    assert 'no input step in the window' in doc['error']
+
+
+def test_a_missing_file_is_one_line(tmp_path: Path,
+                                    capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(['identify', str(tmp_path / 'none.mcap')])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert str(tmp_path / 'none.mcap') in err
+
+
+# --- the params file in a plant node ----------------------------------------------------------
+def _node_fixtures() -> Any:
+    """test/nodes/conftest.py as a module of its own (its fixtures start and listen to the
+    plant node)."""
+    path = Path(__file__).resolve().parents[1] / 'nodes' / 'conftest.py'
+    spec = importlib.util.spec_from_file_location('identify_node_fixtures', path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # (its dataclasses look their module up)
+    spec.loader.exec_module(module)
+    return module
+
+
+_NODES = _node_fixtures()
+plant_node = _NODES.plant_node
+make_listener = _NODES.make_listener
+
+
+@pytest.mark.ros
+def test_the_plant_node_takes_the_params_file_as_it_is(
+        recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        plant_node: Any, make_listener: Any) -> None:
+    params_out = tmp_path / 'identified.yaml'
+    assert main(['identify', str(recording), '--quiet', '--params-out', str(params_out)]) == 0
+    capsys.readouterr()
+    values = yaml.safe_load(params_out.read_text())['/**/servo_plant']['ros__parameters']
+    with plant_node('--params-file', str(params_out)) as process:
+        listener = make_listener('', process)
+        description = listener.wait_ready()
+        got = listener.get_parameters(list(values))
+    assert got == values
+    for name in NAMES:  # the latched description carries the identified model
+        assert description.number(name) == values[name]
+
+
+# --- round trip: identify, simulate the identified servo the same way, analyze both ----------
+def _half_cycles(capsys: pytest.CaptureFixture[str], path: Path) -> list[dict[str, Any]]:
+    assert main(['analyze', str(path), '--json']) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc['summary']['source'] == 'events'
+    cycles: list[dict[str, Any]] = doc['half_cycles']
+    return cycles
+
+
+@pytest.mark.parametrize('params', [PlantParams(10.0, 1.0, 0.5, 0.5), TRUTH])
+def test_the_identified_servo_has_the_half_cycles_of_the_recorded_one(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], params: PlantParams) -> None:
+    inputs = ((STEP_AT, 4.0 * params.backlash_half_width + 2.0),)
+    recorded = make_recording(tmp_path / 'recorded.mcap', params, inputs, seed=11)
+    params_out = tmp_path / 'identified.yaml'
+    assert main(['identify', str(recorded), '--quiet', '--params-out', str(params_out)]) == 0
+    values = yaml.safe_load(params_out.read_text())['/**/servo_plant']['ros__parameters']
+    identified = PlantParams(*(values[name] for name in NAMES))
+    replayed = make_recording(tmp_path / 'replayed.mcap', identified, inputs, seed=12)
+    capsys.readouterr()
+    expected, got = _half_cycles(capsys, recorded), _half_cycles(capsys, replayed)
+    assert len(expected) >= 2 and len(got) == len(expected)
+    for mine, theirs in zip(got, expected, strict=True):
+        assert mine['t_start'] == pytest.approx(theirs['t_start'], abs=2e-3)
+        assert mine['amplitude'] == pytest.approx(theirs['amplitude'], rel=2e-3)
+        assert mine['decrement'] == pytest.approx(theirs['decrement'], abs=3e-3)
+        assert mine['half_period'] == pytest.approx(theirs['half_period'], rel=1e-3)

@@ -1,0 +1,211 @@
+"""identify(): K, T_m, C, α from sampled angles, judged against the parameters that made them.
+
+The records are ``simulate_at`` runs at 1 kHz stamps jittered by ±0.2 ms, read through the
+project's encoder model (12 bit, σ = 0.3 mrad) unless exact data is the point.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from typing import Any
+
+import numpy as np
+import pytest
+
+from servo_backlash.core.identify import (
+    IdentificationError,
+    IdentificationResult,
+    identify,
+    IdentifyOptions,
+)
+from servo_backlash.core.identify_start import data_start, quantum_of
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.simulate import simulate_at
+
+NAMES = ('velocity_constant', 'motor_time_constant', 'coulomb_friction',
+         'backlash_half_width')
+
+
+def stamps(duration: float, seed: int) -> Any:
+    rng = np.random.default_rng(seed)
+    count = int(duration * 1000.0)
+    times = np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count)
+    return np.sort(np.clip(times, 0.0, None))
+
+
+def record(params: PlantParams, steps: tuple[tuple[float, float], ...], duration: float,
+           seed: int, encoder: bool = True) -> tuple[Any, Any, Any]:
+    times = stamps(duration, seed)
+    run = simulate_at(params, [t for t, _ in steps], [v for _, v in steps], times,
+                      encoder=Encoder(TWELVE_BIT, 3e-4, seed) if encoder else None)
+    return times, run.motor_angle, run.load_angle
+
+
+def errors(result: IdentificationResult, truth: PlantParams) -> dict[str, float]:
+    """|error| relative to the value (C: to max(C, α)) of each parameter."""
+    out = {}
+    for name in NAMES:
+        true = getattr(truth, name)
+        scale = max(truth.coulomb_friction, truth.backlash_half_width) if (
+            name == 'coulomb_friction') else true
+        out[name] = abs(result.estimate(name).value - true) / scale
+    return out
+
+
+CASES = [  # K, C/α, α, steps, observe
+    (4.0, 1.0, 1.0, ((0.5, 4.0),), 'both'),
+    (10.0, 2.5, 0.05, ((0.5, 1.0),), 'both'),
+    (10.0, 1.0, 1.0, ((0.5, 4.0), (5.0, -1.0)), 'load'),
+    (2.0, 0.0, 0.05, ((0.5, 1.0),), 'load'),
+    (10.0, 0.0, 1.0, ((0.5, 4.0),), 'motor'),
+]
+
+
+@pytest.mark.parametrize(('gain', 'ratio', 'alpha', 'steps', 'observe'), CASES)
+def test_recovers_the_parameters_within_the_targets(
+        gain: float, ratio: float, alpha: float, steps: tuple[tuple[float, float], ...],
+        observe: str) -> None:
+    truth = PlantParams(gain, 1.0, ratio * alpha, alpha)
+    times, motor, load = record(truth, steps, 10.0, seed=3)
+    result = identify(times, motor if observe != 'load' else None,
+                      load if observe != 'motor' else None,
+                      [t for t, _ in steps], [v for _, v in steps],
+                      options=IdentifyOptions(fit_time_shift=False))
+    error = errors(result, truth)
+    assert error['velocity_constant'] < 1e-3
+    assert error['motor_time_constant'] < 1e-3
+    assert error['backlash_half_width'] < 1e-3
+    assert error['coulomb_friction'] < 2e-3
+    assert result.observed == observe
+    assert result.evaluations < 500
+    for name in NAMES:  # the spread is a real bound here, and not a vacuous one
+        spread = result.estimate(name).spread
+        assert spread is not None
+        true = getattr(truth, name)
+        assert abs(result.estimate(name).value - true) <= 1.5 * spread
+        assert spread < 0.01 * max(true, alpha)
+    assert result.noise_level == pytest.approx(3e-4, rel=0.3)
+    assert result.quantum == pytest.approx(TWELVE_BIT, rel=1e-9)
+
+
+@pytest.mark.parametrize('observe', ['both', 'motor', 'load'])
+def test_the_data_derived_start_is_close_on_exact_samples(observe: str) -> None:
+    truth = PlantParams(10.0, 1.0, 0.05, 0.05)
+    times, motor, load = record(truth, ((0.5, 1.0),), 8.0, seed=8, encoder=False)
+    start = data_start(times, motor if observe != 'load' else None,
+                       load if observe != 'motor' else None, np.array([0.5]),
+                       np.array([1.0]), 0.0)
+    assert start.velocity_constant == pytest.approx(10.0, rel=1e-2)
+    assert start.motor_time_constant == pytest.approx(1.0, rel=1e-2)
+    # With the motor alone α comes from a coarse scan of play operators, and C with it.
+    loose = observe == 'motor'
+    assert start.coulomb_friction == pytest.approx(0.05, rel=0.5 if loose else 2e-2)
+    if observe == 'load':
+        assert start.backlash_half_width is None  # scanned by simulation in identify
+    else:
+        assert start.backlash_half_width == pytest.approx(0.05, rel=0.5 if loose else 1e-2)
+
+
+@pytest.mark.parametrize(('values', 'quantum'), [
+    (np.array([0.0, 3.0, -6.0, 9.0]) * TWELVE_BIT, TWELVE_BIT * 3.0),
+    (np.array([0.1, 0.27, 0.3]), 0.0),
+    (np.array([2.0, 2.0]), 0.0),
+])
+def test_the_count_size_is_read_from_the_readings(values: Any, quantum: float) -> None:
+    assert quantum_of(values) == pytest.approx(quantum, rel=1e-12)
+
+
+def test_exact_samples_give_the_parameters_to_the_fit_tolerance() -> None:
+    truth = PlantParams(4.0, 1.0, 2.5, 1.0)
+    times, motor, load = record(truth, ((0.5, 4.0),), 8.0, seed=1, encoder=False)
+    result = identify(times, motor, load, [0.5], [4.0])
+    for name in NAMES:
+        assert result.estimate(name).value == pytest.approx(getattr(truth, name), rel=1e-6)
+    assert abs(result.time_shift.value) < 1e-7
+    assert result.residual_rms_motor is not None and result.residual_rms_motor < 1e-7
+    assert result.quantum == 0.0
+
+
+def test_a_time_shift_of_the_schedule_is_found() -> None:
+    truth = PlantParams(4.0, 1.0, 1.0, 1.0)
+    times, motor, load = record(truth, ((0.52, 4.0),), 8.0, seed=2)
+    result = identify(times, motor, load, [0.5], [4.0])  # the schedule says 0.5 s
+    assert result.time_shift.value == pytest.approx(0.02, abs=2e-4)
+    assert errors(result, truth)['velocity_constant'] < 1e-3
+
+
+def test_a_fixed_parameter_is_held_and_the_others_fitted() -> None:
+    truth = PlantParams(4.0, 1.0, 1.0, 1.0)
+    times, motor, load = record(truth, ((0.5, 4.0),), 8.0, seed=4)
+    result = identify(times, motor, load, [0.5], [4.0],
+                      options=IdentifyOptions(fixed={'backlash_half_width': 1.0}))
+    alpha = result.estimate('backlash_half_width')
+    assert alpha.value == 1.0 and alpha.fixed and alpha.spread is None
+    assert errors(result, truth)['motor_time_constant'] < 1e-3
+    assert result.as_dict()['parameters']['backlash_half_width']['fixed'] is True
+
+
+def test_the_fitted_model_reproduces_the_record() -> None:
+    truth = PlantParams(10.0, 1.0, 0.05, 0.05)
+    times, motor, load = record(truth, ((0.5, 1.0),), 6.0, seed=5)
+    result = identify(times, motor, load, [0.5], [1.0])
+    fitted_motor, fitted_load = result.simulate(times)
+    exact = simulate_at(truth, [0.5], [1.0], times)
+    # The fitted trajectory is closer to the exact one than the readings are.
+    assert np.sqrt(np.mean((fitted_motor - exact.motor_angle) ** 2)) < 3e-4
+    assert result.residual_rms_motor is not None
+    assert result.residual_rms_motor == pytest.approx(
+        float(np.sqrt(np.mean((motor - fitted_motor) ** 2))), rel=1e-9)
+
+
+def test_backlash_that_never_shows_is_reported_not_identifiable() -> None:
+    # One step, friction that stops the motor before it ever reverses: with the load encoder
+    # alone the gap shows only as a delay of the load.
+    truth = PlantParams(2.0, 1.0, 2.5, 1.0)
+    times, _, load = record(truth, ((0.5, 4.0),), 8.0, seed=6)
+    result = identify(times, None, load, [0.5], [4.0],
+                      options=IdentifyOptions(fit_time_shift=False))
+    assert any('backlash_half_width is not identifiable' in line for line in result.warnings)
+
+
+def _base(step: float = 4.0) -> tuple[Any, Any, Any]:
+    return record(PlantParams(4.0, 1.0, 1.0, 1.0), ((0.5, step),), 3.0, seed=7)
+
+
+@pytest.mark.parametrize(('change', 'message'), [
+    ({'input_values': [0.0]}, 'no input step in the window'),
+    ({'input_times': [5.0]}, 'no input step in the window'),
+    ({'input_values': [0.2]}, 'no motion'),  # inside the dead band C/K = 0.25 rad
+    ({'end': 0.54}, 'record too short'),
+    ({'fixed': {'coulomb_friction': -1.0}}, r'coulomb_friction fixed at -1\.0 is out of range'),
+    ({'fixed': {'velocity_constant': 1e9}}, 'velocity_constant fixed at .* out of range'),
+    ({'fixed': {'gain': 1.0}}, "cannot fix 'gain'"),
+    ({'observe': 'motor', 'motor': None}, 'needs the motor angle'),
+    ({'observe': 'sideways'}, 'observe must be one of'),
+    ({'times_cut': 10}, '3000 sample times but 2990 motor angles'),
+])
+def test_bad_input_is_one_clear_error(change: dict[str, Any], message: str) -> None:
+    times, motor, load = _base(change.get('input_values', [4.0])[0])
+    if 'times_cut' in change:
+        motor = motor[:-change['times_cut']]
+    if 'motor' in change:
+        motor = change['motor']
+    options = IdentifyOptions(
+        observe=change.get('observe', 'auto'), fixed=change.get('fixed', {}),
+        end=change.get('end'))
+    with pytest.raises(IdentificationError, match=message):
+        identify(times, motor, load, change.get('input_times', [0.5]),
+                 change.get('input_values', [4.0]), options=options)
+
+
+def test_progress_reports_each_stage() -> None:
+    times, motor, load = _base()
+    lines: list[str] = []
+    result = identify(times, motor, load, [0.5], [4.0], progress=lines.append)
+    assert lines and all(line.startswith('identify: stage ') for line in lines)
+    last = re.search(r'(\d+) evaluations', lines[-1])
+    assert last is not None
+    assert result.evaluations == int(last.group(1)) + 1  # and the final trajectory
+    assert math.isfinite(result.seconds) and result.seconds > 0.0
