@@ -28,6 +28,10 @@ Start-up refuses with one line (and leaves no file): an empty ``motor_joint``/``
 a ``file_name`` that is not a plain name inside ``output_dir``, a topic in ``record_topics``
 that is not a valid ROS name. The node logs one ``ready:`` line (name, ROS_DOMAIN_ID, topics)
 and one line while it waits for /clock.
+
+Shutdown (SIGINT/SIGTERM): the half cycles the sample analysis settles only at the end of the
+data (``HalfCycleAnalyzer.flush``) are published and written to the recording, then the file
+is finished.
 """
 
 from __future__ import annotations
@@ -49,7 +53,7 @@ from rclpy.event_handler import QoSRequestedIncompatibleQoSInfo, SubscriptionEve
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
@@ -539,7 +543,10 @@ class ServoAnalysisNode(Node):
         if self._analyzer is not None and math.isfinite(msg.data) and self._use_samples():
             self._analyzer.set_input(float(msg.data))
 
-    def _publish(self, analysed: AnalysedHalfCycle | None) -> None:
+    def _publish(self, analysed: AnalysedHalfCycle | None, record_now: bool = False) -> None:
+        """The half_cycle, decrement and half_period messages of ``analysed``; with
+        ``record_now`` also written to the recording (those of its topics that are recorded)
+        directly, for the end of the data, when no message comes back to be recorded."""
         if analysed is None:
             return
         self._stats['half_cycles'] += 1
@@ -549,9 +556,34 @@ class ServoAnalysisNode(Node):
         record.header.stamp = messages.stamp(end_ns)
         record.name = list(HALF_CYCLE_FIELDS)
         record.position = [float(doc[name]) for name in HALF_CYCLE_FIELDS]  # type: ignore[arg-type]
+        scalars = (Float64(data=analysed.measured.decrement),
+                   Float64(data=analysed.measured.half_period))
         self._half_cycle_pub.publish(record)
-        self._decrement_pub.publish(Float64(data=analysed.measured.decrement))
-        self._half_period_pub.publish(Float64(data=analysed.measured.half_period))
+        self._decrement_pub.publish(scalars[0])
+        self._half_period_pub.publish(scalars[1])
+        if not record_now or self._recorder is None:
+            return
+        outputs = (
+            (self._half_cycle_pub.topic_name,
+             messages.record_cdr(end_ns, HALF_CYCLE_FIELDS, record.position)),
+            (self._decrement_pub.topic_name, serialize_message(scalars[0])),
+            (self._half_period_pub.topic_name, serialize_message(scalars[1])))
+        for topic, data in outputs:
+            if topic in self._recorded and self._recorder is not None:
+                try:
+                    self._recorder.write(topic, data, self._log_time_ns())
+                    self._stats['recorded'] += 1
+                except RecordingError as error:
+                    self._recording_failed(error)
+
+    def finish_analysis(self) -> None:
+        """End of the data (shutdown): the half cycles the analyzer settles only now
+        (``HalfCycleAnalyzer.flush``: a last reversal or stop the sample detector has not
+        confirmed yet), published and recorded before the file is finished."""
+        if self._analyzer is None:
+            return
+        for analysed in self._analyzer.flush():
+            self._publish(analysed, record_now=True)
 
     def _publish_predictions(self, params: PlantParams) -> None:
         self._predictor.submit(self._predict, params)
@@ -594,6 +626,7 @@ class ServoAnalysisNode(Node):
 
 
 def _finish(node: ServoAnalysisNode) -> None:
+    node.finish_analysis()
     for path in node.finish_recording():
         print(f'analysis_node: recorded {path}', file=sys.stderr)
 

@@ -2,13 +2,16 @@
 
 Before it publishes, ``wait_for_plant`` waits until the plant's own subscription (found by its
 node name, ``servo_plant`` by default, in the target namespace, through the ROS graph) has
-matched this node's publisher, together with the nodes named in ``also`` and every other
-compatible subscriber discovered so far (a recorder such as the analysis node), with no new one
-for ``SETTLE_S``: a first match of some other subscriber is not enough. DDS may discover one
-participant seconds after another, so a recorder that must not miss the command is named in
-``also``. After it publishes, ``confirm`` waits for the plant's account of each command: its
-``input_change`` event with that θi. A command the plant received but did not apply (beyond its
-``input_limit``, or before its clock is valid) shows as acknowledged but not applied.
+matched this node's publisher, together with every node the plant lists on its latched
+``input_subscribers`` (the subscribers of its command topic in the plant's view of the graph:
+a recorder the plant has long discovered, which DDS may show this new participant seconds
+later; layout in nodes/messages.py), every other compatible subscriber discovered so far, and
+the nodes named in ``also``. A plant that publishes no ``input_subscribers`` (a foreign plant)
+gives no list: then the set discovered so far must stay the same for ``SETTLE_S``, and a
+recorder that must not miss the command is named in ``also``. After it publishes, ``confirm``
+waits for the plant's account of each command: its ``input_change`` event with that θi. A
+command the plant received but did not apply (beyond its ``input_limit``, or before its clock
+is valid) shows as acknowledged but not applied.
 """
 
 from __future__ import annotations
@@ -32,13 +35,18 @@ __all__ = ['Commander', 'Delivery', 'NoSubscriber', 'PLANT_NODE', 'topic_in']
 
 COMMAND_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 EVENTS_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 PLANT_NODE = 'servo_plant'
 # How long [s] the set of subscribers must stay the same before publishing: the participants
 # that answer this node's discovery do so within milliseconds of each other, or a stall later.
 SETTLE_S = 0.25
-# How long [s] after the plant's subscription matched its events publisher may still be missing
-# from the graph (DDS announces a node's endpoints one by one).
+# How long [s] after the plant's subscription matched its events (or input_subscribers)
+# publisher may still be missing from the graph (DDS announces a node's endpoints one by one).
 EVENTS_GRACE_S = 0.5
+# How long [s] after the plant matched its latched input_subscribers may take to arrive once
+# the graph shows its publisher (then the set discovered so far is used, as without a list).
+LIST_GRACE_S = 2.0
 # How long [s] after every subscriber acknowledged a command its input_change may still come.
 APPLY_GRACE_S = 1.0
 
@@ -58,6 +66,10 @@ class Delivery:
     value: float
     applied: bool
     acknowledged: bool
+
+
+# The graph's name of an endpoint whose node name is not known yet (rmw's placeholder).
+_UNKNOWN = '_NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_'
 
 
 def topic_in(namespace: str, name: str) -> str:
@@ -107,6 +119,9 @@ class Commander:
             self.publisher = self.node.create_publisher(Float64, 'input_angle', COMMAND_QOS)
             self._events = self.node.create_subscription(
                 DiagnosticStatus, 'events', self._on_event, EVENTS_QOS)
+            self.listeners_topic = self.node.resolve_topic_name('input_subscribers')
+            self.node.create_subscription(
+                DiagnosticStatus, 'input_subscribers', self._on_listeners, LATCHED)
         except BaseException:
             rclpy.try_shutdown(context=self.context)
             raise
@@ -114,6 +129,9 @@ class Commander:
         # (θi, len(_changes) when sent) of each command not yet confirmed
         self._sent: list[tuple[float, int]] = []
         self.follows_events = False  # the plant's events matched: confirm by input_change
+        self._listed: dict[str, int] | None = None  # the plant's latest input_subscribers
+        # After wait_for_plant: the nodes the plant listed (None: it publishes no list).
+        self.plant_listeners: tuple[str, ...] | None = None
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
@@ -146,16 +164,36 @@ class Commander:
                     pass
                 return
 
+    def _on_listeners(self, msg: DiagnosticStatus) -> None:
+        """The plant's input_subscribers (nodes/messages.py); only the plant's own, and only
+        for the topic this node publishes (a remapped command topic is another one)."""
+        if msg.hardware_id != self.plant or msg.name != self.topic:
+            return
+        try:
+            self._listed = {str(item.key): int(item.value) for item in msg.values}
+        except ValueError:
+            pass
+
     # --- before publishing ------------------------------------------------------------------
-    def _subscribers(self) -> list[str]:
-        """Full node names of the compatible subscriptions of the topic in the graph."""
+    def _subscribers(self) -> tuple[list[str], dict[str, int]]:
+        """Full node names of the compatible subscriptions of the topic in the graph (one per
+        subscription), and the number of subscriptions of each node there, of any QoS."""
         names = []
+        counts: dict[str, int] = {}
         for info in self.node.get_subscriptions_info_by_topic(self.topic):
+            name = _full_name(info.node_namespace, info.node_name)
+            counts[name] = counts.get(name, 0) + 1
             # Our reliable, volatile writer matches every reader but a transient-local one.
             # (rclpy's qos_check_compatible misreads the graph's infinite deadline and lease.)
             if info.qos_profile.durability != DurabilityPolicy.TRANSIENT_LOCAL:
-                names.append(_full_name(info.node_namespace, info.node_name))
-        return names
+                names.append(name)
+        return names, counts
+
+    def _plant_lists(self) -> bool:
+        """True when the graph shows the plant's input_subscribers publisher."""
+        return self.plant in (
+            _full_name(info.node_namespace, info.node_name)
+            for info in self.node.get_publishers_info_by_topic(self.listeners_topic))
 
     def _plant_events_matched(self) -> bool | None:
         """True when our events reader matched every events publisher of the graph, the
@@ -168,54 +206,72 @@ class Commander:
 
     def wait_for_plant(self, timeout: float, also: Sequence[str] = (),
                        alive: Callable[[], bool] | None = None) -> tuple[str, ...]:
-        """Block until the plant's subscription and every other compatible subscription
-        discovered so far have matched, none new for ``SETTLE_S``, and the plant's events
-        (to confirm commands by) have matched too.
+        """Block until this node's publisher has matched the plant's subscription, every node
+        the plant lists on input_subscribers (as many subscriptions as listed), every other
+        compatible subscription discovered so far and the ``also`` nodes, and the plant's
+        events (to confirm commands by) have matched too. Without the plant's list (no
+        publisher of it in the graph ``EVENTS_GRACE_S`` after the plant matched, or no list
+        received ``LIST_GRACE_S`` after), the subscribers discovered so far must stay the
+        same for ``SETTLE_S``.
 
         Args:
             timeout: [s] of wall time; NoSubscriber after it.
             also: node names (relative: in the namespace) whose subscriptions must be there
-                too, e.g. a recorder that must not miss the command (the set discovered so far
-                need not hold a node that DDS discovers seconds later).
+                too, e.g. a recorder of a plant that publishes no list.
             alive: checked while waiting; NoSubscriber at once when it turns False.
 
         Returns:
-            The full node names of the subscribers waited for, the plant's first.
+            The full node names of the subscribers waited for, the plant's first
+            (``plant_listeners`` then holds the plant's list, or None).
         """
         start = time.monotonic()
-        required = [self.plant, *(name if name.startswith('/') else
-                                  _full_name(self.namespace, name) for name in also)]
+        named = [self.plant, *(name if name.startswith('/') else
+                               _full_name(self.namespace, name) for name in also)]
         seen: list[str] = []
         changed = start  # when the set of subscribers last changed
         ready_at: float | None = None  # since when everything has matched
         while True:
-            names = self._subscribers()
+            names, counts = self._subscribers()
             now = time.monotonic()
             if sorted(names) != sorted(seen):
                 seen, changed = names, now
-            if (all(name in names for name in required)
-                    and self.publisher.get_subscription_count() >= len(names)):
+            listed = self._listed or {}
+            required = {**dict.fromkeys(named, 1), **listed}
+            present = all(counts.get(name, 0) >= count for name, count in required.items())
+            if present and self.publisher.get_subscription_count() >= len(names):
                 ready_at = now if ready_at is None else ready_at
+                if self._listed is not None:
+                    settled = True  # the plant's list: no need to wait for more
+                else:
+                    waited = now - ready_at
+                    lists = waited < EVENTS_GRACE_S or (
+                        waited < LIST_GRACE_S and self._plant_lists())
+                    settled = not lists and now - changed >= SETTLE_S
                 events = self._plant_events_matched()
-                if (now - changed >= SETTLE_S
-                        and (events or (events is None and now - ready_at >= EVENTS_GRACE_S))):
+                if settled and (
+                        events or (events is None and now - ready_at >= EVENTS_GRACE_S)):
                     self.follows_events = bool(events)
-                    return (self.plant, *sorted(set(names) - {self.plant}))
+                    self.plant_listeners = (
+                        None if self._listed is None else tuple(sorted(self._listed)))
+                    return (self.plant, *sorted(set(names) - {self.plant, _UNKNOWN}))
             else:
                 ready_at = None
             if alive is not None and not alive():
                 raise NoSubscriber(f'a node exited before subscribing to {self.topic}')
             if now - start >= timeout:
-                missing = [name for name in required if name not in names]
-                what = (f'the plant {self.plant} did not subscribe to {self.topic}'
-                        if self.plant in missing else
-                        f'{", ".join(missing)} did not subscribe to {self.topic}' if missing
-                        else f'the subscribers of {self.topic} did not all match')
-                raise NoSubscriber(
-                    f'{what} within {timeout:g} s: is the plant running (servo-backlash plant '
-                    '/ ros2 run servo_backlash plant_node) in this ROS_DOMAIN_ID and namespace?'
-                    + (f' (subscribers seen: {", ".join(names)})' if names else ''))
+                raise NoSubscriber(self._timeout_message(timeout, required, counts, names))
             self.spin_for(0.02)
+
+    def _timeout_message(self, timeout: float, required: dict[str, int],
+                         counts: dict[str, int], names: list[str]) -> str:
+        missing = [name for name, count in required.items() if counts.get(name, 0) < count]
+        what = (f'the plant {self.plant} did not subscribe to {self.topic}'
+                if self.plant in missing else
+                f'{", ".join(missing)} did not subscribe to {self.topic}' if missing
+                else f'the subscribers of {self.topic} did not all match')
+        return (f'{what} within {timeout:g} s: is the plant running (servo-backlash plant '
+                '/ ros2 run servo_backlash plant_node) in this ROS_DOMAIN_ID and namespace?'
+                + (f' (subscribers seen: {", ".join(names)})' if names else ''))
 
     # --- publishing -------------------------------------------------------------------------
     def send(self, value: float) -> None:

@@ -10,11 +10,21 @@
 * plant_description (latched): ``diagnostic_msgs/DiagnosticStatus`` named 'servo_plant', values
   = the four model parameters, time_origin_ns (the stamp of t = 0 of the core), software
   version and a parameter-set counter.
+* input_subscribers (latched, published whenever the set changes; the count is checked every
+  0.2 s of steady time, the names when it changes and once a second):
+  ``diagnostic_msgs/DiagnosticStatus`` named after the plant's resolved command
+  topic (e.g. '/servo/input_angle'), hardware_id = the plant's fully qualified node name,
+  message = a readable line, values = one key/value per node that subscribes to that topic in
+  the plant's view of the ROS graph: key = the fully qualified node name, value = the number of
+  its subscriptions there (decimal; the plant's own included). ``servo-backlash step`` waits
+  until its publisher has matched every node listed: the plant has long discovered a recorder
+  that a new participant may discover seconds later.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+import struct
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -29,6 +39,7 @@ __all__ = [
     'stamp', 'stamp_ns', 'event_status', 'event_cdr',
     'event_from_status',
     'description_status', 'description_from_status', 'key_values', 'JOINT_NAMES',
+    'subscribers_status', 'record_cdr',
 ]
 
 JOINT_NAMES = ('motor', 'load')
@@ -97,3 +108,36 @@ def description_from_status(msg: DiagnosticStatus) -> tuple[PlantParams, int, in
     """(params, time_origin_ns, parameter_set) from a plant_description message."""
     description = description_from_values(_values(msg))
     return description.params, description.time_origin_ns, description.parameter_set
+
+
+def subscribers_status(topic: str, plant: str, counts: Mapping[str, int]) -> DiagnosticStatus:
+    """The input_subscribers message: who subscribes to ``topic`` (node name -> count)."""
+    names = sorted(counts)
+    return DiagnosticStatus(
+        level=DiagnosticStatus.OK, name=topic, hardware_id=plant,
+        message=f'{len(names)} node(s) subscribe to {topic}: {", ".join(names)}',
+        values=[KeyValue(key=name, value=str(counts[name])) for name in names])
+
+
+def record_cdr(ns: int, names: Sequence[str], values: Sequence[float]) -> bytes:
+    """A ``sensor_msgs/JointState`` (stamp ``ns``, empty frame_id, ``names`` with ``values`` as
+    positions, no velocity or effort) serialised as CDR (little endian), byte for byte what
+    the middleware sends (rclpy's serialize_message appends stray bytes to this type)."""
+    sec, nanosec = divmod(ns, _NS)
+    out = bytearray(struct.pack('<iII', sec, nanosec, 1) + b'\x00')  # stamp, frame_id ''
+
+    def align(size: int) -> None:
+        out.extend(b'\x00' * (-len(out) % size))
+
+    align(4)
+    out += struct.pack('<I', len(names))
+    for name in names:
+        data = name.encode()
+        align(4)
+        out += struct.pack('<I', len(data) + 1) + data + b'\x00'
+    align(4)
+    out += struct.pack('<I', len(values))
+    align(8)
+    out += struct.pack(f'<{len(values)}d', *values)
+    out += struct.pack('<II', 0, 0)  # (8-aligned here) velocity, effort: empty
+    return b'\x00\x01\x00\x00' + bytes(out)

@@ -28,6 +28,13 @@ Sensor: ``joint_states`` positions go through ``core.sensor.Encoder`` (``encoder
 seed, two draws a sample); ``publish_velocity:=false`` leaves velocity and effort empty. The
 ``events`` stay exact.
 
+Listeners: every ``LISTENERS_S`` of steady time the node reads, from its view of the ROS graph,
+which nodes subscribe to its resolved input_angle topic, and publishes that set (node name ->
+number of subscriptions, its own included; an endpoint whose node name the graph does not
+know yet is left out until it does) on the latched ``input_subscribers`` whenever it changes
+(layout: nodes/messages.py). A commander waits for every node listed there, so a
+recorder the plant has long discovered is never missed by a command sent from a new process.
+
 Names and logs: the /diagnostics status is named ``<fully qualified node name>: simulation``;
 the node logs one ``ready:`` line (name, ROS_DOMAIN_ID, topics) once its clock is valid, one
 line while it waits for /clock (use_sim_time, at start-up or set at run time), and, with
@@ -97,6 +104,12 @@ _TICK_SHARE = 0.8
 _TAKE_LIMIT = 4096  # commands taken into the node at a time (the rest wait in the middleware)
 _POLL_S = 0.002  # longest wait [s of wall time] of a command for a tick, else it is polled
 _PHYSICS = tuple(spec.name for spec in PLANT_PHYSICS)
+LISTENERS_S = 0.2  # period [s of steady time] of the input_subscribers check
+LISTENERS_FULL = 5  # every this many checks the names are read even if the count is the same
+# The graph's name of an endpoint whose node is not known yet (rmw: discovered before the
+# participant's node information; it gets its name within milliseconds, or never for a
+# non-ROS DDS reader): not listed, as nobody can wait for it by name.
+_UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 COMMANDS = QoSProfile(depth=100_000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(
@@ -184,6 +197,13 @@ class ServoPlantNode(Node):
         self._clock_pub = (
             self.create_publisher(ClockMsg, '/clock', RELIABLE) if self._owns_time else None)
         self._intake = CommandIntake(self, Float64, 'input_angle', COMMANDS)
+        self._input_topic = self._intake.topic
+        self._listeners_pub = self.create_publisher(
+            DiagnosticStatus, 'input_subscribers', LATCHED)
+        self._listeners: dict[str, int] | None = None  # as last published
+        self._listener_count = -1  # subscriptions in the graph at the last full read
+        self._listener_checks = 0
+        self._unnamed = False  # the last full read met an endpoint without a node name
         self._warn_malformed = Throttled(self.get_logger(), 1.0)
         self._warn_input = Throttled(self.get_logger(), 1.0)
         self._warn_clock = Throttled(self.get_logger(), 1.0)
@@ -195,7 +215,8 @@ class ServoPlantNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._clock_watch = ClockWatch(self)
         self._warn_clocks = Throttled(self.get_logger(), 10.0)
-        topics = ['joint_states', 'events', 'plant_description', '/diagnostics', 'input_angle']
+        topics = ['joint_states', 'events', 'plant_description', '/diagnostics', 'input_angle',
+                  'input_subscribers']
         if self._clock_pub is not None:
             topics.append('/clock')
         self._ready_line = ready_line(self, topics)
@@ -214,6 +235,8 @@ class ServoPlantNode(Node):
             self._clock_watch.check()  # the ready line follows with the first valid reading
         # On the steady clock: says when the node waits for /clock, and counts /clock writers.
         self.create_timer(1.0, self._on_watch, clock=steady)
+        self._on_listeners()
+        self.create_timer(LISTENERS_S, self._on_listeners, clock=steady)
         if self._tick_s > _POLL_S or self.get_parameter('use_sim_time').value:
             # Ticks further apart than the poll period, or paced by /clock (which may pause):
             # commands are also taken on the steady clock, so they never wait for a tick.
@@ -538,6 +561,31 @@ class ServoPlantNode(Node):
                     f'{writers} nodes publish {topic}: another plant with publish_clock (or '
                     'a simulator) runs in this domain; nodes with use_sim_time see both '
                     'clocks mixed')
+
+    def _on_listeners(self) -> None:
+        """Steady ``LISTENERS_S``: the nodes subscribed to input_angle in this node's graph,
+        published on input_subscribers when they change (see nodes/messages.py). The names are
+        read (~0.3 ms for a few subscribers, their QoS objects built in Python) when the count
+        (~15 us) changed, when an endpoint had no name yet, and every ``LISTENERS_FULL``-th
+        time (a node replaced by another within one period)."""
+        self._listener_checks += 1
+        count = self.count_subscribers(self._input_topic)
+        if (count == self._listener_count and not self._unnamed
+                and self._listener_checks % LISTENERS_FULL):
+            return
+        self._listener_count = count
+        counts: dict[str, int] = {}
+        self._unnamed = False
+        for info in self.get_subscriptions_info_by_topic(self._input_topic):
+            if info.node_name == _UNKNOWN_NODE:  # its participant's node names not yet seen
+                self._unnamed = True
+                continue
+            name = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+            counts[name] = counts.get(name, 0) + 1
+        if counts != self._listeners:
+            self._listeners = counts
+            self._listeners_pub.publish(
+                messages.subscribers_status(self._input_topic, self._fqn, counts))
 
     def _publish_description(self) -> None:
         assert self._origin_ns is not None

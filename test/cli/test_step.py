@@ -25,6 +25,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from servo_backlash.cli.main import build_parser, CliError, main
 from servo_backlash.cli.step import parse_schedule
+from servo_backlash.nodes.commander import Delivery
 from servo_backlash.nodes.launch import NodeProcess, ros_environment
 
 pytestmark = pytest.mark.ros
@@ -468,10 +469,11 @@ def has_changes(listener: EventListener, count: int) -> bool:
 
 def test_every_step_reaches_the_plant_and_the_recording(
         capsys: pytest.CaptureFixture[str], ros_domain_id: int, tmp_path: Path) -> None:
-    """Ten steps in a row, a new value each: each is applied by the plant (its input_change
-    event) and every one is in the analysis node's recording (the analysis node's recording
-    subscription was often matched first, and a step published to it alone). The recorder is
-    named with ``--wait-for``: DDS discovers one participant up to ~2 s after another here."""
+    """Ten default ``step`` runs in a row, a new value each: each is applied by the plant (its
+    input_change event) and every one is in the analysis node's recording (the analysis
+    node's recording subscription was often matched first, and a step published to it alone;
+    DDS shows a new participant one node up to ~2 s after another here: the plant's
+    input_subscribers names the recorder it has long discovered)."""
     env = ros_environment(ros_domain_id)
     env['ROS_LOG_DIR'] = str(tmp_path / 'ros_log')
     recording = tmp_path / 'race.mcap'
@@ -484,7 +486,7 @@ def test_every_step_reaches_the_plant_and_the_recording(
             lambda: listener.node.count_subscribers('/servo/input_angle') >= 2,
             'the analysis node to subscribe to input_angle', DISCOVERY_TIMEOUT_S, plant)
         for count, value in enumerate(values, start=1):
-            code = main(['step', repr(value), '--ns', '/servo', '--wait-for', 'servo_analysis',
+            code = main(['step', repr(value), '--ns', '/servo',
                          '--timeout', str(DISCOVERY_TIMEOUT_S)])
             out, err = capsys.readouterr()
             assert (code, err) == (0, ''), f'step {count}: {err}'
@@ -495,3 +497,86 @@ def test_every_step_reaches_the_plant_and_the_recording(
         assert analysis.running()
         assert analysis.stop() == 0, (tmp_path / 'analysis.log').read_text()
     assert recorded_inputs(recording, '/servo/input_angle') == values
+
+
+# --- the plant's list of subscribers, and --wait-for ------------------------------------------
+
+@contextmanager
+def listing_plant(listed: dict[str, int], hardware_id: str) -> Iterator[Received]:
+    """A stand-in plant /lst/servo_plant: subscribed to input_angle, publishing no events, and
+    a latched input_subscribers built here from the layout nodes/messages.py documents."""
+    from diagnostic_msgs.msg import KeyValue
+
+    with subscriber('servo_plant', '/lst') as received:
+        context = Context()
+        rclpy.init(context=context)
+        node = rclpy.create_node('servo_plant_lister', namespace='/lst', context=context)
+        # (published by another node of the stand-in: the commander reads hardware_id)
+        publisher = node.create_publisher(DiagnosticStatus, 'input_subscribers', LATCHED)
+        publisher.publish(DiagnosticStatus(
+            name='/lst/input_angle', hardware_id=hardware_id, message='listed',
+            values=[KeyValue(key=name, value=str(count)) for name, count in listed.items()]))
+        try:
+            yield received
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.parametrize(('hardware_id', 'waits'), [
+    ('/lst/servo_plant', True),  # the plant's own list: the late recorder is waited for
+    ('/lst/someone_else', False),  # not the plant's: ignored
+])
+def test_the_commander_waits_for_every_node_the_plant_lists(
+        ros_domain_id: int, hardware_id: str, waits: bool) -> None:
+    """A node the plant lists but this process has not seen subscribe (a recorder DDS shows
+    it seconds later): nothing is published until it matched, NoSubscriber naming it."""
+    from servo_backlash.nodes.commander import Commander, NoSubscriber
+
+    del ros_domain_id
+    listed = {'/lst/servo_plant': 1, '/lst/late_recorder': 1}
+    with listing_plant(listed, hardware_id) as received, Commander('/lst') as commander:
+        if waits:
+            with pytest.raises(NoSubscriber, match='^/lst/late_recorder did not subscribe to '
+                               '/lst/input_angle within 8 s'):
+                commander.wait_for_plant(8.0)
+        else:
+            assert commander.wait_for_plant(DISCOVERY_TIMEOUT_S) == ('/lst/servo_plant',)
+            assert commander.plant_listeners is None
+    assert received.values == []
+
+
+def test_a_listed_recorder_is_waited_for_and_gets_the_command(ros_domain_id: int) -> None:
+    from servo_backlash.nodes.commander import Commander
+
+    del ros_domain_id
+    listed = {'/lst/servo_plant': 1, '/lst/late_recorder': 1}
+    with listing_plant(listed, '/lst/servo_plant') as plant, \
+            subscriber('late_recorder', '/lst') as recorder, Commander('/lst') as commander:
+        assert commander.wait_for_plant(DISCOVERY_TIMEOUT_S) == (
+            '/lst/servo_plant', '/lst/late_recorder')
+        assert commander.plant_listeners == ('/lst/late_recorder', '/lst/servo_plant')
+        commander.send(-3.25)
+        assert commander.confirm(DISCOVERY_TIMEOUT_S) == [Delivery(-3.25, False, True)]
+        assert (plant.wait_for(1), recorder.wait_for(1)) == ([-3.25], [-3.25])
+
+
+@pytest.mark.parametrize(('wait_for', 'code', 'error'), [
+    ('logger', 0, ''),
+    ('ghost', 2, 'servo-backlash: error: /rig/ghost did not subscribe to /rig/input_angle '
+     'within 6 s'),
+])
+def test_wait_for_names_a_recorder_of_a_plant_without_a_list(
+        capsys: pytest.CaptureFixture[str], ros_domain_id: int, wait_for: str, code: int,
+        error: str) -> None:
+    """``--wait-for`` (a foreign plant publishes no input_subscribers): published once the
+    named node matched too, or not at all."""
+    del ros_domain_id
+    with subscriber('rig_driver', '/rig') as plant, subscriber('logger', '/rig') as logger:
+        status = main(['step', '1.5', '--ns', '/rig', '--plant-node', 'rig_driver',
+                       '--wait-for', wait_for, '--timeout', '6' if code else '30'])
+        out, err = capsys.readouterr()
+        assert (status, err.startswith(error) if error else err == '') == (code, True), err
+        expected = [1.5] if code == 0 else []
+        assert (plant.wait_for(len(expected), 5.0), logger.wait_for(len(expected), 5.0)) == (
+            expected, expected)

@@ -34,6 +34,7 @@ import rclpy
 from rclpy.client import Client
 from rclpy.context import Context
 from rclpy.experimental import EventsExecutor
+from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from ros_calls import call_service, parameter_msgs
@@ -327,6 +328,12 @@ class Watcher:
     def wait_for_event(self, kind: str, count: int = 1) -> DiagnosticStatus:
         self.wait_for(lambda: len(self.events_of(kind)) >= count, f'{count} {kind} event(s)')
         return self.events_of(kind)[count - 1]
+
+    def joint_states_publisher(self) -> Publisher:
+        """A publisher of joint_states in the namespace: a stand-in plant's samples, for a
+        test that runs the analysis without a plant (made on demand: a second joint_states
+        publisher would look like another plant to ``wait_ready``)."""
+        return self.node.create_publisher(JointState, self.name('joint_states'), RELIABLE)
 
     def barrier(self) -> None:
         """Return once this node has taken every message that arrived before the call."""

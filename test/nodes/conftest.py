@@ -230,6 +230,11 @@ class Listener:
                 DiagnosticStatus, self.name('events'), self._on_event, RELIABLE))
         node.create_subscription(
             DiagnosticStatus, self.name('plant_description'), self._on_description, LATCHED)
+        # (topic, hardware_id, {node name: count}) of each input_subscribers message
+        self.input_subscribers: list[tuple[str, str, dict[str, str]]] = []
+        node.create_subscription(
+            DiagnosticStatus, self.name('input_subscribers'), self._on_input_subscribers,
+            LATCHED)
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, RELIABLE)
         if record_clock:
             node.create_subscription(Clock, '/clock', self._on_clock, RELIABLE)
@@ -278,6 +283,9 @@ class Listener:
 
     def _on_description(self, msg: DiagnosticStatus) -> None:
         self._record(self.descriptions, Description(_values(msg), msg.message))
+
+    def _on_input_subscribers(self, msg: DiagnosticStatus) -> None:
+        self._record(self.input_subscribers, (msg.name, msg.hardware_id, _values(msg)))
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:

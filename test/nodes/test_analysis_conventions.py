@@ -1,6 +1,7 @@
 """analysis_node as a ROS user meets it: best-effort joint_states, names in /diagnostics, its
 diagnostics on wall time, bad names refused with one line, two plants in two namespaces, and a
-noisy position-only plant analysed from its samples.
+noisy position-only plant analysed from its samples, a half cycle settled only at the end of
+the data.
 
 References are independent of the node: rosbags reads the recordings, the offline core
 (``simulate``, ``half_cycles_from_events``) gives the exact half cycles.
@@ -11,10 +12,12 @@ from __future__ import annotations
 import inspect
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING
+import signal
+from typing import Any, TYPE_CHECKING
 
 from analysis_helpers import (
     ANALYSIS_STATUS,
+    HALF_CYCLE_FIELDS,
     isolation_args,
     NS,
     PLANT_FAST,
@@ -27,17 +30,21 @@ from analysis_helpers import (
     values,
     Watcher,
 )
+import numpy as np
 import pytest
+from rclpy.duration import Duration
+from rclpy.publisher import Publisher
 from rclpy.qos import ReliabilityPolicy
 from rosbags.highlevel import AnyReader
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from servo_backlash.core.halfcycles import half_cycles_from_events
 from servo_backlash.core.online import HalfCycleAnalyzer
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import EventKind
-from servo_backlash.core.sensor import TWELVE_BIT
-from servo_backlash.core.simulate import simulate
+from servo_backlash.core.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.simulate import simulate, simulate_at
 from servo_backlash.nodes.analysis_node import check_file_name
 
 if TYPE_CHECKING:
@@ -253,6 +260,88 @@ def test_a_noisy_position_only_plant_gives_the_exact_half_cycles_online(
         assert abs(record['t_start'] - cycle.t_start) <= 0.010, (record, cycle)
         assert abs(record['decrement'] - cycle.decrement) <= 5e-3 or (
             math.isnan(cycle.decrement) and math.isnan(record['decrement'])), (record, cycle)
+
+
+# --- the end of the data ---------------------------------------------------------------------
+WARM_UP_S = 3.0  # [s] of rest before the step (the detector's noise estimate)
+SAMPLE_S = 0.01
+
+
+def stamped_readings(end: float) -> tuple[list[int], np.ndarray, np.ndarray]:
+    """NOISY-like readings of a step at t = WARM_UP_S from rest at 0, every SAMPLE_S until
+    ``end`` [s]: stamps [ns], motor and load angles [rad]."""
+    steps = range(round(end / SAMPLE_S))
+    times = np.array([k * SAMPLE_S for k in steps])
+    readings = simulate_at(DEFAULTS, [WARM_UP_S], [STEP], times,
+                           encoder=Encoder(TWELVE_BIT, 3e-4, 3))
+    return [round(k * SAMPLE_S * NS) for k in steps], readings.motor_angle, readings.load_angle
+
+
+def ends_before_the_detector_settles(first_end: float) -> tuple[
+        float, list[tuple[float, float]]]:
+    """An end of the data [s] after ``first_end`` (the end of the first exact half cycle)
+    where the core's sample detector, fed ``stamped_readings`` as the node feeds them, has
+    settled nothing online but its ``flush`` gives half cycles; with their (t_start, t_end)
+    on the node's time axis (from the first sample)."""
+    for end in np.arange(first_end + SAMPLE_S, first_end + 1.0, SAMPLE_S):
+        analyzer = HalfCycleAnalyzer(DEFAULTS)
+        online = [analyzer.on_sample(stamp / NS, float(motor), float(load))
+                  for stamp, motor, load in zip(*stamped_readings(float(end)), strict=True)]
+        flushed = analyzer.flush()
+        if not any(online) and flushed:
+            return float(end), [(c.measured.t_start, c.measured.t_end) for c in flushed]
+    pytest.fail('the sample detector settles every half cycle online here: no end of data '
+                'for this test')
+
+
+def received_and_taken(publisher: Publisher, watcher: Watcher) -> None:
+    """Every reader acknowledged what ``publisher`` sent (the analysis's reader may match
+    after our writer did, and then get the samples later), and the analysis took it."""
+    assert publisher.wait_for_all_acked(Duration(seconds=READY_TIMEOUT_S))
+    watcher.analysis_barrier()
+
+
+@pytest.mark.parametrize('stop', [signal.SIGINT, signal.SIGTERM])
+def test_a_half_cycle_settled_only_at_the_end_is_published_and_recorded(
+        analysis_node: StartAnalysis, watcher: Watcher, tmp_path: Path,
+        stop: signal.Signals) -> None:
+    """The samples end shortly after a reversal (a plant stopped): the half cycle the
+    detector closes only at the end of the data is in the recording once the node stops."""
+    events = simulate(DEFAULTS, [WARM_UP_S], [STEP], 40.0, 1.0).events
+    first = half_cycles_from_events(events, 1.0)[0]
+    end, flushed = ends_before_the_detector_settles(first.t_end)
+    directory = tmp_path / 'rec'
+    with analysis_node(*isolation_args(watcher.namespace), '-p', 'model_override:=true',
+                       '-p', 'source:=samples', '-p', f'output_dir:={directory}',
+                       '-p', 'file_name:=run.mcap') as analysis:
+        watcher.watch('analysis_node', analysis)
+        topic = watcher.name('joint_states')
+        samples = watcher.joint_states_publisher()
+        watcher.wait_for(lambda: watcher.node.count_subscribers(topic) >= 2
+                         and samples.get_subscription_count() >= 2,
+                         'the analysis to subscribe to joint_states', READY_TIMEOUT_S)
+        origin_ns = 1_000 * NS  # (the node's time axis starts at its first sample, t = 0)
+        readings = list(zip(*stamped_readings(end), strict=True))
+        assert len(readings) < 1000  # the analysis's reader holds 1000 (KEEP_LAST)
+        for stamp, motor, load in readings:
+            msg = JointState(name=['motor', 'load'], position=[float(motor), float(load)])
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(origin_ns + stamp, NS)
+            samples.publish(msg)
+        received_and_taken(samples, watcher)
+        assert len(watcher.half_cycles) == 0  # nothing settled online
+        watcher.forget('analysis_node')
+        assert analysis.stop(stop) == 0, analysis.stderr()
+    with AnyReader([directory / 'run.mcap']) as reader:
+        connections = [c for c in reader.connections if c.topic == watcher.name('half_cycle')]
+        messages: list[Any] = [reader.deserialize(data, c.msgtype)
+                               for c, _, data in reader.messages(connections=connections)]
+    records = [dict(zip(HALF_CYCLE_FIELDS, m.position, strict=True)) for m in messages]
+    got = [(r['t_start'], r['t_end']) for r in records]
+    assert len(got) == len(flushed), (got, flushed)  # (the core fed the same samples)
+    for pair, expected in zip(got, flushed, strict=True):
+        assert pair == pytest.approx(expected, abs=1e-12), (got, flushed)
+    # The judge of the half cycle itself: the exact events (10 ms: one sample period).
+    assert got[-1] == pytest.approx((first.t_start, first.t_end), abs=0.010), (got, first)
 
 
 def test_an_integer_for_a_double_is_taken_by_the_analysis_too(

@@ -1,5 +1,6 @@
 """plant_node as a ROS user meets it: its encoder, parameter types and batches, the names in its
-/diagnostics and its log, sim time without /clock, two /clock writers.
+/diagnostics and its log, sim time without /clock, two /clock writers, the subscribers of its
+commands (input_subscribers).
 
 The encoder's reference is ``simulate_at`` with the same ``Encoder`` (core/sensor.py): the plant
 owns time here, so its samples lie on the grid k / publish_rate and the k-th sample takes the
@@ -8,14 +9,19 @@ k-th draws of the noise stream whichever samples reach the listener.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 import itertools
 import os
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
+import rclpy
+from rclpy.context import Context
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64
 
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.sensor import Encoder, TWELVE_BIT
@@ -159,6 +165,61 @@ def test_set_parameters_takes_each_parameter_alone_atomically_none(
     assert [r.successful for r in results] == [True, False, True]
     assert after == {'coulomb_friction': 1.5, 'velocity_constant': 4.0,
                      'motor_time_constant': 2.0}
+
+
+# --- who listens to the commands --------------------------------------------------------------
+@contextmanager
+def input_subscriber(name: str, namespace: str, topic: str, count: int) -> Iterator[None]:
+    """A node ``namespace/name`` with ``count`` subscriptions on ``topic`` (unspun: its
+    endpoints are in the graph all the same), destroyed at the end."""
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node(name, namespace=namespace, context=context)
+    try:
+        for _ in range(count):
+            node.create_subscription(Float64, topic, lambda msg: None, 10)
+        yield
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.parametrize(('remap', 'plant_name'), [
+    ([], 'servo_plant'),
+    (['-r', '__node:=rig_plant'], 'rig_plant'),  # listed under the name it runs as
+])
+def test_the_plant_lists_who_subscribes_to_its_commands(
+        plant_node: StartNode, make_listener: MakeListener, remap: list[str],
+        plant_name: str) -> None:
+    """input_subscribers (latched): the nodes subscribed to the plant's resolved command
+    topic with their number of subscriptions, the plant's own included, again when a
+    subscriber comes or goes; a subscriber of another topic is not listed."""
+    namespace = own_namespace()
+    relative = 'input_angle'
+    topic, plant = f'{namespace}/{relative}', f'{namespace}/{plant_name}'
+    with plant_node(*own_clock(namespace), *remap) as process:
+        listener = make_listener(namespace, process)
+        listener.wait_ready()
+
+        def latest_is(expected: dict[str, str]) -> Callable[[], bool]:
+            return lambda: bool(listener.input_subscribers) and (
+                listener.input_subscribers[-1] == (topic, plant, expected))
+
+        listener.wait_for(latest_is({plant: '1'}), 'the plant alone')
+        with input_subscriber('recorder', namespace, relative, 2), \
+                input_subscriber('bystander', namespace, 'elsewhere', 1):
+            listener.wait_for(latest_is({plant: '1', f'{namespace}/recorder': '2'}),
+                              'the recorder listed with its two subscriptions')
+        listener.wait_for(latest_is({plant: '1'}), 'the recorder gone from the list')
+    # One message per change, each naming nodes only (the graph may show the recorder's
+    # endpoints one at a time, and without a node name at first: those are left out).
+    changes = [entry[2] for entry in listener.input_subscribers]
+    recorder = f'{namespace}/recorder'
+    assert changes[0] == changes[-1] == {plant: '1'}, changes
+    assert {plant: '1', recorder: '2'} in changes, changes
+    assert all(change.get(plant) == '1' and set(change) <= {plant, recorder}
+               for change in changes), changes
+    assert all(a != b for a, b in itertools.pairwise(changes)), changes
 
 
 # --- names, log lines, clocks -----------------------------------------------------------------

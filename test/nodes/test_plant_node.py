@@ -366,7 +366,7 @@ def test_reset_after_the_gap_narrowed_fits_the_load_into_it(
 # --- graph and time ---------------------------------------------------------------------------
 def test_namespace_remap_moves_topics_and_services(
         plant_node: StartNode, make_listener: MakeListener) -> None:
-    moved = ('joint_states', 'events', 'plant_description')
+    moved = ('joint_states', 'events', 'plant_description', 'input_subscribers')
     with plant_node('-r', '__ns:=/servo') as process:
         listener = running_listener(make_listener, process, '/servo')
         node = listener.node
