@@ -112,8 +112,8 @@ def _note(verbose: bool, text: str) -> None:
 
 def _wait_for_plant(commander: Any, timeout: float, verbose: bool,
                     wait_for: Sequence[str]) -> None:
-    """The plant, the ``wait_for`` nodes and every subscriber discovered so far matched
-    (CliError if not)."""
+    """The plant, the ``wait_for`` nodes, every node the plant lists on input_subscribers and
+    every subscriber discovered so far matched (CliError if not)."""
     from servo_backlash.nodes.commander import NoSubscriber
 
     _note(verbose, f'waiting up to {timeout:g} s for the plant {commander.plant} on '
@@ -126,8 +126,13 @@ def _wait_for_plant(commander: Any, timeout: float, verbose: bool,
     waited = ', '.join(f'{name} (plant)' if name == commander.plant else name for name in names)
     how = ('its input_change events' if commander.follows_events else
            'DDS acknowledgement (the plant publishes no events)')
+    listed = commander.plant_listeners
+    source = (f'listed by the plant on {commander.listeners_topic}: {", ".join(listed)}'
+              if listed is not None else
+              f'the plant publishes no {commander.listeners_topic}: the subscribers '
+              'discovered here and --wait-for')
     _note(verbose, f'matched after {time.monotonic() - started:.2f} s; waited for {len(names)} '
-          f'subscriber(s): {waited}; confirming by {how}')
+          f'subscriber(s): {waited}; confirming by {how}; {source}')
 
 
 def _report(commander: Any, deliveries: Sequence[Any], started: float, verbose: bool) -> int:
