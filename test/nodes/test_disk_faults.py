@@ -19,6 +19,8 @@ from servo_backlash.nodes.commander import Commander
 from servo_backlash.nodes.launch import NodeProcess, ros_environment
 from servo_backlash.recording.reader import read_series
 
+pytestmark = pytest.mark.ros  # starts ROS participants (make test-fast leaves it out)
+
 FAST_PLANT = ['-p', 'publish_clock:=true', '-p', 'time_scale:=10.0',
               '-p', 'publish_rate:=200.0', '-p', 'coulomb_friction:=0.0']
 

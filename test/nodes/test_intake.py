@@ -17,6 +17,8 @@ from servo_backlash.nodes import intake as intake_module
 from servo_backlash.nodes.intake import CommandIntake
 from servo_backlash.nodes.plant_node import COMMANDS
 
+pytestmark = pytest.mark.ros  # starts ROS participants (make test-fast leaves it out)
+
 TIMEOUT_S = 30.0
 
 

@@ -21,7 +21,7 @@ from servo_backlash.nodes.commander import Commander
 from servo_backlash.nodes.launch import NodeProcess, ros_environment
 from servo_backlash.recording.events import read_events
 
-pytestmark = pytest.mark.soak
+pytestmark = [pytest.mark.soak, pytest.mark.ros]
 
 SOAK_SECONDS = float(os.environ.get('SOAK_SECONDS', '600'))
 STEP_EVERY = 5.0
