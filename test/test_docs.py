@@ -134,9 +134,9 @@ def test_history_stays_in_history(phrase: str) -> None:
             assert phrase not in document.read_text(), f'{document.name}: {phrase!r}'
 
 
-# Subcommands the docs describe that other modules are adding (watch, recover, identify):
-# their examples are parsed once they are registered in servo_backlash.cli.main.SUBCOMMANDS.
-PENDING_SUBCOMMANDS = {'watch', 'recover', 'identify'}
+# Subcommands the docs may describe before servo_backlash.cli.main.SUBCOMMANDS registers them;
+# their examples are parsed once they are registered. Empty: every documented one is.
+PENDING_SUBCOMMANDS: set[str] = set()
 _SH_BLOCK = re.compile(r'^```sh\n(.*?)^```', re.MULTILINE | re.DOTALL)
 
 
@@ -159,7 +159,30 @@ EXAMPLES = [(path, words) for path in DOCUMENTS for words in example_commands(pa
 def test_the_readme_has_examples() -> None:
     readme = {words[0] for path, words in EXAMPLES if path.name == 'README.md'}
     assert readme >= {'simulate', 'describe', 'transient', 'figures', 'plant', 'analysis',
-                      'step', 'steps', 'analyze', 'demo'}
+                      'step', 'steps', 'watch', 'analyze', 'identify', 'recover', 'demo'}
+
+
+def test_every_registered_subcommand_is_documented() -> None:
+    """Each subcommand of the parser has a README example and a section in docs/cli.md."""
+    from servo_backlash.cli.main import build_parser
+
+    parser = build_parser()
+    registered = {name for action in parser._actions
+                  if isinstance(action, argparse._SubParsersAction) for name in action.choices}
+    readme = {words[0] for path, words in EXAMPLES if path.name == 'README.md'}
+    sections = {name for heading in _HEADING.findall((REPO / 'docs' / 'cli.md').read_text())
+                for name in re.findall(r'[a-z]+', heading)}
+    assert registered - readme == set()
+    assert registered - sections == set()
+
+
+def test_no_placeholder_but_the_open_ones() -> None:
+    """Merge placeholders (``<!-- lead: ... -->``) are gone except the ones still open."""
+    open_ones = {'update identify numbers', 'one MCAP read path'}
+    for document in DOCUMENTS:
+        for note in re.findall(r'<!-- lead: (.*?)-->', document.read_text(), re.DOTALL):
+            assert any(note.startswith(prefix) for prefix in open_ones), \
+                f'{document.name}: {note[:60]!r}'
 
 
 @pytest.mark.parametrize('path, words', EXAMPLES,
