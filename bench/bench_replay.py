@@ -9,12 +9,17 @@ then times
 * ``read_series(path)`` (our scan + vectorised CDR decoding),
 * ``load_recording(path)`` (the same pass, samples on the stamp axis),
 * ``analyze_recording(path, source='samples')``: the whole sample path (detector included),
+* mcap's own ``StreamReader`` (every Message record parsed by mcap) feeding the JointState
+  data to ``cdr.py``'s vectorised decoder: what the hand-written in-chunk indexing gains,
+* mcap's ``StreamReader`` with ``emit_chunks=True``: its framing and Message Index parsing
+  alone, no decompression or decoding (what keeping Message Index records as bytes gains),
 * rosbags: ``AnyReader([path])``, every message through ``reader.deserialize`` (that is
   ``Typestore.deserialize_cdr``) and its two positions taken,
 
 and prints messages per second of each, their ratio to rosbags, and how the half cycles the
 sample path found compare with the run's exact events. Run:
-``.venv/bin/python bench/bench_replay.py [--hours 0.1]``.
+``.venv/bin/python bench/bench_replay.py [--hours 0.1] [--cpu]`` (``--cpu``: CPU seconds,
+for a machine whose other load would move the wall-clock ratios).
 """
 
 from __future__ import annotations
@@ -28,6 +33,9 @@ import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from mcap.records import Channel, Message, MessageIndex  # noqa: E402
+from mcap.stream_reader import StreamReader  # noqa: E402
+import numpy as np  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.typesys import get_typestore, Stores  # noqa: E402
 
@@ -36,6 +44,7 @@ from servo_backlash.core.params import PlantParams  # noqa: E402
 from servo_backlash.core.sensor import Encoder, TWELVE_BIT  # noqa: E402
 from servo_backlash.core.simulate import simulate  # noqa: E402
 from servo_backlash.recording.analyze import analyze_recording, AnalyzeOptions  # noqa: E402
+from servo_backlash.recording.cdr import decode_joint_states  # noqa: E402
 from servo_backlash.recording.load import load_recording  # noqa: E402
 from servo_backlash.recording.reader import read_series  # noqa: E402
 from servo_backlash.recording.writer import McapRecorder  # noqa: E402
@@ -46,13 +55,12 @@ START_NS = 1_700_000_000_000_000_000
 LIMIT = PlantParams(10.0, 1.0, 0.0, 1.0)  # a sustained oscillation: half cycles all along
 STEP = 10.0
 _SENTINELS = (1.25e-300, 2.5e-300)
+_CLOCK = [time.perf_counter]  # time.process_time with --cpu
 
 
 def _template() -> tuple[bytes, list[int], int]:
     """A position-only JointState CDR made by rosbags, and where its 2 floats and its stamp
     lie."""
-    import numpy as np
-
     store = get_typestore(Stores.ROS2_JAZZY)
     joint_state = store.types['sensor_msgs/msg/JointState']
     header = store.types['std_msgs/msg/Header']
@@ -89,15 +97,15 @@ def write_recording(path: Path, hours: float, rate_hz: float = 1000.0,
 
 
 def time_ours(path: Path) -> tuple[float, int]:
-    began = time.perf_counter()
+    began = _CLOCK[0]()
     series = read_series(path)
-    return time.perf_counter() - began, int(series.motor_angle.size)
+    return _CLOCK[0]() - began, int(series.motor_angle.size)
 
 
 def time_load(path: Path) -> tuple[float, int]:
-    began = time.perf_counter()
+    began = _CLOCK[0]()
     recording = load_recording(path)
-    return time.perf_counter() - began, recording.sample_count
+    return _CLOCK[0]() - began, recording.sample_count
 
 
 def time_samples(path: Path) -> tuple[float, int, list[HalfCycle]]:
@@ -106,10 +114,10 @@ def time_samples(path: Path) -> tuple[float, int, list[HalfCycle]]:
         motor_time_constant=LIMIT.motor_time_constant,
         coulomb_friction=LIMIT.coulomb_friction,
         backlash_half_width=LIMIT.backlash_half_width)
-    began = time.perf_counter()
+    began = _CLOCK[0]()
     analysis = analyze_recording(path, options)
     found = [c.measured for c in analysis.half_cycles]
-    return time.perf_counter() - began, analysis.recording.sample_count, found
+    return _CLOCK[0]() - began, analysis.recording.sample_count, found
 
 
 def accuracy(found: list[HalfCycle], exact: list[HalfCycle]) -> str:
@@ -124,8 +132,39 @@ def accuracy(found: list[HalfCycle], exact: list[HalfCycle]) -> str:
             f'{worst[0] * 1e3:.3f} ms, Δ {worst[1]:.2e}, T/2 {worst[2] * 1e3:.3f} ms')
 
 
+def time_mcap_cdr(path: Path) -> tuple[float, int]:
+    """mcap's StreamReader yields every Message; their data go to cdr.py in one batch."""
+    began = _CLOCK[0]()
+    joints: set[int] = set()
+    data: list[bytes] = []
+    with path.open('rb') as stream:
+        for record in StreamReader(stream).records:
+            if isinstance(record, Message):
+                if record.channel_id in joints:
+                    data.append(record.data)
+            elif isinstance(record, Channel) and record.topic == TOPIC:
+                joints.add(record.id)
+    sizes = np.fromiter(map(len, data), dtype=np.int64, count=len(data))
+    starts = np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.int64)
+    buffer = np.frombuffer(b''.join(data), dtype=np.uint8)
+    batch = decode_joint_states(buffer, starts, sizes, ('motor', 'load'), TOPIC)
+    return _CLOCK[0]() - began, int(batch.position.shape[0])
+
+
+def time_mcap_framing(path: Path) -> tuple[float, int]:
+    """mcap's StreamReader over the records, chunks left compressed: the entries of its
+    parsed Message Index records are counted (all channels)."""
+    began = _CLOCK[0]()
+    count = 0
+    with path.open('rb') as stream:
+        for record in StreamReader(stream, emit_chunks=True).records:
+            if isinstance(record, MessageIndex):
+                count += len(record.records)
+    return _CLOCK[0]() - began, count - 1  # the one input message
+
+
 def time_rosbags(path: Path) -> tuple[float, int]:
-    began = time.perf_counter()
+    began = _CLOCK[0]()
     count = 0
     with AnyReader([path]) as reader:
         joints = [c for c in reader.connections if c.topic == TOPIC]
@@ -133,7 +172,7 @@ def time_rosbags(path: Path) -> tuple[float, int]:
             message = reader.deserialize(raw, connection.msgtype)
             _motor, _load = message.position[0], message.position[1]  # type: ignore[attr-defined]
             count += 1
-    return time.perf_counter() - began, count
+    return _CLOCK[0]() - began, count
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -142,7 +181,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--rate', type=float, default=1000.0, help='samples per s (1000)')
     parser.add_argument('--noise', type=float, default=3e-4,
                         help='σ [rad] of the encoder noise (3e-4); 12-bit counts')
+    parser.add_argument('--cpu', action='store_true',
+                        help='time CPU seconds of this process instead of wall seconds (a '
+                        'shared, loaded machine)')
     args = parser.parse_args(argv)
+    _CLOCK[0] = time.process_time if args.cpu else time.perf_counter
+    unit = 's CPU' if args.cpu else 's'
     with tempfile.TemporaryDirectory(prefix='bench_replay_') as directory:
         path = Path(directory) / 'bench.mcap'
         began = time.perf_counter()
@@ -154,20 +198,26 @@ def main(argv: list[str] | None = None) -> int:
         ours, ours_count = time_ours(path)
         loaded, loaded_count = time_load(path)
         sampled, sampled_count, found = time_samples(path)
+        mcap_cdr, mcap_cdr_count = time_mcap_cdr(path)
+        framing, framing_count = time_mcap_framing(path)
         theirs, theirs_count = time_rosbags(path)
-    counts = {ours_count, loaded_count, sampled_count, theirs_count}
+    counts = {ours_count, loaded_count, sampled_count, mcap_cdr_count, framing_count,
+              theirs_count}
     if counts != {count}:
         print(f'message count mismatch: read_series {ours_count}, load_recording '
-              f'{loaded_count}, analyze {sampled_count}, rosbags {theirs_count}, written '
-              f'{count}', file=sys.stderr)
+              f'{loaded_count}, analyze {sampled_count}, mcap+cdr.py {mcap_cdr_count}, '
+              f'mcap framing {framing_count}, rosbags {theirs_count}, written {count}',
+              file=sys.stderr)
         return 1
     theirs_rate = count / theirs
     for name, seconds in (('read_series', ours), ('load_recording', loaded),
-                          ('analyze_recording (samples)', sampled)):
+                          ('analyze_recording (samples)', sampled),
+                          ('mcap StreamReader + cdr.py', mcap_cdr),
+                          ('mcap framing + index only', framing)):
         rate = count / seconds
-        print(f'{name:30} {seconds:7.2f} s  {rate:12,.0f} messages/s  '
+        print(f'{name:30} {seconds:7.2f} {unit}  {rate:12,.0f} messages/s  '
               f'{rate / theirs_rate:5.1f}x rosbags')
-    print(f'{"rosbags AnyReader+deserialize":30} {theirs:7.2f} s  {theirs_rate:12,.0f} '
+    print(f'{"rosbags AnyReader+deserialize":30} {theirs:7.2f} {unit}  {theirs_rate:12,.0f} '
           'messages/s')
     print(f'sample path: {accuracy(found, exact)}')
     return 0

@@ -2,9 +2,9 @@
 
 Writer: ``McapRecorder`` (writer.py) stores raw CDR bytes with full ``ros2msg`` schemas
 (schemas.py), QoS metadata (qos.py), periodic fsync, rotation and never-overwrite
-(files.py). Reader: ``read_series`` (reader.py) for the replay analysis, on a sequential
-scan (mcap_scan.py) and vectorised CDR decoding (cdr.py). ``recover_file`` (recover.py)
-completes a recording cut by a kill.
+(files.py). Reader: ``read_series`` (reader.py), on one pass (mcap_scan.py: mcap's
+StreamReader, Message Index entries read by numpy) and vectorised CDR decoding (cdr.py).
+``recover_file`` (recover.py) completes a recording cut by a kill.
 
 The analysis of a recording as a library (what ``servo-backlash analyze``, the demo and
 ``identify`` call): ``load_recording(path, RecordingOptions(...)) -> Recording`` (load.py: the

@@ -24,13 +24,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from servo_backlash.recording.errors import RecordingError
+from servo_backlash.recording.mcap_scan import LOG_TIME_AT, MESSAGE_HEADER, RECORD_PREFIX
 
 __all__ = ['JointLayout', 'joint_layout', 'decode_float64', 'decode_joint_states',
-           'JointBatch', 'record_fields', 'rows', 'decode_status']
+           'JointBatch', 'record_fields', 'rows', 'decode_status', 'status_records']
 
 Int64Array = NDArray[np.int64]
 FloatArray = NDArray[np.float64]
-_RECORD_DATA = 31  # opcode 1 + length 8 + channel 2 + sequence 4 + log 8 + publish 8
 _MAX_LAYOUTS = 8
 
 
@@ -55,10 +55,18 @@ def _column(matrix: NDArray[np.uint8], offset: int, dtype: str) -> NDArray[np.ge
 def record_fields(buffer: NDArray[np.uint8], offsets: Int64Array
                   ) -> tuple[Int64Array, Int64Array, Int64Array]:
     """For Message records at ``offsets``: (log time ns, data start, data length)."""
-    matrix = rows(buffer, offsets, _RECORD_DATA)
+    matrix = rows(buffer, offsets, MESSAGE_HEADER)
     lengths = _column(matrix, 1, '<u8').astype(np.int64)
-    log_time = _column(matrix, 15, '<u8').astype(np.int64)
-    return log_time, offsets + _RECORD_DATA, lengths - 22
+    log_time = _column(matrix, LOG_TIME_AT, '<u8').astype(np.int64)
+    return log_time, offsets + MESSAGE_HEADER, lengths - (MESSAGE_HEADER - RECORD_PREFIX)
+
+
+def status_records(buffer: NDArray[np.uint8], offsets: Int64Array) -> list[tuple[int, bytes]]:
+    """(log time ns, message data) of the Message records at ``offsets``, one by one (for
+    the few DiagnosticStatus messages, decoded later by ``decode_status``)."""
+    log_ns, starts, sizes = record_fields(buffer, offsets)
+    return [(when, buffer[first:first + size].tobytes()) for when, first, size
+            in zip(log_ns.tolist(), starts.tolist(), sizes.tolist(), strict=True)]
 
 
 def _little(matrix: NDArray[np.uint8], sizes: Int64Array, need: int,

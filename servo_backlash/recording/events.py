@@ -4,18 +4,24 @@ The plant publishes each core event as a ``diagnostic_msgs/DiagnosticStatus`` wh
 is the event kind and whose values are key/value strings (floats in ``repr`` form), and its
 model as a latched ``plant_description`` of the same type. The functions here turn those
 key/value records back into core objects without rclpy (``nodes/messages.py`` uses them for
-live messages, the replay command for recorded ones).
+live messages, the recording library for recorded ones).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 import os
-from typing import Any
+from typing import TYPE_CHECKING
 
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Coupling, Event, EventKind, MotorMode, PlantState
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import NDArray
+
+    from servo_backlash.recording.mcap_scan import ChannelInfo
 
 __all__ = [
     'event_from_values', 'description_from_values', 'PlantDescription', 'RecordedEvents',
@@ -65,43 +71,27 @@ class RecordedEvents:
     truncated: bool
 
 
-def _pairs(msg: Any) -> dict[str, str]:
-    return {str(item.key): str(item.value) for item in msg.values}
-
-
-def _decoded(path: str | os.PathLike[str], topics: set[str]) -> Iterator[tuple[str, int, Any]]:
-    from mcap.reader import NonSeekingReader
-    from mcap_ros2.decoder import DecoderFactory
-
-    with open(path, 'rb') as stream:
-        reader = NonSeekingReader(stream, decoder_factories=[DecoderFactory()])
-        for _, channel, message, decoded in reader.iter_decoded_messages(
-                topics=sorted(topics), log_time_order=False):
-            yield channel.topic, message.log_time, decoded
-
-
 def read_events(
         path: str | os.PathLike[str], events_topic: str | None, description_topic: str | None,
 ) -> RecordedEvents:
-    """Read the events and plant descriptions of a recording (streaming: a file without
-    summary or cut short is read up to the damage)."""
-    events: list[tuple[int, Event]] = []
-    descriptions: list[tuple[int, PlantDescription]] = []
-    topics = ({events_topic} if events_topic else set()) | (
-        {description_topic} if description_topic else set())
-    truncated = False
-    try:
-        for topic, log_ns, msg in _decoded(path, topics):
-            try:
-                if events_topic is not None and topic == events_topic:
-                    events.append((log_ns, event_from_values(str(msg.name), _pairs(msg))))
-                else:
-                    descriptions.append((log_ns, description_from_values(_pairs(msg))))
-            except (AttributeError, KeyError, ValueError):
-                truncated = True  # a record we cannot use: skip it
-    except Exception:  # noqa: BLE001 - any damage ends the stream; what was read stays
-        truncated = True
-    return RecordedEvents(tuple(events), tuple(descriptions), truncated)
+    """Read the events and plant descriptions of a recording in one scan (mcap_scan: a file
+    without summary or cut short is read up to the damage, and counts as truncated)."""
+    from servo_backlash.recording.cdr import status_records
+    from servo_backlash.recording.mcap_scan import scan
+
+    kept: dict[str, list[tuple[int, bytes]]] = {
+        topic: [] for topic in (events_topic, description_topic) if topic is not None}
+
+    def sink(info: ChannelInfo, buffer: NDArray[np.uint8], offsets: NDArray[np.int64]
+             ) -> None:
+        if info.topic in kept:
+            kept[info.topic].extend(status_records(buffer, offsets))
+
+    result = scan(path, sink)
+    recorded = events_from_records(kept.get(events_topic or '', []),
+                                   kept.get(description_topic or '', []))
+    return RecordedEvents(recorded.events, recorded.descriptions,
+                          recorded.truncated or not result.complete)
 
 
 def events_from_records(

@@ -19,13 +19,13 @@ from mcap.data_stream import RecordBuilder
 from mcap.records import DataEnd, Footer
 
 from servo_backlash.recording.errors import RecordingError
+from servo_backlash.recording.mcap_scan import MAGIC
 
 __all__ = [
-    'MAGIC', 'TrackedFile', 'open_new_file', 'rotated_path', 'check_no_rotated_siblings',
+    'TrackedFile', 'open_new_file', 'rotated_path', 'check_no_rotated_siblings',
     'unique_path', 'salvage', 'closing_tail',
 ]
 
-MAGIC = b'\x89MCAP0\r\n'
 
 
 def closing_tail() -> bytes:

@@ -1,36 +1,47 @@
 """One sequential pass over an MCAP file, needing neither its summary nor its footer.
 
-Reads the data section record by record; decompresses each Chunk; finds its Message
-records from the Message Index records that follow it (numpy, no per-message Python) or,
-without a usable index, by walking the chunk; and hands each channel's messages to a sink
-as (buffer, record offsets). Schemas, Channels and Metadata are collected on the way. It
-stops at DataEnd, at the end of the file, or at the first record that cannot be read (a cut
-or garbled tail); a chunk whose CRC or decompression fails is skipped. What went wrong is
-listed in ``problems``; ``complete`` means DataEnd and a valid Footer were reached cleanly.
+mcap's ``StreamReader`` frames the data section and parses its Header, Schema, Channel,
+Metadata and Chunk records; each Chunk is decompressed here and its Message records are
+found from the Message Index records that follow it (kept as bytes and read by numpy: no
+per-message Python) or, without a usable index, by walking the chunk. Each channel's
+messages go to a sink as (buffer, record offsets). The pass stops at DataEnd, at the end of
+the file, or at the first record that cannot be read (a cut or garbled tail); a chunk whose
+CRC or decompression fails is skipped. What went wrong is listed in ``problems``;
+``complete`` means DataEnd and a valid Footer were reached cleanly.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-import importlib
+import io
 import os
 import struct
 from typing import Any, BinaryIO
 import zlib
 
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import EndOfFile, McapError
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
 import numpy as np
 from numpy.typing import NDArray
 
 from servo_backlash.recording.errors import RecordingError
 
-__all__ = ['ChannelInfo', 'ScanResult', 'MessageSink', 'Progress', 'scan', 'MAGIC']
+__all__ = ['ChannelInfo', 'ScanResult', 'MessageSink', 'Progress', 'scan', 'MAGIC',
+           'RECORD_PREFIX', 'MESSAGE_HEADER', 'SEQUENCE_AT', 'LOG_TIME_AT', 'PUBLISH_TIME_AT']
 
 MAGIC = b'\x89MCAP0\r\n'
-_HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK, _MESSAGE_INDEX = 1, 2, 3, 4, 5, 6, 7
-_METADATA, _DATA_END = 0x0C, 0x0F
-_U16, _U32, _U64 = struct.Struct('<H'), struct.Struct('<I'), struct.Struct('<Q')
+RECORD_PREFIX = 9  # every record: opcode (1) and body length (8), then the body
+# A Message record's body: channel id (2) at 9, sequence (4) at 11, log time (8) at 15,
+# publish time (8) at 23, then the message data at MESSAGE_HEADER.
+MESSAGE_HEADER = 31
+CHANNEL_AT, SEQUENCE_AT, LOG_TIME_AT, PUBLISH_TIME_AT = 9, 11, 15, 23
+_U64 = struct.Struct('<Q')
 _LOOSE_BATCH = 4 << 20
+_NO_SCHEMA = Schema(id=0, data=b'', encoding='', name='')
 
 
 @dataclass(frozen=True)
@@ -64,42 +75,33 @@ class ScanResult:
     problems: list[str] = field(default_factory=list)
 
 
-def _string(view: memoryview, position: int) -> tuple[str, int]:
-    (length,) = _U32.unpack_from(view, position)
-    end = position + 4 + length
-    if end > len(view):
-        raise ValueError('string overruns its record')
-    return bytes(view[position + 4:end]).decode(), end
+@dataclass(frozen=True)
+class _RawIndex:
+    body: bytes  # a Message Index record's body: channel id, byte count, (time, offset)s
 
 
-def _string_map(view: memoryview, position: int) -> tuple[dict[str, str], int]:
-    (size,) = _U32.unpack_from(view, position)
-    position += 4
-    end = position + size
-    result: dict[str, str] = {}
-    while position < end:
-        key, position = _string(view, position)
-        result[key], position = _string(view, position)
-    return result, position
+class _Records(StreamReader):
+    """``StreamReader`` keeping Message Index records as bytes: mcap parses each entry in
+    Python, which costs more than the whole pass (bench_replay, 'mcap framing + index').
+    Overrides ``_read_record`` of mcap 1.6 (pinned in requirements.txt)."""
+
+    def _read_record(self, opcode: int, length: int) -> Any:
+        if opcode == Opcode.MESSAGE_INDEX:
+            return _RawIndex(self._stream.read(length))
+        return super()._read_record(opcode, length)
 
 
-def _decompress(data: bytes, compression: str, size: int) -> bytes:
-    if compression == '':
-        return data
-    if compression == 'lz4':
+def _decompress(chunk: Chunk) -> bytes:
+    """The chunk's records; ImportError if its compressor is not installed."""
+    if chunk.compression == '':
+        return chunk.data
+    if chunk.compression == 'lz4':
         import lz4.frame
-        return bytes(lz4.frame.decompress(data))
-    if compression == 'zstd':
-        for name in ('zstandard', 'compression.zstd', 'backports.zstd'):
-            try:
-                module: Any = importlib.import_module(name)
-            except ImportError:
-                continue
-            if name == 'zstandard':
-                return bytes(module.decompress(data, max_output_size=size))
-            return bytes(module.decompress(data))
-        raise ValueError('zstd chunk but no zstd module (zstandard, backports.zstd)')
-    raise ValueError(f'unsupported compression {compression!r}')
+        return bytes(lz4.frame.decompress(chunk.data))
+    if chunk.compression == 'zstd':
+        import zstandard
+        return bytes(zstandard.decompress(chunk.data, max_output_size=chunk.uncompressed_size))
+    raise ValueError(f'unsupported compression {chunk.compression!r}')
 
 
 class _Scanner:
@@ -107,35 +109,32 @@ class _Scanner:
         self.sink = sink
         self.batch_end = batch_end
         self.result = ScanResult()
-        self.schemas: dict[int, tuple[str, str, bytes]] = {}
+        self.schemas: dict[int, Schema] = {}
         self.loose = bytearray()
 
     def problem(self, text: str) -> None:
         self.result.problems.append(text)
 
-    # -- records ---------------------------------------------------------------------
-    def schema(self, view: memoryview) -> None:
-        (schema_id,) = _U16.unpack_from(view, 0)
-        name, position = _string(view, 2)
-        encoding, position = _string(view, position)
-        (size,) = _U32.unpack_from(view, position)
-        if position + 4 + size > len(view):
-            raise ValueError('schema data overruns its record')
-        self.schemas[schema_id] = (name, encoding, bytes(view[position + 4:position + 4 + size]))
-
-    def channel(self, view: memoryview) -> None:
-        channel_id, schema_id = struct.unpack_from('<HH', view, 0)
-        topic, position = _string(view, 4)
-        encoding, position = _string(view, position)
-        metadata, _ = _string_map(view, position)
-        name, schema_encoding, data = self.schemas.get(schema_id, ('', '', b''))
-        self.result.channels[channel_id] = ChannelInfo(
-            channel_id, topic, encoding, name, schema_encoding, metadata, data)
-
-    def metadata(self, view: memoryview) -> None:
-        name, position = _string(view, 0)
-        values, _ = _string_map(view, position)
-        self.result.metadata.setdefault(name, {}).update(values)
+    def record(self, record: Any) -> None:
+        """A Header, Schema, Channel, Metadata or loose Message record."""
+        if isinstance(record, Header):
+            self.result.profile, self.result.library = record.profile, record.library
+        elif isinstance(record, Schema):
+            self.schemas[record.id] = record
+        elif isinstance(record, Channel):
+            schema = self.schemas.get(record.schema_id, _NO_SCHEMA)
+            self.result.channels[record.id] = ChannelInfo(
+                record.id, record.topic, record.message_encoding, schema.name,
+                schema.encoding, record.metadata, schema.data)
+        elif isinstance(record, Metadata):
+            self.result.metadata.setdefault(record.name, {}).update(record.metadata)
+        elif isinstance(record, Message):
+            self.loose += struct.pack('<BQHIQQ', Opcode.MESSAGE,
+                                      MESSAGE_HEADER - RECORD_PREFIX + len(record.data),
+                                      record.channel_id, record.sequence, record.log_time,
+                                      record.publish_time) + record.data
+            if len(self.loose) > _LOOSE_BATCH:
+                self.flush_loose()
 
     # -- messages --------------------------------------------------------------------
     def deliver(self, buffer: NDArray[np.uint8], by_channel: dict[int, NDArray[np.int64]],
@@ -161,29 +160,27 @@ class _Scanner:
 
         Returns False if a record is cut or (with ``collect`` None) a Message is met.
         """
-        view = memoryview(raw)
-        unpack_u64, unpack_u16 = _U64.unpack_from, _U16.unpack_from
+        unpack_u64 = _U64.unpack_from
         position = start
         while position < end:
-            if position + 9 > end:
+            if position + RECORD_PREFIX > end:
                 return False
             opcode = raw[position]
-            body = position + 9
+            body = position + RECORD_PREFIX
             following = body + unpack_u64(raw, position + 1)[0]
             if following > end:
                 return False
-            if opcode == _MESSAGE:
+            if opcode == Opcode.MESSAGE:
                 if collect is None:
                     return False
-                channel_id = unpack_u16(raw, body)[0]
-                offsets = collect.get(channel_id)
-                if offsets is None:
-                    offsets = collect[channel_id] = []
-                offsets.append(position)
-            elif opcode == _CHANNEL:
-                self.channel(view[body:following])
-            elif opcode == _SCHEMA:
-                self.schema(view[body:following])
+                channel_id = int.from_bytes(raw[body:body + 2], 'little')
+                collect.setdefault(channel_id, []).append(position)
+            elif opcode in (Opcode.CHANNEL, Opcode.SCHEMA):
+                stream = ReadDataStream(io.BytesIO(raw[body:following]))
+                try:
+                    self.record((Channel if opcode == Opcode.CHANNEL else Schema).read(stream))
+                except (McapError, struct.error, UnicodeDecodeError):
+                    return False
             position = following
         return True
 
@@ -198,12 +195,11 @@ class _Scanner:
             pairs = np.frombuffer(body, dtype='<u8', count=size // 8, offset=6)
             by_channel[channel_id] = pairs[1::2].astype(np.int64)
         offsets = np.sort(np.concatenate(list(by_channel.values())))
-        if not offsets.size or offsets[-1] > len(buffer) - 31 or offsets[0] < 0:
+        if (not offsets.size or offsets[-1] > len(buffer) - MESSAGE_HEADER
+                or offsets[0] < 0 or np.any(buffer[offsets] != Opcode.MESSAGE)):
             return None
-        if np.any(buffer[offsets] != _MESSAGE):
-            return None
-        index = offsets[:, None] + np.arange(1, 9, dtype=np.int64)[None, :]
-        ends = offsets + 9 + buffer[index].view('<u8').reshape(-1).astype(np.int64)
+        index = offsets[:, None] + np.arange(1, RECORD_PREFIX, dtype=np.int64)[None, :]
+        ends = offsets + RECORD_PREFIX + buffer[index].view('<u8').reshape(-1).astype(np.int64)
         gap_starts = np.concatenate(([0], ends))
         gap_ends = np.concatenate((offsets, [len(buffer)]))
         if np.any(gap_starts > gap_ends):
@@ -212,23 +208,18 @@ class _Scanner:
             if not self.walk(raw, int(gap_starts[gap]), int(gap_ends[gap]), None):
                 return None
         for channel_id, channel_offsets in by_channel.items():
-            ids = buffer[channel_offsets[:, None] + np.arange(9, 11)[None, :]]
+            ids = buffer[channel_offsets[:, None] + np.arange(CHANNEL_AT, SEQUENCE_AT)[None, :]]
             if np.any(ids.view('<u2').reshape(-1) != channel_id):
                 return None
         return by_channel
 
-    def chunk(self, body: bytes, indexes: list[bytes] | None, offset: int) -> None:
+    def chunk(self, chunk: Chunk, indexes: list[bytes] | None, offset: int) -> None:
         try:
-            start, _, size, crc = struct.unpack_from('<QQQI', body, 0)
-            compression, position = _string(memoryview(body), 28)
-            (compressed_size,) = _U64.unpack_from(body, position)
-            payload = body[position + 8:position + 8 + compressed_size]
-            if len(payload) != compressed_size:
-                raise ValueError('compressed data overruns the record')
-            raw = _decompress(payload, compression, size)
-            if len(raw) != size:
-                raise ValueError(f'{len(raw)} bytes decompressed, {size} expected')
-            if crc and zlib.crc32(raw) != crc:
+            raw = _decompress(chunk)
+            if len(raw) != chunk.uncompressed_size:
+                raise ValueError(f'{len(raw)} bytes decompressed, '
+                                 f'{chunk.uncompressed_size} expected')
+            if chunk.uncompressed_crc and zlib.crc32(raw) != chunk.uncompressed_crc:
                 raise ValueError('CRC mismatch')
         except Exception as error:  # noqa: BLE001 - any damage: skip this chunk
             self.problem(f'chunk at byte {offset} unreadable ({error}); skipped')
@@ -240,7 +231,7 @@ class _Scanner:
             if not self.walk(raw, 0, len(raw), collect):
                 self.problem(f'chunk at byte {offset} has a cut record; read up to it')
             by_channel = {k: np.asarray(v, dtype=np.int64) for k, v in collect.items()}
-        self.deliver(buffer, by_channel, start)
+        self.deliver(buffer, by_channel, chunk.message_start_time)
 
     def flush_loose(self) -> None:
         if not self.loose:
@@ -251,17 +242,20 @@ class _Scanner:
         buffer = np.frombuffer(raw, dtype=np.uint8)
         by_channel = {k: np.asarray(v, dtype=np.int64) for k, v in collect.items()}
         starts = np.concatenate(list(by_channel.values()))
-        index = starts[:, None] + np.arange(15, 23, dtype=np.int64)[None, :]
-        first = int(buffer[index].view('<u8').min())
-        self.deliver(buffer, by_channel, first)
+        index = starts[:, None] + np.arange(LOG_TIME_AT, PUBLISH_TIME_AT)[None, :]
+        self.deliver(buffer, by_channel, int(buffer[index].view('<u8').min()))
 
 
 def _footer(stream: BinaryIO, size: int) -> bool:
-    if size < 8 + 37:
+    """The file ends with a Footer record and the magic."""
+    body = 20  # summary start, summary offset start (uint64 each), summary CRC (uint32)
+    tail = RECORD_PREFIX + body + len(MAGIC)
+    if size < len(MAGIC) + tail:
         return False
-    stream.seek(size - 37)
-    tail = stream.read(37)
-    return tail[-8:] == MAGIC and tail[0] == _FOOTER and _U64.unpack_from(tail, 1)[0] == 20
+    stream.seek(size - tail)
+    data = stream.read(tail)
+    return (data[-len(MAGIC):] == MAGIC and data[0] == Opcode.FOOTER
+            and _U64.unpack_from(data, 1)[0] == body)
 
 
 def scan(path: str | os.PathLike[str], sink: MessageSink, progress: Progress | None = None,
@@ -278,14 +272,14 @@ def scan(path: str | os.PathLike[str], sink: MessageSink, progress: Progress | N
         raise RecordingError(f'cannot open {path}: {error.strerror or error}') from error
     with stream:
         size = os.fstat(stream.fileno()).st_size
-        head = stream.read(8)
+        head = stream.read(len(MAGIC))
         if head != MAGIC[:len(head)]:
             raise RecordingError(f'{path} is not an MCAP file (bad magic)')
-        if len(head) < 8:
+        if len(head) < len(MAGIC):
             scanner.problem(f'file is {size} bytes: no MCAP data')
             return result
         footer_ok = _footer(stream, size)
-        stream.seek(8)
+        stream.seek(len(MAGIC))
         data_end = _read_data_section(scanner, stream, size, progress)
         result.complete = data_end and footer_ok and not result.problems
         if not footer_ok and not result.problems:
@@ -296,71 +290,47 @@ def scan(path: str | os.PathLike[str], sink: MessageSink, progress: Progress | N
 def _read_data_section(scanner: _Scanner, stream: BinaryIO, size: int,
                        progress: Progress | None) -> bool:
     """Returns True if DataEnd was reached."""
-    pending: tuple[bytes, int] | None = None
+    pending: tuple[Chunk, int] | None = None
     indexes: list[bytes] = []
     reached_end = False
-    position = 8
-    first = True
+    position = len(MAGIC)
+    records = iter(_Records(stream, skip_magic=True, emit_chunks=True,
+                            record_size_limit=size).records)
     while True:
-        header = stream.read(9)
-        if len(header) < 9:
-            if header or position < size:
-                scanner.problem(f'file cut inside a record header at byte {position}')
+        try:
+            record = next(records)
+        except StopIteration:
             break
-        opcode, length = header[0], _U64.unpack_from(header, 1)[0]
-        if position + 9 + length > size or opcode == 0:
-            scanner.problem(f'record at byte {position} is cut or garbled (opcode '
-                            f'{opcode}, {length} bytes); read up to it')
+        except EndOfFile:
+            if position < size:
+                scanner.problem(f'file cut inside the record at byte {position}; read up to it')
             break
-        if first and opcode != _HEADER:
+        except Exception as error:  # noqa: BLE001 - a cut or garbled record ends the pass
+            scanner.problem(f'record at byte {position} is cut or garbled '
+                            f'({type(error).__name__}: {error}); read up to it')
+            break
+        if position == len(MAGIC) and not isinstance(record, Header):
             scanner.problem('no Header record after the magic')
             break
-        if pending is not None and opcode != _MESSAGE_INDEX:
+        if pending is not None and not isinstance(record, _RawIndex):
             scanner.chunk(pending[0], indexes, pending[1])
             pending, indexes = None, []
             if progress is not None:
                 progress(position, size)
-        if opcode in (_HEADER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK, _MESSAGE_INDEX,
-                      _METADATA):
-            body = stream.read(length)
-            if not _record(scanner, opcode, body, position):
-                break
-            if opcode == _CHUNK:
-                pending = (body, position)
-            elif opcode == _MESSAGE_INDEX and pending is not None:
-                indexes.append(body)
-        elif opcode in (_DATA_END, _FOOTER):
-            reached_end = opcode == _DATA_END
+        if isinstance(record, (DataEnd, Footer)):
+            reached_end = isinstance(record, DataEnd)
             break
+        if isinstance(record, Chunk):
+            pending = (record, position)
+        elif isinstance(record, _RawIndex):
+            if pending is not None:
+                indexes.append(record.body)
         else:
-            stream.seek(length, 1)
-        first = False
-        position += 9 + length
+            scanner.record(record)
+        position = stream.tell()
     if pending is not None:
         scanner.chunk(pending[0], indexes if reached_end else None, pending[1])
     scanner.flush_loose()
     if progress is not None:
         progress(size, size)
     return reached_end
-
-
-def _record(scanner: _Scanner, opcode: int, body: bytes, position: int) -> bool:
-    view = memoryview(body)
-    try:
-        if opcode == _HEADER:
-            scanner.result.profile, rest = _string(view, 0)
-            scanner.result.library, _ = _string(view, rest)
-        elif opcode == _SCHEMA:
-            scanner.schema(view)
-        elif opcode == _CHANNEL:
-            scanner.channel(view)
-        elif opcode == _METADATA:
-            scanner.metadata(view)
-        elif opcode == _MESSAGE:
-            scanner.loose += bytes([_MESSAGE]) + _U64.pack(len(body)) + body
-            if len(scanner.loose) > _LOOSE_BATCH:
-                scanner.flush_loose()
-    except (struct.error, ValueError, UnicodeDecodeError) as error:
-        scanner.problem(f'record at byte {position} is garbled ({error}); read up to it')
-        return False
-    return True

@@ -32,7 +32,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from servo_backlash.recording.cdr import decode_float64, decode_joint_states, record_fields
+from servo_backlash.recording.cdr import (
+    decode_float64,
+    decode_joint_states,
+    record_fields,
+    status_records,
+)
 from servo_backlash.recording.errors import RecordingError
 from servo_backlash.recording.mcap_scan import ChannelInfo, Progress, scan, ScanResult
 from servo_backlash.recording.schemas import canonical_type
@@ -123,11 +128,7 @@ class _Sink:
         if info.message_encoding != 'cdr':
             return
         if msgtype == STATUS and self.statuses:
-            log_ns, starts, sizes = record_fields(buffer, offsets)
-            kept = self.status.setdefault(info.topic, [])
-            for when, first, size in zip(log_ns.tolist(), starts.tolist(), sizes.tolist(),
-                                         strict=True):
-                kept.append((int(when), buffer[first:first + size].tobytes()))
+            self.status.setdefault(info.topic, []).extend(status_records(buffer, offsets))
             return
         if msgtype not in (JOINT_STATE, FLOAT64):
             return

@@ -18,7 +18,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from servo_backlash.recording.cdr import record_fields, rows
-from servo_backlash.recording.mcap_scan import ChannelInfo, scan
+from servo_backlash.recording.mcap_scan import (
+    ChannelInfo,
+    MESSAGE_HEADER,
+    PUBLISH_TIME_AT,
+    scan,
+    SEQUENCE_AT,
+)
 from servo_backlash.recording.schemas import canonical_type, MessageDefinition
 from servo_backlash.recording.writer import McapRecorder
 
@@ -53,9 +59,11 @@ class _Copier:
                                       definition=definition)
             self.known.add(info.channel_id)
         log_ns, starts, sizes = record_fields(buffer, offsets)
-        header = rows(buffer, offsets, 31)
-        sequence = np.ascontiguousarray(header[:, 11:15]).view('<u4').reshape(-1)
-        publish = np.ascontiguousarray(header[:, 23:31]).view('<u8').reshape(-1)
+        header = rows(buffer, offsets, MESSAGE_HEADER)
+        sequence = np.ascontiguousarray(
+            header[:, SEQUENCE_AT:SEQUENCE_AT + 4]).view('<u4').reshape(-1)
+        publish = np.ascontiguousarray(
+            header[:, PUBLISH_TIME_AT:MESSAGE_HEADER]).view('<u8').reshape(-1)
         for index in range(len(offsets)):
             start = int(starts[index])
             data = buffer[start:start + int(sizes[index])].tobytes()

@@ -45,6 +45,7 @@ from servo_backlash.recording.files import (
     salvage,
     TrackedFile,
 )
+from servo_backlash.recording.mcap_scan import MESSAGE_HEADER
 from servo_backlash.recording.qos import parse_qos_yaml
 from servo_backlash.recording.schemas import (
     canonical_type,
@@ -277,7 +278,7 @@ class McapRecorder:
         publish_time = log_time if publish_time_ns is None else int(publish_time_ns)
         if not (0 <= log_time < 1 << 64 and 0 <= publish_time < 1 << 64):
             raise ValueError(f'times must be uint64 ns, got {log_time_ns}, {publish_time_ns}')
-        record_size = 31 + len(cdr_bytes)
+        record_size = MESSAGE_HEADER + len(cdr_bytes)
         with self._lock:
             self._check_usable()
             channel = self._channels.get(topic)

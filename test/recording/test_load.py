@@ -79,7 +79,6 @@ def test_the_file_is_scanned_once(ours: Path, monkeypatch: pytest.MonkeyPatch) -
         return real(*args, **kwargs)
 
     monkeypatch.setattr(reader, 'scan', counting)
-    monkeypatch.setattr('servo_backlash.recording.events._decoded', None)  # no 2nd reader
     assert len(load_recording(ours).events) > 0
     assert len(calls) == 1
 
