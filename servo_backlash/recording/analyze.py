@@ -131,6 +131,7 @@ class RecordingAnalysis:
             'reason': self.reason, 'observe': self.observe, 'input_source': rec.input_source,
             'final_input': rec.final_input(), 'rejected_inputs': rec.rejected_inputs,
             'time_source': rec.time_source, 'sample_count': rec.sample_count,
+            'warnings': list(rec.warnings),
             'noise': None if math.isnan(self.noise_sigma) else {
                 'sigma': self.noise_sigma, 'quantum': self.noise_quantum}}}
 

@@ -47,6 +47,7 @@ class PlantDescription:
     time_origin_ns: int
     parameter_set: int
     input_limit: float | None = None  # [rad] the largest |θi| the plant takes, if stated
+    input_angle: float | None = None  # [rad] θi when the description was published, if stated
 
 
 def description_from_values(values: Mapping[str, str]) -> PlantDescription:
@@ -54,9 +55,10 @@ def description_from_values(values: Mapping[str, str]) -> PlantDescription:
         float(values['velocity_constant']), float(values['motor_time_constant']),
         float(values['coulomb_friction']), float(values['backlash_half_width']))
     limit = values.get('input_limit')
+    angle = values.get('input_angle')
     return PlantDescription(
         params, int(values['time_origin_ns']), int(values['parameter_set']),
-        None if limit is None else float(limit))
+        None if limit is None else float(limit), None if angle is None else float(angle))
 
 
 @dataclass(frozen=True)

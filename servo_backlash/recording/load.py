@@ -74,7 +74,9 @@ class Recording:
         motor_velocity: θm' [rad/s], None when the messages carry no velocity.
         input_time: [s] instants at which θi took a new value, in the window.
         input_value: θi [rad] from then on (only values the plant accepted).
-        initial_input: θi [rad] in force at the window's start (0 if nothing before).
+        initial_input: θi [rad] in force at the window's start: the last accepted input
+            before it, else the θi the plant stated in its plant_description, else 0 (with a
+            warning).
         events: (offset [s] from the event's core time to the time axis, event) for each
             exact event in the window, in order.
         stored_model: the model the file states: its 'servo_backlash' metadata, else the
@@ -92,6 +94,8 @@ class Recording:
         metadata: the file's Metadata records by name.
         time_origin_ns: the log time [ns since the epoch] of the axis zero.
         events_in_file: exact events with a time origin in the whole file (any window).
+        warnings: what the reader had to assume or leave out (one line each): θi unknown
+            and taken as 0, duplicate samples dropped.
     """
 
     path: str
@@ -119,6 +123,7 @@ class Recording:
     metadata: Mapping[str, Mapping[str, str]] = field(default_factory=dict)
     time_origin_ns: int = 0
     events_in_file: int = 0
+    warnings: tuple[str, ...] = ()
 
     @property
     def sample_count(self) -> int:
@@ -155,11 +160,13 @@ def load_recording(path: str | os.PathLike[str], options: RecordingOptions | Non
         series.status_records.get(description_topic, ()) if description_topic else ())
     descriptions = sorted(recorded.descriptions, key=lambda item: item[0])
     time, order, time_source, clock_ns = _sample_axis(series)
+    order, duplicates = _without_duplicates(series, time, order)
     metadata_model = dict(series.metadata.get('servo_backlash', {}))
     stored = metadata_model or ({k: repr(v) for k, v in descriptions[0][1].params.as_dict(
     ).items()} if descriptions else {})
     limit = _input_limit(metadata_model, [d for _, d in descriptions])
-    timed = _timed_events(recorded.events, descriptions, series.time_origin_ns + clock_ns)
+    # Event time + its origin is a plant stamp: onto the axis as the stamps are (+ clock_ns).
+    timed = _timed_events(recorded.events, descriptions, series.time_origin_ns - clock_ns)
     schedule_time, schedule_value, source, rejected = _schedule(series, timed, limit)
     low = -math.inf if options.start is None else options.start
     high = math.inf if options.end is None else options.end
@@ -175,12 +182,20 @@ def load_recording(path: str | os.PathLike[str], options: RecordingOptions | Non
 
     joint = series.motor_topic if series.motor_topic == series.load_topic else (
         f'{series.motor_topic},{series.load_topic}')
+    initial = _initial_input(before, descriptions, series.time_origin_ns, low)
+    float_topics = ', '.join(t for t, kind in series.topics if kind == 'std_msgs/msg/Float64')
+    warnings = list(() if initial[1] or schedule_time.size else (
+        'the file has neither an input topic nor input events, and the plant stated no '
+        'input: θi is taken as 0 rad (name the input with --input-topic'
+        + (f'; Float64 topics here: {float_topics})' if float_topics else ')'),))
+    if duplicates:
+        warnings.append(f'{duplicates} duplicate samples (same stamp, same angles) left out')
     return Recording(
         path=str(Path(path)), time=_frozen(time[keep]),
         motor_angle=pick(series.motor_angle, motor), load_angle=pick(series.load_angle, load),
         motor_velocity=pick(series.motor_velocity, motor),
         input_time=_frozen(schedule_time[used]), input_value=_frozen(schedule_value[used]),
-        initial_input=float(before[-1]) if before.size else 0.0,
+        initial_input=initial[0],
         events=tuple((offset, e) for offset, e in timed if low <= e.time + offset < high),
         stored_model=stored, truncated=series.truncated or recorded.truncated,
         problems=series.problems + (
@@ -189,7 +204,39 @@ def load_recording(path: str | os.PathLike[str], options: RecordingOptions | Non
         time_source=time_source, clock_offset=clock_ns * 1e-9, events_topic=events_topic,
         description_topic=description_topic, joint_topic=joint,
         input_topic=series.input_topic, topics=series.topics, metadata=series.metadata,
-        time_origin_ns=series.time_origin_ns, events_in_file=len(timed))
+        time_origin_ns=series.time_origin_ns, events_in_file=len(timed),
+        warnings=tuple(warnings))
+
+
+def _initial_input(before: FloatArray, descriptions: list[tuple[int, PlantDescription]],
+                   axis_zero_ns: int, start: float) -> tuple[float, bool]:
+    """(θi [rad] in force at ``start``, whether it is known): the last accepted input before
+    it, else the θi of the last plant_description logged before it (the first one if none
+    was), else (0, False)."""
+    if before.size:
+        return float(before[-1]), True
+    stated = [(log_ns, d.input_angle) for log_ns, d in descriptions if d.input_angle is not None]
+    if not stated:
+        return 0.0, False
+    earlier = [angle for log_ns, angle in stated if (log_ns - axis_zero_ns) * 1e-9 <= start]
+    return float(earlier[-1] if earlier else stated[0][1]), True
+
+
+def _without_duplicates(series: ReplaySeries, time: FloatArray, order: NDArray[np.intp]
+                        ) -> tuple[NDArray[np.intp], int]:
+    """``order`` without the samples that repeat the one before them exactly (same instant,
+    same angles: a message recorded twice), and how many were left out."""
+    if order.size < 2:
+        return order, 0
+    same = np.diff(time[order]) == 0.0
+    for column in (series.motor_angle, series.load_angle):
+        if column is not None:
+            values = column[order]
+            same &= (values[1:] == values[:-1]) | (np.isnan(values[1:]) & np.isnan(values[:-1]))
+    if not same.any():
+        return order, 0
+    keep = np.concatenate(([True], ~same))
+    return order[keep], int(np.count_nonzero(same))
 
 
 def _status_topic(requested: str | None, present: Mapping[str, str]) -> str | None:
@@ -205,7 +252,13 @@ def _sample_axis(series: ReplaySeries) -> tuple[FloatArray, NDArray[np.intp], st
     stamps = series.sample_time
     if stamps.size and np.all(np.isfinite(stamps)):
         order = np.argsort(stamps, kind='stable')
-        if stamps.size == 1 or np.all(np.diff(stamps[order]) > 0):
+        # Stamps are the sample instants unless they hardly move (all equal, e.g. zero, or a
+        # clock far coarser than the rate): distinct stamps for at least half of the distinct
+        # messages (a message recorded twice counts once).
+        columns = [stamps] + [c for c in (series.motor_angle, series.load_angle)
+                              if c is not None]
+        messages = np.unique(np.column_stack(columns), axis=0).shape[0]
+        if stamps.size == 1 or 2 * np.unique(stamps).size >= messages > 1:
             base = series.stamp_origin_ns - series.time_origin_ns
             lag_ns = int(round(float(np.median(series.log_time - stamps)) * 1e9)) - base
             clock_ns = lag_ns if abs(lag_ns) > CLOCK_GAP * 1e9 else 0

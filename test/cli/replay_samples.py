@@ -119,12 +119,14 @@ def write_recording(
         path: Path, result: SimulationResult, *, namespace: str = '/servo',
         inputs: Inputs = ((0.0, STEP),), lead_s: float = 0.5, latency_ns: int = 300_000,
         metadata: Mapping[str, Mapping[str, str]] | None = None, events: bool = True,
-        chunk_size: int = 1 << 20) -> Path:
+        chunk_size: int = 1 << 20, stamp_clock_ns: int = 0) -> Path:
     """A file of our McapRecorder holding what the analysis node records.
 
     The plant's time origin (core t = 0) is T0_NS + ``lead_s``: the plant_description is
     logged first, at T0_NS, so the file's log-time axis is the core's time + ``lead_s``.
     Everything else is logged ``latency_ns`` after its stamp; inputs at their own times.
+    ``stamp_clock_ns``: the plant's clock (stamps, its time origin) runs that far ahead of the
+    log times, as a sim-time plant's does.
     """
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
@@ -133,17 +135,18 @@ def write_recording(
     from servo_backlash.nodes import messages
     from servo_backlash.recording.writer import McapRecorder
 
-    origin_ns = T0_NS + ns(lead_s)
+    log_origin_ns = T0_NS + ns(lead_s)
+    origin_ns = log_origin_ns + stamp_clock_ns
     topic = {name: f'{namespace}/{name}' for name in (
         'joint_states', 'events', 'plant_description', 'input_angle')}
     records: list[tuple[int, str, bytes]] = [(T0_NS, topic['plant_description'], bytes(
         serialize_message(messages.description_status(result.params, origin_ns, 0))))]
     for at, value in inputs:
-        records.append((origin_ns + ns(at), topic['input_angle'],
+        records.append((log_origin_ns + ns(at), topic['input_angle'],
                         bytes(serialize_message(Float64(data=value)))))
     if events:
         for event in result.events:
-            records.append((origin_ns + ns(event.time) + latency_ns, topic['events'],
+            records.append((log_origin_ns + ns(event.time) + latency_ns, topic['events'],
                             bytes(serialize_message(messages.event_status(event, origin_ns)))))
     for k in range(result.t.size):
         sample_ns = origin_ns + ns(float(result.t[k]))
@@ -152,7 +155,7 @@ def write_recording(
         message.name = ['motor', 'load']
         message.position = [float(result.motor_angle[k]), float(result.load_angle[k])]
         message.velocity = [float(result.motor_velocity[k]), 0.0]
-        records.append((sample_ns + latency_ns, topic['joint_states'],
+        records.append((sample_ns - stamp_clock_ns + latency_ns, topic['joint_states'],
                         bytes(serialize_message(message))))
     records.sort(key=lambda record: record[0])
     types = {'joint_states': 'sensor_msgs/msg/JointState',

@@ -61,7 +61,8 @@ ROW_KEYS = {'t_start', 't_end', 'amplitude', 'decrement', 'half_period', 'predic
             'predicted_half_period', 'input_angle', 'outcome'}
 SUMMARY_KEYS = {'source', 'params', 'half_cycle_count', 'sustained_oscillation', 'limit_cycle',
                 'rest', 'file', 'truncated', 'reason', 'observe', 'input_source',
-                'final_input', 'rejected_inputs', 'time_source', 'sample_count', 'noise'}
+                'final_input', 'rejected_inputs', 'time_source', 'sample_count', 'noise',
+                'warnings'}
 
 RING = PlantParams(4.0, 1.0, 0.0, 1.0)  # Fig. 12a, C/α = 0
 FRICTION = PlantParams(4.0, 1.0, 2.5, 1.0)  # Fig. 12a, C/α = 2.5
@@ -570,7 +571,9 @@ def test_ambiguous_namespaces_are_named(capsys: pytest.CaptureFixture[str], tmp_
     err = run(capsys, path, *model_flags(RING)).one_error_line()
     assert 'ambiguous' in err and '/left/joint_states, /right/joint_states' in err
     chosen = run(capsys, path, '--joint-topic', '/left/joint_states', *model_flags(RING))
-    assert 'no half cycle' in chosen.one_error_line(code=1)
+    assert chosen.code == 1
+    warning, error = chosen.err.splitlines()
+    assert 'no half cycle' in error and 'θi is taken as 0 rad' in warning
 
 
 # --- outputs -----------------------------------------------------------------------------------

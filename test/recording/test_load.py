@@ -185,3 +185,77 @@ def test_stamps_on_another_clock_join_the_log_axis(tmp_path: Path,
     np.testing.assert_allclose(np.diff(recording.time), np.diff(stamps[order]) * 1e-9,
                                rtol=0, atol=STAMP_TOL)
     assert 0.0 <= recording.time[0] < 0.02
+
+
+def _write_twice(path: Path, result: SimulationResult, every: int) -> int:
+    """Our samples on /hw/joint_states (positions only, logged 1 ms after their stamps), every
+    ``every``-th message recorded twice; the input on /hw/setpoint. Returns the repeats."""
+    from mcap_ros2.writer import Writer as Ros2Writer
+    from replay_samples import JOINT_STATE_DEF, ns, T0_NS
+
+    repeats = 0
+    with path.open('xb') as stream:
+        writer = Ros2Writer(stream)
+        joint = writer.register_msgdef('sensor_msgs/msg/JointState', JOINT_STATE_DEF)
+        floats = writer.register_msgdef('std_msgs/msg/Float64', 'float64 data')
+        writer.write_message('/hw/setpoint', floats, {'data': STEP}, log_time=T0_NS)
+        for k in range(result.t.size):
+            stamp = T0_NS + ns(float(result.t[k]))
+            message = {'header': {'stamp': {'sec': stamp // 10**9, 'nanosec': stamp % 10**9},
+                                  'frame_id': ''},
+                       'name': ['motor', 'load'], 'velocity': [], 'effort': [],
+                       'position': [float(result.motor_angle[k]), float(result.load_angle[k])]}
+            for _ in range(2 if k % every == 0 else 1):
+                writer.write_message('/hw/joint_states', joint, message,
+                                     log_time=stamp + 1_000_000)
+            repeats += k % every == 0
+        writer.finish()
+    return repeats
+
+
+@pytest.mark.parametrize('every', [1, 7])
+def test_a_sample_recorded_twice_is_left_out_and_the_stamps_kept(
+        tmp_path: Path, jittered: SimulationResult, every: int) -> None:
+    """A message recorded twice (same stamp, same angles) does not send the whole file to
+    log times: the repeat is dropped, the stamps stay the axis, and a warning says so."""
+    path = tmp_path / 'twice.mcap'
+    repeats = _write_twice(path, jittered, every)
+    recording = load_recording(path, RecordingOptions(input_topic='/hw/setpoint'))
+    assert recording.time_source == 'stamp'
+    np.testing.assert_allclose(recording.time, jittered.t, rtol=0, atol=STAMP_TOL)
+    assert recording.motor_angle is not None
+    np.testing.assert_array_equal(recording.motor_angle, jittered.motor_angle)
+    assert recording.warnings == (
+        f'{repeats} duplicate samples (same stamp, same angles) left out',)
+
+
+def test_no_input_anywhere_is_a_warning_naming_the_float64_topics(
+        tmp_path: Path, jittered: SimulationResult) -> None:
+    path = tmp_path / 'hw.mcap'
+    write_foreign_layout(path, jittered)
+    names = ('j1_motor', 'j1')
+    unnamed = load_recording(path, RecordingOptions(joint_names=names))
+    assert unnamed.input_source == 'none' and unnamed.initial_input == 0.0
+    assert len(unnamed.warnings) == 1
+    assert 'θi is taken as 0 rad' in unnamed.warnings[0]
+    assert 'Float64 topics here: /rig/setpoint' in unnamed.warnings[0]
+    named = load_recording(path, RecordingOptions(joint_names=names, input_topic='/rig/setpoint'))
+    assert named.input_source == 'topic' and named.warnings == ()
+
+
+@pytest.mark.parametrize('stamp_clock_s', [-1_700_000_000.0, 30.0])
+def test_samples_and_events_of_a_plant_on_another_clock_share_the_axis(
+        tmp_path: Path, run: SimulationResult, stamp_clock_s: float) -> None:
+    """A sim-time plant: its stamps and its events' time origin on its own clock, far from
+    the log times. Samples and events move onto the log axis by the same offset."""
+    path = write_recording(tmp_path / 'sim.mcap', run, lead_s=LEAD_S,
+                           stamp_clock_ns=int(stamp_clock_s * 1e9))
+    recording = load_recording(path)
+    assert recording.time_source == 'stamp'
+    assert recording.clock_offset == pytest.approx(-stamp_clock_s, abs=1e-3)
+    lag = recording.time[0] - run.t[0]  # the axis puts the first sample here
+    for offset, event in recording.events:
+        exact = next(e for e in run.events if e.time == event.time)
+        assert event.time + offset == pytest.approx(exact.time + lag, abs=1e-6)
+    changes = [e.time for e in run.events if e.kind is EventKind.INPUT_CHANGE]
+    np.testing.assert_allclose(recording.input_time, np.array(changes) + lag, atol=1e-6)
