@@ -95,6 +95,7 @@ def relative_errors(values: dict[str, float], truth: PlantParams) -> dict[str, f
 
 def run_identify(case: Case) -> dict[str, Any]:
     times, motor, load = make_record(case)
+    cpu = time.process_time()
     result = identify(times, motor if case.observe == 'both' else None, load,
                       [t for t, _ in case.steps], [case.zero + v for _, v in case.steps],
                       case.zero, options=IdentifyOptions(fit_time_shift=False))
@@ -105,7 +106,8 @@ def run_identify(case: Case) -> dict[str, Any]:
         true = getattr(case.params, item.name)
         covered[item.name] = item.spread is not None and abs(item.value - true) <= item.spread
     return {'errors': errors, 'covered': covered, 'seconds': result.seconds,
-            'evaluations': result.evaluations, 'warnings': len(result.warnings)}
+            'cpu': time.process_time() - cpu, 'evaluations': result.evaluations,
+            'warnings': len(result.warnings)}
 
 
 def _smooth_model(params: np.ndarray, times: Any, steps: tuple[tuple[float, float], ...],
@@ -167,10 +169,13 @@ def run_baseline(case: Case) -> dict[str, Any]:
 
 
 def _row(case: Case, outcome: dict[str, Any]) -> str:
-    errors = ' '.join(f'{SHORT[n]} {outcome["errors"][n]:8.1e}' for n in NAMES)
+    covered = outcome.get('covered')
+    errors = ' '.join(f'{SHORT[n]} {outcome["errors"][n]:8.1e}'
+                      + ('' if covered is None else ' +' if covered[n] else ' -')
+                      for n in NAMES)
     return (f'K={case.gain:<4g} C/a={case.ratio:<4g} a={case.alpha:<5g} seed={case.seed} '
             f'{case.observe:<5} {errors}  {outcome["seconds"]:6.2f} s '
-            f'{outcome["evaluations"]:5d} ev')
+            f'{outcome.get("cpu", math.nan):6.2f} s cpu {outcome["evaluations"]:5d} ev')
 
 
 def main() -> int:
@@ -198,13 +203,16 @@ def main() -> int:
         cover = {n: sum(o['covered'][n] for o in mine) for n in NAMES}
         worst = {n: max(o['errors'][n] for o in mine) for n in NAMES}
         seconds = sorted(o['seconds'] for o in mine)
+        cpu = sorted(o['cpu'] for o in mine)
         evaluations = max(o['evaluations'] for o in mine)
         print(f'  {observe}: ' + ', '.join(
             f'{SHORT[n]} {within[n]}/{len(mine)} (worst {worst[n]:.1e}, covered '
             f'{cover[n]}/{len(mine)})' for n in NAMES))
         print(f'  {observe}: seconds median {seconds[len(seconds) // 2]:.2f}, max '
               f'{seconds[-1]:.2f}; evaluations max {evaluations}; cases < 2 s: '
-              f'{sum(s < 2.0 for s in seconds)}/{len(seconds)}')
+              f'{sum(s < 2.0 for s in seconds)}/{len(seconds)}; cpu seconds median '
+              f'{cpu[len(cpu) // 2]:.2f}, max {cpu[-1]:.2f}, < 2 s: '
+              f'{sum(s < 2.0 for s in cpu)}/{len(cpu)}')
     total = sum(sum(o['covered'].values()) for _, o in outcomes)
     print(f'  spread covers the error in {total}/{4 * len(outcomes)} '
           f'({100.0 * total / (4 * len(outcomes)):.1f} %) parameter estimates')

@@ -221,4 +221,4 @@ def print_table(result: IdentificationResult) -> None:
     print(f'observed: {result.observed}; residual rms: {rms}; noise σ '
           f'{result.noise_level:.3g} rad, count {result.quantum:.3g} rad')
     print(f'{result.evaluations} simulations in {result.seconds:.2f} s; spread: 95 % of a '
-          'linearised Monte Carlo over the encoder (noise, count zero), a lower bound')
+          'linearised Monte Carlo over the encoder (noise, count zero)')

@@ -4,8 +4,9 @@ simulation (``simulate_at`` at the samples' own times, driven by the recorded in
 The fitted vector holds the free ones of K [1/s] and T_m [s] (as logarithms), C [rad/s], α
 [rad], a time shift δ [s] of the input schedule against the sample stamps, and the starting
 place: θ0 [rad], the load angle at the window start (the motor angle when only the motor is
-observed), and u = (θm - θo)/α in [-1, 1], where the motor rests in the gap. The record must
-start at rest (velocity 0 at the window start).
+observed), and u = (θm - θo)/α in [-1, 1], where the motor rests in the gap. The window must
+start at rest (velocity 0 at its start): angles that move before the first input step are
+refused (``IdentificationError``).
 
 No guess is asked for: the start comes from the data (``identify_start.py``), candidates of
 α and u the data cannot give are scanned by simulation, then the fit runs over a growing
@@ -38,7 +39,7 @@ from servo_backlash.core.identify_problem import (
     Problem,
     TIME_SHIFT_LIMIT,
 )
-from servo_backlash.core.identify_spread import monte_carlo_spread, noise_sigma
+from servo_backlash.core.identify_spread import monte_carlo_spread, noise_sigma, same_grid
 from servo_backlash.core.identify_start import count_zero, data_start, quantum_of
 from servo_backlash.core.params import LIMITS, PlantParams
 from servo_backlash.core.plant import PlantState
@@ -85,7 +86,7 @@ class IdentifyOptions:
     end: float | None = None
     fit_time_shift: bool = True
     noise_level: float | None = None
-    replicas: int = 64
+    replicas: int = 256
     seed: int = 0
     max_evaluations: int = 2000
 
@@ -94,8 +95,9 @@ class IdentifyOptions:
 class Estimate:
     """One fitted quantity: value, spread (95 % half-width of the linearised Monte Carlo over
     the encoder, ``identify_spread.py``; None: not identifiable from the record) and whether
-    it was held fixed. The spread runs narrow (bench_identify.py: it covered 76-83 % of the
-    actual errors): a lower bound."""
+    it was held fixed. Meant as a 95 % half-width; on the 108 records of
+    ``bench_identify.py --random-zero --seeds 3`` it covered the actual error in 87 % of the
+    estimates."""
 
     name: str
     value: float
@@ -278,6 +280,26 @@ def _rest_guess(data: Data, first: float, quantum: float) -> tuple[float | None,
     return guesses[0], guesses[1], span
 
 
+def _check_rest(data: Data, first: float, quantum: float) -> None:
+    """IdentificationError unless the angles stand still before the first input step (the
+    fit starts from rest at the window start): within 4 counts plus 12 σ of the sample-to-sample
+    scatter (σ from the median |difference|, robust to a few moving samples)."""
+    before = data.times < first
+    if np.count_nonzero(before) < 3:
+        return
+    for name, angle in (('motor', data.motor), ('load', data.load)):
+        if angle is None:
+            continue
+        still = angle[before]
+        scatter = 1.4826 * float(np.median(np.abs(np.diff(still)))) / math.sqrt(2.0)
+        moved = float(np.ptp(still))
+        if moved > 4.0 * quantum + 12.0 * scatter + 1e-12 * max(1.0, float(np.abs(still).max())):
+            raise IdentificationError(
+                f'the window must begin at rest: the {name} angle moves by {moved:.4g} rad '
+                f'before the first input step at t = {first:.6g} s (start the window where '
+                'the servo stands still)')
+
+
 def identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
              load_angle: npt.ArrayLike | None, input_times: npt.ArrayLike,
              input_values: npt.ArrayLike, initial_input: float = 0.0,
@@ -318,6 +340,7 @@ def identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     if span <= max(4.0 * quantum, 1e-9 * max(1.0, abs(load0 or motor0 or 0.0))):
         raise IdentificationError('no motion: the recorded angles do not change beyond the '
                                   'encoder resolution')
+    _check_rest(data, first, quantum)
     start = data_start(data.times, data.motor, data.load, data.input_times,
                        data.input_values, data.initial_input)
     values: dict[str, float] = {
@@ -387,10 +410,11 @@ def identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     residual = np.concatenate([f - a for f, a in ((fitted_motor, data.motor),
                                                   (fitted_load, data.load)) if a is not None])
     sigma = options.noise_level if options.noise_level is not None else noise_sigma(
-        fitted, zeros, residual, quantum)
+        fitted, zeros, np.split(residual, len(fitted)), quantum)
     jacobian = fit.jac if fit.fun.size == residual.size else None
     spreads, correlations, spread_notes = monte_carlo_spread(
-        problem, z, jacobian, fitted, sigma, quantum, options.replicas, options.seed)
+        problem, z, jacobian, fitted, sigma, quantum, options.replicas, options.seed,
+        shared_zero=same_grid(zeros, quantum))
     warnings.extend(spread_notes)
     params, state, input_t, input_v = problem.model(final)
     estimates = tuple(Estimate(name, final[name], spreads.get(name), name in fixed)

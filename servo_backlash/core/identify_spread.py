@@ -1,19 +1,30 @@
 """The spread of ``identify``'s parameters: a Monte Carlo over the encoder, linearised.
 
-Jacobian standard errors assume white residuals; quantised readings are not white (on a slow
-stretch the error stays on one count for many samples), so they come out several times too
-small. Here each replica reads the fitted trajectory f again through the encoder model of the
-record, with a new noise stream (σ) and a new zero of the count grid (uniform over one count
-q), and the fit's linearised response Δz = J⁺·(reading - f) to that error is taken (J: the
-fit's Jacobian at the solution). The spread of a parameter is the 95th percentile of |Δ| over
-the replicas: a 95 % half-width that carries the correlation of the quantisation error along
-the record. No simulation is run for it.
+The model of the error: each reading is y = q*round((θ + n - z0)/q) + z0 (``core/sensor.py``):
+white Gaussian noise n of σ, then counts of q from a zero z0 that is unknown and uniform over
+one count. The fit's error is then Δz = J⁺·(y - f) (J: the fit's Jacobian at the solution, f
+the trajectory). That linearisation holds on these records: the fits' actual errors equal
+J⁺·(y - f) of the true f to three digits, and refitting the replicas (chord steps from the
+solution) changed the spread by less than 1e-4 of itself. Jacobian standard errors assume
+white residuals; quantised readings are not white (on a slow stretch the error stays on one
+count for many samples), so they come out several times too small.
+
+Here each replica reads the fitted trajectory f again through that encoder model, with a new
+noise stream (σ) and a new zero of the count grid (one zero for both angles when the
+readings of both lie on one grid, as with the project's encoder; one each otherwise), and the
+spread of a parameter is the 95th percentile of |Δ| over the replicas: a 95 % half-width that
+carries the correlation of the quantisation error along the record. No simulation is run for
+it.
+
+σ is what makes the encoder model reproduce the rms of the fit's residuals, taken over the
+samples where the fitted angle moves by at least one count per sample. There the quantisation
+error does not depend on where exactly f lies on the grid; on a rest it does, and the fit has
+moved f to where the rest's readings fit best, which would make σ come out too large and the
+spread too small. (With too few moving samples, slower ones are taken, then all.)
 
 The zero is drawn, not taken from the readings: f is the least-squares fit to the readings, so
 J^T·(reading - f) vanishes for readings of f on their own grid, and the spread would shrink to
-the noise alone. The quantisation error of one trajectory is fixed by where the grid lies, so
-over noise streams alone (the grid held) the errors of one record repeat: the spread is the
-spread over encoder zeros too.
+the noise alone.
 """
 
 from __future__ import annotations
@@ -24,11 +35,13 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ['monte_carlo_spread', 'noise_sigma', 'encoder_error']
+__all__ = ['monte_carlo_spread', 'noise_sigma', 'encoder_error', 'same_grid']
 
 FloatArray = npt.NDArray[np.float64]
 _CORRELATED = 0.99
-_CHUNK = 64
+# Samples needed for σ from the moving stretches, and the speeds tried [counts per sample].
+_MOVING_SAMPLES = 500
+_MOVING_SPEEDS = (1.0, 0.5, 0.25)
 
 
 class _Problem(Protocol):
@@ -51,16 +64,32 @@ def encoder_error(fitted: FloatArray, sigma: float, quantum: float,
     return np.asarray(noisy - fitted, dtype=float)
 
 
-def noise_sigma(fitted: list[FloatArray], zeros: list[float], residual: FloatArray,
+def _moving(fitted: list[FloatArray], quantum: float) -> list[npt.NDArray[np.bool_]]:
+    """Per angle, the samples at which f moves by at least a count per sample (the fastest
+    speed of ``_MOVING_SPEEDS`` with ``_MOVING_SAMPLES`` of them; else all samples)."""
+    if quantum > 0.0:
+        speeds = [np.abs(np.gradient(f)) if f.size > 1 else np.zeros(f.size) for f in fitted]
+        for fraction in _MOVING_SPEEDS:
+            masks = [speed >= fraction * quantum for speed in speeds]
+            if sum(int(mask.sum()) for mask in masks) >= _MOVING_SAMPLES:
+                return masks
+    return [np.ones(f.size, dtype=bool) for f in fitted]
+
+
+def noise_sigma(fitted: list[FloatArray], zeros: list[float], residuals: list[FloatArray],
                 quantum: float) -> float:
     """σ [rad] for which the encoder model on the readings' grid (``zeros``: the zero of each
-    angle's counts) has the rms error of the fit's residuals."""
-    target = float(np.sqrt(np.mean(residual ** 2)))
+    angle's counts) has the rms of the fit's ``residuals`` (per angle, f - reading) over the
+    samples where f moves (see the module's docstring)."""
+    masks = _moving(fitted, quantum)
+    moving = [f[mask] for f, mask in zip(fitted, masks, strict=True)]
+    target = float(np.sqrt(np.mean(np.concatenate([
+        r[mask] for r, mask in zip(residuals, masks, strict=True)]) ** 2)))
 
     def rms(sigma: float) -> float:
         rng = np.random.Generator(np.random.PCG64(12345))
         errors = [encoder_error(f, sigma, quantum, rng, zero)
-                  for f, zero in zip(fitted, zeros, strict=True)]
+                  for f, zero in zip(moving, zeros, strict=True)]
         return float(np.sqrt(np.mean(np.concatenate(errors) ** 2)))
 
     if quantum == 0.0:
@@ -72,6 +101,14 @@ def noise_sigma(fitted: list[FloatArray], zeros: list[float], residual: FloatArr
         middle = 0.5 * (low + high)
         low, high = (middle, high) if rms(middle) < target else (low, middle)
     return 0.5 * (low + high)
+
+
+def same_grid(zeros: list[float], quantum: float) -> bool:
+    """Whether the readings of all angles lie on one count grid (their zeros agree)."""
+    if quantum == 0.0 or len(zeros) < 2:
+        return False
+    gaps = [abs(zero - zeros[0]) for zero in zeros[1:]]
+    return all(min(gap, quantum - gap) <= 1e-6 * quantum for gap in gaps)
 
 
 def _jacobian(problem: _Problem, z: FloatArray, count: int) -> FloatArray:
@@ -86,23 +123,29 @@ def _jacobian(problem: _Problem, z: FloatArray, count: int) -> FloatArray:
     return np.column_stack(columns)
 
 
+def _replica(fitted: list[FloatArray], sigma: float, quantum: float, rng: np.random.Generator,
+             shared_zero: bool) -> FloatArray:
+    """reading - f of all angles, one replica (one drawn zero for all if ``shared_zero``)."""
+    zero = quantum * rng.uniform() if shared_zero and quantum > 0.0 else None
+    return np.concatenate([encoder_error(f, sigma, quantum, rng, zero) for f in fitted])
+
+
 def _responses(jacobian: FloatArray, fitted: list[FloatArray], sigma: float, quantum: float,
-               replicas: int, seed: int) -> FloatArray:
-    """Δz = J⁺·(reading - f) of each replica (rows)."""
+               replicas: int, seed: int, shared_zero: bool) -> FloatArray:
+    """Δz = J⁺·(reading - f) of each replica (rows). J⁺ is formed once and applied to one
+    replica at a time (matrix-vector: a matrix-matrix product here would start BLAS threads,
+    which stall for seconds on a loaded machine)."""
     q, r = np.linalg.qr(jacobian)
+    pseudo_inverse = np.linalg.solve(r, q.T)
     rng = np.random.Generator(np.random.PCG64(seed))
-    deltas = []
-    for begin in range(0, replicas, _CHUNK):
-        block = np.column_stack([
-            np.concatenate([encoder_error(f, sigma, quantum, rng) for f in fitted])
-            for _ in range(min(_CHUNK, replicas - begin))])
-        deltas.append(np.linalg.solve(r, q.T @ block).T)
+    deltas = [pseudo_inverse @ _replica(fitted, sigma, quantum, rng, shared_zero)
+              for _ in range(replicas)]
     return np.vstack(deltas) if deltas else np.zeros((0, jacobian.shape[1]))
 
 
 def monte_carlo_spread(
         problem: Any, z: FloatArray, jacobian: FloatArray | None, fitted: list[FloatArray],
-        sigma: float, quantum: float, replicas: int, seed: int,
+        sigma: float, quantum: float, replicas: int, seed: int, shared_zero: bool = False,
 ) -> tuple[dict[str, float | None], list[tuple[str, str, float]], list[str]]:
     """Spreads by parameter name (None: not identifiable), strongly correlated pairs, notes."""
     names: tuple[str, ...] = problem.free
@@ -117,7 +160,7 @@ def monte_carlo_spread(
     norms = np.linalg.norm(jacobian, axis=0)
     dead = norms <= 1e-12 * max(float(norms.max()), 1e-300)
     live = np.flatnonzero(~dead)
-    dz = _responses(jacobian[:, live], fitted, sigma, quantum, replicas, seed)
+    dz = _responses(jacobian[:, live], fitted, sigma, quantum, replicas, seed, shared_zero)
     values = problem.values(z)
     physical = np.empty_like(dz)
     with np.errstate(over='ignore', invalid='ignore'):

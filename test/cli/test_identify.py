@@ -143,6 +143,28 @@ def test_a_recording_without_an_input_step_is_refused(
     assert 'no input step in the window' in doc['error']
 
 
+@pytest.mark.parametrize(('start', 'message'), [
+    ('1.0', 'the window must begin at rest: the motor angle moves by'),
+    # At rest again: it sticks for good 10.5 s after the first step (that step is at 1 s on
+    # the file's time axis, which runs 0.5 s ahead: the second, at 11.5 s, shows at 12 s).
+    ('11.75', None),
+])
+def test_a_window_must_begin_at_rest(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                     start: str, message: str | None) -> None:
+    path = make_recording(tmp_path / 'two.mcap', inputs=((STEP_AT, STEP), (11.5, 0.0)),
+                          duration=16.0)
+    code, doc, err = run_json(capsys, str(path), '--start', start)
+    if message is None:
+        assert code == 0, doc
+        for name in NAMES:
+            assert abs(doc['parameters'][name]['value'] - getattr(TRUTH, name)) <= (
+                1e-2 * getattr(TRUTH, name)), name
+        return
+    assert code == 2 and doc['parameters'] is None
+    assert message in doc['error'], doc['error']
+    assert len(err.strip().splitlines()) == 1
+
+
 def test_a_missing_file_is_one_line(tmp_path: Path,
                                     capsys: pytest.CaptureFixture[str]) -> None:
     code = main(['identify', str(tmp_path / 'none.mcap')])
@@ -213,3 +235,92 @@ def test_the_identified_servo_has_the_half_cycles_of_the_recorded_one(
         assert mine['amplitude'] == pytest.approx(theirs['amplitude'], rel=2e-3)
         assert mine['decrement'] == pytest.approx(theirs['decrement'], abs=3e-3)
         assert mine['half_period'] == pytest.approx(theirs['half_period'], rel=1e-3)
+
+
+# --- live round trip: record our plant node, identify it, run the identified plant -----------
+LIVE_TRUTH = PlantParams(4.0, 1.0, 1.0, 1.0)
+LIVE_STEP = 10.0
+# Sim seconds recorded after the step: this servo sticks for good 10.6 s after it.
+LIVE_RUN = 13.0
+LIVE_SENSOR = ('encoder_resolution:=0.0015339807878856412', 'position_noise:=3e-4',
+               'publish_velocity:=false', 'publish_clock:=true', 'time_scale:=10.0')
+LIVE_TIMEOUT = 45.0
+
+
+def _record_live(directory: Path, name: str, model_args: list[str], domain_id: int,
+                 noise_seed: int) -> Path:
+    """Plant + recording analysis node, ``servo-backlash step`` once the analysis records,
+    ``LIVE_RUN`` sim seconds, then SIGINT to the analysis (it closes its MCAP file)."""
+    from servo_backlash.cli.demo import _AnalysisWatch
+    from servo_backlash.cli.processes import NodeProcess, ros_environment
+    from servo_backlash.nodes.commander import Commander
+
+    env = ros_environment(domain_id)
+    sensor = [*LIVE_SENSOR, f'noise_seed:={noise_seed}']
+    plant_args = [*model_args, *(item for value in sensor for item in ('-p', value))]
+    analysis_args = ['-p', 'use_sim_time:=true', '-p', f'output_dir:={directory}',
+                     '-p', f'file_name:={name}.mcap']
+    logs = f'see {directory}/{name}_*.log'
+    with NodeProcess('plant', plant_args, env, str(directory / f'{name}_plant.log')) as plant, \
+            NodeProcess('analysis', analysis_args, env,
+                        str(directory / f'{name}_analysis.log')) as analysis:
+        # One commander at a time in this process: the step command opens its own.
+        with Commander(use_sim_time=True, domain_id=domain_id) as commander:
+            watch = _AnalysisWatch(commander)
+            ready = watch.wait(lambda: watch.ready, LIVE_TIMEOUT)
+            watch.close()
+        assert ready and plant.running() and analysis.running(), f'not ready; {logs}'
+        assert main(['step', str(LIVE_STEP), '--wait-for', 'servo_analysis',
+                     '--timeout', str(LIVE_TIMEOUT)]) == 0, logs
+        with Commander(use_sim_time=True, domain_id=domain_id) as commander:
+            watch = _AnalysisWatch(commander)
+            commander.wait_until(1e-6, LIVE_TIMEOUT)  # /clock has come: past the step
+            end = commander.now() + LIVE_RUN
+            commander.wait_until(end, LIVE_TIMEOUT)
+            caught_up = watch.wait(lambda: watch.clock >= end, LIVE_TIMEOUT)
+            watch.close()
+        assert caught_up, f'the analysis fell behind; {logs}'
+        assert analysis.stop() == 0, logs
+    return directory / f'{name}.mcap'
+
+
+def _half_cycles_after_step(capsys: pytest.CaptureFixture[str],
+                            path: Path) -> tuple[float, list[dict[str, Any]]]:
+    """The recording's step time [s] (its exact input_change event) and analyze's rows."""
+    from servo_backlash.recording.load import load_recording
+
+    recording = load_recording(path)
+    assert recording.input_value[0] == LIVE_STEP
+    capsys.readouterr()
+    return float(recording.input_time[0]), _half_cycles(capsys, path)
+
+
+@pytest.mark.ros
+@pytest.mark.xfail(strict=True, reason=(
+    'two faults outside identify: (1) with publish_velocity:=false at time_scale 10 the plant '
+    'publishes no events (its per-tick event budget is spent on the JointState samples), so '
+    '`step` sees no input_change and the recording has no exact events; (2) load_recording '
+    'puts the samples and the events of a sim-time recording on different offsets (motion '
+    'in the samples 4.1 s before the input_change on the same axis), so the fit fails'))
+def test_live_round_trip_through_the_plant_node(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], ros_domain_id: int) -> None:
+    """Identify a recording of our plant node, start a plant with ``--params-file`` of the
+    result, step it the same way: ``analyze`` gives the same half cycles."""
+    truth = [item for name, value in LIVE_TRUTH.as_dict().items()
+             for item in ('-p', f'{name}:={value!r}')]
+    recorded = _record_live(tmp_path, 'recorded', truth, ros_domain_id, noise_seed=1)
+    params_out = tmp_path / 'identified.yaml'
+    assert main(['identify', str(recorded), '--quiet', '--params-out', str(params_out)]) == 0
+    values = yaml.safe_load(params_out.read_text())['/**/servo_plant']['ros__parameters']
+    for name in NAMES:
+        assert values[name] == pytest.approx(getattr(LIVE_TRUTH, name), rel=2e-3), name
+    replayed = _record_live(tmp_path, 'replayed', ['--params-file', str(params_out)],
+                            ros_domain_id, noise_seed=2)
+    step_expected, expected = _half_cycles_after_step(capsys, recorded)
+    step_got, got = _half_cycles_after_step(capsys, replayed)
+    assert len(expected) == 4 and len(got) == len(expected)
+    for mine, theirs in zip(got, expected, strict=True):
+        assert mine['t_start'] - step_got == pytest.approx(theirs['t_start'] - step_expected,
+                                                           abs=1e-2)
+        assert mine['decrement'] == pytest.approx(theirs['decrement'], abs=5e-3)
+        assert mine['half_period'] == pytest.approx(theirs['half_period'], abs=1e-2)

@@ -21,6 +21,7 @@ from servo_backlash.core.identify import (
 )
 from servo_backlash.core.identify_start import data_start, quantum_of
 from servo_backlash.core.params import PlantParams
+from servo_backlash.core.plant import PlantState
 from servo_backlash.core.sensor import Encoder, TWELVE_BIT
 from servo_backlash.core.simulate import simulate_at
 
@@ -209,3 +210,38 @@ def test_progress_reports_each_stage() -> None:
     assert last is not None
     assert result.evaluations == int(last.group(1)) + 1  # and the final trajectory
     assert math.isfinite(result.seconds) and result.seconds > 0.0
+
+
+# --- the error model of the spread --------------------------------------------------------------
+@pytest.mark.parametrize(('zeros', 'shared'), [
+    ([0.3e-3, 0.3e-3], True),
+    ([0.3e-3, 0.3e-3 + TWELVE_BIT], True),  # one count apart: the same grid
+    ([1e-10, TWELVE_BIT - 1e-10], True),  # either side of the zero
+    ([0.3e-3, 0.9e-3], False),
+    ([0.3e-3], False),
+])
+def test_same_grid(zeros: list[float], shared: bool) -> None:
+    from servo_backlash.core.identify_spread import same_grid
+
+    assert same_grid([z % TWELVE_BIT for z in zeros], TWELVE_BIT) is shared
+
+
+@pytest.mark.parametrize(('sigma', 'offset'), [(3e-4, 0.0), (3e-4, 0.7e-3), (6e-4, 0.2e-3),
+                                               (1e-4, 1.1e-3)])
+def test_noise_sigma_from_the_moving_samples(sigma: float, offset: float) -> None:
+    """σ of the encoder that read a trajectory comes back from its residuals (the judge: the
+    σ the readings were made with), also when the rest stretches sit off the count middle."""
+    from servo_backlash.core.identify_spread import noise_sigma
+    from servo_backlash.core.identify_start import count_zero
+
+    times = stamps(8.0, 4)
+    run = simulate_at(PlantParams(4.0, 1.0, 1.0, 1.0), [0.5], [4.0 + offset], times,
+                      initial=PlantState(0.0, offset, 0.0, offset, offset))
+    exact = [run.motor_angle, run.load_angle]
+    read = simulate_at(PlantParams(4.0, 1.0, 1.0, 1.0), [0.5], [4.0 + offset], times,
+                       initial=PlantState(0.0, offset, 0.0, offset, offset),
+                       encoder=Encoder(TWELVE_BIT, sigma, 5))
+    readings = [read.motor_angle, read.load_angle]
+    zeros = [count_zero(a, TWELVE_BIT) for a in readings]
+    residuals = [f - a for f, a in zip(exact, readings, strict=True)]
+    assert noise_sigma(exact, zeros, residuals, TWELVE_BIT) == pytest.approx(sigma, rel=0.05)
