@@ -54,9 +54,12 @@ class JointStateEncoder:
     and arrays as long as the names, to the bytes rclpy's serialiser gives (up to padding).
 
     The layout is then the same for every message: one ``struct.Struct`` packs the stamp and
-    the three arrays (~10x faster than filling a message object and serialising it)."""
+    the three arrays (~10x faster than filling a message object and serialising it).
+    ``positions_only``: velocity and effort are empty (a position-only encoder); ``encode``
+    then takes empty velocity and effort."""
 
-    def __init__(self, names: Sequence[str], frame_id: str = '') -> None:
+    def __init__(self, names: Sequence[str], frame_id: str = '',
+                 positions_only: bool = False) -> None:
         count = len(names)
         layout = ['<iI']  # header.stamp: int32 sec, uint32 nanosec (offset 0)
         size = 8
@@ -75,23 +78,29 @@ class JointStateEncoder:
         for name in names:
             text(name)
         layout.append(f'{len(prefix)}s')
-        for _ in range(3):  # position, velocity, effort: uint32 count, then 8-aligned doubles
+        # position, velocity, effort: uint32 count, then 8-aligned doubles (none: no padding)
+        counts = (count, 0, 0) if positions_only else (count, count, count)
+        for length in counts:
             pad4 = (-size) % 4
             size += pad4 + 4
-            pad8 = (-size) % 8
-            layout.append(f'{pad4}xI{pad8}x{count}d')
-            size += pad8 + 8 * count
+            pad8 = (-size) % 8 if length else 0
+            layout.append(f'{pad4}xI{pad8}x{length}d' if length else f'{pad4}xI')
+            size += pad8 + 8 * length
         self._struct = struct.Struct(''.join(layout))
         self._prefix = bytes(prefix)
         self._count = count
+        self._counts = counts
 
     def encode(self, sec: int, nanosec: int, position: Sequence[float],
                velocity: Sequence[float], effort: Sequence[float]) -> bytes:
-        n = self._count
-        if not len(position) == len(velocity) == len(effort) == n:
-            raise ValueError(f'JointState arrays must have {n} values each')
+        n, n_velocity, n_effort = self._counts
+        if not (len(position) == n and len(velocity) == n_velocity
+                and len(effort) == n_effort):
+            raise ValueError(f'JointState arrays must have {n}, {n_velocity} and {n_effort} '
+                             'values')
         return _HEADER + self._struct.pack(
-            sec, nanosec, self._prefix, n, *position, n, *velocity, n, *effort)
+            sec, nanosec, self._prefix, n, *position, n_velocity, *velocity, n_effort,
+            *effort)
 
 
 def _string(text: str) -> bytes:

@@ -93,5 +93,28 @@ def test_joint_state_encoding_equals_rclpy_and_reads_back_with_rosbags(
 
 
 def test_joint_state_arrays_must_match_the_names() -> None:
-    with pytest.raises(ValueError, match='2 values each'):
+    with pytest.raises(ValueError, match='must have 2, 2 and 2 values'):
         JointStateEncoder(['motor', 'load']).encode(0, 0, (1.0,), (1.0, 2.0), (1.0, 2.0))
+
+
+@settings(max_examples=100, deadline=None)
+@given(names=st.lists(NAME, min_size=1, max_size=4), frame_id=TEXT,
+       sec=st.integers(-2**31, 2**31 - 1), nanosec=st.integers(0, 999_999_999),
+       data=st.data())
+def test_position_only_joint_states_read_back_with_rclpy_and_rosbags(
+        typestore: Typestore, names: list[str], frame_id: str, sec: int, nanosec: int,
+        data: st.DataObject) -> None:
+    """A position-only encoder's message (velocity and effort empty). rclpy's own serialiser
+    appends 8 bytes that rosbags refuses ('CDR message size mismatch'); ours is read by both."""
+    position = data.draw(st.lists(FLOAT, min_size=len(names), max_size=len(names)))
+    ours = JointStateEncoder(names, frame_id, positions_only=True).encode(
+        sec, nanosec, position, (), ())
+    expected = JointState(name=names, position=position)
+    expected.header.frame_id = frame_id
+    expected.header.stamp.sec, expected.header.stamp.nanosec = sec, nanosec
+    assert deserialize_message(ours, JointState) == expected
+    decoded: Any = typestore.deserialize_cdr(ours, 'sensor_msgs/msg/JointState')
+    assert (decoded.header.stamp.sec, decoded.header.stamp.nanosec) == (sec, nanosec)
+    assert (decoded.header.frame_id, decoded.name) == (frame_id, names)
+    assert decoded.position.tolist() == position
+    assert decoded.velocity.size == 0 and decoded.effort.size == 0
