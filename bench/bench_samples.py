@@ -11,7 +11,10 @@
    in samples per second, next to rosbags' ``AnyReader`` + ``deserialize`` of JointState
    messages from an MCAP written with the project's writer, in the same run.
 
-Run: ``.venv/bin/python -m bench.bench_samples [--seeds 20] [--hours 1.0]``.
+Run: ``.venv/bin/python -m bench.bench_samples [--seeds 20] [--hours 1.0]``; the accuracy
+also on data as the plant node publishes it: ``--rate 500 --rest 3 --level`` (500 Hz, 3 s of
+rest before the step, the rest level anywhere within a count); ``--no-throughput`` for the
+table alone, ``--observe motor|load`` for one signal.
 """
 
 from __future__ import annotations
@@ -51,18 +54,23 @@ def _errors(found: list[HalfCycle], truth: list[HalfCycle]) -> tuple[float, floa
             max((abs(a.half_period - b.half_period) for a, b in pairs), default=0.0))
 
 
-def accuracy(seeds: int) -> None:
-    print(f'accuracy over {seeds} seeds (worst case; target in brackets)')
+def accuracy(seeds: int, rate: float = grid.RATE, rest: float = 0.0, level: bool = False,
+             only: str | None = None) -> None:
+    print(f'accuracy over {seeds} seeds at {rate:g} Hz, {rest:g} s of rest before the step'
+          f'{", rest level drawn within a count" if level else ""} (worst case; target in '
+          'brackets)')
     print('| observed | α [rad] | K | C/α | half cycles | runs off | t_start [ms] | Δ | '
           'T/2 [ms] |')
     print('|---|---|---|---|---|---|---|---|---|')
     for observe, targets in (('motor', grid.MOTOR_TARGET), ('load', grid.LOAD_TARGET)):
+        if only is not None and observe != only:
+            continue
         for gain, ratio, alpha in grid.GRID:
             worst = [0.0, 0.0, 0.0]
             off = 0
             counts = set()
             for seed in range(seeds):
-                result = grid.recording(gain, ratio, alpha, seed)
+                result = grid.recording(gain, ratio, alpha, seed, rate, rest, level)
                 truth = grid.exact(result)
                 counts.add(len(truth))
                 errors = _errors(grid.from_samples(result, observe), truth)
@@ -147,11 +155,24 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or '').splitlines()[0])
     parser.add_argument('--seeds', type=int, default=20, help='seeds per case (20)')
     parser.add_argument('--hours', type=float, default=1.0, help='throughput recording (1.0)')
+    parser.add_argument('--rate', type=float, default=grid.RATE,
+                        help=f'accuracy: samples per second ({grid.RATE:g})')
+    parser.add_argument('--rest', type=float, default=0.0,
+                        help='accuracy: seconds of rest before the step, as the plant node '
+                        'publishes (0)')
+    parser.add_argument('--level', action='store_true',
+                        help='accuracy: the rest level drawn within a count')
+    parser.add_argument('--observe', choices=('motor', 'load'), default=None,
+                        help='accuracy: only this signal (both)')
+    parser.add_argument('--no-throughput', action='store_true',
+                        help='the accuracy table only')
     args = parser.parse_args(argv)
-    if args.seeds < 1 or not args.hours > 0.0:
-        print('--seeds must be >= 1 and --hours > 0', file=sys.stderr)
+    if args.seeds < 1 or not args.hours > 0.0 or not args.rate > 0.0 or not args.rest >= 0.0:
+        print('--seeds must be >= 1, --hours and --rate > 0, --rest >= 0', file=sys.stderr)
         return 2
-    accuracy(args.seeds)
+    accuracy(args.seeds, args.rate, args.rest, args.level, args.observe)
+    if args.no_throughput:
+        return 0
     with tempfile.TemporaryDirectory(prefix='bench_samples_') as directory:
         theirs = rosbags_rate(Path(directory) / 'before')
         ours = throughput(args.hours)

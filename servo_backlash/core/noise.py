@@ -16,7 +16,9 @@ q the count (0: not quantised). Both are found from the readings alone:
   cubic at their times; the median residual variance of those blocks (χ² with 28 degrees of
   freedom) is s² = σ² + q²/12. With fewer than 4 such blocks, σ² is the mean (not the median:
   a resting signal flickers between counts only now and then) of the local r²/(1 + Σw²),
-  rounding counted as noise: an overestimate, which only widens the hysteresis.
+  rounding counted as noise: off either way on a rest (one mid-count rarely flickers, σ comes
+  out low; one near a count's edge flickers often, σ comes out high), bounded below by the
+  hysteresis floor of 2.5 counts and replaced once the signal has moved over 4 blocks.
 
 ``hysteresis`` is the excursion that noise alone never makes: q + 11·σ (the peak-to-peak of the
 rounding plus ±5.5σ of the noise, a 4e-8 chance per sample), and at least 2.5 counts: a

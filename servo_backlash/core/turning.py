@@ -11,10 +11,12 @@ each stop of the signal, a bounded time late:
   running maximum of a rising signal becomes a turning point only once the signal has fallen
   h below it (alike for a minimum), so a noise wiggle or a repeated count never turns it;
 * a stop: the readings stay within h of the running extreme for ``STOP_FACTOR`` times as long
-  as the signal took to climb from 2h to h below it (at least ``STOP_MIN_SAMPLES`` readings),
+  as the signal took to climb from 2h to h below it (from the last reading below 2h: never
+  less than one reading interval; at least ``STOP_MIN_SAMPLES`` readings),
   and a fit that lets the signal turn back there (a_R free) does not explain the readings
-  better than a rest by more than 25 reading variances (else asked again after as long
-  again): a slow reversal, with friction, lingers sqrt(a_L/a_R) times longer than it came;
+  better than a rest by more than 25 reading variances (that fit's own, at least σ² + q²/12;
+  else asked again after as long again): a slow reversal, with friction, lingers
+  sqrt(a_L/a_R) times longer than it came;
 * each one refined by ``peakfit.fit_peak`` over the readings within ``FIT_HYSTERESES``·h of it
   (and within 0.9 of the contact travel before it, α after it), at their own times: the motor
   before an extremum is in contact, after it in the gap (in contact without backlash); after
@@ -300,7 +302,9 @@ class TurningDetector:
     def _resting(self, k: int, time: float, gap: bool = True) -> bool:
         """Whether the signal has stayed within h of its running extreme long enough to be
         tested for a stop: ``STOP_FACTOR`` times the time it took to climb from 2h to h below
-        the extreme, counted from its first reading within h (at least STOP_MIN_SAMPLES)."""
+        the extreme (from the last reading more than 2h below to the first within h, so never
+        less than one reading interval), counted from that first reading within h (and at
+        least STOP_MIN_SAMPLES readings)."""
         if self._rest is None or self._rest[0] != self._ext_i:
             t, x, base, d = self._t, self._x, self._base, self._direction
             first = max(self._start - base, 0)
@@ -310,8 +314,10 @@ class TurningDetector:
             onset = i
             while i > first and (x[i - 1] - self._ext_x) * d >= -2.0 * self._h:
                 i -= 1
+            # the climb from the last reading more than 2h below: at least one reading
+            # interval, also when no reading fell between 2h and h below (a fast approach);
             # not seen climbing from 2h below since the last turning point: no rest yet
-            climb = STOP_FACTOR * (t[onset] - t[i]) if i > first else math.inf
+            climb = STOP_FACTOR * (t[onset] - t[i - 1]) if i > first else math.inf
             self._rest = (self._ext_i, onset + base, climb)
             self._gap = self._gap_wait() if self.frozen_after else 0.0
         _, onset, wait = self._rest
@@ -336,7 +342,8 @@ class TurningDetector:
     def _still(self, k: int) -> bool:
         """Whether the readings since the running extreme show no motion beyond the noise:
         a fit that lets the signal turn back (a_R free) must not beat the stop fit by more
-        than 25 reading variances; if it does, the question is put again after as long again.
+        than 25 reading variances (the residual variance of that fit, at least σ² + q²/12);
+        if it does, the question is put again after as long again.
         """
         if self._h == 0.0 or self.frozen_after:
             return True
@@ -349,6 +356,9 @@ class TurningDetector:
                             angle=self._ext_x, latest=latest, debias=False)
         noise = self.noise
         variance = 0.0 if noise is None else noise.sigma ** 2 + noise.quantum ** 2 / 12.0
+        # the readings' variance about the better fit, and at least that of the noise: exact
+        # readings (σ found ~1e-13 rad) leave the shapes' own misfit as the variance
+        variance = max(variance, moving.rms ** 2)
         gain = (resting.rms ** 2 - moving.rms ** 2) * (end - left)
         turns_back = moving.right_acceleration * self._direction < 0.0
         if turns_back and gain > 25.0 * variance:
@@ -467,15 +477,30 @@ class TurningDetector:
         return self._t[min(i + FIT_MIN_SAMPLES, len(self._t) - 1)] + 3.0 * wait / STOP_FACTOR
 
     def _fit_frozen(self, index: int, k: int, sign: int) -> Turn:
-        """The load: still from the running extreme until it left the band h."""
+        """The load: still from the rest onset (its first reading within h of the running
+        extreme) until it left the band h. In a long rest the running extreme is a late
+        reading (noise, a flicker of the count): the fit window reaches back from the onset."""
         x, base = self._x, self._base
         j = index - base
         right = j + 1
         while right < k - base and abs(x[right] - x[j]) <= self._h:
             right += 1
         right = max(j + 1, right - 2)
-        left = self._left_start(index, x[j], self._left_limit(x[j], self._previous_angle))
-        return self._fit(left, j, right, (CONTACT, STUCK), sign, stop=False)
+        onset = j
+        first = max(self._start - base, 0)
+        while onset > first and abs(x[onset - 1] - x[j]) <= self._h:
+            onset -= 1
+        i = onset
+        while i > first and abs(x[i - 1] - x[j]) <= 2.0 * self._h:
+            i -= 1
+        # t* no later than three climb times (2h to h below) after the onset, as for a stop
+        t = self._t
+        latest = math.inf if i <= first else (
+            t[min(onset + FIT_MIN_SAMPLES, right - 1)] + 3.0 * (t[onset] - t[i - 1]))
+        left = self._left_start(
+            onset + base, x[j], self._left_limit(x[j], self._previous_angle))
+        return self._fit(left, onset, right, (CONTACT, STUCK), sign, stop=False, angle=x[j],
+                         latest=latest)
 
     def _fit(self, left: int, centre: int, right: int, pieces: tuple[str, str], sign: int,
              stop: bool, angle: float | None = None, latest: float = math.inf,

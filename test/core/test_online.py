@@ -171,3 +171,29 @@ def test_missing_and_out_of_order_samples_change_nothing() -> None:
                 found.append(item.measured)
     found += [item.measured for item in analyzer.flush()]
     assert len(clean) == 2 and found == clean
+
+
+def test_exact_positions_alone_give_every_stop_before_the_next_input() -> None:
+    """Exact samples without velocities (σ found ~1e-13 rad, below the shapes' own misfit):
+    each stick before the next input change of a square wave is a stop, none is lost."""
+    params = PlantParams(4.0, 1.0, 0.125, 0.05)
+    changes = [10.0 * k for k in range(16)]
+    values = [0.5 if k % 2 == 0 else -0.5 for k in range(16)]
+    result = simulate(params, changes, values, 160.0, 1000.0)
+    judge = HalfCycleAnalyzer(params)
+    truth = [item.measured for item in map(judge.on_event, result.events) if item]
+    analyzer = HalfCycleAnalyzer(params, float(result.input_angle[0]))
+    found = []
+    for k in range(result.t.size):
+        if k and result.input_angle[k] != result.input_angle[k - 1]:
+            analyzer.set_input(float(result.input_angle[k]))
+        item = analyzer.on_sample(
+            float(result.t[k]), float(result.motor_angle[k]), float(result.load_angle[k]))
+        if item is not None:
+            found.append(item.measured)
+    found += [item.measured for item in analyzer.flush()]
+    assert sum(c.final for c in truth) == 16
+    assert [c.final for c in found] == [c.final for c in truth]
+    for got, true in zip(found, truth, strict=True):
+        assert abs(got.t_start - true.t_start) <= 1e-6
+        assert abs(got.decrement - true.decrement) <= 1e-6

@@ -8,6 +8,7 @@ measures the same over 20 seeds."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -33,24 +34,42 @@ GRID = [(gain, ratio, alpha) for alpha in (1.0, 0.05) for gain in (2.0, 4.0, 10.
         for ratio in (0.0, 2.5)]
 
 
-def recording(gain: float, ratio: float, alpha: float, seed: int) -> SimulationResult:
-    """A step of 10α from rest, sampled by the noisy encoder at jittered 1 kHz stamps."""
+def recording(gain: float, ratio: float, alpha: float, seed: int, rate: float = RATE,
+              rest: float = 0.0, level: bool = False) -> SimulationResult:
+    """A step of 10α from rest, sampled by the noisy encoder at jittered stamps (``rate`` [Hz]).
+
+    ``rest`` [s] of rest come before the step, as the plant node publishes (its samples start
+    before the first command): the step then falls at a drawn instant within one reading
+    interval after it. ``level``: the rest level drawn within a count (the readings are those of
+    an encoder whose zero is shifted by it), so a rest need not sit mid-count.
+    """
     params = PlantParams(gain, 1.0, ratio * alpha, alpha)
-    duration = DURATION.get((gain, ratio), 30.0)
-    count = int(duration * RATE)
+    duration = DURATION.get((gain, ratio), 30.0) + rest
+    count = int(duration * rate)
     rng = np.random.default_rng(10_000 + seed)
-    times = np.arange(count) / RATE + rng.uniform(-JITTER, JITTER, count)
+    times = np.arange(count) / rate + rng.uniform(-JITTER, JITTER, count)
     times[0] = 0.0
-    return simulate_at(params, [0.0], [10.0 * alpha], np.sort(times),
-                       encoder=Encoder(TWELVE_BIT, SIGMA, seed))
+    times = np.sort(times)
+    step_at = rest + rng.uniform(0.0, 1.0 / rate) if rest > 0.0 else 0.0
+    shift = rng.uniform(0.0, TWELVE_BIT) if level else 0.0
+    exact_run = simulate_at(params, [step_at], [10.0 * alpha], times)
+    motor, load = Encoder(TWELVE_BIT, SIGMA, seed).reader().read(
+        exact_run.motor_angle + shift, exact_run.load_angle + shift)
+    return dataclasses.replace(exact_run, motor_angle=motor - shift, load_angle=load - shift)
 
 
 def from_samples(result: SimulationResult, observe: str = 'motor') -> list[HalfCycle]:
+    """The samples one at a time, each input change given before the first sample it shows at
+    (as the analysis node gets it)."""
     params = result.params
-    analyzer = HalfCycleAnalyzer(params, float(result.input_angle[0]), observe=observe)
+    input_angle = float(result.input_angle[0])
+    analyzer = HalfCycleAnalyzer(params, input_angle, observe=observe)
     motor = result.motor_angle if observe == 'motor' else np.full(result.t.size, math.nan)
     found = []
     for k in range(result.t.size):
+        if result.input_angle[k] != input_angle:
+            input_angle = float(result.input_angle[k])
+            analyzer.set_input(input_angle)
         item = analyzer.on_sample(
             float(result.t[k]), float(motor[k]), float(result.load_angle[k]))
         if item is not None:
@@ -88,3 +107,41 @@ def test_load_samples_give_the_motor_half_cycles(gain: float, ratio: float, alph
     errors = worst(from_samples(result, 'load'), exact(result))
     for error, target in zip(errors, LOAD_TARGET[alpha], strict=True):
         assert error <= target
+
+
+# as the plant node publishes: 500 Hz, a rest before the step (its samples start before the
+# first command), the rest level anywhere within a count
+NODE_LIKE = [(500.0, 0.5), (500.0, 3.0)]
+
+
+@pytest.mark.parametrize(('rate', 'rest'), NODE_LIKE)
+@pytest.mark.parametrize('observe', ['motor', 'load'])
+@pytest.mark.parametrize(('gain', 'ratio', 'alpha'), GRID)
+def test_a_rest_before_the_step_gives_exactly_the_half_cycles(
+        gain: float, ratio: float, alpha: float, observe: str, rate: float,
+        rest: float) -> None:
+    result = recording(gain, ratio, alpha, 3, rate, rest, level=True)
+    truth = exact(result)
+    found = from_samples(result, observe)
+    assert [c.final for c in found] == [c.final for c in truth] and truth, (found, truth)
+    # each one the same half cycle (its start within a tenth of its half period; the accuracy
+    # with the rest level anywhere within a count is measured by bench/bench_samples.py --level)
+    assert all(abs(a.t_start - b.t_start) <= 0.1 * b.half_period
+               for a, b in zip(found, truth, strict=True)), (found, truth)
+
+
+# (K, C/α, α, observed, rate [Hz], rest [s], seed): runs whose load, resting 2-3 s in the gap
+# with its level near a count's edge, had its turn put late in that rest (a late flicker of the
+# count taken for its start, or the fit's t* sought over the whole rest)
+FLICKER = [(2.0, 2.5, 0.05, 'load', 500.0, 3.0, 9), (2.0, 2.5, 0.05, 'load', 1000.0, 3.0, 0),
+           (2.0, 2.5, 0.05, 'load', 1000.0, 3.0, 12), (10.0, 2.5, 1.0, 'load', 500.0, 3.0, 9)]
+
+
+@pytest.mark.parametrize(('gain', 'ratio', 'alpha', 'observe', 'rate', 'rest', 'seed'), FLICKER)
+def test_a_long_rest_of_the_load_starts_at_its_first_reading(
+        gain: float, ratio: float, alpha: float, observe: str, rate: float, rest: float,
+        seed: int) -> None:
+    result = recording(gain, ratio, alpha, seed, rate, rest, level=True)
+    t_start, _, _ = worst(from_samples(result, observe), exact(result))
+    # Δ and T/2 depend on the stop's level within a count (the README's table with --level)
+    assert t_start <= LOAD_TARGET[alpha][0]
