@@ -178,7 +178,7 @@ def test_every_registered_subcommand_is_documented() -> None:
 
 def test_no_placeholder_but_the_open_ones() -> None:
     """Merge placeholders (``<!-- lead: ... -->``) are gone except the ones still open."""
-    open_ones = {'update identify numbers', 'one MCAP read path'}
+    open_ones = {'update identify numbers'}
     for document in DOCUMENTS:
         for note in re.findall(r'<!-- lead: (.*?)-->', document.read_text(), re.DOTALL):
             assert any(note.startswith(prefix) for prefix in open_ones), \
