@@ -68,7 +68,7 @@ demo: $(STAMP)
 MYPY_GROUPS := servo_backlash bench $(patsubst %/,%,$(sort $(dir $(wildcard test/*/*.py)))) \
 	$(wildcard test/*.py)
 MYPY_RUN = ok=yes; for group in $(MYPY_GROUPS); do \
-	  echo "== mypy $$group"; MYPYPATH=test/recording $(BIN)/mypy $$group || ok=''; \
+	  echo "== mypy $$group"; $(BIN)/mypy $$group || ok=''; \
 	done; [ -n "$$ok" ]
 
 test: $(STAMP)

@@ -63,14 +63,14 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from servo_backlash.core.params import PlantParams  # noqa: E402
-from servo_backlash.core.plant import Plant  # noqa: E402
-from servo_backlash.nodes.domains import (  # noqa: E402
+from servo_backlash.cli.domains import (  # noqa: E402
     cycle_from,
     DOMAIN_COUNT,
     held_fds,
     lease_domain_id,
 )
+from servo_backlash.core.params import PlantParams  # noqa: E402
+from servo_backlash.core.plant import Plant  # noqa: E402
 
 NODE_CODE = 'from servo_backlash.nodes.plant_node import main; main()'
 NS = 1_000_000_000
@@ -395,7 +395,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--time-scale', type=float, default=20.0, help='publish_clock phase')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID (default: one leased machine-wide, see '
-                        'servo_backlash.nodes.domains)')
+                        'servo_backlash.cli.domains)')
     args = parser.parse_args(argv)
     if args.domain_id is not None:
         return run(args, args.domain_id)

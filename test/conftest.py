@@ -1,24 +1,26 @@
 """Test-wide ROS 2 isolation: localhost-only discovery and a private ROS_DOMAIN_ID per test.
 
 At import (before any test can start rclpy or a node process) discovery is confined to this
-machine and the run leases a domain id of its own (servo_backlash.nodes.domains: held
+machine and the run leases a domain id of its own (servo_backlash.cli.domains: held
 machine-wide, so another test run, demo or benchmark at the same time never gets it), so a
 developer's ROS_DOMAIN_ID (a real robot's) is never joined. Tests that start ROS participants
-take ``ros_domain_id`` (or ``ros_env`` for ``subprocess.Popen(env=...)``) to lease a further id
-that the run's recent tests did not use, so leftovers of one test cannot talk to the next.
+take ``ros_domain_id`` (``module_ros_domain_id`` for a module-scoped run; ``ros_env`` for
+``subprocess.Popen(env=...)``) to lease a further id that the run's recent tests did not use,
+so leftovers of one test cannot talk to the next.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
+from contextlib import contextmanager
 import itertools
 import os
 
 import pytest
 
-from servo_backlash.nodes.domains import DOMAIN_COUNT, DOMAIN_ID_MIN, lease_domain_id
+from servo_backlash.cli.domains import DOMAIN_COUNT, DOMAIN_ID_MIN, lease_domain_id
 
-__all__ = ['ros_domain_id', 'ros_env']
+__all__ = ['leased_ros_domain_id', 'module_ros_domain_id', 'ros_domain_id', 'ros_env']
 
 # Offset from the pid, so that two test runs at the same time start far apart.
 _RUN_OFFSET = os.getpid() % DOMAIN_COUNT
@@ -37,18 +39,35 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ['ROS_DOMAIN_ID'] = str(_RUN_LEASE.domain_id)
 
 
-@pytest.fixture
-def ros_domain_id(monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
-    """A ROS_DOMAIN_ID in 1..101 leased for the test's duration, set in os.environ.
+@contextmanager
+def leased_ros_domain_id() -> Iterator[int]:
+    """The run's next ROS_DOMAIN_ID (in 1..101) that no other lease holds, leased and set in
+    os.environ (with localhost discovery) for the ``with`` block; both restored afterwards.
 
-    It is the run's next id that no other lease holds: it differs from the run's default and
-    from the ids of this run's recent tests (at least the previous 99 when no other run holds
-    any). Child processes inherit it; rclpy.init() in the test process reads it too.
+    It differs from the run's default and from the ids of this run's recent leases (at least
+    the previous 99 when no other run holds any). Child processes inherit it; rclpy.init() in
+    this process reads it too.
     """
-    with lease_domain_id(itertools.islice(_ids, DOMAIN_COUNT)) as lease:
-        monkeypatch.setenv('ROS_DOMAIN_ID', str(lease.domain_id))
-        monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    with lease_domain_id(itertools.islice(_ids, DOMAIN_COUNT)) as lease, \
+            pytest.MonkeyPatch.context() as patch:
+        patch.setenv('ROS_DOMAIN_ID', str(lease.domain_id))
+        patch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         yield lease.domain_id
+
+
+@pytest.fixture
+def ros_domain_id() -> Iterator[int]:
+    """A ROS_DOMAIN_ID leased for the test's duration (``leased_ros_domain_id``)."""
+    with leased_ros_domain_id() as domain_id:
+        yield domain_id
+
+
+@pytest.fixture(scope='module')
+def module_ros_domain_id() -> Iterator[int]:
+    """A ROS_DOMAIN_ID leased for a test module's duration, for a module-scoped run that
+    several tests read (``leased_ros_domain_id``)."""
+    with leased_ros_domain_id() as domain_id:
+        yield domain_id
 
 
 @pytest.fixture

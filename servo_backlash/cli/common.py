@@ -19,6 +19,7 @@ from servo_backlash.core.params import INPUT_LIMIT, LIMITS, PlantParams
 
 __all__ = [
     'finite_float', 'bounded_float', 'positive_float', 'nonnegative_float', 'positive_int',
+    'ROS_DOMAIN_ID_MAX',
     'range_float', 'model_float', 'step_float', 'gain_float', 'time_constant_float',
     'friction_float', 'backlash_float',
     'add_plant_arguments', 'plant_params_from_args', 'print_json', 'refuse_existing',
@@ -82,6 +83,13 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f'must be >= 1, got {text!r}')
     return value
+
+
+# The largest ROS_DOMAIN_ID the nodes take on Linux: rmw_fastrtps computes the DDS ports as
+# 7400 + 250 * id + offsets and refuses an id above 232 ("port number is too high"); ids in
+# 102..232 work but their ports may meet the kernel's ephemeral range (ROS 2 docs, "The
+# ROS_DOMAIN_ID").
+ROS_DOMAIN_ID_MAX = 232
 
 
 def add_plant_arguments(parser: argparse.ArgumentParser, *, required: bool = False) -> None:

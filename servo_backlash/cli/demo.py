@@ -14,7 +14,7 @@ plot per case plus a comparison plot. Every file goes into a new run directory.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 import math
@@ -30,12 +30,13 @@ from servo_backlash.cli.common import (
     nonnegative_float,
     positive_float,
     range_float,
+    ROS_DOMAIN_ID_MAX,
     step_float,
     time_constant_float,
 )
+from servo_backlash.cli.domains import cycle_from, DOMAIN_COUNT, lease_domain_id
 from servo_backlash.cli.main import CliError
 from servo_backlash.core.params import LIMITS, PlantParams
-from servo_backlash.nodes.domains import cycle_from, DOMAIN_COUNT, lease_domain_id
 from servo_backlash.nodes.parameters import PLANT_PARAMETERS
 
 if TYPE_CHECKING:
@@ -85,8 +86,8 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--out', type=Path, default=Path('demo_output'),
                         help='parent directory of the run directory (default demo_output)')
     parser.add_argument('--domain-id', type=int, default=None,
-                        help='ROS_DOMAIN_ID (default: one no other run of ours holds, leased '
-                        'machine-wide while the demo runs)')
+                        help=f'ROS_DOMAIN_ID, 0..{ROS_DOMAIN_ID_MAX} (default: one no other '
+                        'run of ours holds, leased machine-wide while the demo runs)')
     parser.add_argument('--timeout', type=positive_float, default=60.0,
                         help='seconds to wait for the nodes (default 60)')
     parser.set_defaults(handler=command)
@@ -167,8 +168,8 @@ def case_params(args: argparse.Namespace, ratio: float) -> PlantParams:
 
 def run_case(args: argparse.Namespace, ratio: float, run_dir: Path, domain_id: int) -> DemoCase:
     from servo_backlash.cli.analyze import analyze_or_fail, plot_analysis
+    from servo_backlash.cli.processes import NodeProcess, ros_environment
     from servo_backlash.nodes.commander import Commander, NoSubscriber
-    from servo_backlash.nodes.launch import NodeProcess, ros_environment
 
     params = case_params(args, ratio)
     name = f'K{args.gain:g}_C{ratio:g}'
@@ -232,8 +233,8 @@ def _run_step(args: argparse.Namespace, commander: Any, watch: _AnalysisWatch, p
 
 
 def command(args: argparse.Namespace) -> int:
-    if args.domain_id is not None and not 0 <= args.domain_id <= 101:
-        raise CliError(f'--domain-id must be in 0..101, got {args.domain_id}')
+    if args.domain_id is not None and not 0 <= args.domain_id <= ROS_DOMAIN_ID_MAX:
+        raise CliError(f'--domain-id must be in 0..{ROS_DOMAIN_ID_MAX}, got {args.domain_id}')
     for ratio in args.friction_ratios:  # every case's model, before anything starts
         try:
             case_params(args, ratio)
@@ -249,6 +250,20 @@ def command(args: argparse.Namespace) -> int:
         raise CliError(f'{error}; pass --domain-id') from None
     with lease:
         return run_demo(args, lease.domain_id)
+
+
+def what_it_shows(friction_ratios: Sequence[float]) -> str:
+    """The demo's closing line for the cases run (C/α of each): a sentence for backlash alone
+    only if a case had C = 0, one for Coulomb friction only if a case had C > 0."""
+    parts = []
+    if any(ratio == 0.0 for ratio in friction_ratios):
+        parts.append('backlash alone (C/alpha = 0) lets the servo ring (each half cycle keeps '
+                     'most of its amplitude)')
+    friction = sorted({ratio for ratio in friction_ratios if ratio > 0.0})
+    if friction:
+        parts.append(f'Coulomb friction (C/alpha = {", ".join(f"{r:g}" for r in friction)}) '
+                     'damps it and stops it inside the dead band C/K')
+    return 'What it shows: ' + '; '.join(parts) + '.'
 
 
 def run_demo(args: argparse.Namespace, domain_id: int) -> int:
@@ -273,8 +288,7 @@ def run_demo(args: argparse.Namespace, domain_id: int) -> int:
     comparison = run_dir / 'comparison.png'
     from servo_backlash.plotting.demo import plot_comparison
     plot_comparison(comparison, [(c.params, c.analysis) for c in cases], args.step)
-    print('\nWhat it shows: backlash alone lets the servo ring (each half cycle keeps most of '
-          'its amplitude); Coulomb friction damps it and stops it inside the dead band C/K.')
+    print('\n' + what_it_shows([case.params.friction_ratio for case in cases]))
     print(f'\nfiles in {run_dir}:')
     for case in cases:
         print(f'  {case.recording}  (MCAP: servo-backlash analyze {case.recording})')

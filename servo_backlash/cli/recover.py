@@ -3,7 +3,9 @@
 Copies every readable message of IN (raw CDR, times, sequence numbers, schemas, channels
 with their QoS, Metadata) into the new complete file OUT (``recording.recover_file``), which
 rosbags and ``ros2 bag`` then read. IN is never modified; an existing OUT is never touched.
-Exit status: 0 copied (IN was complete or not), 2 a bad argument or unreadable IN.
+Exit status: 0 copied (IN was complete or not), 2 a bad argument or unreadable IN. With
+``--json`` every outcome prints one JSON object: the report, or ``{"error": ...}`` (with the
+source and destination) besides the one-line error on stderr.
 """
 
 from __future__ import annotations
@@ -32,11 +34,32 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def command(args: argparse.Namespace) -> int:
+    """Recover; with ``--json`` every outcome prints one JSON object (an error as
+    ``{"error": ...}`` besides the one line on stderr)."""
+    try:
+        doc = _recover(args.source, args.destination)
+    except CliError as error:
+        if args.json:
+            print_json({'error': str(error), 'source': str(args.source),
+                        'destination': str(args.destination)})
+        raise
+    if args.json:
+        print_json(doc)
+    else:
+        state = 'complete' if doc['source_complete'] else (
+            f'damaged: {"; ".join(doc["problems"]) or "unfinished"}')
+        print(f'{doc["destination"]}: {doc["messages"]} messages on {len(doc["topics"])} '
+              f'topics copied from {doc["source"]} ({state})')
+    return 0
+
+
+def _recover(source: Path, destination: Path) -> dict[str, Any]:
+    """Copy ``source`` into the new ``destination``; the report as a JSON-ready dict
+    (CliError: one line, nothing written)."""
     from servo_backlash.recording.analyze import check_file
     from servo_backlash.recording.errors import RecordingError
     from servo_backlash.recording.recover import recover_file
 
-    source, destination = args.source, args.destination
     try:
         check_file(source)
     except RecordingError as error:
@@ -53,14 +76,6 @@ def command(args: argparse.Namespace) -> int:
     except (RecordingError, OSError) as error:
         text = str(error)
         raise CliError(text if str(source) in text else f'{source}: {text}') from None
-    doc = {'source': str(source), 'destination': str(report.destination),
-           'messages': report.messages, 'topics': list(report.topics),
-           'source_complete': report.source_complete, 'problems': list(report.problems)}
-    if args.json:
-        print_json(doc)
-    else:
-        state = 'complete' if report.source_complete else (
-            f'damaged: {"; ".join(report.problems) or "unfinished"}')
-        print(f'{destination}: {report.messages} messages on {len(report.topics)} topics '
-              f'copied from {source} ({state})')
-    return 0
+    return {'source': str(source), 'destination': str(report.destination),
+            'messages': report.messages, 'topics': list(report.topics),
+            'source_complete': report.source_complete, 'problems': list(report.problems)}

@@ -1,10 +1,18 @@
 """``servo-backlash watch``: the plant's state and each half cycle as they are published, for a
 namespace (the live view for installs without ros2cli: ``ros2 topic echo`` of joint_states,
-throttled, and of half_cycle)."""
+throttled, and of half_cycle).
+
+A state's ``time`` (seconds since the plant's t = 0) needs the plant's latched
+plant_description: state lines wait for it up to ``DESCRIPTION_WAIT_S`` of wall time after the
+first sample, then go on without it (``time`` null in ``--json``, the header stamp in the
+text). A reader that closes stdout (``watch --json | head -3``) ends the watch quietly with exit
+status 141 (128 + SIGPIPE, as ``yes | head`` gives).
+"""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+import os
 import sys
 import time
 from typing import Any
@@ -12,7 +20,11 @@ from typing import Any
 from servo_backlash.cli.common import positive_float, print_json
 from servo_backlash.cli.main import CliError
 
-__all__ = ['register', 'command_watch', 'state_line', 'half_cycle_line']
+__all__ = ['register', 'command_watch', 'state_line', 'half_cycle_line', 'DESCRIPTION_WAIT_S',
+           'CLOSED_STDOUT_STATUS']
+
+DESCRIPTION_WAIT_S = 2.0  # longest wait [s of wall time] of the state lines for the description
+CLOSED_STDOUT_STATUS = 141  # 128 + SIGPIPE
 
 
 def register(subparsers: Any) -> None:
@@ -63,9 +75,14 @@ class _Printer:
         self._period = 1.0 / rate
         self._json = as_json
         self._last = -float('inf')
+        self._first: float | None = None  # wall time of the first state
 
     def state(self, state: Any) -> None:
         now = time.monotonic()
+        if self._first is None:
+            self._first = now
+        if state.time is None and now - self._first < DESCRIPTION_WAIT_S:
+            return  # the plant_description (the time origin) has not come yet
         if now - self._last < self._period:
             return
         self._last = now
@@ -88,7 +105,8 @@ class _Printer:
 
 def command_watch(namespace: str = '', duration: float | None = None, rate: float = 4.0,
                   as_json: bool = False, ros_args: Sequence[str] = ()) -> int:
-    """Print until ``duration`` [s] of wall time has passed, or Ctrl-C; 0 either way."""
+    """Print until ``duration`` [s] of wall time has passed, or Ctrl-C (0 either way), or
+    until stdout is closed (``CLOSED_STDOUT_STATUS``)."""
     from rclpy.exceptions import NameValidationException
 
     from servo_backlash.nodes.watcher import Watcher
@@ -118,4 +136,17 @@ def command_watch(namespace: str = '', duration: float | None = None, rate: floa
                         file=sys.stderr, flush=True)
         except KeyboardInterrupt:
             pass
+        except BrokenPipeError:
+            _drop_stdout()
+            return CLOSED_STDOUT_STATUS
     return 0
+
+
+def _drop_stdout() -> None:
+    """After the reader closed stdout: point it at /dev/null, so that the final flush at exit
+    raises nothing (Python's advice for SIGPIPE, "Note on SIGPIPE" in the signal module)."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, sys.stdout.fileno())
+    finally:
+        os.close(devnull)

@@ -24,7 +24,8 @@ QoS: a subscription that meets a publisher it cannot match (a best-effort ``join
 under ``joint_states_qos:=sensor_data``, a volatile writer of a latched topic) is made again
 with what that publisher offers, so the analysis and the recording get its messages.
 
-Start-up refuses with one line (and leaves no file): an empty ``motor_joint``/``load_joint``,
+Start-up refuses with one line (and leaves no file): an empty or blank ``motor_joint`` or
+``load_joint``, or both naming the same joint (refused at run time too),
 a ``file_name`` that is not a plain name inside ``output_dir``, a topic in ``record_topics``
 that is not a valid ROS name. The node logs one ``ready:`` line (name, ROS_DOMAIN_ID, topics)
 and one line while it waits for /clock.
@@ -111,6 +112,15 @@ def check_file_name(name: str) -> str | None:
     return None
 
 
+def check_joint_names(motor_joint: str, load_joint: str) -> str | None:
+    """Why ``motor_joint`` and ``load_joint`` cannot name the two angles, or None: they must
+    be two different joints (each non-blank: see ParamSpec.non_empty)."""
+    if motor_joint == load_joint:
+        return (f'motor_joint and load_joint must name two different joints, both are '
+                f'{motor_joint!r}')
+    return None
+
+
 def _type_name(msg_class: Any) -> str:
     module = msg_class.__module__.split('.')[0]
     return f'{module}/msg/{msg_class.__name__}'
@@ -139,7 +149,8 @@ class ServoAnalysisNode(Node):
             reason = _SPECS[name].check(value) if not isinstance(value, list) else None
             if reason:
                 raise StartupError(reason)
-        reason = check_file_name(str(values['file_name']))
+        reason = check_file_name(str(values['file_name'])) or check_joint_names(
+            str(values['motor_joint']), str(values['load_joint']))
         if reason:
             raise StartupError(reason)
         for name in values['record_topics']:
@@ -252,6 +263,9 @@ class ServoAnalysisNode(Node):
             if reason:
                 return SetParametersResult(successful=False, reason=reason)
             merged[parameter.name] = parameter.value
+        reason = check_joint_names(str(merged['motor_joint']), str(merged['load_joint']))
+        if reason:
+            return SetParametersResult(successful=False, reason=reason)
         try:
             PlantParams(*(float(merged[spec.name]) for spec in PLANT_PHYSICS))
         except (TypeError, ValueError) as error:

@@ -8,8 +8,15 @@
   time (s since the time origin), stamp_ns, motor_angle, motor_velocity, load_angle,
   input_angle, motor_mode, coupling.
 * plant_description (latched): ``diagnostic_msgs/DiagnosticStatus`` named 'servo_plant', values
-  = the four model parameters, time_origin_ns (the stamp of t = 0 of the core), software
-  version and a parameter-set counter.
+  = the four model parameters (velocity_constant K [1/s], motor_time_constant T_m [s],
+  coulomb_friction C [rad/s], backlash_half_width α [rad]), time_origin_ns (the stamp of t = 0
+  of the core), parameter_set (a counter of model changes, 0 at start-up), software_version,
+  input_limit [rad] (the largest |θi| the plant accepts on input_angle; larger or non-finite
+  commands are rejected) and input_angle [rad] (θi in force when the description is
+  published: the initial input at start-up and after a clock restart, else the current one).
+  The plant publishes it at start-up (once its clock is valid), after a clock restart (new
+  time_origin_ns), when the model changes (parameter_set + 1) and when input_limit changes
+  (the same parameter_set and time_origin_ns: not a model change).
 * input_subscribers (latched, published whenever the set changes; the count is checked every
   0.2 s of steady time, the names when it changes and once a second):
   ``diagnostic_msgs/DiagnosticStatus`` named after the plant's resolved command
@@ -94,14 +101,21 @@ def event_from_status(msg: DiagnosticStatus) -> Event:
 
 
 def description_status(
-        params: PlantParams, origin_ns: int, parameter_set: int) -> DiagnosticStatus:
+        params: PlantParams, origin_ns: int, parameter_set: int, *,
+        input_limit: float | None = None, input_angle: float | None = None,
+) -> DiagnosticStatus:
+    """The plant_description message (``input_limit``, ``input_angle`` [rad]: left out when
+    None)."""
+    extra = {name: value for name, value in (
+        ('input_limit', input_limit), ('input_angle', input_angle)) if value is not None}
     return DiagnosticStatus(
         level=DiagnosticStatus.OK, name='servo_plant', hardware_id='servo_plant',
         message=f'K = {params.velocity_constant:g} 1/s, T_m = {params.motor_time_constant:g} s, '
         f'C = {params.coulomb_friction:g} rad/s, alpha = {params.backlash_half_width:g} rad',
         values=key_values({
             **params.as_dict(), 'time_origin_ns': str(origin_ns),
-            'parameter_set': str(parameter_set), 'software_version': __version__}))
+            'parameter_set': str(parameter_set), 'software_version': __version__,
+            **{name: float(value) for name, value in extra.items()}}))
 
 
 def description_from_status(msg: DiagnosticStatus) -> tuple[PlantParams, int, int]:

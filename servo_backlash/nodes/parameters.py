@@ -34,7 +34,7 @@ class ParamSpec:
         minimum, maximum: inclusive range for numbers (None: unbounded).
         read_only: only settable at start-up.
         choices: allowed values for strings.
-        non_empty: a string that must not be empty.
+        non_empty: a string that must not be empty or only white space.
     """
 
     name: str
@@ -71,8 +71,8 @@ class ParamSpec:
                 return f'{self.name} must be >= {self.minimum:g}, got {value!r}'
             if self.maximum is not None and number > self.maximum:
                 return f'{self.name} must be <= {self.maximum:g}, got {value!r}'
-        if self.non_empty and value == '':
-            return f'{self.name} must not be empty'
+        if self.non_empty and isinstance(value, str) and not value.strip():
+            return f'{self.name} must not be empty or blank, got {value!r}'
         if self.choices and value not in self.choices:
             return f'{self.name} must be one of {", ".join(self.choices)}; got {value!r}'
         return None

@@ -19,7 +19,11 @@ arrived and publishes every queued event.
 Time: the core's time is seconds since a time origin (the first valid clock reading), computed
 from integer nanoseconds as ``(now_ns - origin_ns) * 1e-9``, so late ticks lose no accuracy and
 the simulation never drifts from the clock. A clock that goes back restarts the plant from its
-initial state with a new time origin (``clock_jumps_back`` in /diagnostics). With
+initial state with a new time origin (``clock_jumps_back`` in /diagnostics). Under
+use_sim_time with no /clock message yet (the clock reads 0: at start-up, or use_sim_time set at
+run time) the plant stands still with its state kept, rejects commands (the clock cannot place
+them) and says it waits for /clock; when /clock comes, a reading behind the last one restarts
+the plant as above, a later one continues it. With
 ``publish_clock`` the plant owns time: it publishes /clock, runs ``time_scale`` times faster
 than real time and publishes its samples on a fixed grid of 1/publish_rate simulated seconds.
 
@@ -170,6 +174,7 @@ class ServoPlantNode(Node):
         self._origin_ns: int | None = None
         self._clock_ns = 0  # the latest reading of the node clock (ns), to see it go back
         self._parameter_set = 0
+        self._description_due = False  # a change made while the clock was not valid
         self._next_sample = 0  # grid index (publish_clock mode)
         self._last_sample_ns = -1  # stamp of the last joint_states sample
         self._pending: deque[Event] = deque()  # events not yet published, in order
@@ -189,7 +194,8 @@ class ServoPlantNode(Node):
         qos = qos_profile_sensor_data if values['joint_states_qos'] == 'sensor_data' else (
             RELIABLE)
         self._joint_pub = self.create_publisher(JointState, 'joint_states', qos)
-        self._joint_encoder = JointStateEncoder(messages.JOINT_NAMES)
+        self._joint_encoder = JointStateEncoder(
+            messages.JOINT_NAMES, positions_only=not self._publish_velocity)
         self._event_pub = self.create_publisher(DiagnosticStatus, 'events', RELIABLE)
         self._description_pub = self.create_publisher(
             DiagnosticStatus, 'plant_description', LATCHED)
@@ -237,10 +243,16 @@ class ServoPlantNode(Node):
         self.create_timer(1.0, self._on_watch, clock=steady)
         self._on_listeners()
         self.create_timer(LISTENERS_S, self._on_listeners, clock=steady)
+        self._poll_timer: Any = None
         if self._tick_s > _POLL_S or self.get_parameter('use_sim_time').value:
-            # Ticks further apart than the poll period, or paced by /clock (which may pause):
-            # commands are also taken on the steady clock, so they never wait for a tick.
-            self.create_timer(
+            self._start_polling()
+
+    def _start_polling(self) -> None:
+        """Ticks further apart than the poll period, or paced by /clock (which may pause, or
+        not have come yet): commands are also taken on the steady clock, so they never wait
+        for a tick (and are rejected at once while the clock is not valid)."""
+        if self._poll_timer is None:
+            self._poll_timer = self.create_timer(
                 _POLL_S, self._on_poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # --- time -------------------------------------------------------------------------------
@@ -250,14 +262,18 @@ class ServoPlantNode(Node):
             elapsed = wall.monotonic_ns() - self._steady_start
             return round(elapsed * self._time_scale)
         now = int(self.get_clock().now().nanoseconds)
+        if now <= 0:
+            # use_sim_time before the first /clock message (at start-up, or set at run time):
+            # the plant stands still, state kept, until /clock comes.
+            return None
         if self._origin_ns is None:
-            if now <= 0:
-                return None  # use_sim_time before the first /clock message
             self._origin_ns = now
             self._publish_description()
             self.get_logger().info(self._ready_line)
         elif now < self._clock_ns:
             self._restart_timeline(now)
+        elif self._description_due:
+            self._publish_description()
         self._clock_ns = now
         return now
 
@@ -324,14 +340,9 @@ class ServoPlantNode(Node):
         position = (state.motor_angle, state.load_angle)
         if self._reader is not None:  # the sensor: joint_states only, events stay exact
             position = self._reader.read_one(*position)
-        if self._publish_velocity:
-            self._joint_pub.publish(self._joint_encoder.encode(
-                sec, nanosec, position, (state.motor_velocity, state.load_velocity),
-                (plant.drive(), plant.friction())))
-        else:
-            msg = JointState(name=list(messages.JOINT_NAMES), position=list(position))
-            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
-            self._joint_pub.publish(msg)
+        rates = ((state.motor_velocity, state.load_velocity), (plant.drive(), plant.friction())
+                 ) if self._publish_velocity else ((), ())
+        self._joint_pub.publish(self._joint_encoder.encode(sec, nanosec, position, *rates))
         self._publish_events(budgeted=True)
 
     def _catch_up_grid(self, now: int) -> None:
@@ -532,6 +543,8 @@ class ServoPlantNode(Node):
     def _apply_parameters(self, parameters: Sequence[Parameter]) -> None:
         names = {parameter.name for parameter in parameters}
         if 'use_sim_time' in names:
+            if self.get_parameter('use_sim_time').value:
+                self._start_polling()
             self._clock_watch.check(changed=True)
         if not names & {'input_limit', *_PHYSICS}:
             return
@@ -540,14 +553,15 @@ class ServoPlantNode(Node):
             self._sync(now)  # inputs that arrived before the change, judged by the old limit
         if 'input_limit' in names:
             self._input_limit = float(self.get_parameter('input_limit').value)
-        if not names & set(_PHYSICS):
+        if names & set(_PHYSICS):
+            params = physics_from(values_of(self, PLANT_PHYSICS))
+            self._plant.set_params(params)
+            self._parameter_set += 1
+        if now is None:  # published once the clock is valid (again)
+            self._description_due = self._origin_ns is not None
             return
-        params = physics_from(values_of(self, PLANT_PHYSICS))
-        self._plant.set_params(params)
-        self._parameter_set += 1
-        if now is not None:
-            self._advance(now)
-            self._publish_description()
+        self._advance(now)
+        self._publish_description()
 
     def _on_watch(self) -> None:
         """Steady 1 Hz: a line when the node waits for /clock (use_sim_time without one) and
@@ -589,8 +603,10 @@ class ServoPlantNode(Node):
 
     def _publish_description(self) -> None:
         assert self._origin_ns is not None
+        self._description_due = False
         self._description_pub.publish(messages.description_status(
-            self._plant.params, self._origin_ns, self._parameter_set))
+            self._plant.params, self._origin_ns, self._parameter_set,
+            input_limit=self._input_limit, input_angle=self._plant.state.input_angle))
 
     def _on_diagnostics(self) -> None:
         now = self._now_ns()

@@ -25,10 +25,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parent))
-
-from replay_samples import (  # noqa: E402
+from replay_samples import (
     jittered_times,
     model_metadata,
     STEP,
@@ -38,19 +35,19 @@ from replay_samples import (  # noqa: E402
     write_rosbags,
 )
 
-from servo_backlash.cli.main import main  # noqa: E402
-from servo_backlash.core.describing import describing_limit_cycles  # noqa: E402
-from servo_backlash.core.halfcycles import half_cycles_from_events, HalfCycle  # noqa: E402
-from servo_backlash.core.limit_cycle import exact_limit_cycles  # noqa: E402
-from servo_backlash.core.params import PlantParams  # noqa: E402
-from servo_backlash.core.plant import (  # noqa: E402
+from servo_backlash.cli.main import main
+from servo_backlash.core.describing import describing_limit_cycles
+from servo_backlash.core.halfcycles import half_cycles_from_events, HalfCycle
+from servo_backlash.core.limit_cycle import exact_limit_cycles
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.plant import (
     Coupling,
     Event,
     EventKind,
     MotorMode,
     PlantState,
 )
-from servo_backlash.core.simulate import simulate, simulate_at, SimulationResult  # noqa: E402
+from servo_backlash.core.simulate import simulate, simulate_at, SimulationResult
 
 REPO = Path(__file__).resolve().parents[2]
 EXACT = 1e-12

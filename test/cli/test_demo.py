@@ -20,11 +20,11 @@ import numpy as np
 import pytest
 
 from servo_backlash.cli import demo
+from servo_backlash.cli.domains import lease_domain_id
 from servo_backlash.cli.main import build_parser, main
 from servo_backlash.core.halfcycles import half_cycles_from_events
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.simulate import step_response
-from servo_backlash.nodes.domains import lease_domain_id
 
 pytestmark = pytest.mark.ros
 
@@ -199,12 +199,12 @@ def test_demo_leases_its_domain_id_while_it_runs(monkeypatch: pytest.MonkeyPatch
         assert lease.domain_id == seen[0]
 
 
-@pytest.mark.parametrize('domain_id', ['-1', '102'])
+@pytest.mark.parametrize('domain_id', ['-1', '233'])
 def test_bad_domain_id_is_one_line(capsys: pytest.CaptureFixture[str], domain_id: str,
                                    tmp_path: Path) -> None:
     assert main(['demo', '--domain-id', domain_id, '--out', str(tmp_path)]) == 2
     out, err = capsys.readouterr()
-    assert err == f'servo-backlash: error: --domain-id must be in 0..101, got {domain_id}\n'
+    assert err == f'servo-backlash: error: --domain-id must be in 0..232, got {domain_id}\n'
     assert out == '' and list(tmp_path.iterdir()) == []
 
 

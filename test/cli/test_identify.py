@@ -11,16 +11,13 @@ import sys
 from typing import Any
 
 import pytest
+from replay_samples import jittered_times, write_recording
 import yaml
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from replay_samples import jittered_times, write_recording  # noqa: E402
-
-from servo_backlash.cli.main import main  # noqa: E402
-from servo_backlash.core.params import PlantParams  # noqa: E402
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT  # noqa: E402
-from servo_backlash.core.simulate import simulate_at  # noqa: E402
+from servo_backlash.cli.main import main
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.simulate import simulate_at
 
 NAMES = ('velocity_constant', 'motor_time_constant', 'coulomb_friction',
          'backlash_half_width')

@@ -6,20 +6,16 @@ import io
 import json
 from pathlib import Path
 import struct
-import sys
 
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader
 import pytest
+from replay_samples import write_recording
 from rosbags.highlevel import AnyReader
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from replay_samples import write_recording  # noqa: E402
-
-from servo_backlash.cli.main import main  # noqa: E402
-from servo_backlash.core.params import PlantParams  # noqa: E402
-from servo_backlash.core.simulate import simulate  # noqa: E402
+from servo_backlash.cli.main import main
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.simulate import simulate
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: object) -> tuple[int, str, str]:
@@ -115,3 +111,37 @@ def test_output_in_a_missing_directory_is_one_line(
         capsys: pytest.CaptureFixture[str], tmp_path: Path, whole: Path) -> None:
     err = one_error_line(run(capsys, whole, tmp_path / 'no' / 'out.mcap'))
     assert 'is not a directory' in err and not (tmp_path / 'no').exists()
+
+
+# --- with --json, every outcome is one JSON document ------------------------------------------
+@pytest.mark.parametrize('case', ['existing', 'bad_source', 'missing_directory'])
+def test_json_errors_print_one_json_document(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path, whole: Path, case: str) -> None:
+    source, target = whole, tmp_path / 'out.mcap'
+    if case == 'existing':
+        target.write_bytes(b'keep me')
+    elif case == 'bad_source':
+        source = tmp_path / 'in.mcap'
+        source.write_text('t,motor\n0,0\n')
+    else:
+        target = tmp_path / 'no' / 'out.mcap'
+    before = sorted(p.name for p in tmp_path.iterdir())
+    code, out, err = run(capsys, source, target, '--json')
+    assert code == 2 and err.count('\n') == 1 and err.startswith('servo-backlash: error: ')
+    doc = json.loads(out)  # exactly one document
+    assert doc == {'error': err.removeprefix('servo-backlash: error: ').rstrip('\n'),
+                   'source': str(source), 'destination': str(target)}
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    if case == 'existing':
+        assert target.read_bytes() == b'keep me'
+
+
+def test_json_success_prints_one_json_document(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path, whole: Path) -> None:
+    target = tmp_path / 'out.mcap'
+    code, out, err = run(capsys, whole, target, '--json')
+    doc = json.loads(out)
+    assert code == 0 and err == ''
+    assert doc['destination'] == str(target) and doc['source_complete'] is True
+    with AnyReader([target]) as reader:  # rosbags, the independent reader
+        assert doc['messages'] == reader.message_count > 0

@@ -24,9 +24,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from servo_backlash.cli.main import build_parser, CliError, main
+from servo_backlash.cli.processes import NodeProcess, ros_environment
 from servo_backlash.cli.step import parse_schedule
 from servo_backlash.nodes.commander import Delivery
-from servo_backlash.nodes.launch import NodeProcess, ros_environment
 
 pytestmark = pytest.mark.ros
 

@@ -21,13 +21,13 @@ from typing import Any, IO
 
 import pytest
 
+from servo_backlash.cli.domains import held_fds
 from servo_backlash.cli.main import build_parser, main
+from servo_backlash.cli.processes import NodeProcess, ros_environment
 from servo_backlash.cli.watch import half_cycle_line, state_line
 from servo_backlash.core.halfcycles import half_cycles_from_events
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.simulate import simulate
-from servo_backlash.nodes.domains import held_fds
-from servo_backlash.nodes.launch import NodeProcess, ros_environment
 
 pytestmark = pytest.mark.ros
 
@@ -206,3 +206,44 @@ def test_state_line(time_s: float | None, start: str) -> None:
 
 def test_watch_is_registered() -> None:
     assert build_parser('watch').parse_args(['watch', '--json']).json is True
+
+
+def test_a_closed_stdout_ends_the_watch_quietly(ros_domain_id: int, tmp_path: Path) -> None:
+    """``watch --json | head -3``: the reader closes the pipe after three lines; the watch
+    ends with 141 (128 + SIGPIPE) and no traceback, and its first state already has the
+    plant's time (it waits for the plant_description)."""
+    import select
+
+    from servo_backlash.cli.watch import CLOSED_STDOUT_STATUS
+
+    env = ros_environment(ros_domain_id)
+    env['ROS_LOG_DIR'] = str(tmp_path / 'ros_log')
+    # A process of its own (not ``watch``, whose reader threads own the pipe): a pipe that
+    # this test closes.
+    with NodeProcess('plant', ['-r', '__ns:=/servo'], env, str(tmp_path / 'plant.log')):
+        process = subprocess.Popen(
+            [sys.executable, '-c', WATCH, 'watch', '--ns', '/servo', '--json', '--rate', '20'],
+            env=env, text=True, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, pass_fds=held_fds())
+        assert process.stdout is not None and process.stderr is not None
+        try:
+            lines: list[str] = []
+            deadline = time.monotonic() + TIMEOUT_S
+            while len(lines) < 3:
+                left = deadline - time.monotonic()
+                assert left > 0, f'no three lines within {TIMEOUT_S} s: {lines}'
+                if select.select([process.stdout], [], [], left)[0]:
+                    line = process.stdout.readline()
+                    assert line, process.stderr.read()
+                    lines.append(line)
+            process.stdout.close()  # what ``head -3`` does after its three lines
+            code = process.wait(TIMEOUT_S)
+            err = process.stderr.read()
+        finally:
+            if process.poll() is None:
+                process.kill()
+                process.wait(10.0)
+    assert code == CLOSED_STDOUT_STATUS == 141, err
+    assert 'Traceback' not in err and 'BrokenPipeError' not in err, err
+    first = json.loads(lines[0])
+    assert first['kind'] == 'state' and first['time'] is not None

@@ -8,12 +8,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 import math
-from pathlib import Path
-import sys
 
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parent))  # strategies.py
 
 
 def _paper_half_cycle(

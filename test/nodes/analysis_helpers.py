@@ -1,9 +1,9 @@
 """Helpers of the analysis-node tests: the node in a child process, a watcher node, references.
 
-``AnalysisProcess`` runs ``analysis_node``'s ``main()`` in a child Python (stderr to a file) and
-can send it any signal. ``Watcher`` is a node in a private ``rclpy.Context`` that records what
-the plant and the analysis publish, publishes input_angle and calls the plant's and the
-analysis's parameter services. It is spun by an ``EventsExecutor`` (one FIFO queue of events, so
+The nodes run as child processes (``harness.started``, the fixture ``analysis_node``).
+``Watcher`` is a node in a private ``rclpy.Context`` that records what the plant and the
+analysis publish, publishes input_angle and calls the plant's and the analysis's parameter
+services. It is spun by an ``EventsExecutor`` (one FIFO queue of events, so
 ``barrier()`` returns only once everything that arrived before it was taken) from a background
 thread; every wait is a wait for a condition with a timeout. Each test puts its nodes and the
 watcher in a namespace of its own (``isolation_args``).
@@ -17,22 +17,16 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import AbstractContextManager, contextmanager
 import math
-import os
 from pathlib import Path
-import signal
-import subprocess
-import sys
-import threading
 import time
 from typing import Any, TYPE_CHECKING, TypeVar
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from harness import NodeProcess, NS, Observer, stamp_ns
 import pytest
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, SetParameters
-import rclpy
 from rclpy.client import Client
-from rclpy.context import Context
 from rclpy.experimental import EventsExecutor
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -45,25 +39,20 @@ from servo_backlash.core.halfcycles import half_cycles_from_events
 from servo_backlash.core.online import predict
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event
-from servo_backlash.nodes.domains import held_fds
 
 if TYPE_CHECKING:
     from conftest import StartNode
 
 __all__ = [
-    'AnalysisProcess', 'Watcher', 'isolation_args', 'node_env', 'stamp_ns', 'values',
-    'record_of', 'expected_half_cycles', 'finite_close', 'HALF_CYCLE_FIELDS', 'NODE_CODE', 'NS',
+    'Watcher', 'isolation_args', 'stamp_ns', 'values',
+    'record_of', 'expected_half_cycles', 'finite_close', 'HALF_CYCLE_FIELDS', 'NS',
     'READY_TIMEOUT_S', 'PLANT_FAST', 'StartAnalysis', 'recording_args', 'running',
 ]
 
-REPO = Path(__file__).resolve().parents[2]
-NODE_CODE = 'from servo_backlash.nodes.analysis_node import main; main()'
 # The plant owning time: /clock, 10x real time, a 100 Hz grid of samples.
 PLANT_FAST = ('-p', 'publish_clock:=true', '-p', 'time_scale:=10.0', '-p', 'publish_rate:=100.0')
-NS = 1_000_000_000
 READY_TIMEOUT_S = 40.0  # two node start-ups, DDS discovery, the latched messages
 WAIT_TIMEOUT_S = 30.0
-STOP_TIMEOUT_S = 20.0
 ANALYSIS_STATUS = 'servo_analysis: half cycles'  # after the node's namespace and a '/'
 # The half_cycle record as the analysis node's docstring lists it (name[i] -> position[i]).
 HALF_CYCLE_FIELDS = (
@@ -76,11 +65,6 @@ LATCHED = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 T = TypeVar('T')
-
-
-def stamp_ns(msg: Any) -> int:
-    """A builtin_interfaces/Time in ns."""
-    return int(msg.sec) * NS + int(msg.nanosec)
 
 
 def values(status: DiagnosticStatus) -> dict[str, str]:
@@ -112,65 +96,6 @@ def all_matched(subscriptions: Sequence[Subscription]) -> bool:
     return all(sub.get_publisher_count() > 0 for sub in subscriptions)
 
 
-def node_env(ros_env: Mapping[str, str], log_dir: Path) -> dict[str, str]:
-    """``ros_env`` plus the repo root on PYTHONPATH and ROS logs under ``log_dir``."""
-    env = dict(ros_env)
-    env['PYTHONPATH'] = os.pathsep.join(
-        [str(REPO), *filter(None, [env.get('PYTHONPATH', '')])])
-    env['ROS_LOG_DIR'] = str(log_dir / 'ros_log')
-    env['PYTHONUNBUFFERED'] = '1'
-    return env
-
-
-class AnalysisProcess:
-    """analysis_node in a child process; stdout+stderr go to a file (``stderr()``)."""
-
-    def __init__(self, ros_args: Sequence[str], env: Mapping[str, str], log_dir: Path) -> None:
-        log_dir.mkdir(parents=True, exist_ok=True)
-        self.stderr_path = log_dir / 'analysis_node.stderr'
-        command = [sys.executable, '-c', NODE_CODE, '--ros-args', *ros_args]
-        with self.stderr_path.open('wb') as stderr:
-            self.popen = subprocess.Popen(  # holding the test's domain lease (domains.py)
-                command, env=dict(env), cwd=REPO, stdin=subprocess.DEVNULL,
-                stdout=stderr, stderr=subprocess.STDOUT, pass_fds=held_fds())
-
-    def alive(self) -> bool:
-        return self.popen.poll() is None
-
-    def stderr(self) -> str:
-        return self.stderr_path.read_text(errors='replace')
-
-    def send(self, number: signal.Signals) -> None:
-        self.popen.send_signal(number)
-
-    def wait(self, timeout: float = STOP_TIMEOUT_S) -> int:
-        """Wait for the exit; its status (fails the test if it does not come in time)."""
-        try:
-            return int(self.popen.wait(timeout))
-        except subprocess.TimeoutExpired:
-            self.popen.kill()
-            self.popen.wait(timeout)
-            pytest.fail(f'analysis_node did not exit within {timeout:g} s:\n{self.stderr()}')
-
-    def stop(self, number: signal.Signals = signal.SIGINT) -> int:
-        """Send ``number`` (if it still runs) and wait; SIGKILL after STOP_TIMEOUT_S."""
-        if self.alive():
-            self.send(number)
-            try:
-                self.popen.wait(STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                self.popen.kill()
-                self.popen.wait(STOP_TIMEOUT_S)
-        return int(self.popen.returncode)
-
-
-class _Process:
-    """What Watcher needs of a process: a name, alive(), stderr()."""
-
-    def __init__(self, name: str, alive: Callable[[], bool], stderr: Callable[[], str]) -> None:
-        self.name, self.alive, self.stderr = name, alive, stderr
-
-
 def isolation_args(namespace: str) -> list[str]:
     """ROS arguments putting a node and its absolute /clock and /diagnostics under
     ``namespace``: test runs of other engineers on this machine may share the ROS_DOMAIN_ID
@@ -179,18 +104,14 @@ def isolation_args(namespace: str) -> list[str]:
             '-r', f'/diagnostics:={namespace}/diagnostics']
 
 
-class Watcher:
+class Watcher(Observer):
     """Records joint_states, events, plant_description, half_cycle, decrement, half_period,
     predictions and diagnostics under ``namespace`` (see isolation_args); publishes
     input_angle; calls the parameter services."""
 
     def __init__(self, namespace: str) -> None:
+        super().__init__('analysis_test_watcher', WAIT_TIMEOUT_S, EventsExecutor)
         self.namespace = namespace
-        self.context = Context()
-        rclpy.init(context=self.context)  # ROS_DOMAIN_ID from the environment (ros_env)
-        self.node = rclpy.create_node('analysis_test_watcher', context=self.context)
-        self._condition = threading.Condition()
-        self._processes: list[_Process] = []
         self.joint_states: list[JointState] = []
         self.received_ns: list[int] = []  # time.monotonic_ns of each joint_states receipt
         self.events: list[DiagnosticStatus] = []
@@ -226,11 +147,7 @@ class Watcher:
             GetParameters, name('servo_analysis/get_parameters'))
         self._analysis_set = node.create_client(
             SetParameters, name('servo_analysis/set_parameters'))
-        self._executor = EventsExecutor(context=self.context)
-        self._executor.add_node(node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
+        self._start()
 
     def name(self, relative: str) -> str:
         """``relative`` under the namespace."""
@@ -241,31 +158,7 @@ class Watcher:
         return self.node.create_subscription(
             msg_class, topic, lambda m: self._record(target, m), qos)
 
-    def _spin(self) -> None:
-        while not self._stop.is_set() and self.context.ok():
-            self._executor.spin_once(timeout_sec=0.05)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(10.0)
-        self._executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
-    def watch(self, name: str, process: Any) -> None:
-        """Fail waits at once (with its output) if ``process`` (alive(), stderr()) exits."""
-        self._processes.append(_Process(name, process.alive, process.stderr))
-
-    def forget(self, name: str) -> None:
-        """Stop watching the process ``name`` (the test ends it itself)."""
-        self._processes = [process for process in self._processes if process.name != name]
-
     # --- recording --------------------------------------------------------------------------
-    def _record(self, target: list[T], item: T) -> None:
-        with self._condition:
-            target.append(item)
-            self._condition.notify_all()
-
     def _scalar(self, target: list[float]) -> Callable[[Float64], None]:
         return lambda msg: self._record(target, float(msg.data))
 
@@ -292,22 +185,6 @@ class Watcher:
         return [stamp_ns(msg.header.stamp) for msg in list(self.joint_states)]
 
     # --- waiting ----------------------------------------------------------------------------
-    def wait_for(self, predicate: Callable[[], bool], what: str,
-                 timeout: float = WAIT_TIMEOUT_S) -> None:
-        """Wait until ``predicate()`` holds (checked under the recording lock); fail the test
-        after ``timeout`` [s], or at once if a watched process has exited."""
-        deadline = time.monotonic() + timeout
-        with self._condition:
-            while not predicate():
-                for process in self._processes:
-                    if not process.alive():
-                        pytest.fail(f'{process.name} exited while waiting for {what}:\n'
-                                    f'{process.stderr()}')
-                left = deadline - time.monotonic()
-                if left <= 0.0:
-                    pytest.fail(f'timed out after {timeout:g} s waiting for {what}')
-                self._condition.wait(min(left, 0.1))
-
     def wait_ready(self, source: str) -> None:
         """Wait until the plant and the analysis subscribe to input_angle, the plant's
         description and the analysis's predictions have arrived and the analysis reports
@@ -369,7 +246,7 @@ def finite_close(a: float, b: float, tolerance: float) -> bool:
 
 
 
-StartAnalysis = Callable[..., AbstractContextManager[AnalysisProcess]]
+StartAnalysis = Callable[..., AbstractContextManager[NodeProcess]]
 
 
 def recording_args(directory: Path, *extra: str) -> list[str]:
@@ -380,7 +257,7 @@ def recording_args(directory: Path, *extra: str) -> list[str]:
 @contextmanager
 def running(plant_node: StartNode, analysis_node: StartAnalysis, watcher: Watcher,
             plant_args: Sequence[str], analysis_args: Sequence[str], source: str,
-            clean: bool = True) -> Iterator[tuple[Any, AnalysisProcess]]:
+            clean: bool = True) -> Iterator[tuple[NodeProcess, NodeProcess]]:
     """Plant and analysis started together in the watcher's namespace, ready (see
     Watcher.wait_ready)."""
     isolation = isolation_args(watcher.namespace)

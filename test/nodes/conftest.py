@@ -1,8 +1,8 @@
 """Fixtures of the node tests: the plant node as a child process, and a listener in this process.
 
-``plant_node(*ros_args)`` (fixture ``plant_node``) starts ``plant_node``'s ``main()`` in a child
-Python with the test's ROS_DOMAIN_ID (``ros_env``), stops it with SIGINT when the ``with`` block
-ends and checks that it exited 0 without a traceback.
+``plant_node(*ros_args)`` (fixture ``plant_node``; ``analysis_node`` likewise) starts the node
+in a child process (``harness.started``) with the test's ROS_DOMAIN_ID (``ros_env``), stops it
+with SIGINT when the ``with`` block ends and checks that it exited 0 without a traceback.
 
 ``make_listener(namespace)`` (fixture) returns a ``Listener``: a node in a private
 ``rclpy.Context`` spun by a background thread, which records joint_states, events,
@@ -18,51 +18,34 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass
-import itertools
 import os
 from pathlib import Path
-import signal
 import subprocess
 import sys
-import threading
 import time
 from typing import Any, TypeVar
 
+from analysis_helpers import all_matched, StartAnalysis, Watcher
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from harness import fresh_namespace, node_env, NodeProcess, NS, Observer, REPO, stamp_ns, started
 import pytest
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
-import rclpy
 from rclpy.client import Client
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from ros_calls import call_service, parameter_msgs
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-sys.path.insert(0, str(Path(__file__).parent))
+from servo_backlash.cli.domains import held_fds
 
-from analysis_helpers import (  # noqa: E402
-    all_matched,
-    AnalysisProcess,
-    node_env,
-    StartAnalysis,
-    Watcher,
-)
-from ros_calls import call_service, parameter_msgs  # noqa: E402
-
-from servo_backlash.nodes.domains import held_fds  # noqa: E402
-
-REPO = Path(__file__).resolve().parents[2]
 NODE_CODE = 'from servo_backlash.nodes.plant_node import main; main()'
 NODE_NAME = 'servo_plant'
 READY_TIMEOUT_S = 30.0  # start-up, DDS discovery and the latched description
 WAIT_TIMEOUT_S = 20.0  # any other condition
-STOP_TIMEOUT_S = 15.0
-_NS = 1_000_000_000
 PLANT_DIAGNOSTIC = 'servo_plant: simulation'  # after the node's namespace and a '/'
 
 RELIABLE = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
@@ -71,10 +54,6 @@ LATCHED = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 T = TypeVar('T')
-
-
-def stamp_ns(sec: int, nanosec: int) -> int:
-    return int(sec) * _NS + int(nanosec)
 
 
 @dataclass(frozen=True)
@@ -123,47 +102,6 @@ class Description:
         return float(self.values[key])
 
 
-class NodeProcess:
-    """The plant node in a child process; stderr goes to a file (read with ``stderr()``)."""
-
-    def __init__(self, args: Sequence[str], env: dict[str, str], log_dir: Path) -> None:
-        log_dir.mkdir(parents=True, exist_ok=True)
-        self.stderr_path = log_dir / 'plant_node.stderr'
-        self.command = [sys.executable, '-c', NODE_CODE, *args]
-        with self.stderr_path.open('wb') as stderr:
-            self.popen = subprocess.Popen(  # holding the test's domain lease (domains.py)
-                self.command, env=env, cwd=REPO, stdin=subprocess.DEVNULL,
-                stdout=subprocess.DEVNULL, stderr=stderr, pass_fds=held_fds())
-        self.returncode: int | None = None
-
-    @property
-    def pid(self) -> int:
-        return self.popen.pid
-
-    def alive(self) -> bool:
-        return self.popen.poll() is None
-
-    def stderr(self) -> str:
-        return self.stderr_path.read_text(errors='replace')
-
-    def wait(self, timeout: float = STOP_TIMEOUT_S) -> int:
-        """Wait for the process to exit by itself; its exit status."""
-        self.returncode = self.popen.wait(timeout)
-        return self.returncode
-
-    def stop(self) -> int:
-        """SIGINT, then wait; SIGKILL (and return -9) if it does not exit in time."""
-        if self.popen.poll() is None:
-            self.popen.send_signal(signal.SIGINT)
-            try:
-                self.popen.wait(STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                self.popen.kill()
-                self.popen.wait(STOP_TIMEOUT_S)
-        self.returncode = self.popen.returncode
-        return self.returncode
-
-
 StartNode = Callable[..., AbstractContextManager[NodeProcess]]
 
 
@@ -178,16 +116,8 @@ def plant_node(ros_env: dict[str, str], tmp_path: Path) -> StartNode:
     def start(*ros_args: str) -> Iterator[NodeProcess]:
         nonlocal count
         count += 1
-        log_dir = tmp_path / f'node{count}'
-        args = ['--ros-args', *ros_args] if ros_args else []
-        process = NodeProcess(args, node_env(ros_env, log_dir), log_dir)
-        try:
+        with started('plant', ros_args, ros_env, tmp_path / f'node{count}') as process:
             yield process
-        finally:
-            process.stop()
-        assert process.returncode == 0, (
-            f'plant_node exited {process.returncode}:\n{process.stderr()}')
-        assert 'Traceback' not in process.stderr(), process.stderr()
 
     return start
 
@@ -196,7 +126,7 @@ def _values(status: DiagnosticStatus) -> dict[str, str]:
     return {item.key: item.value for item in status.values}
 
 
-class Listener:
+class Listener(Observer):
     """Records what the plant publishes; publishes input_angle; calls its services.
 
     Args:
@@ -210,12 +140,11 @@ class Listener:
 
     def __init__(self, namespace: str = '', process: NodeProcess | None = None,
                  record_clock: bool = False, record_events: bool = True) -> None:
+        super().__init__('plant_test_listener', WAIT_TIMEOUT_S)
         self.namespace = namespace
         self.process = process
-        self.context = Context()
-        rclpy.init(context=self.context)  # ROS_DOMAIN_ID from the environment (ros_env)
-        self.node = rclpy.create_node('plant_test_listener', context=self.context)
-        self._condition = threading.Condition()
+        if process is not None:
+            self.watch('plant_node', process)
         self.samples: list[Sample] = []
         self.events: list[EventRecord] = []
         self.descriptions: list[Description] = []
@@ -246,36 +175,14 @@ class Listener:
         self._set_atomically = node.create_client(
             SetParametersAtomically, f'{plant}/set_parameters_atomically')
         self._get = node.create_client(GetParameters, f'{plant}/get_parameters')
-        self._executor = SingleThreadedExecutor(context=self.context)
-        self._executor.add_node(node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
+        self._start()
 
     def name(self, relative: str) -> str:
         return f'{self.namespace}/{relative}'
 
-    def _spin(self) -> None:
-        try:
-            self._executor.spin()
-        except Exception:  # the context was shut down under the wait
-            if self.context.ok():
-                raise
-
-    def close(self) -> None:
-        self._executor.shutdown(timeout_sec=5.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-        self._thread.join(10.0)
-
-    # --- recording --------------------------------------------------------------------------
-    def _record(self, target: list[T], item: T) -> None:
-        with self._condition:
-            target.append(item)
-            self._condition.notify_all()
-
     def _on_joint(self, msg: JointState) -> None:
         self._record(self.samples, Sample(
-            stamp_ns(msg.header.stamp.sec, msg.header.stamp.nanosec), time.monotonic_ns(),
+            stamp_ns(msg.header.stamp), time.monotonic_ns(),
             tuple(msg.name), tuple(msg.position), tuple(msg.velocity), tuple(msg.effort)))
 
     def _on_event(self, msg: DiagnosticStatus) -> None:
@@ -294,31 +201,9 @@ class Listener:
 
     def _on_clock(self, msg: Clock) -> None:
         self._record(self.clock, (
-            stamp_ns(msg.clock.sec, msg.clock.nanosec), time.monotonic_ns()))
+            stamp_ns(msg.clock), time.monotonic_ns()))
 
     # --- waiting ----------------------------------------------------------------------------
-    def wait_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
-        """Wait until ``predicate()`` (evaluated under the recording lock) holds: True, or
-        False after ``timeout`` [s]; fails at once if the plant process has exited."""
-        deadline = time.monotonic() + timeout
-        with self._condition:
-            while not predicate():
-                if self.process is not None and not self.process.alive():
-                    pytest.fail(f'plant_node exited ({self.process.popen.returncode}):\n'
-                                f'{self.process.stderr()}')
-                left = deadline - time.monotonic()
-                if left <= 0.0:
-                    return False
-                self._condition.wait(min(left, 0.1))
-        return True
-
-    def wait_for(
-            self, predicate: Callable[[], bool], what: str,
-            timeout: float = WAIT_TIMEOUT_S) -> None:
-        """Wait until ``predicate()`` holds; fail the test after ``timeout`` [s]."""
-        if not self.wait_until(predicate, timeout):
-            pytest.fail(f'timed out after {timeout:g} s waiting for {what}')
-
     def matched(self, samples: bool = True) -> bool:
         """input_angle has matched the plant, and our joint_states (if ``samples``) and events
         (if recorded) readers have matched its writers (volatile: what is published before a
@@ -368,7 +253,7 @@ class Listener:
 
     def publish_clock(self, ns: int) -> None:
         msg = Clock()
-        msg.clock.sec, msg.clock.nanosec = divmod(ns, _NS)
+        msg.clock.sec, msg.clock.nanosec = divmod(ns, NS)
         self.clock_pub.publish(msg)
 
     def call(self, client: Client, request: Any, timeout: float = WAIT_TIMEOUT_S) -> Any:
@@ -441,29 +326,20 @@ def analysis_node(ros_env: dict[str, str], tmp_path: Path) -> StartAnalysis:
     count = 0
 
     @contextmanager
-    def start(*ros_args: str, clean: bool = True) -> Iterator[AnalysisProcess]:
+    def start(*ros_args: str, clean: bool = True) -> Iterator[NodeProcess]:
         nonlocal count
         count += 1
-        log_dir = tmp_path / f'analysis{count}'
-        process = AnalysisProcess(ros_args, node_env(ros_env, log_dir), log_dir)
-        try:
+        with started('analysis', ros_args, ros_env, tmp_path / f'analysis{count}',
+                     clean) as process:
             yield process
-        finally:
-            process.stop()
-        if clean:
-            assert process.popen.returncode == 0, process.stderr()
-            assert 'Traceback' not in process.stderr(), process.stderr()
 
     return start
-
-
-_namespaces = itertools.count(1)
 
 
 @pytest.fixture
 def namespace() -> str:
     """A namespace no other test (of this run or of a concurrent one) uses."""
-    return f'/analysis_test_{os.getpid()}_{next(_namespaces)}'
+    return fresh_namespace()
 
 
 @pytest.fixture

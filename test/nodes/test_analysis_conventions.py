@@ -74,7 +74,7 @@ def recorded(path: Path) -> dict[str, int]:
 def exits_with_one_line(process: object, word: str) -> str:
     """The single 'analysis_node: error:' line of a process that exited 2 by itself."""
     code = process.wait()  # type: ignore[attr-defined]
-    output = process.stderr()  # type: ignore[attr-defined]
+    output = process.output()  # type: ignore[attr-defined]
     errors = [line for line in output.splitlines() if line.startswith('analysis_node: error:')]
     assert code == 2, output
     assert len(errors) == 1 and word in errors[0], output
@@ -220,8 +220,8 @@ def test_the_missing_joint_warning_names_only_the_missing_joint(
     args = ['-p', 'record:=false', '-p', 'source:=samples', '-p', 'load_joint:=j1',
             '-p', 'use_sim_time:=true']
     with running(plant_node, analysis_node, watcher, [], args, 'samples') as (_, analysis):
-        watcher.wait_for(lambda: 'lacks the joint' in analysis.stderr(), 'the warning')
-        line = next(x for x in analysis.stderr().splitlines() if 'lacks the joint' in x)
+        watcher.wait_for(lambda: 'lacks the joint' in analysis.output(), 'the warning')
+        line = next(x for x in analysis.output().splitlines() if 'lacks the joint' in x)
     missing = line.split('(it has')[0]
     assert "lacks the joint 'j1'" in missing and "'motor'" not in missing, line
 
@@ -330,7 +330,7 @@ def test_a_half_cycle_settled_only_at_the_end_is_published_and_recorded(
         received_and_taken(samples, watcher)
         assert len(watcher.half_cycles) == 0  # nothing settled online
         watcher.forget('analysis_node')
-        assert analysis.stop(stop) == 0, analysis.stderr()
+        assert analysis.stop(stop) == 0, analysis.output()
     with AnyReader([directory / 'run.mcap']) as reader:
         connections = [c for c in reader.connections if c.topic == watcher.name('half_cycle')]
         messages: list[Any] = [reader.deserialize(data, c.msgtype)
@@ -365,8 +365,8 @@ def test_the_analysis_says_it_is_ready_and_that_it_waits_for_clock(
     with analysis_node(*isolation_args(namespace), '-p', 'record:=false',
                        '-p', 'use_sim_time:=true') as process:
         watcher.watch('analysis_node', process)
-        watcher.wait_for(lambda: 'waits for /clock' in process.stderr(), 'the clock line')
-        output = process.stderr()
+        watcher.wait_for(lambda: 'waits for /clock' in process.output(), 'the clock line')
+        output = process.output()
     ready = [line for line in output.splitlines() if 'ready: ' in line]
     assert len(ready) == 1, output
     assert f'ready: {namespace}/servo_analysis on ROS_DOMAIN_ID {ros_domain_id}' in ready[0]

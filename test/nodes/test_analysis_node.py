@@ -11,25 +11,17 @@ test's nodes live in a namespace of their own as well (analysis_helpers.isolatio
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import AbstractContextManager
+from dataclasses import dataclass
 import math
+import os
 from pathlib import Path
 import signal
 import statistics
-import sys
 from typing import Any, TYPE_CHECKING
 
-from mcap.reader import make_reader
-import numpy as np
-import pytest
-from rosbags.highlevel import AnyReader
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
-
-sys.path.insert(0, str(Path(__file__).parent))
-sys.path.insert(0, str(Path(__file__).parents[1] / 'recording'))
-
-from analysis_helpers import (  # noqa: E402
+from analysis_helpers import (
     expected_half_cycles,
     finite_close,
     HALF_CYCLE_FIELDS,
@@ -44,14 +36,21 @@ from analysis_helpers import (  # noqa: E402
     values,
     Watcher,
 )
-from recording_samples import mcap_ros2_messages, stream_messages  # noqa: E402
+from harness import fresh_namespace, NodeProcess, started
+from mcap.reader import make_reader
+import numpy as np
+import pytest
+from recording_samples import mcap_ros2_messages, stream_messages
+from rosbags.highlevel import AnyReader
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
 
-from servo_backlash import __version__  # noqa: E402
-from servo_backlash.core.online import HalfCycleAnalyzer  # noqa: E402
-from servo_backlash.core.params import PlantParams  # noqa: E402
-from servo_backlash.core.plant import Event, EventKind, Plant  # noqa: E402
-from servo_backlash.core.simulate import simulate  # noqa: E402
-from servo_backlash.recording import read_series, recover_file  # noqa: E402
+from servo_backlash import __version__
+from servo_backlash.core.online import HalfCycleAnalyzer
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.plant import Event, EventKind, Plant
+from servo_backlash.core.simulate import simulate
+from servo_backlash.recording import read_series, recover_file
 
 if TYPE_CHECKING:
     from conftest import StartNode
@@ -256,32 +255,78 @@ def common_tail(ours: Sequence[int], recorded: Sequence[int]) -> tuple[list[int]
     return [x for x in ours if x >= start], [x for x in recorded if x >= start]
 
 
-def test_the_recording_holds_every_message_and_reads_back(
-        plant_node: StartNode, analysis_node: StartAnalysis, watcher: Watcher,
-        tmp_path: Path) -> None:
-    directory = tmp_path / 'rec'
+@dataclass(frozen=True)
+class RecordedRun:
+    """One recorded run (a step of θi, both nodes stopped cleanly) that the recording tests
+    read: the file, what the watcher got, the analysis's output and rosbags' view.
+    ``diagnostics`` is the watcher's /diagnostics when the file was read (the analysis may
+    publish one more while it shuts down, after its recorder has closed)."""
+
+    path: Path
+    watcher: Watcher
+    events: Sequence[Event]
+    analysis_output: str
+    types: dict[str, str]
+    decoded: Decoded
+    log_times: dict[str, list[int]]
+    diagnostics: tuple[Any, ...]
+
+    @property
+    def recorded_stamps(self) -> list[int]:
+        """The recorded joint_states stamps [ns]."""
+        return [stamp_ns(m.header.stamp) for m in self.decoded['joint_states']]
+
+
+@pytest.fixture(scope='module')
+def recorded_run(module_ros_domain_id: int,
+                 tmp_path_factory: pytest.TempPathFactory) -> Iterator[RecordedRun]:
+    """The run the recording tests share (one pair of node start-ups for all of them)."""
+    del module_ros_domain_id  # requested for its environment (the private ROS_DOMAIN_ID)
+    root = tmp_path_factory.mktemp('recorded_run')
+    directory = root / 'rec'
     path = directory / 'run.mcap'
-    with running(plant_node, analysis_node, watcher, [], recording_args(directory),
-                 'events') as (plant, analysis):
-        change_time = step(watcher)
-        events = core_step(DEFAULTS, change_time)
-        expected = expected_half_cycles(events, 1.0, lambda t: DEFAULTS)
-        wait_for_events(watcher, events)
-        watcher.wait_for(lambda: len(watcher.half_periods) >= len(expected),
-                         f'{len(expected)} half cycles')
-        watcher.wait_for(lambda: {a.status[0].hardware_id for a in watcher.diagnostics} >= {
-            'servo_plant', 'servo_analysis'}, 'diagnostics of both nodes')
-        # Exact counts: the plant stops first, so nothing more is published to either node;
-        # the barriers return once each node has taken all that reached it.
-        watcher.forget('plant_node')
-        assert plant.stop() == 0
-        watcher.analysis_barrier()
-        watcher.barrier()
-        assert analysis.stop() == 0
-    assert f'analysis_node: recorded {path}' in analysis.stderr()
-    types, decoded, log_times = read_with_rosbags(path, watcher.namespace)
-    assert types == RECORDED_TYPES
-    # What the test and the analysis published, each once: all of it.
+    env = dict(os.environ)
+
+    def plant_node(*args: str) -> AbstractContextManager[NodeProcess]:
+        return started('plant', args, env, root / 'plant')
+
+    def analysis_node(*args: str, clean: bool = True) -> AbstractContextManager[NodeProcess]:
+        return started('analysis', args, env, root / 'analysis', clean)
+
+    watcher = Watcher(fresh_namespace())
+    try:
+        with running(plant_node, analysis_node, watcher, [], recording_args(directory),
+                     'events') as (plant, analysis):
+            change_time = step(watcher)
+            events = core_step(DEFAULTS, change_time)
+            expected = expected_half_cycles(events, 1.0, lambda t: DEFAULTS)
+            wait_for_events(watcher, events)
+            watcher.wait_for(lambda: len(watcher.half_periods) >= len(expected),
+                             f'{len(expected)} half cycles')
+            watcher.wait_for(lambda: {a.status[0].hardware_id for a in watcher.diagnostics} >= {
+                'servo_plant', 'servo_analysis'}, 'diagnostics of both nodes')
+            # Exact counts: the plant stops first, so nothing more is published to either
+            # node; the barriers return once each node has taken all that reached it.
+            watcher.forget('plant_node')
+            assert plant.stop() == 0
+            watcher.analysis_barrier()
+            watcher.barrier()
+            assert analysis.stop() == 0
+        types, decoded, log_times = read_with_rosbags(path, watcher.namespace)
+        yield RecordedRun(path, watcher, events, analysis.output(), types, decoded, log_times,
+                          tuple(watcher.diagnostics))
+    finally:
+        watcher.close()
+
+
+def test_the_recording_holds_the_record_topics(recorded_run: RecordedRun) -> None:
+    assert f'analysis_node: recorded {recorded_run.path}' in recorded_run.analysis_output
+    assert recorded_run.types == RECORDED_TYPES
+
+
+def test_what_the_test_and_the_analysis_published_is_recorded_once(
+        recorded_run: RecordedRun) -> None:
+    decoded, watcher = recorded_run.decoded, recorded_run.watcher
     assert [m.data for m in decoded['input_angle']] == [STEP]
     assert [list(m.position) for m in decoded['half_cycle']] == [
         list(m.position) for m in watcher.half_cycles]
@@ -290,16 +335,24 @@ def test_the_recording_holds_every_message_and_reads_back(
     assert [pairs(m) for m in decoded['predictions']] == [
         pairs(m) for m in watcher.predictions]
     assert len(watcher.predictions) == 1
-    # The plant's latched description and its events: all of them.
+
+
+def test_the_plant_description_and_events_are_all_recorded(recorded_run: RecordedRun) -> None:
+    decoded, watcher = recorded_run.decoded, recorded_run.watcher
     assert [pairs(m) for m in decoded['plant_description']] == [
         pairs(m) for m in watcher.descriptions]
     assert len(watcher.descriptions) == 1
     assert [(m.name, pairs(m)) for m in decoded['events']] == [
         (m.name, pairs(m)) for m in watcher.events]
-    # joint_states (1000 messages/s): no gap on the 10 ms grid from the first recorded sample
-    # (the node subscribed some time after the plant started) to the plant's last one, and the
-    # same samples as the watcher got.
-    recorded = [stamp_ns(m.header.stamp) for m in decoded['joint_states']]
+
+
+def test_joint_states_are_recorded_without_a_gap_as_the_watcher_got_them(
+        recorded_run: RecordedRun) -> None:
+    """joint_states (1000 messages/s): no gap on the 10 ms grid from the first recorded sample
+    (the node subscribed some time after the plant started) to the plant's last one, and the
+    same samples as the watcher got."""
+    decoded, watcher = recorded_run.decoded, recorded_run.watcher
+    recorded = recorded_run.recorded_stamps
     assert recorded == list(range(recorded[0], recorded[-1] + 1, PERIOD_NS))
     # The watcher's barrier covers what had reached it; the plant's last samples may still be
     # on their way to it (the analysis had them: they are in the file).
@@ -308,39 +361,53 @@ def test_the_recording_holds_every_message_and_reads_back(
     ours = watcher.stamps()
     assert ours == list(range(ours[0], ours[-1] + 1, PERIOD_NS))
     assert ours[-1] == recorded[-1]
-    assert recorded[-1] > round(events[-1].time * NS)  # the run went on past the stop
+    assert recorded[-1] > round(recorded_run.events[-1].time * NS)  # the run went on past the stop
     mine, theirs = common_tail(ours, recorded)
     assert mine == theirs
     by_stamp = {stamp_ns(m.header.stamp): m for m in watcher.joint_states}
     for msg in decoded['joint_states'][-len(theirs):]:
         assert list(msg.position) == list(by_stamp[stamp_ns(msg.header.stamp)].position)
-    # /diagnostics of both nodes: none lost after both subscribers were there.
-    for hardware_id in ('servo_plant', 'servo_analysis'):
-        stamps_recorded = [stamp_ns(a.header.stamp) for a in decoded['diagnostics']
-                           if a.status[0].hardware_id == hardware_id]
-        stamps_ours = [stamp_ns(a.header.stamp) for a in watcher.diagnostics
+
+
+@pytest.mark.parametrize('hardware_id', ['servo_plant', 'servo_analysis'])
+def test_diagnostics_are_not_lost_once_both_subscribers_are_there(
+        recorded_run: RecordedRun, hardware_id: str) -> None:
+    stamps_recorded = [stamp_ns(a.header.stamp) for a in recorded_run.decoded['diagnostics']
                        if a.status[0].hardware_id == hardware_id]
-        assert stamps_recorded and stamps_ours, hardware_id
-        mine, theirs = common_tail(stamps_ours, stamps_recorded)
-        assert mine == theirs, hardware_id
-    # Log times: the analysis's clock, sim time (0 before its first /clock message), so a
-    # replay sees the samples in order.
-    for topic, times in log_times.items():
+    stamps_ours = [stamp_ns(a.header.stamp) for a in recorded_run.diagnostics
+                   if a.status[0].hardware_id == hardware_id]
+    assert stamps_recorded and stamps_ours, hardware_id
+    mine, theirs = common_tail(stamps_ours, stamps_recorded)
+    assert mine == theirs, hardware_id
+
+
+def test_log_times_are_the_analysis_sim_time_in_order(recorded_run: RecordedRun) -> None:
+    """The analysis's clock, sim time (0 before its first /clock message), so a replay sees
+    the samples in order."""
+    recorded = recorded_run.recorded_stamps
+    for topic, times in recorded_run.log_times.items():
         assert all(0 <= t < recorded[-1] + NS for t in times), (topic, min(times), max(times))
     assert recorded == sorted(recorded)  # rosbags yields log-time order
-    # The model and the summary.
-    metadata = metadata_of(path)
+
+
+def test_the_metadata_holds_the_model_and_the_summary_counts_every_message(
+        recorded_run: RecordedRun) -> None:
+    metadata = metadata_of(recorded_run.path)
     assert metadata['servo_backlash'] == [{
         **{name: repr(getattr(DEFAULTS, name)) for name in PHYSICS},
         'software_version': __version__, 'model_source': 'plant_description',
         'parameter_set': '0', 'time_origin_ns': '0'}]
-    counts = {topic: len(messages) for topic, messages in decoded.items()}
-    with path.open('rb') as stream:
+    counts = {topic: len(messages) for topic, messages in recorded_run.decoded.items()}
+    with recorded_run.path.open('rb') as stream:
         summary = make_reader(stream).get_summary()
     assert summary is not None and summary.statistics is not None
     assert summary.statistics.message_count == sum(counts.values())
-    # The same file through mcap_ros2's decoder.
-    messages, counted = mcap_ros2_messages(path)
+
+
+def test_mcap_ros2_reads_the_same_file(recorded_run: RecordedRun) -> None:
+    watcher = recorded_run.watcher
+    counts = {topic: len(messages) for topic, messages in recorded_run.decoded.items()}
+    messages, counted = mcap_ros2_messages(recorded_run.path)
     assert counted == {watcher.name(topic): count for topic, count in counts.items()}
     assert [list(m.ros_msg.position) for m in messages
             if m.channel.topic == watcher.name('half_cycle')] == [
@@ -362,7 +429,7 @@ def test_sigterm_mid_run_leaves_a_finished_file(
         analysis.send(signal.SIGTERM)
         assert analysis.wait() == 0
         assert watcher.joint_states  # the plant goes on publishing: this was mid-run
-    assert f'analysis_node: recorded {path}' in analysis.stderr()
+    assert f'analysis_node: recorded {path}' in analysis.output()
     types, decoded, _ = read_with_rosbags(path, watcher.namespace)  # rosbags needs the summary
     assert types == RECORDED_TYPES
     assert all(decoded.values())
@@ -424,11 +491,11 @@ def test_an_existing_file_is_never_overwritten(
     with analysis_node(*recording_args(directory), clean=False) as process:
         status = process.wait()
     assert status != 0
-    errors = [line for line in process.stderr().splitlines()
+    errors = [line for line in process.output().splitlines()
               if line.startswith('analysis_node: error:')]
-    assert len(errors) == 1, process.stderr()
+    assert len(errors) == 1, process.output()
     assert str(path) in errors[0] and 'never overwritten' in errors[0]
-    assert 'Traceback' not in process.stderr()
+    assert 'Traceback' not in process.output()
     assert path.read_bytes() == original
     assert list(directory.iterdir()) == [path]
 
@@ -441,7 +508,7 @@ def test_bad_start_up_value_exits_with_one_line(
     with analysis_node(*recording_args(directory, '-p', argument), clean=False) as process:
         status = process.wait()
     assert status != 0
-    output = process.stderr()
+    output = process.output()
     errors = [line for line in output.splitlines() if line.startswith('analysis_node: error:')]
     assert len(errors) == 1 and name in errors[0], output
     assert 'Traceback' not in output

@@ -15,8 +15,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 import pytest
 from sensor_msgs.msg import JointState
 
+from servo_backlash.cli.processes import NodeProcess, ros_environment
 from servo_backlash.nodes.commander import Commander
-from servo_backlash.nodes.launch import NodeProcess, ros_environment
 from servo_backlash.recording.reader import read_series
 
 pytestmark = pytest.mark.ros  # starts ROS participants (make test-fast leaves it out)

@@ -1,4 +1,4 @@
-"""Machine-wide ROS_DOMAIN_ID leases (servo_backlash.nodes.domains), in a private lock folder."""
+"""Machine-wide ROS_DOMAIN_ID leases (servo_backlash.cli.domains), in a private lock folder."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from typing import Any
 
 import pytest
 
-from servo_backlash.nodes import domains
-from servo_backlash.nodes.domains import (
+from servo_backlash.cli import domains
+from servo_backlash.cli.domains import (
     cycle_from,
     DOMAIN_COUNT,
     DOMAIN_ID_MAX,
@@ -28,7 +28,7 @@ from servo_backlash.nodes.domains import (
 HOLDER = """
 import sys
 from pathlib import Path
-from servo_backlash.nodes.domains import cycle_from, lease_domain_id
+from servo_backlash.cli.domains import cycle_from, lease_domain_id
 leases = [lease_domain_id(cycle_from(int(sys.argv[2])), Path(sys.argv[1]))
           for _ in range(int(sys.argv[3]))]
 print(' '.join(str(lease.domain_id) for lease in leases), flush=True)
@@ -149,7 +149,7 @@ def test_a_lock_that_cannot_be_taken_is_a_clear_error(
 
 
 def test_children_given_the_descriptors_keep_the_lease(tmp_path: Path) -> None:
-    """A child started with pass_fds=held_fds() (as launch.NodeProcess starts the nodes)
+    """A child started with pass_fds=held_fds() (as processes.NodeProcess starts the nodes)
     holds the id after the parent let go, e.g. when the parent was killed."""
     lease = lease_domain_id([9], tmp_path)
     fd = lease.fileno()

@@ -51,11 +51,11 @@ def own_clock(namespace: str) -> list[str]:
 
 
 def wait_for_log(listener: Listener, process: NodeProcess, text: str) -> None:
-    listener.wait_for(lambda: text in process.stderr(), f'{text!r} in the log', LOG_TIMEOUT_S)
+    listener.wait_for(lambda: text in process.output(), f'{text!r} in the log', LOG_TIMEOUT_S)
 
 
 def log_lines(process: NodeProcess, text: str) -> list[str]:
-    return [line for line in process.stderr().splitlines() if text in line]
+    return [line for line in process.output().splitlines() if text in line]
 
 
 # --- the encoder ------------------------------------------------------------------------------
@@ -241,7 +241,7 @@ def test_two_plants_are_told_apart_by_their_diagnostics_and_ready_lines(
     assert seconds and all(d['inputs_accepted'] == '0' for d in seconds)
     for namespace, process in ((first, one), (second, two)):
         ready = log_lines(process, 'ready: ')
-        assert len(ready) == 1, process.stderr()
+        assert len(ready) == 1, process.output()
         assert f'ready: {namespace}/servo_plant on ROS_DOMAIN_ID {ros_domain_id}' in ready[0]
         assert f'{namespace}/joint_states' in ready[0] and f'{namespace}/events' in ready[0]
 
@@ -259,7 +259,7 @@ def test_sim_time_without_clock_says_the_plant_waits(
             msg = Clock()
             msg.clock.sec = 5
             clock.publish(msg)
-            return 'ready: ' in process.stderr()
+            return 'ready: ' in process.output()
         listener.wait_for(clocked, 'the ready line after /clock', LOG_TIMEOUT_S)
         wait_for_log(listener, process, 'received /clock')
     assert len(log_lines(process, 'waits for /clock')) == 1

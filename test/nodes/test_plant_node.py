@@ -359,7 +359,7 @@ def test_reset_after_the_gap_narrowed_fits_the_load_into_it(
         response = listener.reset()
         assert response.success, response.message
         reset = listener.wait_for_event('reset')
-        assert process.popen.poll() is None
+        assert process.running()
     assert reset.number('motor_angle') == 0.5 and reset.number('load_angle') == 0.0
 
 
@@ -531,8 +531,8 @@ def test_sigterm_stops_the_node_cleanly(
         plant_node: StartNode, make_listener: MakeListener) -> None:
     with plant_node() as process:
         running_listener(make_listener, process)
-        process.popen.send_signal(signal.SIGTERM)
-        assert process.wait() == 0, process.stderr()
+        process.send(signal.SIGTERM)
+        assert process.wait() == 0, process.output()
     # (leaving the block asserts exit status 0 and no traceback on stderr)
 
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import time
 from typing import Any
 
@@ -20,9 +19,6 @@ from std_msgs.msg import Float64
 
 pytestmark = pytest.mark.ros  # starts ROS participants (make test-fast leaves it out)
 
-HERE = os.path.dirname(os.path.abspath(__file__))
-if HERE not in sys.path:
-    sys.path.insert(0, HERE)
 
 BURST_SECONDS = float(os.environ.get('BURST_SECONDS', '2'))  # the soak case: 10 s
 RATE = 500.0

@@ -1,18 +1,12 @@
-"""Fixtures of the recording tests; puts this folder on sys.path for recording_samples."""
+"""Fixtures of the recording tests (recording_samples is on the path: pyproject's pythonpath)."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
-import sys
 
 import pytest
-from rosbags.typesys import get_typestore, Stores
-from rosbags.typesys.store import Typestore
-
-sys.path.insert(0, str(Path(__file__).parent))
-
-from recording_samples import (  # noqa: E402
+from recording_samples import (
     float64_cdr,
     INPUT_EVERY,
     input_value,
@@ -20,8 +14,10 @@ from recording_samples import (  # noqa: E402
     log_time_ns,
     Standard,
 )
+from rosbags.typesys import get_typestore, Stores
+from rosbags.typesys.store import Typestore
 
-from servo_backlash.recording.writer import McapRecorder  # noqa: E402
+from servo_backlash.recording.writer import McapRecorder
 
 
 @pytest.fixture(scope='session')

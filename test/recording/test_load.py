@@ -8,15 +8,11 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-import sys
 from typing import Any
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'cli'))
-
-from replay_samples import (  # noqa: E402
+from replay_samples import (
     jittered_times,
     model_metadata,
     STEP,
@@ -24,12 +20,12 @@ from replay_samples import (  # noqa: E402
     write_recording,
 )
 
-from servo_backlash.core.params import PlantParams  # noqa: E402
-from servo_backlash.core.plant import EventKind  # noqa: E402
-from servo_backlash.core.simulate import simulate, simulate_at, SimulationResult  # noqa: E402
-from servo_backlash.recording import reader  # noqa: E402
-from servo_backlash.recording.errors import RecordingError  # noqa: E402
-from servo_backlash.recording.load import load_recording, RecordingOptions  # noqa: E402
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.plant import EventKind
+from servo_backlash.core.simulate import simulate, simulate_at, SimulationResult
+from servo_backlash.recording import reader
+from servo_backlash.recording.errors import RecordingError
+from servo_backlash.recording.load import load_recording, RecordingOptions
 
 FRICTION = PlantParams(4.0, 1.0, 2.5, 1.0)
 LEAD_S = 0.5

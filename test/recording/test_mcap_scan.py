@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from pathlib import Path
 import struct
-import sys
 
 from mcap.data_stream import RecordBuilder
 from mcap.reader import make_reader
@@ -21,7 +20,10 @@ import numpy as np
 from numpy.typing import NDArray
 import pytest
 from recording_samples import joint_state_cdr, log_time_ns, mcap_ros2_messages, stream_messages
+from replay_samples import T0_NS, write_recording
 
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.simulate import simulate, SimulationResult
 from servo_backlash.recording.cdr import record_fields
 from servo_backlash.recording.errors import RecordingError
 from servo_backlash.recording.events import read_events
@@ -35,13 +37,6 @@ from servo_backlash.recording.mcap_scan import (
     SEQUENCE_AT,
 )
 from servo_backlash.recording.schemas import message_definition
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'cli'))
-
-from replay_samples import T0_NS, write_recording  # noqa: E402
-
-from servo_backlash.core.params import PlantParams  # noqa: E402
-from servo_backlash.core.simulate import simulate, SimulationResult  # noqa: E402
 
 Seen = list[tuple[int, int, int, int, bytes]]  # channel, sequence, log, publish, data
 

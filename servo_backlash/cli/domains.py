@@ -6,11 +6,12 @@ nodes. A lease is an exclusive ``flock`` on ``<lock_dir>/servo_backlash-ros-doma
 (``lock_dir``: $SERVO_BACKLASH_LOCK_DIR, else /tmp, the one folder every user and every
 $TMPDIR shares). An id whose lock another process holds is skipped. The kernel drops the lock
 when the last descriptor goes, even on SIGKILL, so a crashed run never leaves an id blocked.
-Child nodes inherit the descriptors (``held_fds``, passed by ``launch.NodeProcess``), so an id
+Child nodes inherit the descriptors (``held_fds``, passed by ``processes.NodeProcess``), so an id
 stays leased while a node of a killed run still lives. Only our tools take leases: another
 ROS 2 program that uses the same id is not seen.
 
-Linux and macOS only (``fcntl``), like the rest of the package's process handling.
+Linux and macOS only (``fcntl``), like the rest of the package's process handling. It lives
+in ``cli`` because its users are the demo, the benchmarks and the tests; no node imports it.
 """
 
 from __future__ import annotations
