@@ -39,7 +39,7 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from servo_backlash import __version__
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event
-from servo_backlash.recording.cdr_encode import encode_diagnostic_status
+from servo_backlash.nodes.cdr_encode import encode_diagnostic_status
 from servo_backlash.recording.events import description_from_values, event_from_values
 
 __all__ = [

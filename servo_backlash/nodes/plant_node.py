@@ -80,6 +80,7 @@ from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event, Plant, PlantState
 from servo_backlash.core.sensor import Encoder
 from servo_backlash.nodes import messages
+from servo_backlash.nodes.cdr_encode import JointStateEncoder
 from servo_backlash.nodes.clock_watch import ClockWatch, ready_line
 from servo_backlash.nodes.intake import CommandIntake
 from servo_backlash.nodes.parameters import (
@@ -92,7 +93,6 @@ from servo_backlash.nodes.parameters import (
 )
 from servo_backlash.nodes.runner import run_node, StartupError
 from servo_backlash.nodes.throttle import Throttled
-from servo_backlash.recording.cdr_encode import JointStateEncoder
 
 __all__ = ['ServoPlantNode', 'StartupError', 'main', 'run']
 

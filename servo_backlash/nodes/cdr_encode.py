@@ -1,4 +1,5 @@
-"""CDR encoding of the few messages the plant publishes at a high rate (no rclpy).
+"""CDR encoding of the few messages the plant publishes at a high rate (no rclpy import; only
+the nodes use it).
 
 rclpy builds a Python message object and converts it field by field before it serialises; for a
 ``diagnostic_msgs/DiagnosticStatus`` with eight key/values that costs ~50 us, which a burst of

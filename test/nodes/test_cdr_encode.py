@@ -9,17 +9,24 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.typesys import get_typestore, Stores
 from rosbags.typesys.store import Typestore
 from sensor_msgs.msg import JointState
 
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Plant, PlantState
 from servo_backlash.nodes import messages
-from servo_backlash.recording.cdr_encode import encode_diagnostic_status, JointStateEncoder
+from servo_backlash.nodes.cdr_encode import encode_diagnostic_status, JointStateEncoder
 
 # ROS 2 strings are NUL-terminated UTF-8: any code point but NUL and the surrogates.
 TEXT = st.text(st.characters(exclude_categories=['Cs'], exclude_characters='\x00'),
                max_size=40)
+
+
+@pytest.fixture(scope='module')
+def typestore() -> Typestore:
+    """rosbags' Jazzy message definitions: the independent CDR reader."""
+    return get_typestore(Stores.ROS2_JAZZY)
 
 
 def rclpy_status(level: int, name: str, message: str, hardware_id: str,
