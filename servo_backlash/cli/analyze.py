@@ -180,7 +180,7 @@ def command(args: argparse.Namespace) -> int:
             print_json({'error': str(error), 'half_cycles': [], 'summary': None})
         raise
     rec, path = analysis.recording, args.file
-    for warning in rec.warnings:
+    for warning in analysis.warnings:
         print(f'servo-backlash: warning: {path}: {warning}', file=sys.stderr)
     doc = analysis.document()
     if args.json:

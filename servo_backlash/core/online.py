@@ -10,7 +10,14 @@ Samples: one detector for every recording (``turning.TurningDetector``): the noi
 encoder's count are found from the data (or σ given), turning points need an excursion above
 the noise, and each extremum and stop is fitted with the model's shapes at the samples' own
 times. Exact positions that come with velocities take the velocity path of
-``extrema.SampleExtremumFinder`` instead.
+``extrema.SampleExtremumFinder`` instead. In front of both, ``sample_guard.SampleGuard``
+rejects outliers (encoder glitches: ``rejected_samples``) and finds gaps (``gaps``,
+``longest_gap``): a rest counts only from the first sample after a gap, and an extremum within
+``RESOLVED_READINGS`` median sample intervals of a gap is unresolved (the turn, or the onset of
+a stop, may lie inside the gap): the chain restarts there, so neither the half cycle it ends
+nor the one it starts is reported (``unresolved_turns``). A half cycle that spans a gap with
+both its extrema resolved is kept. A half cycle that would end before it starts (turns out of
+time order) is never reported: the chain restarts (``disordered_turns``).
 
 With ``observe='load'`` only θo is used. The load follows the motor while pushed and freezes
 the instant the motor turns (eq. 3), at θo = θm,peak ∓ α; so each rest of the load starts at a
@@ -37,13 +44,19 @@ from servo_backlash.core.halfcycles import (
 from servo_backlash.core.noise import NoiseEstimate
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event, EXTREMUM_KINDS, RESTART_KINDS
+from servo_backlash.core.sample_guard import Gap, Marker, Passed, SampleGuard
 from servo_backlash.core.transient import half_cycle
 from servo_backlash.core.turning import Found, Mark, TurningDetector
 
-__all__ = ['AnalysedHalfCycle', 'EXACT_SIGMA', 'HalfCycleAnalyzer', 'OBSERVED', 'predict']
+__all__ = ['AnalysedHalfCycle', 'EXACT_SIGMA', 'HalfCycleAnalyzer', 'OBSERVED', 'predict',
+           'RESOLVED_READINGS']
 
 OBSERVED = ('motor', 'load')
 EXACT_SIGMA = 1e-7  # rad: positions whose noise is found below this count as exact
+RESOLVED_READINGS = 2.0  # median sample intervals between an extremum and a gap, at least
+_GAPS_KEPT = 1024
+
+Reading = tuple[float, float, float | None]  # θm [rad], θo [rad], θm' [rad/s] of a sample
 
 
 
@@ -117,7 +130,13 @@ class HalfCycleAnalyzer:
     the noise estimate nothing is reported; afterwards a half cycle comes back a bounded time
     after its end (``turning.FIT_SECONDS`` for a reversal, when a stop is declared for a stop);
     ``flush`` gives what the end of the data settles. When more than one half cycle is settled
-    by one sample, ``on_sample`` returns the first and the next samples the others.
+    by one sample, ``on_sample`` returns the first and the next samples the others. A sample
+    off the local motion waits, with those after it, for ``sample_guard.LOOKAHEAD`` more
+    before it is judged; input changes keep their place among the samples.
+
+    Attributes:
+        unresolved_turns: extrema dropped next to a gap; ``disordered_turns``: half cycles
+            dropped for ending before they start.
     """
 
     def __init__(self, params: PlantParams, input_angle: float = 0.0,
@@ -134,6 +153,12 @@ class HalfCycleAnalyzer:
         self.observe = observe
         self._tracker = HalfCycleTracker(params.backlash_half_width)
         self._queue: deque[AnalysedHalfCycle] = deque()
+        self._guard: SampleGuard[Reading] = SampleGuard(self.noise_level)
+        self._gap_list: deque[Gap] = deque(maxlen=_GAPS_KEPT)
+        self._shared_noise: NoiseEstimate | None = None
+        self._latest_input = input_angle  # θi of the last set_input, the guard may hold it
+        self.unresolved_turns = 0
+        self.disordered_turns = 0
         self._new_detectors()
 
     def _new_detectors(self) -> None:
@@ -149,21 +174,51 @@ class HalfCycleAnalyzer:
         """The noise the sample path uses (None before it is known)."""
         return self._detector.noise
 
+    @property
+    def gaps(self) -> int:
+        """Gaps found in the samples (intervals over 5 running median intervals)."""
+        return self._guard.gaps
+
+    @property
+    def longest_gap(self) -> float:
+        """The longest gap [s] (0 if none)."""
+        return self._guard.longest_gap
+
+    @property
+    def rejected_samples(self) -> int:
+        """Samples rejected as outliers (encoder glitches)."""
+        return self._guard.rejected
+
     def set_params(self, params: PlantParams) -> None:
         """New parameters: the chain restarts (a half cycle never spans two models)."""
+        self._take(self._guard.flush())
         self._queue.extend(self._settle(self._flush_samples()))
         self.params = params
         self._tracker.restart(params.backlash_half_width)
         self._new_detectors()
 
     def set_input(self, input_angle: float) -> None:
-        """An input change: the chain restarts."""
-        self.input_angle = input_angle
-        self._restart()
+        """An input change: the chain restarts (after the samples given so far)."""
+        self._latest_input = input_angle
+        self._take(self._guard.mark(input_angle))
 
     def break_chain(self) -> None:
         """A gap in the data (e.g. the plant restarted): the chain restarts."""
-        self._restart()
+        self._take(self._guard.mark(self._latest_input))
+
+    def _take(self, items: list[Passed[Reading] | Gap | Marker]) -> None:
+        """What the guard lets through: samples, gaps and restarts, in order."""
+        for item in items:
+            if isinstance(item, Passed):
+                motor, load, velocity = item.payload
+                self._on_reading(item.time, motor, load, velocity)
+                self._share_noise()
+            elif isinstance(item, Gap):
+                self._gap_list.append(item)
+                self._detector.resume(item.end)
+            else:
+                self.input_angle = item.input_angle
+                self._restart()
 
     def _restart(self) -> None:
         if self._held is not None:
@@ -173,6 +228,12 @@ class HalfCycleAnalyzer:
             self._tracker.restart(self.params.backlash_half_width)
         else:
             self._queue.extend(self._settle(self._detector.restart(self.input_angle)))
+
+    def _share_noise(self) -> None:
+        noise = self._detector.noise
+        if noise is not self._shared_noise and noise is not None:
+            self._shared_noise = noise  # the detector's, from the accepted samples
+            self._guard.use_noise(noise)
 
     def on_event(self, event: Event) -> AnalysedHalfCycle | None:
         """An exact plant event; returns the half cycle it closes, if any."""
@@ -193,12 +254,23 @@ class HalfCycleAnalyzer:
         Velocities are used only with exact positions (a noise level of 0, given or found:
         no count and σ <= ``EXACT_SIGMA``) and the motor observed; else positions alone.
         """
+        angle = load_angle if self.observe == 'load' else motor_angle
+        if self._guard.take(time, angle):
+            self._on_reading(time, motor_angle, load_angle, motor_velocity)
+            self._share_noise()
+        else:
+            self._take(self._guard.hold(
+                time, angle, (motor_angle, load_angle, motor_velocity)))
+        return self._next()
+
+    def _on_reading(self, time: float, motor_angle: float, load_angle: float,
+                    motor_velocity: float | None) -> None:
         if self._with_velocity:
             extremum = self._finder.feed(
                 time, motor_angle, load_angle, self.input_angle, motor_velocity)
             if extremum is not None:
                 self._queue.extend(self._pair(extremum))
-            return self._next()
+            return
         if self.observe == 'load':
             found = self._detector.feed(time, load_angle, motor_angle)
         else:
@@ -208,13 +280,13 @@ class HalfCycleAnalyzer:
             if self._detector.noise is not None:
                 self._decide()
                 if self._with_velocity:
-                    return self._next()
+                    return
         if found:
             self._queue.extend(self._settle(found))
-        return self._queue.popleft() if self._queue else None
 
     def flush(self) -> list[AnalysedHalfCycle]:
         """End of the data: every half cycle still waiting (a last reversal, a final stop)."""
+        self._take(self._guard.flush())
         found = list(self._queue)
         self._queue.clear()
         return found + self._settle(self._flush_samples())
@@ -271,8 +343,28 @@ class HalfCycleAnalyzer:
         return out
 
     def _pair(self, extremum: Extremum) -> list[AnalysedHalfCycle]:
+        alpha = self.params.backlash_half_width
+        if self._near_gap(extremum.time):
+            self.unresolved_turns += 1
+            self._tracker.restart(alpha)
+            return []
         closed = self._close(self._tracker.feed(extremum))
+        if closed is not None and not closed.measured.t_end > closed.measured.t_start:
+            self.disordered_turns += 1
+            self._tracker.restart(alpha)
+            return []
         return [] if closed is None else [closed]
+
+    def _near_gap(self, time: float) -> bool:
+        """Whether a gap comes within ``RESOLVED_READINGS`` median intervals of ``time`` [s]."""
+        interval = self._guard.median_interval
+        reach = RESOLVED_READINGS * interval if math.isfinite(interval) else 0.0
+        for gap in reversed(self._gap_list):
+            if gap.end <= time - reach:
+                return False  # the gaps are in time order
+            if gap.start < time + reach:
+                return True
+        return False
 
     def _next(self) -> AnalysedHalfCycle | None:
         return self._queue.popleft() if self._queue else None

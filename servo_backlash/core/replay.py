@@ -121,11 +121,31 @@ class SampleAnalysis:
         half_cycles: in order.
         noise_sigma: σ [rad] of the position noise (given or estimated); NaN if unknown.
         noise_quantum: the count q [rad] found in the data (0: not quantised); NaN if unknown.
+        gaps: intervals with no sample beyond 5x the median interval; longest_gap [s].
+        rejected_samples: readings rejected as outliers (encoder glitches).
+        unresolved_turns: extrema or stops next to a gap, not reported (their half cycles
+            neither).
     """
 
     half_cycles: tuple[AnalysedHalfCycle, ...]
     noise_sigma: float
     noise_quantum: float
+    gaps: int = 0
+    longest_gap: float = 0.0
+    rejected_samples: int = 0
+    unresolved_turns: int = 0
+
+    def warnings(self) -> tuple[str, ...]:
+        """One line for each thing the detector left out."""
+        lines = []
+        if self.gaps:
+            lines.append(f'{self.gaps} gaps in the samples (longest '
+                         f'{self.longest_gap * 1e3:.0f} ms); {self.unresolved_turns} extrema '
+                         'next to a gap not reported')
+        if self.rejected_samples:
+            lines.append(f'{self.rejected_samples} samples rejected as outliers (encoder '
+                         'glitches)')
+        return tuple(lines)
 
 
 def analyze_samples(
@@ -172,7 +192,8 @@ def sample_analysis(
     noise = analyzer.noise
     return SampleAnalysis(
         tuple(found), math.nan if noise is None else float(noise.sigma),
-        math.nan if noise is None else float(noise.quantum))
+        math.nan if noise is None else float(noise.quantum), analyzer.gaps,
+        analyzer.longest_gap, analyzer.rejected_samples, analyzer.unresolved_turns)
 
 
 def summarize(

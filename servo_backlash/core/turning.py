@@ -126,6 +126,7 @@ class TurningDetector:
         self._x: list[float] = []
         self._a: list[float] = []
         self._base = 0
+        self._resume = -math.inf  # the first reading after the latest gap [s]
         self._restart_state()
 
     @property
@@ -158,6 +159,11 @@ class TurningDetector:
             self._held.append(Mark(input_angle))
             return []
         return self._restart(Mark(input_angle))
+
+    def resume(self, time: float) -> None:
+        """The readings resume at ``time`` [s] after a gap: a rest counts from then on (a gap
+        is never taken for a stop; readings before ``time`` are judged as before)."""
+        self._resume = max(self._resume, time)
 
     def _restart(self, mark: Mark) -> Found:
         found: Found = []
@@ -303,8 +309,9 @@ class TurningDetector:
         """Whether the signal has stayed within h of its running extreme long enough to be
         tested for a stop: ``STOP_FACTOR`` times the time it took to climb from 2h to h below
         the extreme (from the last reading more than 2h below to the first within h, so never
-        less than one reading interval), counted from that first reading within h (and at
-        least STOP_MIN_SAMPLES readings)."""
+        less than one reading interval), counted from that first reading within h, or from
+        the first reading after a gap (``resume``) if later (and at least STOP_MIN_SAMPLES
+        readings)."""
         if self._rest is None or self._rest[0] != self._ext_i:
             t, x, base, d = self._t, self._x, self._base, self._direction
             first = max(self._start - base, 0)
@@ -323,7 +330,10 @@ class TurningDetector:
         _, onset, wait = self._rest
         if gap:
             wait += self._gap
-        return (k - onset >= STOP_MIN_SAMPLES and time - self._t[onset - self._base] >= wait
+        since = self._t[onset - self._base]
+        if self._resume <= time:
+            since = max(since, self._resume)  # no reading in a gap: the rest counts after it
+        return (k - onset >= STOP_MIN_SAMPLES and time - since >= wait
                 and time >= self._recheck)
 
     def _gap_wait(self) -> float:

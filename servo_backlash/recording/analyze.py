@@ -106,6 +106,12 @@ class RecordingAnalysis:
     reason: str | None
     noise_sigma: float = math.nan
     noise_quantum: float = math.nan
+    sample_warnings: tuple[str, ...] = ()
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """The reader's warnings, then the sample detector's."""
+        return self.recording.warnings + self.sample_warnings
 
     @property
     def half_cycles(self) -> tuple[AnalysedHalfCycle, ...]:
@@ -131,7 +137,7 @@ class RecordingAnalysis:
             'reason': self.reason, 'observe': self.observe, 'input_source': rec.input_source,
             'final_input': rec.final_input(), 'rejected_inputs': rec.rejected_inputs,
             'time_source': rec.time_source, 'sample_count': rec.sample_count,
-            'warnings': list(rec.warnings),
+            'warnings': list(self.warnings),
             'noise': None if math.isnan(self.noise_sigma) else {
                 'sigma': self.noise_sigma, 'quantum': self.noise_quantum}}}
 
@@ -197,17 +203,20 @@ def analyze_recording(path: str | os.PathLike[str], options: AnalyzeOptions | No
     source = _source(options, rec)
     observe = 'motor' if rec.motor_angle is not None else 'load'
     sigma = quantum = math.nan
+    detector_warnings: tuple[str, ...] = ()
     if source == 'events':
         found = analyze_events(params, rec.events)
     else:
         samples = _from_samples(options, rec, params, observe)
         found = list(samples.half_cycles)
         sigma, quantum = samples.noise_sigma, samples.noise_quantum
+        detector_warnings = samples.warnings()
     level = options.noise_level if options.noise_level is not None else (
         None if math.isnan(sigma) else sigma)
     replay = _ending(rec, params, source, found, observe, level)
     return RecordingAnalysis(rec, params, replay, observe,
-                             None if found else _reason(options, rec), sigma, quantum)
+                             None if found else _reason(options, rec), sigma, quantum,
+                             detector_warnings)
 
 
 def _source(options: AnalyzeOptions, rec: Recording) -> str:

@@ -965,3 +965,38 @@ def test_window_after_the_last_event_rests_by_the_samples(
     final = runs['friction'].final
     assert rest['motor_angle'] == final.motor_angle and rest['load_angle'] == final.load_angle
     assert rest['within_dead_band'] is True and rest['input_angle'] == STEP
+
+
+def test_gaps_and_glitches_are_reported_and_make_no_half_cycle(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """A hardware-like recording with a 300 ms hole after the first half cycle and one reading
+    off by 40 counts: the summary's warnings say so (stderr too), no spurious half cycle, and
+    every half cycle reported is one of the exact events'."""
+    from dataclasses import replace
+
+    from servo_backlash.core.sensor import Encoder, TWELVE_BIT
+
+    result = simulate_at(FRICTION, [0.0], [STEP], jittered_times(12.0, 1000.0, seed=4),
+                         encoder=Encoder(TWELVE_BIT, 3e-4, 4))
+    keep = (result.t < 4.0) | (result.t > 4.3)
+    motor = result.motor_angle[keep].copy()
+    motor[6000] += 40 * TWELVE_BIT  # one glitch at ~6.3 s, during the final creep
+    damaged = replace(result, t=result.t[keep], motor_angle=motor,
+                      load_angle=result.load_angle[keep],
+                      motor_velocity=result.motor_velocity[keep],
+                      input_angle=result.input_angle[keep])
+    path = tmp_path / 'holes.mcap'
+    write_foreign_layout(path, damaged)
+    outcome = run(capsys, path, '--json', '--joint-names', 'j1_motor', 'j1', '--input-topic',
+                  'setpoint', *model_flags(FRICTION))
+    doc = json.loads(outcome.out)
+    warnings = doc['summary']['warnings']
+    assert any(w.startswith('1 gaps in the samples (longest 30') for w in warnings), warnings
+    assert '1 samples rejected as outliers (encoder glitches)' in warnings
+    assert all(f'warning: {path}: {w}' in outcome.err for w in warnings)
+    exact = exact_half_cycles(result)
+    assert 1 <= len(doc['half_cycles']) <= len(exact)
+    for row in doc['half_cycles']:
+        match = min(exact, key=lambda c: abs(c.t_start - row['t_start']))
+        assert abs(match.t_start - row['t_start']) <= 2e-3
+        assert abs(match.decrement - row['decrement']) <= 5e-4
