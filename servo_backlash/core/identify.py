@@ -41,6 +41,7 @@ from servo_backlash.core.identify_problem import (
 )
 from servo_backlash.core.identify_spread import monte_carlo_spread, noise_sigma, same_grid
 from servo_backlash.core.identify_start import count_zero, data_start, quantum_of
+from servo_backlash.core.identify_threads import single_blas_thread
 from servo_backlash.core.params import LIMITS, PlantParams
 from servo_backlash.core.plant import PlantState
 from servo_backlash.core.simulate import simulate_at
@@ -319,7 +320,22 @@ def identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     Raises:
         IdentificationError: bad input (one line: no input step in the window, no motion, a
             record too short, a parameter fixed out of range, ...).
+
+    The fit runs with one OpenBLAS thread (``identify_threads``): on the project's 2-core
+    machine that took 27-55 % less CPU than the default threads, wall time within 6 % of
+    theirs when the machine was quiet and 23-35 % less when its cores were busy.
     """
+    with single_blas_thread():
+        return _identify(times, motor_angle, load_angle, input_times, input_values,
+                         initial_input, options, progress)
+
+
+def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
+              load_angle: npt.ArrayLike | None, input_times: npt.ArrayLike,
+              input_values: npt.ArrayLike, initial_input: float,
+              options: IdentifyOptions | None,
+              progress: Progress | None) -> IdentificationResult:
+    """``identify`` with the BLAS threads set."""
     began = clock.perf_counter()
     options = options or IdentifyOptions()
     t, motor, load, observed = _check_inputs(times, motor_angle, load_angle, options)

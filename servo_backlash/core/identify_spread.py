@@ -9,12 +9,24 @@ solution) changed the spread by less than 1e-4 of itself. Jacobian standard erro
 white residuals; quantised readings are not white (on a slow stretch the error stays on one
 count for many samples), so they come out several times too small.
 
-Here each replica reads the fitted trajectory f again through that encoder model, with a new
-noise stream (σ) and a new zero of the count grid (one zero for both angles when the
-readings of both lie on one grid, as with the project's encoder; one each otherwise), and the
-spread of a parameter is the 95th percentile of |Δ| over the replicas: a 95 % half-width that
-carries the correlation of the quantisation error along the record. No simulation is run for
-it.
+The error depends on where the true trajectory lies on the count grid: on a rest the reading's
+bias is a fixed function of the rest's place within a count, and α, a difference of two
+angles, is set by where the motor's and the load's rests lie relative to each other. The
+truth's place is not known: the fitted trajectory f lies off it by the fit error itself, and
+the least-squares fit moves f, on average, to where that error looks small (α's error is a
+fraction of a count, the scale on which the bias changes). So each replica is a short chain:
+it reads f through the encoder model (a new noise stream of σ, a new zero of the count grid:
+one zero for both angles when the readings of both lie on one grid, as with the project's
+encoder; one each otherwise) and takes its response Δ₀; a truth that f may have come from is
+then g₁ = f - J·Δ₀, as far from f as the truth may be; g₁ is read again (new noise, new zero),
+giving Δ₁ and g₂ = f - J·Δ₁, and so on: the replica's Δ is the response to g₂
+(``_TRUTH_DRAWS`` = 2). The chain's Δ settles to the error of a fit whose truth is drawn from
+the fit's own error distribution (it is bounded: a draw depends on the one before only through
+the truth's place within a count); on 108 bench records one draw covered 91.2 %, two 92.1 % of
+the estimates, none 87.0 %. The spread of a parameter is the 95th percentile of |Δ| over the
+replicas: a 95 % half-width that carries the correlation of the quantisation error along the
+record and the uncertainty of the truth's place on the grid. No simulation is run for it (g is
+linear in Δ).
 
 σ is what makes the encoder model reproduce the rms of the fit's residuals, taken over the
 samples where the fitted angle moves by at least one count per sample. There the quantisation
@@ -42,6 +54,8 @@ _CORRELATED = 0.99
 # Samples needed for σ from the moving stretches, and the speeds tried [counts per sample].
 _MOVING_SAMPLES = 500
 _MOVING_SPEEDS = (1.0, 0.5, 0.25)
+# Times a replica's truth is drawn around the trajectory of the draw before (see the docstring).
+_TRUTH_DRAWS = 2
 
 
 class _Problem(Protocol):
@@ -132,14 +146,22 @@ def _replica(fitted: list[FloatArray], sigma: float, quantum: float, rng: np.ran
 
 def _responses(jacobian: FloatArray, fitted: list[FloatArray], sigma: float, quantum: float,
                replicas: int, seed: int, shared_zero: bool) -> FloatArray:
-    """Δz = J⁺·(reading - f) of each replica (rows). J⁺ is formed once and applied to one
-    replica at a time (matrix-vector: a matrix-matrix product here would start BLAS threads,
-    which stall for seconds on a loaded machine)."""
+    """Δz = J⁺·(reading - g) of each replica (rows), g a trajectory the truth may be: f moved
+    by -J·Δ of an earlier reading, ``_TRUTH_DRAWS`` times (see the module's docstring). J⁺
+    is formed once and applied to one replica at a time (matrix-vector: a matrix-matrix
+    product here would start BLAS threads, which stall for seconds on a loaded machine)."""
     q, r = np.linalg.qr(jacobian)
     pseudo_inverse = np.linalg.solve(r, q.T)
     rng = np.random.Generator(np.random.PCG64(seed))
-    deltas = [pseudo_inverse @ _replica(fitted, sigma, quantum, rng, shared_zero)
-              for _ in range(replicas)]
+    joined = np.concatenate(fitted)
+    splits = np.cumsum([f.size for f in fitted])[:-1]
+    deltas = []
+    for _ in range(replicas):
+        delta = pseudo_inverse @ _replica(fitted, sigma, quantum, rng, shared_zero)
+        for _ in range(_TRUTH_DRAWS):
+            truth = np.split(joined - jacobian @ delta, splits)
+            delta = pseudo_inverse @ _replica(truth, sigma, quantum, rng, shared_zero)
+        deltas.append(delta)
     return np.vstack(deltas) if deltas else np.zeros((0, jacobian.shape[1]))
 
 

@@ -313,7 +313,9 @@ class ServoPlantNode(Node):
             self._plant.run_until(t)
 
     def _publish_events(self, budgeted: bool) -> None:
-        """The core's events, oldest first: all, or until the deadline (see ``_advance``)."""
+        """The core's events, oldest first: all, or until the deadline (see ``_advance``) but
+        at least one a call, so that events never starve behind ticks that overrun their
+        budget (a loaded machine catching up many grid samples a tick)."""
         self._pending.extend(self._plant.pop_events())
         pending, publish, origin = self._pending, self._event_pub.publish, self._origin_ns
         assert origin is not None
@@ -322,6 +324,8 @@ class ServoPlantNode(Node):
                 publish(messages.event_cdr(pending.popleft(), origin))
             return
         deadline = self._deadline
+        if pending:
+            publish(messages.event_cdr(pending.popleft(), origin))
         while pending and wall.perf_counter() < deadline:
             publish(messages.event_cdr(pending.popleft(), origin))
 

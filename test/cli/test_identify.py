@@ -293,12 +293,6 @@ def _half_cycles_after_step(capsys: pytest.CaptureFixture[str],
 
 
 @pytest.mark.ros
-@pytest.mark.xfail(strict=True, reason=(
-    'two faults outside identify: (1) with publish_velocity:=false at time_scale 10 the plant '
-    'publishes no events (its per-tick event budget is spent on the JointState samples), so '
-    '`step` sees no input_change and the recording has no exact events; (2) load_recording '
-    'puts the samples and the events of a sim-time recording on different offsets (motion '
-    'in the samples 4.1 s before the input_change on the same axis), so the fit fails'))
 def test_live_round_trip_through_the_plant_node(
         tmp_path: Path, capsys: pytest.CaptureFixture[str], ros_domain_id: int) -> None:
     """Identify a recording of our plant node, start a plant with ``--params-file`` of the

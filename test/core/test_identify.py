@@ -245,3 +245,38 @@ def test_noise_sigma_from_the_moving_samples(sigma: float, offset: float) -> Non
     zeros = [count_zero(a, TWELVE_BIT) for a in readings]
     residuals = [f - a for f, a in zip(exact, readings, strict=True)]
     assert noise_sigma(exact, zeros, residuals, TWELVE_BIT) == pytest.approx(sigma, rel=0.05)
+
+
+@pytest.mark.parametrize(('gain', 'ratio', 'alpha', 'observe'), [
+    (10.0, 1.0, 0.05, 'both'),
+    (4.0, 2.5, 1.0, 'both'),
+    pytest.param(4.0, 1.0, 1.0, 'load', marks=pytest.mark.xfail(strict=True, reason=(
+        'a known limit: on 6 s records of the load alone that end in one rest the spread '
+        'covers 29 of 40 estimates; the errors of K, T_m and C sit at 1.0-1.15x the spread in '
+        '3 of 10 records, also with the true sigma: the replicas are narrower than the actual '
+        'error distribution here (cause not found)'))),
+])
+def test_the_spread_covers_the_error_over_places_on_the_count_grid(
+        gain: float, ratio: float, alpha: float, observe: str) -> None:
+    """The spread is a 95 % half-width over the encoder's zero and noise: over records that
+    start at random places on the count grid (the judge: the true parameters) it covers the
+    actual error of at least 90 % of the estimates."""
+    truth = PlantParams(gain, 1.0, ratio * alpha, alpha)
+    rng = np.random.default_rng(31)
+    size = max(1.0, 4.0 * alpha)
+    covered, total = 0, 0
+    for seed in range(10):
+        zero = float(rng.uniform(0.0, TWELVE_BIT))
+        times = stamps(6.0, seed)
+        run = simulate_at(truth, [0.5], [zero + size], times,
+                          initial=PlantState(0.0, zero, 0.0, zero, zero),
+                          encoder=Encoder(TWELVE_BIT, 3e-4, 100 + seed))
+        result = identify(times, run.motor_angle if observe == 'both' else None,
+                          run.load_angle, [0.5], [zero + size], zero,
+                          options=IdentifyOptions(fit_time_shift=False))
+        for name in NAMES:
+            item = result.estimate(name)
+            assert item.spread is not None
+            covered += abs(item.value - getattr(truth, name)) <= item.spread
+            total += 1
+    assert covered >= 0.9 * total, f'{covered}/{total}'
