@@ -176,13 +176,11 @@ def test_every_registered_subcommand_is_documented() -> None:
     assert registered - sections == set()
 
 
-def test_no_placeholder_but_the_open_ones() -> None:
-    """Merge placeholders (``<!-- lead: ... -->``) are gone except the ones still open."""
-    open_ones = {'update identify numbers'}
+def test_no_merge_placeholder_is_left() -> None:
+    """Merge placeholders (``<!-- lead: ... -->``) are all filled."""
     for document in DOCUMENTS:
-        for note in re.findall(r'<!-- lead: (.*?)-->', document.read_text(), re.DOTALL):
-            assert any(note.startswith(prefix) for prefix in open_ones), \
-                f'{document.name}: {note[:60]!r}'
+        notes = re.findall(r'<!-- lead: (.*?)-->', document.read_text(), re.DOTALL)
+        assert not notes, f'{document.name}: {notes[0][:60]!r}'
 
 
 @pytest.mark.parametrize('path, words', EXAMPLES,
