@@ -16,6 +16,7 @@ import sys
 from typing import Any, TYPE_CHECKING
 
 from servo_backlash.cli.common import (
+    add_topic_flags,
     backlash_float,
     finite_float,
     friction_float,
@@ -44,19 +45,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         description='Half cycles of a recording (ours, ros2 bag record -s mcap, or any MCAP '
         'with ROS 2 messages): measured Δ and T/2 beside eq. (28); a summary of the ending.')
     parser.add_argument('file', type=Path, help='the .mcap file')
-    topics = parser.add_argument_group('topics')
-    topics.add_argument('--joint-topic', help='sensor_msgs/JointState topic (default '
-                        'joint_states, found under a namespace when unambiguous)')
-    topics.add_argument('--joint-names', nargs=2, default=('motor', 'load'),
-                        metavar=('MOTOR', 'LOAD'), help='JointState names (default motor '
-                        'load); - for a joint not recorded (- LOAD: the load encoder only)')
-    topics.add_argument('--motor-topic', help='std_msgs/Float64 motor angle topic '
-                        '(with --load-topic, instead of a JointState)')
-    topics.add_argument('--load-topic', help='std_msgs/Float64 load angle topic')
-    topics.add_argument('--input-topic', help='std_msgs/Float64 input topic (default '
-                        'input_angle)')
-    topics.add_argument('--events-topic', default='events',
-                        help='the plant\'s exact events (default events)')
+    topics = add_topic_flags(parser)
     topics.add_argument('--source', choices=('auto', 'events', 'samples'), default='auto',
                         help='half cycles from exact events or from samples (default auto: '
                         'events when the file has them)')

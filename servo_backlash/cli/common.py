@@ -22,7 +22,8 @@ __all__ = [
     'ROS_DOMAIN_ID_MAX',
     'range_float', 'model_float', 'step_float', 'gain_float', 'time_constant_float',
     'friction_float', 'backlash_float',
-    'add_plant_arguments', 'plant_params_from_args', 'print_json', 'refuse_existing',
+    'add_plant_arguments', 'add_topic_flags', 'plant_params_from_args', 'print_json',
+    'refuse_existing',
     'write_file',
 ]
 
@@ -187,3 +188,22 @@ def write_file(path: Path, write: Callable[[Path], object], *, replace: bool = F
     finally:
         with suppress(OSError):
             temporary.unlink()
+
+
+def add_topic_flags(parser: argparse.ArgumentParser) -> Any:
+    """The flags that name a recording's topics and joints (analyze, identify), in a group
+    'topics', which is returned."""
+    topics = parser.add_argument_group('topics')
+    topics.add_argument('--joint-topic', help='sensor_msgs/JointState topic (default '
+                        'joint_states, found under a namespace when unambiguous)')
+    topics.add_argument('--joint-names', nargs=2, default=('motor', 'load'),
+                        metavar=('MOTOR', 'LOAD'), help='JointState names (default motor '
+                        'load); - for a joint not recorded (- LOAD: the load encoder only)')
+    topics.add_argument('--motor-topic', help='std_msgs/Float64 motor angle topic '
+                        '(with --load-topic, instead of a JointState)')
+    topics.add_argument('--load-topic', help='std_msgs/Float64 load angle topic')
+    topics.add_argument('--input-topic', help='std_msgs/Float64 input topic (default '
+                        'input_angle)')
+    topics.add_argument('--events-topic', default='events',
+                        help='the plant\'s exact events (default events)')
+    return topics

@@ -15,6 +15,7 @@ import sys
 from typing import Any, TYPE_CHECKING
 
 from servo_backlash.cli.common import (
+    add_topic_flags,
     finite_float,
     nonnegative_float,
     print_json,
@@ -41,19 +42,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         'time shift of the input and where the motor rests in the gap; no starting guess '
         'needed.')
     parser.add_argument('file', type=Path, help='the .mcap file')
-    topics = parser.add_argument_group('topics')
-    topics.add_argument('--joint-topic', help='sensor_msgs/JointState topic (default '
-                        'joint_states, found under a namespace when unambiguous)')
-    topics.add_argument('--joint-names', nargs=2, default=('motor', 'load'),
-                        metavar=('MOTOR', 'LOAD'), help='JointState names (default motor '
-                        'load); - for a joint not recorded (- LOAD: the load encoder only)')
-    topics.add_argument('--motor-topic', help='std_msgs/Float64 motor angle topic '
-                        '(with --load-topic, instead of a JointState)')
-    topics.add_argument('--load-topic', help='std_msgs/Float64 load angle topic')
-    topics.add_argument('--input-topic', help='std_msgs/Float64 input topic (default '
-                        'input_angle)')
-    topics.add_argument('--events-topic', default='events',
-                        help='the plant\'s exact events (default events)')
+    add_topic_flags(parser)
     parser.add_argument('--observe', choices=('both', 'motor', 'load'),
                         help='the angles to fit (default: those recorded)')
     parser.add_argument('--start', type=finite_float,
