@@ -23,6 +23,7 @@ from servo_backlash.cli.common import (
     gain_float,
     nonnegative_float,
     print_json,
+    recording_options,
     refuse_existing,
     time_constant_float,
     write_file,
@@ -93,17 +94,8 @@ def _progress_bar(enabled: bool) -> Any:
 def options_from_args(args: argparse.Namespace) -> AnalyzeOptions:
     """The library options of the ``analyze`` parser's arguments."""
     from servo_backlash.recording.analyze import AnalyzeOptions
-    from servo_backlash.recording.load import RecordingOptions
 
-    if args.start is not None and args.end is not None and not args.start < args.end:
-        raise CliError(f'--start ({args.start:g} s) must be before --end ({args.end:g} s)')
-    motor, load = (None if name == '-' else name for name in args.joint_names)
-    if motor is None and load is None:
-        raise CliError('--joint-names - -: name at least one of the motor and load joints')
-    recording = RecordingOptions(
-        joint_topic=args.joint_topic, joint_names=(motor, load), motor_topic=args.motor_topic,
-        load_topic=args.load_topic, input_topic=args.input_topic,
-        events_topic=args.events_topic, start=args.start, end=args.end)
+    recording = recording_options(args)
     return AnalyzeOptions(
         recording=recording, source=args.source, velocity_constant=args.gain,
         motor_time_constant=args.time_constant, coulomb_friction=args.friction,

@@ -12,9 +12,12 @@ import os
 from pathlib import Path
 import secrets
 import sys
-from typing import Any
+from typing import Any, TYPE_CHECKING
 
 from servo_backlash.cli.main import CliError
+
+if TYPE_CHECKING:
+    from servo_backlash.recording.load import RecordingOptions
 from servo_backlash.core.params import INPUT_LIMIT, LIMITS, PlantParams
 
 __all__ = [
@@ -23,7 +26,7 @@ __all__ = [
     'range_float', 'model_float', 'step_float', 'gain_float', 'time_constant_float',
     'friction_float', 'backlash_float',
     'add_plant_arguments', 'add_topic_flags', 'plant_params_from_args', 'print_json',
-    'refuse_existing',
+    'recording_options', 'refuse_existing',
     'write_file',
 ]
 
@@ -207,3 +210,19 @@ def add_topic_flags(parser: argparse.ArgumentParser) -> Any:
     topics.add_argument('--events-topic', default='events',
                         help='the plant\'s exact events (default events)')
     return topics
+
+
+def recording_options(args: argparse.Namespace) -> RecordingOptions:
+    """The ``RecordingOptions`` of the ``add_topic_flags`` flags and ``--start``/``--end``
+    (CliError for a window that ends before it starts or ``--joint-names - -``)."""
+    from servo_backlash.recording.load import RecordingOptions
+
+    if args.start is not None and args.end is not None and not args.start < args.end:
+        raise CliError(f'--start ({args.start:g} s) must be before --end ({args.end:g} s)')
+    motor, load = (None if name == '-' else name for name in args.joint_names)
+    if motor is None and load is None:
+        raise CliError('--joint-names - -: name at least one of the motor and load joints')
+    return RecordingOptions(
+        joint_topic=args.joint_topic, joint_names=(motor, load), motor_topic=args.motor_topic,
+        load_topic=args.load_topic, input_topic=args.input_topic,
+        events_topic=args.events_topic, start=args.start, end=args.end)

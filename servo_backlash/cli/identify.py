@@ -19,6 +19,7 @@ from servo_backlash.cli.common import (
     finite_float,
     nonnegative_float,
     print_json,
+    recording_options,
     refuse_existing,
     write_file,
 )
@@ -110,17 +111,9 @@ def _options(args: argparse.Namespace, recording: Recording) -> IdentifyOptions:
 
 def _load(args: argparse.Namespace) -> Recording:
     from servo_backlash.recording.errors import RecordingError
-    from servo_backlash.recording.load import load_recording, RecordingOptions
+    from servo_backlash.recording.load import load_recording
 
-    if args.start is not None and args.end is not None and not args.start < args.end:
-        raise CliError(f'--start ({args.start:g} s) must be before --end ({args.end:g} s)')
-    motor, load = (None if name == '-' else name for name in args.joint_names)
-    if motor is None and load is None:
-        raise CliError('--joint-names - -: name at least one of the motor and load joints')
-    options = RecordingOptions(
-        joint_topic=args.joint_topic, joint_names=(motor, load), motor_topic=args.motor_topic,
-        load_topic=args.load_topic, input_topic=args.input_topic,
-        events_topic=args.events_topic, start=args.start, end=args.end)
+    options = recording_options(args)
     try:
         return load_recording(args.file, options)
     except (RecordingError, ValueError, OSError) as error:
