@@ -21,15 +21,12 @@ from dataclasses import dataclass
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
-import rclpy
-from rclpy.context import Context
 from rclpy.duration import Duration
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.validate_full_topic_name import validate_full_topic_name
 from std_msgs.msg import Float64
+
+from servo_backlash.nodes.client import ClientNode, topic_in
 
 __all__ = ['Commander', 'Delivery', 'NoSubscriber', 'PLANT_NODE', 'topic_in']
 
@@ -72,19 +69,11 @@ class Delivery:
 _UNKNOWN = '_NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_'
 
 
-def topic_in(namespace: str, name: str) -> str:
-    """``name`` under ``namespace`` ('' or '/' for the root)."""
-    namespace = namespace.strip()
-    if not namespace or namespace == '/':
-        return f'/{name}'
-    return f'/{namespace.strip("/")}/{name}'
-
-
 def _full_name(namespace: str, name: str) -> str:
     return f'{namespace.rstrip("/")}/{name}'
 
 
-class Commander:
+class Commander(ClientNode):
     """Publisher of θi in its own rclpy context (``with Commander(...) as c: c.send(1.0)``).
 
     The node lives in ``namespace`` (a ``__ns:=`` remap in ``args`` overrides it, as for any
@@ -102,29 +91,7 @@ class Commander:
                  args: Sequence[str] | None = None, domain_id: int | None = None,
                  plant_node: str = PLANT_NODE) -> None:
         validate_full_topic_name(topic_in(namespace, 'input_angle'))  # NameValidationException
-        self.context = Context()
-        rclpy.init(context=self.context, args=list(args) if args else None,
-                   domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-        try:  # (bad --ros-args fail in init above, a bad plant node name here)
-            self.node = Node('servo_commander', context=self.context,
-                             namespace=topic_in(namespace, '')[:-1] or '/',
-                             parameter_overrides=[rclpy.parameter.Parameter(
-                                 'use_sim_time', value=use_sim_time)],
-                             start_parameter_services=False)
-            self.namespace = self.node.get_namespace()
-            self.topic = self.node.resolve_topic_name('input_angle')
-            self.events_topic = self.node.resolve_topic_name('events')
-            self.plant = _full_name(self.namespace, plant_node)
-            validate_full_topic_name(self.plant)
-            self.publisher = self.node.create_publisher(Float64, 'input_angle', COMMAND_QOS)
-            self._events = self.node.create_subscription(
-                DiagnosticStatus, 'events', self._on_event, EVENTS_QOS)
-            self.listeners_topic = self.node.resolve_topic_name('input_subscribers')
-            self.node.create_subscription(
-                DiagnosticStatus, 'input_subscribers', self._on_listeners, LATCHED)
-        except BaseException:
-            rclpy.try_shutdown(context=self.context)
-            raise
+        self._plant_node = plant_node
         self._changes: list[float] = []  # θi of each input_change event received, in order
         # (θi, len(_changes) when sent) of each command not yet confirmed
         self._sent: list[tuple[float, int]] = []
@@ -132,20 +99,21 @@ class Commander:
         self._listed: dict[str, int] | None = None  # the plant's latest input_subscribers
         # After wait_for_plant: the nodes the plant listed (None: it publishes no list).
         self.plant_listeners: tuple[str, ...] | None = None
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__('servo_commander', namespace, args=args, domain_id=domain_id,
+                         use_sim_time=use_sim_time)
 
-    def __enter__(self) -> Commander:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def close(self) -> None:
-        if self.context.ok():
-            self.executor.shutdown()
-            self.node.destroy_node()
-            rclpy.shutdown(context=self.context)
+    def _setup(self) -> None:
+        self.namespace = self.node.get_namespace()
+        self.topic = self.node.resolve_topic_name('input_angle')
+        self.events_topic = self.node.resolve_topic_name('events')
+        self.plant = _full_name(self.namespace, self._plant_node)
+        validate_full_topic_name(self.plant)
+        self.publisher = self.node.create_publisher(Float64, 'input_angle', COMMAND_QOS)
+        self._events = self.node.create_subscription(
+            DiagnosticStatus, 'events', self._on_event, EVENTS_QOS)
+        self.listeners_topic = self.node.resolve_topic_name('input_subscribers')
+        self.node.create_subscription(
+            DiagnosticStatus, 'input_subscribers', self._on_listeners, LATCHED)
 
     def spin_for(self, seconds: float) -> None:
         """Process callbacks (e.g. /clock, events) for ``seconds`` of wall time."""

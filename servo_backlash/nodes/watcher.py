@@ -13,10 +13,6 @@ from dataclasses import dataclass
 import math
 
 from diagnostic_msgs.msg import DiagnosticStatus
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -24,11 +20,10 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
-from rclpy.signals import SignalHandlerOptions
 from rclpy.validate_full_topic_name import validate_full_topic_name
 from sensor_msgs.msg import JointState
 
-from servo_backlash.nodes.commander import topic_in
+from servo_backlash.nodes.client import ClientNode, topic_in
 
 __all__ = ['HalfCycleRecord', 'PlantState', 'Watcher']
 
@@ -74,7 +69,7 @@ def _joint(msg: JointState, name: str, field: Sequence[float]) -> float:
         return math.nan
 
 
-class Watcher:
+class Watcher(ClientNode):
     """Subscriptions to a plant's ``joint_states`` and its analysis' ``half_cycle``.
 
     Args:
@@ -95,36 +90,15 @@ class Watcher:
         self._joints = (motor_joint, load_joint)
         self._origin_ns: int | None = None
         validate_full_topic_name(topic_in(namespace, 'joint_states'))  # NameValidationException
-        self.context = Context()
-        rclpy.init(context=self.context, args=list(args) if args else None,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        try:
-            self.node = Node('servo_watch', context=self.context,
-                             namespace=topic_in(namespace, '')[:-1] or '/',
-                             start_parameter_services=False)
-            self.joint_states = self.node.create_subscription(
-                JointState, 'joint_states', self._joint_state, qos_profile_sensor_data)
-            self.half_cycle = self.node.create_subscription(
-                JointState, 'half_cycle', self._half_cycle, RECORDS_QOS)
-            self.node.create_subscription(
-                DiagnosticStatus, 'plant_description', self._description, LATCHED_QOS)
-        except BaseException:
-            rclpy.try_shutdown(context=self.context)
-            raise
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__('servo_watch', namespace, args=args)
 
-    def __enter__(self) -> Watcher:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def close(self) -> None:
-        if self.context.ok():
-            self.executor.shutdown()
-            self.node.destroy_node()
-            rclpy.try_shutdown(context=self.context)
+    def _setup(self) -> None:
+        self.joint_states = self.node.create_subscription(
+            JointState, 'joint_states', self._joint_state, qos_profile_sensor_data)
+        self.half_cycle = self.node.create_subscription(
+            JointState, 'half_cycle', self._half_cycle, RECORDS_QOS)
+        self.node.create_subscription(
+            DiagnosticStatus, 'plant_description', self._description, LATCHED_QOS)
 
     def spin_once(self, timeout: float) -> None:
         """Handle the messages that arrive within ``timeout`` [s]."""

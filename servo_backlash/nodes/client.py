@@ -1,0 +1,74 @@
+"""A node of its own in a private rclpy context, for the CLI's clients (``step``, ``watch``).
+
+``ClientNode`` starts the context (no signal handlers: the CLI handles Ctrl-C), creates the
+node in the namespace, lets the subclass create its publishers and subscriptions in
+``_setup`` (a failure there shuts the context down again), and adds a single-threaded
+executor; ``with`` closes it all.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Self
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+__all__ = ['ClientNode', 'topic_in']
+
+
+def topic_in(namespace: str, name: str) -> str:
+    """``name`` under ``namespace`` ('' or '/' for the root)."""
+    namespace = namespace.strip()
+    if not namespace or namespace == '/':
+        return f'/{name}'
+    return f'/{namespace.strip("/")}/{name}'
+
+
+class ClientNode:
+    """Node ``name`` in ``namespace`` in a context of its own.
+
+    Args:
+        name: the node name.
+        namespace: '' for the root (a ``__ns:=`` remap in ``args`` overrides it).
+        args: ROS arguments for the context (``--ros-args ...``).
+        domain_id: ROS_DOMAIN_ID (None: the environment's).
+        use_sim_time: set as the node's parameter when given.
+    """
+
+    def __init__(self, name: str, namespace: str, *, args: Sequence[str] | None = None,
+                 domain_id: int | None = None, use_sim_time: bool | None = None) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, args=list(args) if args else None,
+                   domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        try:  # (bad --ros-args fail in init above, bad names from here on)
+            overrides = [] if use_sim_time is None else [
+                Parameter('use_sim_time', value=use_sim_time)]
+            self.node = Node(name, context=self.context,
+                             namespace=topic_in(namespace, '')[:-1] or '/',
+                             parameter_overrides=overrides, start_parameter_services=False)
+            self._setup()
+        except BaseException:
+            rclpy.try_shutdown(context=self.context)
+            raise
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _setup(self) -> None:
+        """Create the node's publishers and subscriptions (subclasses)."""
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self.context.ok():
+            self.executor.shutdown()
+            self.node.destroy_node()
+            rclpy.try_shutdown(context=self.context)
