@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 from pathlib import Path
+import struct
 from typing import Any
 import warnings
 
@@ -90,14 +91,15 @@ class Standard:
 
 def stream_messages(path: Path) -> list[Message]:
     """The Message records mcap's StreamReader yields before the file ends (an independent
-    reader; no summary needed)."""
+    reader; no summary needed). A file cut inside a record's 8-byte length makes mcap raise
+    struct.error instead of EndOfFile: that is its end too."""
     messages = []
     with path.open('rb') as stream:
         try:
             for record in StreamReader(stream).records:
                 if isinstance(record, Message):
                     messages.append(record)
-        except EndOfFile:
+        except (EndOfFile, struct.error):
             pass
     return messages
 
