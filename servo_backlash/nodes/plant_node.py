@@ -68,6 +68,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType, ROSClock
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
@@ -107,6 +108,7 @@ _BUSY_EVENT_SHARE = 0.2
 _TICK_SHARE = 0.8
 _TAKE_LIMIT = 4096  # commands taken into the node at a time (the rest wait in the middleware)
 _POLL_S = 0.002  # longest wait [s of wall time] of a command for a tick, else it is polled
+_ACK_WAIT_S = 1.0  # longest wait [s of wall time] at shutdown for subscribers to acknowledge
 _PHYSICS = tuple(spec.name for spec in PLANT_PHYSICS)
 LISTENERS_S = 0.2  # period [s of steady time] of the input_subscribers check
 LISTENERS_FULL = 5  # every this many checks the names are read even if the count is the same
@@ -500,10 +502,16 @@ class ServoPlantNode(Node):
         self._advance(now)
 
     def destroy_node(self) -> None:
-        """Apply the inputs received and publish the events queued, then destroy."""
+        """Apply the inputs received and publish the events queued, wait (at most
+        ``_ACK_WAIT_S`` in all) until every reliable subscriber has acknowledged what was
+        published, so a recorder beside the plant has the last samples, then destroy."""
         now = self._now_ns()
         if now is not None:
             self._sync(now)
+        deadline = wall.monotonic() + _ACK_WAIT_S
+        for publisher in self.publishers:
+            left = max(0.0, deadline - wall.monotonic())
+            publisher.wait_for_all_acked(Duration(nanoseconds=round(left * 1e9)))
         self._intake.destroy()
         super().destroy_node()
 

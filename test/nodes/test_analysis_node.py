@@ -306,7 +306,8 @@ def recorded_run(module_ros_domain_id: int,
             watcher.wait_for(lambda: {a.status[0].hardware_id for a in watcher.diagnostics} >= {
                 'servo_plant', 'servo_analysis'}, 'diagnostics of both nodes')
             # Exact counts: the plant stops first, so nothing more is published to either
-            # node; the barriers return once each node has taken all that reached it.
+            # node, and it exits once both have acknowledged all it published; the barriers
+            # return once each node has taken all that reached it.
             watcher.forget('plant_node')
             assert plant.stop() == 0
             watcher.analysis_barrier()
