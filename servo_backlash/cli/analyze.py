@@ -3,7 +3,7 @@
 Parses the options into ``recording.analyze.AnalyzeOptions``, calls ``analyze_recording`` and
 prints its report. With ``--json`` exactly one JSON document goes to stdout in every outcome
 (an error too: ``{"error": ...}``). Exit status: 0 done; 1 no half cycle in the window; 2 a bad
-argument or file, or a damaged file (what was readable is analysed and printed, with a
+argument or file, or a damaged file (what was readable is analyzed and printed, with a
 warning).
 """
 
@@ -66,7 +66,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument('--end', type=finite_float, help='window end [s, same axis]')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.add_argument('--csv', type=Path, metavar='FILE', help='write the half cycles as CSV')
-    parser.add_argument('--plot', type=Path, metavar='FILE.png', help='write the replay plot')
+    parser.add_argument('--plot', type=Path, metavar='FILE.png', help='write the analysis plot')
     parser.add_argument('--quiet', action='store_true',
                         help='print neither the table nor the progress bar (errors and '
                         'warnings still go to stderr)')
@@ -126,11 +126,11 @@ def analyze_or_fail(path: Path, options: AnalyzeOptions, progress: Any = None
 
 
 def plot_analysis(analysis: RecordingAnalysis, path: Path) -> None:
-    """The replay plot of ``analysis`` into ``path`` (the format from its suffix)."""
-    from servo_backlash.plotting.replay import plot_replay
+    """The analysis plot of ``analysis`` into ``path`` (the format from its suffix)."""
+    from servo_backlash.plotting.run_analysis import plot_run_analysis
 
     rec, params = analysis.recording, analysis.params
-    plot_replay(path, params, rec.time, rec.motor_angle, rec.load_angle, rec.input_time,
+    plot_run_analysis(path, params, rec.time, rec.motor_angle, rec.load_angle, rec.input_time,
                 rec.input_value, analysis.half_cycles,
                 f'{Path(rec.path).name}: K = {params.velocity_constant:g}, '
                 f'C/α = {params.friction_ratio:g}, α = {params.backlash_half_width:g}',
@@ -140,7 +140,7 @@ def plot_analysis(analysis: RecordingAnalysis, path: Path) -> None:
 def _check_outputs(args: argparse.Namespace) -> None:
     refuse_existing(args.csv, args.plot)
     if args.plot is not None:
-        from servo_backlash.plotting.replay import plot_formats
+        from servo_backlash.plotting.run_analysis import plot_formats
 
         formats = plot_formats()
         if args.plot.suffix.lower().lstrip('.') not in formats:
@@ -183,7 +183,7 @@ def command(args: argparse.Namespace) -> int:
         return 2 if rec.truncated else 1
     if rec.truncated:
         problems = '; '.join(rec.problems) or 'damaged'
-        print(f'servo-backlash: warning: {path} is truncated ({problems}); analysed what '
+        print(f'servo-backlash: warning: {path} is truncated ({problems}); analyzed what '
               'was readable', file=sys.stderr)
         return 2
     return 0

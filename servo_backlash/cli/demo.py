@@ -6,7 +6,7 @@ Fig. 12a cases) the demo starts the plant and the analysis node as two child pro
 until the analysis receives the plant, commands a step of θi, lets the run go on for
 ``--duration`` simulated seconds (by default in the plant-owns-time mode, ``time_scale``× faster
 than real time), waits until the analysis node has caught up with that time (its /diagnostics
-stamps), stops the analysis with SIGINT (it finishes its MCAP file), replays the
+stamps), stops the analysis with SIGINT (it finishes its MCAP file), analyzes the
 recording with ``analyze`` and prints its half-cycle table (measured vs eq. 28), and writes a
 plot per case plus a comparison plot. Every file goes into a new run directory.
 """
@@ -62,7 +62,7 @@ _BACKLASH = bounded_float(lambda v: 0.0 < v <= LIMITS['backlash_half_width'][1],
 
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser(
-        'demo', help='run plant + analysis, step, record, replay, plot',
+        'demo', help='run plant + analysis, step, record, analyze, plot',
         description=__doc__.split('\n\n')[1] if __doc__ else None)
     parser.add_argument('--gain', type=gain_float, default=4.0,
                         help='velocity constant K [1/s] (default 4)')
@@ -95,7 +95,7 @@ def register(subparsers: Any) -> None:
 
 @dataclass(frozen=True)
 class DemoCase:
-    """One run of the demo: its model, files and replay analysis."""
+    """One run of the demo: its model, files and analysis of the recording."""
 
     params: PlantParams
     recording: Path
@@ -201,10 +201,10 @@ def run_case(args: argparse.Namespace, ratio: float, run_dir: Path, domain_id: i
             raise CliError(f'the analysis node failed; see {run_dir / (name + "_analysis.log")}')
     from servo_backlash.recording.analyze import AnalyzeOptions
 
-    replayed = analyze_or_fail(recording, AnalyzeOptions())
+    analyzed = analyze_or_fail(recording, AnalyzeOptions())
     plot = run_dir / f'{name}.png'
-    plot_analysis(replayed, plot)
-    return DemoCase(params, recording, plot, replayed)
+    plot_analysis(analyzed, plot)
+    return DemoCase(params, recording, plot, analyzed)
 
 
 def _run_step(args: argparse.Namespace, commander: Any, watch: _AnalysisWatch, plant: Any,

@@ -128,7 +128,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
             args.params_out.resolve() == args.plot.resolve()):
         raise CliError(f'--params-out and --plot name the same file {args.plot}')
     if args.plot is not None:
-        from servo_backlash.plotting.replay import plot_formats
+        from servo_backlash.plotting.run_analysis import plot_formats
 
         formats = plot_formats()
         if args.plot.suffix.lower().lstrip('.') not in formats:

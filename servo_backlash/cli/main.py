@@ -58,7 +58,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     parser = _Parser(
         prog=PROG,
         description='Servomechanism with Coulomb friction and backlash: exact simulation, '
-        'the paper\'s analyses, ROS 2 nodes and MCAP replay.',
+        'the paper\'s analyses, ROS 2 nodes and MCAP recording analysis.',
     )
     parser.add_argument('--version', action='version', version=f'%(prog)s {__version__}')
     subparsers = parser.add_subparsers(

@@ -12,7 +12,7 @@ Without backlash (α = 0) the amplitude is |θm,start - θi| in radians and Δ i
 extremum before it does not pair with the one after it.
 
 ``HalfCycleTracker`` is the online form (fed one extremum at a time, used by the analysis node and
-the replay command); ``half_cycles_from_events`` runs it over an exact event log.
+the analyze command); ``half_cycles_from_events`` runs it over an exact event log.
 """
 
 from __future__ import annotations

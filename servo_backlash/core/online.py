@@ -2,9 +2,9 @@
 
 ``HalfCycleAnalyzer`` is fed either exact plant events (``on_event``) or samples
 (``on_sample``), plus input and parameter changes. Each closed half cycle comes back as an
-``AnalysedHalfCycle``: the measured half cycle and, for its starting amplitude φ and the current
+``AnalyzedHalfCycle``: the measured half cycle and, for its starting amplitude φ and the current
 parameters, the closed-form decrement and half period of eqs. (21)-(28). The analysis node and
-the replay command both use this class unchanged.
+the analyze command both use this class unchanged.
 
 Samples: one detector for every recording (``turning.TurningDetector``): the noise and the
 encoder's count are found from the data (or σ given), turning points need an excursion above
@@ -48,7 +48,7 @@ from servo_backlash.core.sample_guard import Gap, Marker, Passed, SampleGuard
 from servo_backlash.core.transient import half_cycle
 from servo_backlash.core.turning import Found, Mark, TurningDetector
 
-__all__ = ['AnalysedHalfCycle', 'EXACT_SIGMA', 'HalfCycleAnalyzer', 'OBSERVED', 'predict',
+__all__ = ['AnalyzedHalfCycle', 'EXACT_SIGMA', 'HalfCycleAnalyzer', 'OBSERVED', 'predict',
            'RESOLVED_READINGS']
 
 OBSERVED = ('motor', 'load')
@@ -61,7 +61,7 @@ Reading = tuple[float, float, float | None]  # θm [rad], θo [rad], θm' [rad/s
 
 
 @dataclass(frozen=True)
-class AnalysedHalfCycle:
+class AnalyzedHalfCycle:
     """A measured half cycle with the closed-form prediction for its starting amplitude.
 
     Attributes:
@@ -100,11 +100,11 @@ class AnalysedHalfCycle:
         }
 
 
-def predict(params: PlantParams, measured: HalfCycle) -> AnalysedHalfCycle:
+def predict(params: PlantParams, measured: HalfCycle) -> AnalyzedHalfCycle:
     """Attach the eq. (28) prediction for the half cycle's starting amplitude."""
     nan = math.nan
     if params.backlash_half_width <= 0.0 or not measured.amplitude > 1.0:
-        return AnalysedHalfCycle(measured, nan, nan, 'not_applicable')
+        return AnalyzedHalfCycle(measured, nan, nan, 'not_applicable')
     solution = half_cycle(params, measured.amplitude)
     alpha = params.backlash_half_width
     # The measured definition, (|θm3| - α)/(φα - α); it equals eq. (28)'s right-hand side
@@ -112,7 +112,7 @@ def predict(params: PlantParams, measured: HalfCycle) -> AnalysedHalfCycle:
     decrement = nan if solution.next_peak is None else (
         (abs(solution.next_peak) - alpha) / (measured.amplitude * alpha - alpha))
     period = nan if solution.half_period is None else solution.half_period
-    return AnalysedHalfCycle(measured, decrement, period, solution.outcome)
+    return AnalyzedHalfCycle(measured, decrement, period, solution.outcome)
 
 
 class HalfCycleAnalyzer:
@@ -152,7 +152,7 @@ class HalfCycleAnalyzer:
         self.noise_level = None if noise_level is None else float(noise_level)
         self.observe = observe
         self._tracker = HalfCycleTracker(params.backlash_half_width)
-        self._queue: deque[AnalysedHalfCycle] = deque()
+        self._queue: deque[AnalyzedHalfCycle] = deque()
         self._guard: SampleGuard[Reading] = SampleGuard(self.noise_level)
         self._gap_list: deque[Gap] = deque(maxlen=_GAPS_KEPT)
         self._shared_noise: NoiseEstimate | None = None
@@ -235,7 +235,7 @@ class HalfCycleAnalyzer:
             self._shared_noise = noise  # the detector's, from the accepted samples
             self._guard.use_noise(noise)
 
-    def on_event(self, event: Event) -> AnalysedHalfCycle | None:
+    def on_event(self, event: Event) -> AnalyzedHalfCycle | None:
         """An exact plant event; returns the half cycle it closes, if any."""
         if event.kind in RESTART_KINDS:
             self.input_angle = event.state.input_angle
@@ -248,7 +248,7 @@ class HalfCycleAnalyzer:
 
     def on_sample(
             self, time: float, motor_angle: float, load_angle: float,
-            motor_velocity: float | None = None) -> AnalysedHalfCycle | None:
+            motor_velocity: float | None = None) -> AnalyzedHalfCycle | None:
         """A sample (θi is the last input set); returns a half cycle it settles, if any.
 
         Velocities are used only with exact positions (a noise level of 0, given or found:
@@ -284,7 +284,7 @@ class HalfCycleAnalyzer:
         if found:
             self._queue.extend(self._settle(found))
 
-    def flush(self) -> list[AnalysedHalfCycle]:
+    def flush(self) -> list[AnalyzedHalfCycle]:
         """End of the data: every half cycle still waiting (a last reversal, a final stop)."""
         self._take(self._guard.flush())
         found = list(self._queue)
@@ -300,7 +300,7 @@ class HalfCycleAnalyzer:
         return [] if self._with_velocity else found
 
     def _decide(self) -> None:
-        """The noise is known: keep the position path, or replay the held samples through
+        """The noise is known: keep the position path, or run the held samples again through
         the velocity path (exact positions with velocities)."""
         held, self._held = self._held, None
         noise = self._detector.noise
@@ -325,8 +325,8 @@ class HalfCycleAnalyzer:
             if extremum is not None:
                 self._queue.extend(self._pair(extremum))
 
-    def _settle(self, found: Found) -> list[AnalysedHalfCycle]:
-        out: list[AnalysedHalfCycle] = []
+    def _settle(self, found: Found) -> list[AnalyzedHalfCycle]:
+        out: list[AnalyzedHalfCycle] = []
         alpha = self.params.backlash_half_width
         for item in found:
             if isinstance(item, Mark):
@@ -342,7 +342,7 @@ class HalfCycleAnalyzer:
             out += self._pair(extremum)
         return out
 
-    def _pair(self, extremum: Extremum) -> list[AnalysedHalfCycle]:
+    def _pair(self, extremum: Extremum) -> list[AnalyzedHalfCycle]:
         alpha = self.params.backlash_half_width
         if self._near_gap(extremum.time):
             self.unresolved_turns += 1
@@ -366,8 +366,8 @@ class HalfCycleAnalyzer:
                 return True
         return False
 
-    def _next(self) -> AnalysedHalfCycle | None:
+    def _next(self) -> AnalyzedHalfCycle | None:
         return self._queue.popleft() if self._queue else None
 
-    def _close(self, measured: HalfCycle | None) -> AnalysedHalfCycle | None:
+    def _close(self, measured: HalfCycle | None) -> AnalyzedHalfCycle | None:
         return None if measured is None else predict(self.params, measured)

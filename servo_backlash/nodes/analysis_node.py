@@ -1,7 +1,7 @@
 """``analysis_node`` (node ``servo_analysis``): online half cycles, recorded to MCAP.
 
 Glue only: messages -> ``HalfCycleAnalyzer`` (servo_backlash/core/online.py, the same code the
-replay command runs) -> result messages; raw CDR of the recorded topics -> ``McapRecorder``.
+analyze command runs) -> result messages; raw CDR of the recorded topics -> ``McapRecorder``.
 
 Model: from the plant's latched ``plant_description`` (so plant and analysis cannot silently
 disagree), unless ``model_override`` is true (a foreign plant: this node's own parameters).
@@ -59,7 +59,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from servo_backlash import __version__
-from servo_backlash.core.online import AnalysedHalfCycle, HalfCycleAnalyzer
+from servo_backlash.core.online import AnalyzedHalfCycle, HalfCycleAnalyzer
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.roots import refine_root
 from servo_backlash.nodes import messages
@@ -435,7 +435,7 @@ class ServoAnalysisNode(Node):
     def _log_time_ns(self) -> int:
         """The receive time recorded: the node's clock, as rosbag2 records it (with
         use_sim_time: sim time, 0 until the first /clock message; a wall-clock stand-in there
-        put the first messages decades after the rest and out of order in a replay)."""
+        put the first messages decades after the rest and out of order when the file is read)."""
         return max(0, int(self.get_clock().now().nanoseconds))
 
     def _flush(self) -> None:
@@ -557,21 +557,21 @@ class ServoAnalysisNode(Node):
         if self._analyzer is not None and math.isfinite(msg.data) and self._use_samples():
             self._analyzer.set_input(float(msg.data))
 
-    def _publish(self, analysed: AnalysedHalfCycle | None, record_now: bool = False) -> None:
-        """The half_cycle, decrement and half_period messages of ``analysed``; with
+    def _publish(self, analyzed: AnalyzedHalfCycle | None, record_now: bool = False) -> None:
+        """The half_cycle, decrement and half_period messages of ``analyzed``; with
         ``record_now`` also written to the recording (those of its topics that are recorded)
         directly, for the end of the data, when no message comes back to be recorded."""
-        if analysed is None:
+        if analyzed is None:
             return
         self._stats['half_cycles'] += 1
-        doc = analysed.as_dict()
+        doc = analyzed.as_dict()
         record = JointState()
-        end_ns = (self._origin_ns or 0) + round(analysed.measured.t_end * _NS)
+        end_ns = (self._origin_ns or 0) + round(analyzed.measured.t_end * _NS)
         record.header.stamp = messages.stamp(end_ns)
         record.name = list(HALF_CYCLE_FIELDS)
         record.position = [float(doc[name]) for name in HALF_CYCLE_FIELDS]  # type: ignore[arg-type]
-        scalars = (Float64(data=analysed.measured.decrement),
-                   Float64(data=analysed.measured.half_period))
+        scalars = (Float64(data=analyzed.measured.decrement),
+                   Float64(data=analyzed.measured.half_period))
         self._half_cycle_pub.publish(record)
         self._decrement_pub.publish(scalars[0])
         self._half_period_pub.publish(scalars[1])
@@ -596,8 +596,8 @@ class ServoAnalysisNode(Node):
         confirmed yet), published and recorded before the file is finished."""
         if self._analyzer is None:
             return
-        for analysed in self._analyzer.flush():
-            self._publish(analysed, record_now=True)
+        for analyzed in self._analyzer.flush():
+            self._publish(analyzed, record_now=True)
 
     def _publish_predictions(self, params: PlantParams) -> None:
         self._predictor.submit(self._predict, params)

@@ -59,7 +59,7 @@ def plot_comparison(
         bottom.set_xlabel('half cycle number')
         bottom.xaxis.set_major_locator(MaxNLocator(integer=True))
         bottom.set_ylabel('half-period decrement Δ')
-        bottom.set_title('Friction lowers Δ: measured online/replayed vs closed form',
+        bottom.set_title('Friction lowers Δ: measured online/recorded vs closed form',
                          fontsize=9)
         bottom.legend(fontsize=8, ncol=2)
         bottom.grid(alpha=0.3)

@@ -20,14 +20,14 @@ from servo_backlash.recording.errors import RecordingError
 from servo_backlash.recording.files import unique_path
 from servo_backlash.recording.load import load_recording, Recording, RecordingOptions
 from servo_backlash.recording.qos import qos_profile_yaml, qos_yaml_from_rclpy
-from servo_backlash.recording.reader import read_series, ReplaySeries
+from servo_backlash.recording.reader import read_series, RecordedSeries
 from servo_backlash.recording.recover import recover_file, RecoveryReport
 from servo_backlash.recording.schemas import message_definition, MessageDefinition
 from servo_backlash.recording.writer import McapRecorder
 
 __all__ = [
     'AnalyzeOptions', 'McapRecorder', 'Recording', 'RecordingAnalysis', 'RecordingError',
-    'RecordingOptions', 'ReplaySeries', 'RecoveryReport', 'MessageDefinition',
+    'RecordingOptions', 'RecordedSeries', 'RecoveryReport', 'MessageDefinition',
     'analyze_recording', 'load_recording', 'message_definition', 'qos_profile_yaml',
     'qos_yaml_from_rclpy', 'read_series', 'recover_file', 'unique_path',
 ]

@@ -2,7 +2,7 @@
 
 One call reads the file once (``load_recording``), takes the model from the options or the
 file, finds the half cycles from the plant's exact events or from the samples
-(``core.replay``), and decides the ending: at rest (from the exact events when they are the
+(``core.run_analysis``), and decides the ending: at rest (from the exact events when they are the
 source, else ``core.extrema.rest_onset`` on the samples where that exists, else the last two
 samples being equal), a sustained oscillation, or neither. The ``analyze`` command, the demo
 and notebooks call it alike; ``RecordingAnalysis.document()`` is the JSON the command prints.
@@ -18,12 +18,12 @@ import stat
 
 import numpy as np
 
-from servo_backlash.core.online import AnalysedHalfCycle
+from servo_backlash.core.online import AnalyzedHalfCycle
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import MotorMode
-from servo_backlash.core.replay import (
+from servo_backlash.core.run_analysis import (
     analyze_events,
-    ReplayAnalysis,
+    RunAnalysis,
     sample_analysis,
     SampleAnalysis,
     summarize,
@@ -44,7 +44,7 @@ ROW_KEYS = ('t_start', 't_end', 'amplitude', 'decrement', 'half_period', 'predic
 
 
 class AnalysisError(RecordingError):
-    """A recording that cannot be analysed as asked; the message names the file."""
+    """A recording that cannot be analyzed as asked; the message names the file."""
 
 
 class MissingModel(AnalysisError):
@@ -65,7 +65,7 @@ class BadStoredModel(AnalysisError):
 
 @dataclass(frozen=True)
 class AnalyzeOptions:
-    """How to analyse a recording.
+    """How to analyze a recording.
 
     Attributes:
         recording: topics, joints and window (``RecordingOptions``).
@@ -87,12 +87,12 @@ class AnalyzeOptions:
 
 @dataclass(frozen=True)
 class RecordingAnalysis:
-    """What one recording holds: its data, the model used and the replay analysis.
+    """What one recording holds: its data, the model used and the analysis of the run.
 
     Attributes:
         recording: the data read (``Recording``).
         params: the model used.
-        replay: half cycles and ending (``core.replay.ReplayAnalysis``).
+        run: half cycles and ending (``core.run_analysis.RunAnalysis``).
         observe: 'motor' or 'load': the angle the half cycles are of.
         reason: why there is no half cycle (None when there is one).
         noise_sigma, noise_quantum: σ [rad] and count q [rad] the sample detector used
@@ -101,7 +101,7 @@ class RecordingAnalysis:
 
     recording: Recording
     params: PlantParams
-    replay: ReplayAnalysis
+    run: RunAnalysis
     observe: str
     reason: str | None
     noise_sigma: float = math.nan
@@ -114,12 +114,12 @@ class RecordingAnalysis:
         return self.recording.warnings + self.sample_warnings
 
     @property
-    def half_cycles(self) -> tuple[AnalysedHalfCycle, ...]:
-        return self.replay.half_cycles
+    def half_cycles(self) -> tuple[AnalyzedHalfCycle, ...]:
+        return self.run.half_cycles
 
     @property
     def source(self) -> str:
-        return self.replay.source
+        return self.run.source
 
     def rows(self) -> list[dict[str, object]]:
         """One dict per half cycle with the ``ROW_KEYS``."""
@@ -133,7 +133,7 @@ class RecordingAnalysis:
         """The JSON document: ``half_cycles`` (rows) and ``summary``."""
         rec = self.recording
         return {'half_cycles': self.rows(), 'summary': {
-            **self.replay.summary_dict(), 'file': rec.path, 'truncated': rec.truncated,
+            **self.run.summary_dict(), 'file': rec.path, 'truncated': rec.truncated,
             'reason': self.reason, 'observe': self.observe, 'input_source': rec.input_source,
             'final_input': rec.final_input(), 'rejected_inputs': rec.rejected_inputs,
             'time_source': rec.time_source, 'sample_count': rec.sample_count,
@@ -188,7 +188,7 @@ def model(options: AnalyzeOptions, stored: dict[str, str], path: str) -> PlantPa
 
 def analyze_recording(path: str | os.PathLike[str], options: AnalyzeOptions | None = None,
                       progress: Progress | None = None) -> RecordingAnalysis:
-    """Read ``path`` once and analyse it (AnalysisError / RecordingError: one line, naming
+    """Read ``path`` once and analyze it (AnalysisError / RecordingError: one line, naming
     the file; nothing is written)."""
     options = options or AnalyzeOptions()
     if options.source not in SOURCES:
@@ -213,8 +213,8 @@ def analyze_recording(path: str | os.PathLike[str], options: AnalyzeOptions | No
         detector_warnings = samples.warnings()
     level = options.noise_level if options.noise_level is not None else (
         None if math.isnan(sigma) else sigma)
-    replay = _ending(rec, params, source, found, observe, level)
-    return RecordingAnalysis(rec, params, replay, observe,
+    run = _ending(rec, params, source, found, observe, level)
+    return RecordingAnalysis(rec, params, run, observe,
                              None if found else _reason(options, rec), sigma, quantum,
                              detector_warnings)
 
@@ -254,8 +254,8 @@ def _from_samples(options: AnalyzeOptions, rec: Recording, params: PlantParams,
 
 
 def _ending(rec: Recording, params: PlantParams, source: str,
-            found: list[AnalysedHalfCycle], observe: str,
-            noise_level: float | None) -> ReplayAnalysis:
+            found: list[AnalyzedHalfCycle], observe: str,
+            noise_level: float | None) -> RunAnalysis:
     """The ending: by the exact events in the window when they are the source, else (no
     event in the window) by the samples."""
     final_input = rec.final_input()

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from servo_backlash.core.plant import Event, EventKind
 from servo_backlash.recording.events import events_from_records, PlantDescription
 from servo_backlash.recording.mcap_scan import Progress
-from servo_backlash.recording.reader import read_series, ReplaySeries, resolve_topic, STATUS
+from servo_backlash.recording.reader import read_series, RecordedSeries, resolve_topic, STATUS
 
 __all__ = ['RecordingOptions', 'Recording', 'load_recording', 'CLOCK_GAP']
 
@@ -222,7 +222,7 @@ def _initial_input(before: FloatArray, descriptions: list[tuple[int, PlantDescri
     return float(earlier[-1] if earlier else stated[0][1]), True
 
 
-def _without_duplicates(series: ReplaySeries, time: FloatArray, order: NDArray[np.intp]
+def _without_duplicates(series: RecordedSeries, time: FloatArray, order: NDArray[np.intp]
                         ) -> tuple[NDArray[np.intp], int]:
     """``order`` without the samples that repeat the one before them exactly (same instant,
     same angles: a message recorded twice), and how many were left out."""
@@ -247,7 +247,7 @@ def _status_topic(requested: str | None, present: Mapping[str, str]) -> str | No
     return topic if topic is not None and present[topic] == STATUS else None
 
 
-def _sample_axis(series: ReplaySeries) -> tuple[FloatArray, NDArray[np.intp], str, int]:
+def _sample_axis(series: RecordedSeries) -> tuple[FloatArray, NDArray[np.intp], str, int]:
     """(instants on the axis, the order that sorts them, 'stamp'/'log', clock lag [ns])."""
     stamps = series.sample_time
     if stamps.size and np.all(np.isfinite(stamps)):
@@ -294,7 +294,7 @@ def _timed_events(events: tuple[tuple[int, Event], ...],
     return timed
 
 
-def _schedule(series: ReplaySeries, timed: list[tuple[float, Event]], limit: float | None
+def _schedule(series: RecordedSeries, timed: list[tuple[float, Event]], limit: float | None
               ) -> tuple[FloatArray, FloatArray, str, int]:
     """(instants, values, source, rejected count) of the inputs the plant accepted."""
     changes = [(e.time + offset, e.state.input_angle) for offset, e in timed

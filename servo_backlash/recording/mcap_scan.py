@@ -82,7 +82,7 @@ class _RawIndex:
 
 class _Records(StreamReader):
     """``StreamReader`` keeping Message Index records as bytes: mcap parses each entry in
-    Python, which costs more than the whole pass (bench_replay, 'mcap framing + index').
+    Python, which costs more than the whole pass (bench_reading, 'mcap framing + index').
     Overrides ``_read_record`` of mcap 1.6 (pinned in requirements.txt)."""
 
     def _read_record(self, opcode: int, length: int) -> Any:

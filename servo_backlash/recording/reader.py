@@ -1,7 +1,7 @@
 """``read_series``: the servo's angles and input from a recording, as numpy arrays.
 
 Times: every log time is in seconds since ``time_origin_ns``, the log time of the file's
-earliest message (any topic), so a replay starts at 0 whatever the clock; ``sample_time``
+earliest message (any topic), so an analysis starts at 0 whatever the clock; ``sample_time``
 is the JointState ``header.stamp`` in seconds since ``stamp_origin_ns``, its first value.
 ``start``/``end`` select log times in [start, end) on that axis.
 
@@ -42,7 +42,7 @@ from servo_backlash.recording.errors import RecordingError
 from servo_backlash.recording.mcap_scan import ChannelInfo, Progress, scan, ScanResult
 from servo_backlash.recording.schemas import canonical_type
 
-__all__ = ['ReplaySeries', 'read_series', 'resolve_topic', 'JOINT_STATE', 'FLOAT64']
+__all__ = ['RecordedSeries', 'read_series', 'resolve_topic', 'JOINT_STATE', 'FLOAT64']
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 FLOAT64 = 'std_msgs/msg/Float64'
@@ -52,7 +52,7 @@ Int64Array = NDArray[np.int64]
 
 
 @dataclass(frozen=True)
-class ReplaySeries:
+class RecordedSeries:
     """The angle and input series of one recording (arrays are read-only).
 
     Attributes:
@@ -246,7 +246,7 @@ def read_series(
     end: float | None = None,
     progress: Progress | None = None,
     statuses: bool = False,
-) -> ReplaySeries:
+) -> RecordedSeries:
     """Read the motor and load angles and the input of one MCAP recording.
 
     ``joint_names``: the (motor, load) joint names in the JointState (None: not
@@ -282,7 +282,7 @@ def read_series(
         info = result.channels.get(channel_id)
         if info is not None:
             counts[info.topic] = counts.get(info.topic, 0) + count
-    return ReplaySeries(
+    return RecordedSeries(
         path=str(Path(path)), time_origin_ns=origin, stamp_origin_ns=angles.stamp_origin,
         log_time=angles.log_time, sample_time=angles.sample_time,
         motor_angle=angles.motor, load_angle=angles.load,

@@ -23,9 +23,7 @@ import sys
 import time
 from typing import Any
 
-import numpy as np
-import pytest
-from replay_samples import (
+from analyze_samples import (
     jittered_times,
     model_metadata,
     STEP,
@@ -34,6 +32,8 @@ from replay_samples import (
     write_recording,
     write_rosbags,
 )
+import numpy as np
+import pytest
 
 from servo_backlash.cli.main import main
 from servo_backlash.core.describing import describing_limit_cycles
@@ -359,7 +359,7 @@ def test_window_of_samples_keeps_the_input_set_before_it(
 def test_window_without_half_cycle_is_one_line_exit_1(
         capsys: pytest.CaptureFixture[str], ours: dict[str, Path], start: float,
         end: float | None) -> None:
-    """The friction run stops at 5.7 s: nothing to analyse after it."""
+    """The friction run stops at 5.7 s: nothing to analyze after it."""
     argv: list[object] = [ours['friction'], '--start', start]
     if end is not None:
         argv += ['--end', end]
@@ -663,7 +663,7 @@ def test_bad_plot_names_are_refused_before_any_output(
 def test_plot_formats_by_suffix(capsys: pytest.CaptureFixture[str], tmp_path: Path,
                                 ours: dict[str, Path]) -> None:
     """Any suffix matplotlib writes on its own (not pgf: that needs LaTeX)."""
-    from servo_backlash.plotting.replay import plot_formats
+    from servo_backlash.plotting.run_analysis import plot_formats
 
     assert {'png', 'svg', 'pdf'} <= plot_formats() and 'pgf' not in plot_formats()
     plot = tmp_path / 'replay.svg'
@@ -802,7 +802,7 @@ def with_reset(result: SimulationResult, at: float, rate: float = RATE) -> Simul
 def test_after_a_reset_the_summary_shows_the_reset_input(
         capsys: pytest.CaptureFixture[str], tmp_path: Path,
         runs: dict[str, SimulationResult]) -> None:
-    from servo_backlash.plotting.replay import _input_steps
+    from servo_backlash.plotting.run_analysis import _input_steps
     from servo_backlash.recording.analyze import analyze_recording
 
     result = with_reset(runs['friction'], 12.0)
@@ -932,19 +932,19 @@ def test_noise_level_is_passed_to_the_detector(
         capsys: pytest.CaptureFixture[str], tmp_path: Path,
         monkeypatch: pytest.MonkeyPatch) -> None:
     """``--noise-level S`` reaches HalfCycleAnalyzer(noise_level=S); absent, None."""
-    from servo_backlash.core import replay
+    from servo_backlash.core import run_analysis
 
     result = simulate_at(FRICTION, [0.0], [STEP], jittered_times(8.0, 500.0))
     path = tmp_path / 'hw.mcap'
     write_foreign_layout(path, result)
     seen: list[object] = []
-    real = replay.HalfCycleAnalyzer
+    real = run_analysis.HalfCycleAnalyzer
 
     def spy(*args: Any, **kwargs: Any) -> Any:
         seen.append(kwargs.get('noise_level', 'absent'))
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(replay, 'HalfCycleAnalyzer', spy)
+    monkeypatch.setattr(run_analysis, 'HalfCycleAnalyzer', spy)
     argv = [path, '--joint-names', 'j1_motor', 'j1', '--input-topic', 'setpoint',
             *model_flags(FRICTION)]
     run_json(capsys, *argv, '--noise-level', '0.002')

@@ -10,8 +10,8 @@ import re
 import sys
 from typing import Any
 
+from analyze_samples import jittered_times, write_recording
 import pytest
-from replay_samples import jittered_times, write_recording
 import yaml
 
 from servo_backlash.cli.main import main

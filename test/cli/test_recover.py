@@ -7,10 +7,10 @@ import json
 from pathlib import Path
 import struct
 
+from analyze_samples import write_recording
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader
 import pytest
-from replay_samples import write_recording
 from rosbags.highlevel import AnyReader
 
 from servo_backlash.cli.main import main

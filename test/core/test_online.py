@@ -18,10 +18,10 @@ def test_measured_and_predicted_agree_on_the_exact_path(gain: float, friction: f
     params = PlantParams(gain, 1.0, friction, 1.0)
     result = simulate(params, [0.0], [10.0], 40.0, 10.0)
     analyzer = HalfCycleAnalyzer(params)
-    analysed = [a for a in map(analyzer.on_event, result.events) if a is not None]
-    assert [a.measured for a in analysed] == half_cycles_from_events(result.events, 1.0)
-    assert analysed
-    for item in analysed:
+    analyzed = [a for a in map(analyzer.on_event, result.events) if a is not None]
+    assert [a.measured for a in analyzed] == half_cycles_from_events(result.events, 1.0)
+    assert analyzed
+    for item in analyzed:
         assert item.outcome in ('oscillates', 'no_overshoot')
         assert abs(item.decrement_error) <= 1e-9
         assert abs(item.half_period_error) <= 1e-9
@@ -31,9 +31,9 @@ def test_chain_restarts_at_an_input_change() -> None:
     params = PlantParams(4.0, 1.0, 0.0, 1.0)
     result = simulate(params, [0.0, 8.0], [10.0, 0.0], 20.0, 10.0)
     analyzer = HalfCycleAnalyzer(params)
-    analysed = [a for a in map(analyzer.on_event, result.events) if a is not None]
-    assert all(not (a.measured.t_start < 8.0 < a.measured.t_end) for a in analysed)
-    assert {a.measured.input_angle for a in analysed} == {10.0, 0.0}
+    analyzed = [a for a in map(analyzer.on_event, result.events) if a is not None]
+    assert all(not (a.measured.t_start < 8.0 < a.measured.t_end) for a in analyzed)
+    assert {a.measured.input_angle for a in analyzed} == {10.0, 0.0}
 
 
 def test_sample_path_uses_the_last_input() -> None:
@@ -41,12 +41,12 @@ def test_sample_path_uses_the_last_input() -> None:
     result = simulate(params, [0.0], [10.0], 40.0, 500.0)
     analyzer = HalfCycleAnalyzer(params)
     analyzer.set_input(10.0)
-    analysed = [a for k in range(result.t.size) if (a := analyzer.on_sample(
+    analyzed = [a for k in range(result.t.size) if (a := analyzer.on_sample(
         float(result.t[k]), float(result.motor_angle[k]), float(result.load_angle[k]),
         float(result.motor_velocity[k]))) is not None]
     exact = half_cycles_from_events(result.events, 1.0)
-    assert len(analysed) == len(exact) == 2
-    for item, true in zip(analysed, exact, strict=True):
+    assert len(analyzed) == len(exact) == 2
+    for item, true in zip(analyzed, exact, strict=True):
         assert abs(item.measured.decrement - true.decrement) <= 1e-8
         assert abs(item.decrement_error) <= 1e-8
 
@@ -54,9 +54,9 @@ def test_sample_path_uses_the_last_input() -> None:
 def test_no_prediction_without_backlash() -> None:
     params = PlantParams(10.0, 1.0, 1.0, 0.0)
     result = simulate(params, [0.0], [1.0], 10.0, 10.0)
-    analysed = [a for a in map(HalfCycleAnalyzer(params).on_event, result.events) if a]
-    assert analysed and all(a.outcome == 'not_applicable' for a in analysed)
-    assert all(math.isnan(a.predicted_decrement) for a in analysed)
+    analyzed = [a for a in map(HalfCycleAnalyzer(params).on_event, result.events) if a]
+    assert analyzed and all(a.outcome == 'not_applicable' for a in analyzed)
+    assert all(math.isnan(a.predicted_decrement) for a in analyzed)
 
 
 # -- the sample path on noisy recordings (issue 14) -------------------------------------------

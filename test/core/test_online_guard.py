@@ -47,7 +47,7 @@ class Run:
         self.truth = half_cycles_from_events(run.events, alpha)
         self.alpha = alpha
 
-    def analyse(self, keep: npt.NDArray[np.bool_] | None = None,
+    def analyze(self, keep: npt.NDArray[np.bool_] | None = None,
                 observe: str = 'motor') -> tuple[list[HalfCycle], HalfCycleAnalyzer]:
         analyzer = HalfCycleAnalyzer(self.params, 10.0 * self.alpha, observe=observe)
         motor = self.motor if observe == 'motor' else np.full(self.time.size, math.nan)
@@ -85,7 +85,7 @@ def test_glitches_make_no_half_cycle_and_spoil_none(glitches: int, seed: int) ->
     rng = np.random.default_rng(seed)
     indexes = sorted(rng.choice(np.arange(1, run.time.size - 1), glitches, replace=False))
     glitch(run, indexes, list(rng.choice([-40, 40], glitches)))
-    found, analyzer = run.analyse()
+    found, analyzer = run.analyze()
     assert len(found) == len(run.truth) == 2 and in_order(found)
     assert all(matches(c, run.truth, 1.0) for c in found)
     assert analyzer.rejected_samples == glitches and analyzer.gaps == 0
@@ -108,7 +108,7 @@ def test_random_glitches_never_put_turns_out_of_order(
             indexes.append(index + j)
             counts.append(-size if negative else size)
     glitch(run, indexes, counts)
-    found, analyzer = run.analyse()
+    found, analyzer = run.analyze()
     assert in_order(found)
     assert len(found) == len(run.truth) and all(matches(c, run.truth, 1.0) for c in found)
     assert analyzer.rejected_samples == len(indexes)
@@ -135,7 +135,7 @@ def test_gaps_are_never_turns_or_stops(gain: float, ratio: float, alpha: float, 
                                        observe: str) -> None:
     run = Run(gain, ratio, alpha, seed)
     keep = periodic(run, start, every, length)
-    found, analyzer = run.analyse(keep, observe)
+    found, analyzer = run.analyze(keep, observe)
     assert in_order(found)
     if observe == 'motor':
         assert all(matches(c, run.truth, alpha) for c in found), (found, run.truth)
@@ -162,6 +162,6 @@ def test_a_gap_in_a_monotone_stretch_keeps_the_half_cycle(gain: float, ratio: fl
     first, second = run.truth[0], run.truth[1]
     middle = 0.5 * (first.t_end + second.t_end)  # between two turns, far from both
     keep = (run.time < middle - 0.1) | (run.time >= middle + 0.1)
-    found, analyzer = run.analyse(keep)
+    found, analyzer = run.analyze(keep)
     assert analyzer.gaps == 1 and len(found) == len(run.truth)
     assert all(matches(c, run.truth, alpha) for c in found)

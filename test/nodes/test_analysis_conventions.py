@@ -1,6 +1,6 @@
 """analysis_node as a ROS user meets it: best-effort joint_states, names in /diagnostics, its
 diagnostics on wall time, bad names refused with one line, two plants in two namespaces, and a
-noisy position-only plant analysed from its samples, a half cycle settled only at the end of
+noisy position-only plant analyzed from its samples, a half cycle settled only at the end of
 the data.
 
 References are independent of the node: rosbags reads the recordings, the offline core

@@ -1,5 +1,5 @@
 """Disk faults under the analysis node: a full disk (a small tmpfs) and a read-only output
-directory give a clear error in the log and on /diagnostics, the node keeps analysing and
+directory give a clear error in the log and on /diagnostics, the node keeps analyzing and
 publishing half cycles, and no unreadable partial file is left behind."""
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ def run_until_error(output_dir: Path, ros_domain_id: int, log_dir: Path) -> tupl
                      'an ERROR on /diagnostics')
         error = next(d for d in watcher.diagnostics if d['level'] == 2)
         assert analysis.running()
-        # It keeps analysing: a step still gives half cycles (C = 0 rings for long).
+        # It keeps analyzing: a step still gives half cycles (C = 0 rings for long).
         commander.send(10.0)
         watcher.wait(lambda: len(watcher.half_cycles) >= 3, 'half cycles after the error')
         assert analysis.stop() == 0

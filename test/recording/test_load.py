@@ -10,15 +10,15 @@ import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import pytest
-from replay_samples import (
+from analyze_samples import (
     jittered_times,
     model_metadata,
     STEP,
     write_foreign_layout,
     write_recording,
 )
+import numpy as np
+import pytest
 
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import EventKind
@@ -186,8 +186,8 @@ def test_stamps_on_another_clock_join_the_log_axis(tmp_path: Path,
 def _write_twice(path: Path, result: SimulationResult, every: int) -> int:
     """Our samples on /hw/joint_states (positions only, logged 1 ms after their stamps), every
     ``every``-th message recorded twice; the input on /hw/setpoint. Returns the repeats."""
+    from analyze_samples import JOINT_STATE_DEF, ns, T0_NS
     from mcap_ros2.writer import Writer as Ros2Writer
-    from replay_samples import JOINT_STATE_DEF, ns, T0_NS
 
     repeats = 0
     with path.open('xb') as stream:

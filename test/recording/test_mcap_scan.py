@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 import struct
 
+from analyze_samples import T0_NS, write_recording
 from mcap.data_stream import RecordBuilder
 from mcap.reader import make_reader
 from mcap.records import Channel, Message
@@ -20,7 +21,6 @@ import numpy as np
 from numpy.typing import NDArray
 import pytest
 from recording_samples import joint_state_cdr, log_time_ns, mcap_ros2_messages, stream_messages
-from replay_samples import T0_NS, write_recording
 
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.simulate import simulate, SimulationResult

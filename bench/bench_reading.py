@@ -18,7 +18,7 @@ then times
 
 and prints messages per second of each, their ratio to rosbags, and how the half cycles the
 sample path found compare with the run's exact events. Run:
-``.venv/bin/python bench/bench_replay.py [--hours 0.1] [--cpu]`` (``--cpu``: CPU seconds,
+``.venv/bin/python bench/bench_reading.py [--hours 0.1] [--cpu]`` (``--cpu``: CPU seconds,
 for a machine whose other load would move the wall-clock ratios).
 """
 

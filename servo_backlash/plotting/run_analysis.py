@@ -1,4 +1,4 @@
-"""The replay plot: angles against time with the half cycles marked, and Δ, T/2 against φ - 1
+"""The analysis plot: angles against time with the half cycles marked, and Δ, T/2 against φ - 1
 over the eq. (28) curves (as in the paper's Fig. 10). Imports matplotlib lazily ('Agg')."""
 
 from __future__ import annotations
@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from servo_backlash.core.online import AnalysedHalfCycle
+from servo_backlash.core.online import AnalyzedHalfCycle
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.transient import half_cycle
 
-__all__ = ['plot_replay', 'eq28_curves', 'plot_formats']
+__all__ = ['plot_run_analysis', 'eq28_curves', 'plot_formats']
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -39,12 +39,12 @@ def plot_formats() -> frozenset[str]:
     return frozenset(FigureCanvasBase.get_supported_filetypes()) - {'pgf'}
 
 
-def plot_replay(
+def plot_run_analysis(
         path: Path, params: PlantParams, time: FloatArray, motor_angle: FloatArray | None,
         load_angle: FloatArray | None, input_time: FloatArray, input_value: FloatArray,
-        half_cycles: Sequence[AnalysedHalfCycle], title: str,
+        half_cycles: Sequence[AnalyzedHalfCycle], title: str,
         initial_input: float | None = None) -> None:
-    """Write the replay figure to ``path`` (110 dpi; the format from its suffix, see
+    """Write the analysis figure to ``path`` (110 dpi; the format from its suffix, see
     ``plot_formats``). θi is drawn as steps: ``initial_input`` (if given) from the first
     sample, then each ``input_value`` from its ``input_time``; an angle given as None (not
     recorded) is left out."""

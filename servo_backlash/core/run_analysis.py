@@ -17,12 +17,12 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from servo_backlash.core.online import AnalysedHalfCycle, HalfCycleAnalyzer
+from servo_backlash.core.online import AnalyzedHalfCycle, HalfCycleAnalyzer
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event
 
 __all__ = [
-    'ReplayAnalysis', 'LimitCycleSummary', 'RestSummary', 'analyze_samples', 'analyze_events',
+    'RunAnalysis', 'LimitCycleSummary', 'RestSummary', 'analyze_samples', 'analyze_events',
     'summarize', 'sample_analysis', 'SampleAnalysis',
 ]
 
@@ -72,12 +72,12 @@ class RestSummary:
 
 
 @dataclass(frozen=True)
-class ReplayAnalysis:
+class RunAnalysis:
     """Half cycles of a recording and what the run ended in."""
 
     params: PlantParams
     source: str
-    half_cycles: tuple[AnalysedHalfCycle, ...]
+    half_cycles: tuple[AnalyzedHalfCycle, ...]
     limit_cycle: LimitCycleSummary | None
     rest: RestSummary | None
 
@@ -93,23 +93,23 @@ class ReplayAnalysis:
 
 
 def analyze_events(
-        params: PlantParams, events: Sequence[tuple[float, Event]]) -> list[AnalysedHalfCycle]:
+        params: PlantParams, events: Sequence[tuple[float, Event]]) -> list[AnalyzedHalfCycle]:
     """Half cycles from exact events, each given with the offset [s] that moves its (core)
     time onto the reported time axis."""
     analyzer = HalfCycleAnalyzer(params)
     found = []
     for offset, event in events:
-        analysed = analyzer.on_event(event)
-        if analysed is not None:
-            found.append(_shift(analysed, offset))
+        analyzed = analyzer.on_event(event)
+        if analyzed is not None:
+            found.append(_shift(analyzed, offset))
     return found
 
 
-def _shift(analysed: AnalysedHalfCycle, offset: float) -> AnalysedHalfCycle:
+def _shift(analyzed: AnalyzedHalfCycle, offset: float) -> AnalyzedHalfCycle:
     if offset == 0.0:
-        return analysed
-    m = analysed.measured
-    return replace(analysed, measured=replace(
+        return analyzed
+    m = analyzed.measured
+    return replace(analyzed, measured=replace(
         m, t_start=m.t_start + offset, t_end=m.t_end + offset))
 
 
@@ -127,7 +127,7 @@ class SampleAnalysis:
             neither).
     """
 
-    half_cycles: tuple[AnalysedHalfCycle, ...]
+    half_cycles: tuple[AnalyzedHalfCycle, ...]
     noise_sigma: float
     noise_quantum: float
     gaps: int = 0
@@ -152,7 +152,7 @@ def analyze_samples(
         params: PlantParams, time: FloatArray, motor_angle: FloatArray, load_angle: FloatArray,
         motor_velocity: FloatArray | None, input_time: FloatArray, input_value: FloatArray,
         initial_input: float = 0.0, noise_level: float | None = None,
-        observe: str = 'motor') -> list[AnalysedHalfCycle]:
+        observe: str = 'motor') -> list[AnalyzedHalfCycle]:
     """Half cycles from samples (``sample_analysis``'s, as a list)."""
     return list(sample_analysis(
         params, time, motor_angle, load_angle, motor_velocity, input_time, input_value,
@@ -183,11 +183,11 @@ def sample_analysis(
                 analyzer.set_input(value)
             k_input += 1
         v = None if velocity is None else float(velocity[k])
-        analysed = analyzer.on_sample(
+        analyzed = analyzer.on_sample(
             t, float(motor_angle[k]), float(load_angle[k]),
             v if v is not None and math.isfinite(v) else None)
-        if analysed is not None:
-            found.append(analysed)
+        if analyzed is not None:
+            found.append(analyzed)
     found.extend(analyzer.flush())
     noise = analyzer.noise
     return SampleAnalysis(
@@ -197,9 +197,9 @@ def sample_analysis(
 
 
 def summarize(
-        params: PlantParams, source: str, half_cycles: Sequence[AnalysedHalfCycle],
+        params: PlantParams, source: str, half_cycles: Sequence[AnalyzedHalfCycle],
         final_time: float, final_motor: float, final_load: float, final_input: float,
-        at_rest: bool) -> ReplayAnalysis:
+        at_rest: bool) -> RunAnalysis:
     """The run's ending: a sustained oscillation, a rest position, or neither.
 
     ``final_time`` [s]: when the motor came to rest if ``at_rest`` (e.g. the first sample of
@@ -219,11 +219,11 @@ def summarize(
         rest = RestSummary(
             stopped, final_motor, final_load, final_input, error, dead_band,
             abs(error) <= dead_band * (1.0 + 1e-9) + 1e-12)
-    return ReplayAnalysis(params, source, cycles, limit, rest)
+    return RunAnalysis(params, source, cycles, limit, rest)
 
 
 def _sustained(
-        params: PlantParams, cycles: tuple[AnalysedHalfCycle, ...]) -> LimitCycleSummary | None:
+        params: PlantParams, cycles: tuple[AnalyzedHalfCycle, ...]) -> LimitCycleSummary | None:
     last = [c.measured for c in cycles[-SUSTAINED_COUNT:]]
     if len(last) < SUSTAINED_COUNT or any(
             c.final or abs(c.decrement - 1.0) > SUSTAINED_TOLERANCE for c in last):
