@@ -11,7 +11,11 @@ refused (``IdentificationError``).
 No guess is asked for: the start comes from the data (``identify_start.py``), candidates of
 α and u the data cannot give are scanned by simulation, then the fit runs over a growing
 window (continuation): first to one estimated oscillation period after the first input step,
-then doubling to the end. A short window has no phase to wrap and few stick-slip kinks.
+then doubling to the end. A short window has no phase to wrap and few stick-slip kinks. With
+quantised readings the least-squares fit is then refined into the likelihood fit of the counts
+(``identify_likelihood.py``: Gaussian noise then rounding to the count; least squares of the
+angles treats the count error as white noise, and its errors were 3-100x larger on the bench
+records).
 
 The spread of each parameter is a Monte Carlo over the encoder (``identify_spread.py``).
 """
@@ -28,6 +32,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import least_squares
 
+from servo_backlash.core.identify_likelihood import DevianceTable, MIN_NOISE_FRACTION
 from servo_backlash.core.identify_problem import (
     bounds,
     candidates,
@@ -58,6 +63,14 @@ MIN_SAMPLES = 50
 # least_squares' xtol = ftol = gtol on the intermediate and the final windows.
 _STAGE_TOLERANCE = 1e-5
 _FINAL_TOLERANCE = 1e-8
+# The likelihood fit: runs of at most _LIKELIHOOD_ITERATIONS, at most _LIKELIHOOD_RUNS of them,
+# each from a fresh trust region, until one ends by ftol or gtol (least_squares' status 1, 2,
+# 4) or gains nothing on the one before. Its Gauss-Newton model of the deviance is rough away
+# from the optimum: the trust region shrinks and one run can stop (xtol, or its budget) well
+# short of it; a restart went on to the optimum (seen on a C = 0 record).
+_LIKELIHOOD_ITERATIONS = 15
+_LIKELIHOOD_RUNS = 4
+_CONVERGED = (1, 2, 4)
 # least_squares' max_nfev per window (its Jacobians cost len(free) more each).
 _STAGE_ITERATIONS = 40
 
@@ -96,9 +109,8 @@ class IdentifyOptions:
 class Estimate:
     """One fitted quantity: value, spread (95 % half-width of the linearised Monte Carlo over
     the encoder, ``identify_spread.py``; None: not identifiable from the record) and whether
-    it was held fixed. Meant as a 95 % half-width; on the 108 records of
-    ``bench_identify.py --random-zero --seeds 3`` it covered the actual error in 87 % of the
-    estimates."""
+    it was held fixed. Its coverage of the actual error on the bench records is in
+    docs/performance.md."""
 
     name: str
     value: float
@@ -301,6 +313,19 @@ def _check_rest(data: Data, first: float, quantum: float) -> None:
                 'the servo stands still)')
 
 
+def _noise(problem: Problem, z: FloatArray, data: Data, quantum: float, zeros: list[float],
+           options: IdentifyOptions) -> float:
+    """σ [rad]: the given noise level, else what the encoder model needs to give the rms of
+    the least-squares fit's residuals at z (``identify_spread.noise_sigma``)."""
+    if options.noise_level is not None:
+        return float(options.noise_level)
+    motor, load = problem.simulate(problem.values(z), data.times.size)
+    fitted = [f for f, a in ((motor, data.motor), (load, data.load)) if a is not None]
+    readings = [a for a in (data.motor, data.load) if a is not None]
+    return noise_sigma(fitted, zeros, [f - a for f, a in zip(fitted, readings, strict=True)],
+                       quantum)
+
+
 def identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
              load_angle: npt.ArrayLike | None, input_times: npt.ArrayLike,
              input_values: npt.ArrayLike, initial_input: float = 0.0,
@@ -399,38 +424,64 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     z = np.clip(z, low + margin, high - margin)
     warnings: list[str] = []
     fit: Any = None
-    for stage, count in enumerate(counts):
-        last = stage == len(counts) - 1
+    # The least-squares stages, then (quantised readings) the likelihood fit on the full
+    # window, restarted (a fresh trust region) while it stops short of convergence.
+    stages: list[tuple[int, bool]] = [(count, False) for count in counts]
+    if quantum > 0.0:
+        stages.extend([(counts[-1], True)] * _LIKELIHOOD_RUNS)
+    tables: list[DevianceTable] | None = None
+    zeros = [count_zero(a, quantum) for a in (data.motor, data.load) if a is not None]
+    sigma = math.nan
+    previous = math.inf  # the deviance of the likelihood run before
+    for stage, (count, likely) in enumerate(stages):
+        if likely and tables is not None:
+            if fit.status in _CONVERGED or previous - fit.cost <= 1e-9 * fit.cost:
+                break
+            previous = fit.cost
         budget = options.max_evaluations - problem.evaluations
         if budget <= len(free) + 1:
             warnings.append(f'the fit stopped at its budget of {options.max_evaluations} '
                             'evaluations before the full window')
             break
-        tol = _FINAL_TOLERANCE if last else _STAGE_TOLERANCE
-        fit = least_squares(problem.residuals, z, bounds=(low, high), args=(count,),
-                            method='trf', tr_solver='exact' if last else 'lsmr',
+        final_window = likely or (quantum == 0.0 and stage == len(counts) - 1)
+        tol = _FINAL_TOLERANCE if final_window else _STAGE_TOLERANCE
+        residuals: Callable[..., FloatArray] = problem.residuals
+        args: tuple[Any, ...] = (count,)
+        if likely:
+            if tables is None:
+                sigma = _noise(problem, z, data, quantum, zeros, options)
+                tables = [DevianceTable.build(q, max(sigma, MIN_NOISE_FRACTION * quantum))
+                          for q in quanta]
+            residuals, args = problem.likelihood_residuals, (count, tables)
+        iterations = _LIKELIHOOD_ITERATIONS if likely else _STAGE_ITERATIONS
+        fit = least_squares(residuals, z, bounds=(low, high), args=args,
+                            method='trf', tr_solver='exact' if final_window else 'lsmr',
                             xtol=tol, ftol=tol, gtol=tol,
-                            max_nfev=max(1, min(_STAGE_ITERATIONS, budget // (len(free) + 1))))
+                            max_nfev=max(1, min(iterations, budget // (len(free) + 1))))
         z = fit.x
         if progress is not None:
             rms = math.sqrt(2.0 * fit.cost / fit.fun.size)
-            progress(f'identify: stage {stage + 1}/{len(counts)}, samples to '
+            planned = len(counts) + (quantum > 0.0)
+            number = min(stage + 1, planned)
+            what = (f'likelihood fit (run {stage + 2 - planned}), deviance {rms:.3g}' if likely
+                    else f'rms {rms:.3g} rad')
+            progress(f'identify: stage {number}/{planned}, samples to '
                      f't = {float(data.times[count - 1]):.4g} s, {problem.evaluations} '
-                     f'evaluations, rms {rms:.3g} rad')
+                     f'evaluations, {what}')
     assert fit is not None
     final = problem.values(z)
     fitted_motor, fitted_load = problem.simulate(final, data.times.size)
     fitted = [f for f, a in ((fitted_motor, data.motor), (fitted_load, data.load))
               if a is not None]
-    zeros = [count_zero(a, quantum) for a in (data.motor, data.load) if a is not None]
     residual = np.concatenate([f - a for f, a in ((fitted_motor, data.motor),
                                                   (fitted_load, data.load)) if a is not None])
-    sigma = options.noise_level if options.noise_level is not None else noise_sigma(
-        fitted, zeros, np.split(residual, len(fitted)), quantum)
-    jacobian = fit.jac if fit.fun.size == residual.size else None
+    if tables is None:
+        sigma = options.noise_level if options.noise_level is not None else noise_sigma(
+            fitted, zeros, np.split(residual, len(fitted)), quantum)
+    jacobian = fit.jac if fit.fun.size == residual.size and tables is None else None
     spreads, correlations, spread_notes = monte_carlo_spread(
         problem, z, jacobian, fitted, sigma, quantum, options.replicas, options.seed,
-        shared_zero=same_grid(zeros, quantum))
+        shared_zero=same_grid(zeros, quantum), tables=tables)
     warnings.extend(spread_notes)
     params, state, input_t, input_v = problem.model(final)
     estimates = tuple(Estimate(name, final[name], spreads.get(name), name in fixed)

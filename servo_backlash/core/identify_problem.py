@@ -17,6 +17,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from servo_backlash.core.identify_likelihood import DevianceTable
 from servo_backlash.core.params import LIMITS, PlantParams
 from servo_backlash.core.plant import PlantState
 from servo_backlash.core.simulate import simulate_at
@@ -106,6 +107,15 @@ class Problem:
         if d.load is not None:
             parts.append(load - d.load[:count])
         return np.concatenate(parts)
+
+    def likelihood_residuals(self, z: FloatArray, count: int,
+                             tables: list[DevianceTable]) -> FloatArray:
+        """The deviance residuals (``identify_likelihood.py``; one table per observed angle,
+        motor first) of the model at z: least squares of them is the likelihood fit."""
+        error = self.residuals(z, count)
+        parts = np.split(error, len(tables))
+        return np.concatenate([table.residuals(part) for table, part in zip(tables, parts,
+                                                                            strict=True)])
 
 
 def period(gain: float, time_constant: float) -> float:

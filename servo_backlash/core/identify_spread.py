@@ -2,31 +2,30 @@
 
 The model of the error: each reading is y = q*round((θ + n - z0)/q) + z0 (``core/sensor.py``):
 white Gaussian noise n of σ, then counts of q from a zero z0 that is unknown and uniform over
-one count. The fit's error is then Δz = J⁺·(y - f) (J: the fit's Jacobian at the solution, f
-the trajectory). That linearisation holds on these records: the fits' actual errors equal
-J⁺·(y - f) of the true f to three digits, and refitting the replicas (chord steps from the
-solution) changed the spread by less than 1e-4 of itself. Jacobian standard errors assume
-white residuals; quantised readings are not white (on a slow stretch the error stays on one
-count for many samples), so they come out several times too small.
+one count. The error of the least-squares fit is then Δz = J⁺·(y - f) (J: the Jacobian of the
+model at the solution, f the trajectory); that linearisation held to three digits on the bench
+records. ``identify`` ends with the likelihood fit of quantised readings
+(``identify_likelihood.py``); its response is taken as one Gauss-Newton step of the deviance
+residuals r from the least-squares response: Δ = Δ_LS - M⁻¹·Jᵀ(r'·r) at the readings moved by
+J·Δ_LS, M = Jᵀ·diag(r'²)·J formed once, from one replica's readings of f
+(``_LIKELIHOOD_STEPS``). Jacobian standard errors assume white residuals; quantised readings
+are not white (on a slow stretch the error stays on one count for many samples), so they come
+out several times too small.
 
 The error depends on where the true trajectory lies on the count grid: on a rest the reading's
 bias is a fixed function of the rest's place within a count, and α, a difference of two
 angles, is set by where the motor's and the load's rests lie relative to each other. The
-truth's place is not known: the fitted trajectory f lies off it by the fit error itself, and
-the least-squares fit moves f, on average, to where that error looks small (α's error is a
-fraction of a count, the scale on which the bias changes). So each replica is a short chain:
-it reads f through the encoder model (a new noise stream of σ, a new zero of the count grid:
-one zero for both angles when the readings of both lie on one grid, as with the project's
-encoder; one each otherwise) and takes its response Δ₀; a truth that f may have come from is
-then g₁ = f - J·Δ₀, as far from f as the truth may be; g₁ is read again (new noise, new zero),
-giving Δ₁ and g₂ = f - J·Δ₁, and so on: the replica's Δ is the response to g₂
-(``_TRUTH_DRAWS`` = 2). The chain's Δ settles to the error of a fit whose truth is drawn from
-the fit's own error distribution (it is bounded: a draw depends on the one before only through
-the truth's place within a count); on 108 bench records one draw covered 91.2 %, two 92.1 % of
-the estimates, none 87.0 %. The spread of a parameter is the 95th percentile of |Δ| over the
-replicas: a 95 % half-width that carries the correlation of the quantisation error along the
-record and the uncertainty of the truth's place on the grid. No simulation is run for it (g is
-linear in Δ).
+truth's place is not known: the fitted trajectory f lies off it by the fit error itself. So
+each replica is a short chain: it reads f through the encoder model (a new noise stream of σ,
+a new zero of the count grid: one zero for both angles when the readings of both lie on one
+grid, as with the project's encoder; one each otherwise) and takes its least-squares response
+Δ₀; a truth that f may have come from is then g₁ = f - J·Δ₀ (the least-squares error is the
+wider of the two fits': a wider prior of where the truth lies); g₁ is read again (new noise,
+new zero), and the replica's Δ is the fit's response to that reading (``_TRUTH_DRAWS`` = 1).
+The spread of a parameter is the 95th percentile of |Δ| over the replicas: a 95 % half-width
+that carries the correlation of the quantisation error along the record and the uncertainty
+of the truth's place on the grid. No simulation is run for it (g is linear in Δ). The figures
+of coverage are in docs/performance.md (``bench/bench_identify.py --random-zero``).
 
 σ is what makes the encoder model reproduce the rms of the fit's residuals, taken over the
 samples where the fitted angle moves by at least one count per sample. There the quantisation
@@ -34,9 +33,9 @@ error does not depend on where exactly f lies on the grid; on a rest it does, an
 moved f to where the rest's readings fit best, which would make σ come out too large and the
 spread too small. (With too few moving samples, slower ones are taken, then all.)
 
-The zero is drawn, not taken from the readings: f is the least-squares fit to the readings, so
-J^T·(reading - f) vanishes for readings of f on their own grid, and the spread would shrink to
-the noise alone.
+The zero is drawn, not taken from the readings: f is fitted to the readings, so the fit's
+response to readings of f on their own grid vanishes, and the spread would shrink to the noise
+alone.
 """
 
 from __future__ import annotations
@@ -47,6 +46,8 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
+from servo_backlash.core.identify_likelihood import DevianceTable
+
 __all__ = ['monte_carlo_spread', 'noise_sigma', 'encoder_error', 'same_grid']
 
 FloatArray = npt.NDArray[np.float64]
@@ -55,7 +56,10 @@ _CORRELATED = 0.99
 _MOVING_SAMPLES = 500
 _MOVING_SPEEDS = (1.0, 0.5, 0.25)
 # Times a replica's truth is drawn around the trajectory of the draw before (see the docstring).
-_TRUTH_DRAWS = 2
+_TRUTH_DRAWS = 1
+# Gauss-Newton steps of the likelihood response from the least-squares response (on the 11
+# hardest bench records one step covered the actual error as often as two, or more often).
+_LIKELIHOOD_STEPS = 1
 
 
 class _Problem(Protocol):
@@ -145,22 +149,47 @@ def _replica(fitted: list[FloatArray], sigma: float, quantum: float, rng: np.ran
 
 
 def _responses(jacobian: FloatArray, fitted: list[FloatArray], sigma: float, quantum: float,
-               replicas: int, seed: int, shared_zero: bool) -> FloatArray:
-    """Δz = J⁺·(reading - g) of each replica (rows), g a trajectory the truth may be: f moved
-    by -J·Δ of an earlier reading, ``_TRUTH_DRAWS`` times (see the module's docstring). J⁺
-    is formed once and applied to one replica at a time (matrix-vector: a matrix-matrix
-    product here would start BLAS threads, which stall for seconds on a loaded machine)."""
+               replicas: int, seed: int, shared_zero: bool,
+               tables: list[DevianceTable] | None = None) -> FloatArray:
+    """Δz of each replica (rows): the fit's response to a reading of g, g a trajectory the
+    truth may be: f moved by -J·Δ of an earlier reading, ``_TRUTH_DRAWS`` times (see the
+    module's docstring). The least-squares response is J⁺·(reading - g). With ``tables`` (one
+    per angle: the likelihood fit, ``identify_likelihood.py``) the last response of the chain
+    is the likelihood fit's: ``_LIKELIHOOD_STEPS`` Gauss-Newton steps of the deviance residuals
+    from the least-squares response, with one normal matrix M for all replicas. J⁺ and M⁻¹ are
+    formed once and applied to one replica at a time (matrix-vector)."""
     q, r = np.linalg.qr(jacobian)
     pseudo_inverse = np.linalg.solve(r, q.T)
     rng = np.random.Generator(np.random.PCG64(seed))
     joined = np.concatenate(fitted)
     splits = np.cumsum([f.size for f in fitted])[:-1]
+
+    def response(truth: FloatArray, last: bool) -> FloatArray:
+        error = _replica(np.split(truth, splits), sigma, quantum, rng, shared_zero)
+        delta = np.asarray(pseudo_inverse @ error, dtype=float)
+        if tables is None or not last:
+            return delta
+        for _ in range(_LIKELIHOOD_STEPS):
+            moved = np.split(jacobian @ delta - error, splits)
+            pairs = [t.evaluate(m) for t, m in zip(tables, moved, strict=True)]
+            residual = np.concatenate([pair[0] for pair in pairs])
+            slope = np.concatenate([pair[1] for pair in pairs])
+            delta = delta - inverse @ (jacobian.T @ (slope * residual))
+        return delta
+
+    inverse = np.zeros((jacobian.shape[1],) * 2)
+    if tables is not None:
+        error = _replica(fitted, sigma, quantum, rng, shared_zero)
+        slope = np.concatenate([t.evaluate(-e)[1] for t, e in zip(
+            tables, np.split(error, splits), strict=True)])
+        weighted = jacobian * slope[:, None]
+        inverse = np.linalg.pinv(weighted.T @ weighted)
+
     deltas = []
     for _ in range(replicas):
-        delta = pseudo_inverse @ _replica(fitted, sigma, quantum, rng, shared_zero)
-        for _ in range(_TRUTH_DRAWS):
-            truth = np.split(joined - jacobian @ delta, splits)
-            delta = pseudo_inverse @ _replica(truth, sigma, quantum, rng, shared_zero)
+        delta = response(joined, _TRUTH_DRAWS == 0)
+        for draw in range(_TRUTH_DRAWS):
+            delta = response(joined - jacobian @ delta, draw == _TRUTH_DRAWS - 1)
         deltas.append(delta)
     return np.vstack(deltas) if deltas else np.zeros((0, jacobian.shape[1]))
 
@@ -168,6 +197,7 @@ def _responses(jacobian: FloatArray, fitted: list[FloatArray], sigma: float, qua
 def monte_carlo_spread(
         problem: Any, z: FloatArray, jacobian: FloatArray | None, fitted: list[FloatArray],
         sigma: float, quantum: float, replicas: int, seed: int, shared_zero: bool = False,
+        tables: list[DevianceTable] | None = None,
 ) -> tuple[dict[str, float | None], list[tuple[str, str, float]], list[str]]:
     """Spreads by parameter name (None: not identifiable), strongly correlated pairs, notes."""
     names: tuple[str, ...] = problem.free
@@ -182,7 +212,8 @@ def monte_carlo_spread(
     norms = np.linalg.norm(jacobian, axis=0)
     dead = norms <= 1e-12 * max(float(norms.max()), 1e-300)
     live = np.flatnonzero(~dead)
-    dz = _responses(jacobian[:, live], fitted, sigma, quantum, replicas, seed, shared_zero)
+    dz = _responses(jacobian[:, live], fitted, sigma, quantum, replicas, seed, shared_zero,
+                    tables)
     values = problem.values(z)
     physical = np.empty_like(dz)
     with np.errstate(over='ignore', invalid='ignore'):

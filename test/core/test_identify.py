@@ -208,7 +208,10 @@ def test_progress_reports_each_stage() -> None:
     assert lines and all(line.startswith('identify: stage ') for line in lines)
     last = re.search(r'(\d+) evaluations', lines[-1])
     assert last is not None
-    assert result.evaluations == int(last.group(1)) + 1  # and the final trajectory
+    # Then the final trajectory and the forward differences of the spread's Jacobian of the
+    # likelihood fit's model (7 free: K, T_m, C, α, δ, θ0, u).
+    assert result.evaluations == int(last.group(1)) + 1 + 8
+    assert 'likelihood fit' in lines[-1]
     assert math.isfinite(result.seconds) and result.seconds > 0.0
 
 
@@ -250,11 +253,7 @@ def test_noise_sigma_from_the_moving_samples(sigma: float, offset: float) -> Non
 @pytest.mark.parametrize(('gain', 'ratio', 'alpha', 'observe'), [
     (10.0, 1.0, 0.05, 'both'),
     (4.0, 2.5, 1.0, 'both'),
-    pytest.param(4.0, 1.0, 1.0, 'load', marks=pytest.mark.xfail(strict=True, reason=(
-        'a known limit: on 6 s records of the load alone that end in one rest the spread '
-        'covers 29 of 40 estimates; the errors of K, T_m and C sit at 1.0-1.15x the spread in '
-        '3 of 10 records, also with the true sigma: the replicas are narrower than the actual '
-        'error distribution here (cause not found)'))),
+    (4.0, 1.0, 1.0, 'load'),  # 6 s of the load alone, ending in one rest
 ])
 def test_the_spread_covers_the_error_over_places_on_the_count_grid(
         gain: float, ratio: float, alpha: float, observe: str) -> None:
