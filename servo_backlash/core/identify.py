@@ -14,8 +14,7 @@ window (continuation): first to one estimated oscillation period after the first
 then doubling to the end. A short window has no phase to wrap and few stick-slip kinks. With
 quantised readings the least-squares fit is then refined into the likelihood fit of the counts
 (``identify_likelihood.py``: Gaussian noise then rounding to the count; least squares of the
-angles treats the count error as white noise, and its errors were 3-100x larger on the bench
-records).
+angles treats the count error as white noise; docs/performance.md#identify compares the two).
 
 The spread of each parameter is a Monte Carlo over the encoder (``identify_spread.py``).
 """
@@ -346,9 +345,8 @@ def identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
         IdentificationError: bad input (one line: no input step in the window, no motion, a
             record too short, a parameter fixed out of range, ...).
 
-    The fit runs with one OpenBLAS thread (``identify_threads``): on the project's 2-core
-    machine that took 27-55 % less CPU than the default threads, wall time within 6 % of
-    theirs when the machine was quiet and 23-35 % less when its cores were busy.
+    The fit runs with one OpenBLAS thread (``identify_threads``): less CPU than the default
+    threads and no multi-second stalls on a busy machine (docs/performance.md#identify).
     """
     with single_blas_thread():
         return _identify(times, motor_angle, load_angle, input_times, input_values,

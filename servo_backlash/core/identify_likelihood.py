@@ -10,13 +10,13 @@ alone (for a given h = q/σ). The deviance residual
 is smooth through u = 0 and its square sums to twice the negative log likelihood (up to a
 constant), so least squares of r is the maximum-likelihood fit. Least squares of x - y treats
 the count error as white noise; it is not (on a slow stretch the reading stays on one count
-for many samples, and the times it changes count pin the trajectory to the count's edge), and
-on the bench records of ``bench/bench_identify.py`` the likelihood fit's errors came out 3-100x
-smaller. With q = 0 (readings not quantised) r = u: plain least squares.
+for many samples, and the times it changes count pin the trajectory to the count's edge;
+docs/performance.md#identify has the errors of both on the bench records). With q = 0
+(readings not quantised) r = u: plain least squares.
 
-r is tabulated on a grid of u (``DevianceTable``): ``np.interp`` over the table is far cheaper
-than four ``log_ndtr`` per sample, and the spread's Monte Carlo evaluates r and r' for every
-replica.
+r is tabulated on a uniform grid of u and interpolated linearly (``DevianceTable``): far
+cheaper than four ``log_ndtr`` per sample, and the spread's Monte Carlo evaluates r and r' for
+every replica.
 """
 
 from __future__ import annotations
