@@ -1,0 +1,106 @@
+"""A node's declared parameters, checked at start-up and as one batch at every change.
+
+Both nodes declare their ``ParamSpec``s (parameters.py) through ``NodeParameters``: start-up
+values are declared (an integer given for a double is that double), each is checked by its
+spec and then all of them together by the node's ``check`` (cross-parameter rules); a failure
+is a ``StartupError`` naming the parameter. At run time the same checks veto a change with the
+reason, before anything of it applies. rclpy itself refuses read-only parameters, wrong types
+and values outside the declared ranges, and calls the check once per parameter for
+SetParameters (the good ones of a request apply, each alone) and once for the whole batch for
+SetParametersAtomically (one bad value: none apply). After a change ``values`` holds the new
+values and ``on_change`` gets the names set.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from servo_backlash.core.params import PlantParams
+from servo_backlash.nodes.parameters import (
+    coerce_integer_overrides,
+    declare_all,
+    doubles_from_integers,
+    ParamSpec,
+    PLANT_PHYSICS,
+    values_of,
+)
+from servo_backlash.nodes.runner import StartupError
+
+__all__ = ['NodeParameters', 'physics_from', 'physics_reason']
+
+Check = Callable[[dict[str, Any]], str | None]
+
+
+def physics_from(values: dict[str, Any]) -> PlantParams:
+    """The model of the physics parameters in ``values`` (ValueError naming a bad one)."""
+    return PlantParams(*(float(values[spec.name]) for spec in PLANT_PHYSICS))
+
+
+def physics_reason(values: dict[str, Any]) -> str | None:
+    """Why the physics parameters in ``values`` make no model, or None."""
+    try:
+        physics_from(values)
+    except (TypeError, ValueError) as error:
+        return str(error)
+    return None
+
+
+class NodeParameters:
+    """``specs`` declared on ``node`` (see the module docstring).
+
+    Args:
+        node: the node.
+        specs: its parameters.
+        check: the reason a full set of values (name -> value) is refused, or None.
+        on_change: called with the names set, after ``values`` took them.
+    """
+
+    def __init__(self, node: Node, specs: Sequence[ParamSpec], check: Check,
+                 on_change: Callable[[set[str]], None]) -> None:
+        self._specs = {spec.name: spec for spec in specs}
+        self._check, self._on_change = check, on_change
+        coerce_integer_overrides(node, specs)
+        try:
+            declare_all(node, specs)
+        except Exception as error:  # rclpy's InvalidParameter*Exception: name + reason
+            raise StartupError(str(error)) from None
+        self.values = values_of(node, specs)
+        for name, value in self.values.items():
+            reason = self._specs[name].check(value)
+            if reason:
+                raise StartupError(reason)
+        reason = check(self.values)
+        if reason:
+            raise StartupError(reason)
+        node.add_pre_set_parameters_callback(
+            lambda parameters: doubles_from_integers(parameters, specs))
+        node.add_on_set_parameters_callback(self._validate)
+        node.add_post_set_parameters_callback(self._apply)
+
+    def _validate(self, parameters: Sequence[Parameter]) -> SetParametersResult:
+        """Veto a bad value with the reason; nothing of the call changes."""
+        merged = dict(self.values)
+        for parameter in parameters:
+            spec = self._specs.get(parameter.name)
+            if spec is None:
+                continue
+            if parameter.type_ == Parameter.Type.NOT_SET:
+                return SetParametersResult(
+                    successful=False, reason=f'{parameter.name} cannot be undeclared')
+            reason = spec.check(parameter.value)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+            merged[parameter.name] = parameter.value
+        reason = self._check(merged)
+        return SetParametersResult(successful=reason is None, reason=reason or '')
+
+    def _apply(self, parameters: Sequence[Parameter]) -> None:
+        for parameter in parameters:
+            if parameter.name in self._specs:
+                self.values[parameter.name] = parameter.value
+        self._on_change({parameter.name for parameter in parameters})
