@@ -43,8 +43,6 @@ import math
 import os
 from pathlib import Path
 import random
-import signal
-import subprocess
 import sys
 import tempfile
 import threading
@@ -66,13 +64,12 @@ from std_msgs.msg import Float64  # noqa: E402
 from servo_backlash.cli.domains import (  # noqa: E402
     cycle_from,
     DOMAIN_COUNT,
-    held_fds,
     lease_domain_id,
 )
+from servo_backlash.cli.processes import NodeProcess  # noqa: E402
 from servo_backlash.core.params import PlantParams  # noqa: E402
 from servo_backlash.core.plant import Plant  # noqa: E402
 
-NODE_CODE = 'from servo_backlash.nodes.plant_node import main; main()'
 NS = 1_000_000_000
 PROBE_INTERVAL = 0.25  # [s] between input_angle commands
 PROBE_AMPLITUDE = 10.0  # [rad]
@@ -177,20 +174,9 @@ def make_executor(context: Context) -> Executor:
     return EventsExecutor(context=context)
 
 
-def start_node(ros_args: Sequence[str], env: dict[str, str], log: Path) -> subprocess.Popen[bytes]:
-    with log.open('wb') as stderr:
-        return subprocess.Popen([sys.executable, '-c', NODE_CODE, '--ros-args', *ros_args],
-                                env=env, cwd=REPO, stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL, stderr=stderr, pass_fds=held_fds())
-
-
-def stop_node(process: subprocess.Popen[bytes]) -> int:
-    process.send_signal(signal.SIGINT)
-    try:
-        return process.wait(15.0)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        return process.wait(15.0)
+def start_node(ros_args: Sequence[str], env: dict[str, str], log: Path) -> NodeProcess:
+    """The plant node in a child process (the package's process class), its output to ``log``."""
+    return NodeProcess('plant', ros_args, env, log_path=log, cwd=REPO)
 
 
 def cpu_seconds(pid: int) -> float:
@@ -217,8 +203,8 @@ def percentile(values: Sequence[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, max(0, math.ceil(q / 100.0 * len(ordered)) - 1))]
 
 
-def ready(recorder: Recorder, process: subprocess.Popen[bytes], samples: int = 3) -> bool:
-    if process.poll() is not None:
+def ready(recorder: Recorder, process: NodeProcess, samples: int = 3) -> bool:
+    if not process.running():
         raise SystemExit(f'bench_plant_node: the node exited with status {process.returncode}')
     return (bool(recorder.description) and recorder.input_pub.get_subscription_count() > 0
             and len(recorder.samples) >= samples and bool(recorder.diagnostics))
@@ -256,7 +242,7 @@ def realtime_phase(duration: float, rate: float, env: dict[str, str], log: Path)
         recorder.wait('every input_change event',
                       lambda: len(recorder.inputs) >= len(probes), 10.0)
     finally:
-        status = stop_node(process)
+        status = process.stop(timeout=15.0)
         recorder.stop()
     last_diag = recorder.diagnostics[-1]
     window = (wall1 - wall0) / NS
@@ -353,7 +339,7 @@ def clock_phase(duration: float, time_scale: float, env: dict[str, str],
         time.sleep(duration)
         wall1, cpu1, machine1 = time.monotonic_ns(), cpu_seconds(process.pid), cpu_times()
     finally:
-        status = stop_node(process)
+        status = process.stop(timeout=15.0)
         recorder.stop()
     window = (wall1 - wall0) / NS
     clock = [c for c in recorder.clock if wall0 <= c[1] <= wall1]
