@@ -6,7 +6,8 @@ machine-wide, so another test run, demo or benchmark at the same time never gets
 developer's ROS_DOMAIN_ID (a real robot's) is never joined. Tests that start ROS participants
 take ``ros_domain_id`` (``module_ros_domain_id`` for a module-scoped run; ``ros_env`` for
 ``subprocess.Popen(env=...)``) to lease a further id that the run's recent tests did not use,
-so leftovers of one test cannot talk to the next.
+so leftovers of one test cannot talk to the next. Fast DDS takes the tests' profile
+(test/fastdds_profile.xml: heartbeats every 100 ms) unless one is set already.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 import itertools
 import os
+from pathlib import Path
 
 import pytest
 
@@ -37,6 +39,9 @@ _ids = _next_ids()
 _RUN_LEASE = lease_domain_id(itertools.islice(_ids, DOMAIN_COUNT))  # held until the run exits
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ['ROS_DOMAIN_ID'] = str(_RUN_LEASE.domain_id)
+# DDS writers' heartbeats every 100 ms, for this process and the nodes it starts (see the file).
+os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
+                      str(Path(__file__).with_name('fastdds_profile.xml')))
 
 
 @contextmanager

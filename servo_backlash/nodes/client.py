@@ -2,18 +2,18 @@
 
 ``ClientNode`` starts the context (no signal handlers: the CLI handles Ctrl-C), creates the
 node in the namespace, lets the subclass create its publishers and subscriptions in
-``_setup`` (a failure there shuts the context down again), and adds a single-threaded
-executor; ``with`` closes it all.
+``_setup`` (a failure there shuts the context down again), and adds an executor (single-threaded
+unless told otherwise); ``with`` closes it all.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Self
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -38,10 +38,12 @@ class ClientNode:
         args: ROS arguments for the context (``--ros-args ...``).
         domain_id: ROS_DOMAIN_ID (None: the environment's).
         use_sim_time: set as the node's parameter when given.
+        executor_class: makes the executor (``executor_class(context=...)``).
     """
 
     def __init__(self, name: str, namespace: str, *, args: Sequence[str] | None = None,
-                 domain_id: int | None = None, use_sim_time: bool | None = None) -> None:
+                 domain_id: int | None = None, use_sim_time: bool | None = None,
+                 executor_class: Callable[..., Executor] = SingleThreadedExecutor) -> None:
         self.context = Context()
         rclpy.init(context=self.context, args=list(args) if args else None,
                    domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
@@ -55,7 +57,7 @@ class ClientNode:
         except BaseException:
             rclpy.try_shutdown(context=self.context)
             raise
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = executor_class(context=self.context)
         self.executor.add_node(self.node)
 
     def _setup(self) -> None:

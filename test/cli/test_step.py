@@ -1,7 +1,7 @@
 """``servo-backlash step`` / ``steps``: the commands reach a running plant node.
 
-The plant runs as a child process (``NodeProcess``) in the test's private ROS_DOMAIN_ID; a
-listener in this process (its own rclpy context, spun by a thread) records the plant's
+The plant runs as a child process (``harness.started``) in the test's private ROS_DOMAIN_ID; a
+listener in this process (a ``harness.Observer``) records the plant's
 ``events`` and checks that the input changes arrive with the commanded values (and, for
 ``steps`` against the plant-owns-time mode, at the scheduled sim times). Every wait is for a
 condition, with a timeout.
@@ -9,22 +9,21 @@ condition, with a timeout.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 import functools
 from pathlib import Path
-import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
+import harness
+from harness import NodeProcess, Observer
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64
 
 from servo_backlash.cli.main import build_parser, CliError, main
-from servo_backlash.cli.processes import NodeProcess, ros_environment
+from servo_backlash.cli.processes import ros_environment
 from servo_backlash.cli.step import parse_schedule
 from servo_backlash.nodes.commander import Delivery
 
@@ -105,85 +104,44 @@ def test_malformed_schedule_is_one_line(capsys: pytest.CaptureFixture[str]) -> N
 
 # --- against a running plant -------------------------------------------------------------------
 
-class EventListener:
+class EventListener(Observer):
     """Records the plant's events and its latched description (in ``namespace``)."""
 
     def __init__(self, namespace: str = '') -> None:
-        self.context = Context()
-        rclpy.init(context=self.context)  # ROS_DOMAIN_ID: the test's (ros_domain_id)
-        self.node = rclpy.create_node('step_test_listener', context=self.context)
         self.events: list[tuple[str, dict[str, str]]] = []
-        self.descriptions = 0
-        self._condition = threading.Condition()
-        self.subscription = self.node.create_subscription(
-            DiagnosticStatus, f'{namespace}/events', self._on_event, RELIABLE)
-        self.node.create_subscription(
-            DiagnosticStatus, f'{namespace}/plant_description', self._on_description, LATCHED)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self._spin, daemon=True)
-        self.thread.start()
+        self.descriptions: list[DiagnosticStatus] = []
+        super().__init__('step_test_listener', namespace, DISCOVERY_TIMEOUT_S)
 
-    def _spin(self) -> None:
-        try:
-            self.executor.spin()
-        except Exception:  # the context was shut down under the wait
-            if self.context.ok():
-                raise
+    def _setup(self) -> None:
+        super()._setup()
+        self.subscription = self.record(
+            DiagnosticStatus, 'events', self.events, RELIABLE,
+            lambda msg: (msg.name, {item.key: item.value for item in msg.values}))
+        self.record(DiagnosticStatus, 'plant_description', self.descriptions, LATCHED)
 
-    def _on_event(self, msg: DiagnosticStatus) -> None:
-        with self._condition:
-            self.events.append((msg.name, {item.key: item.value for item in msg.values}))
-            self._condition.notify_all()
-
-    def _on_description(self, msg: DiagnosticStatus) -> None:
-        with self._condition:
-            self.descriptions += 1
-            self._condition.notify_all()
-
-    def wait_for(self, predicate: Callable[[], bool], what: str, timeout: float,
-                 process: NodeProcess) -> None:
-        deadline = time.monotonic() + timeout
-        with self._condition:
-            while not predicate():
-                assert process.running(), f'the plant exited ({process.process.returncode})'
-                left = deadline - time.monotonic()
-                if left <= 0.0:
-                    pytest.fail(f'timed out after {timeout:g} s waiting for {what}')
-                self._condition.wait(min(left, 0.1))
-
-    def wait_ready(self, process: NodeProcess) -> None:
+    def wait_ready(self) -> None:
         """The plant is discovered: its description arrived and events are matched."""
-        self.wait_for(lambda: self.descriptions > 0
+        self.wait_for(lambda: bool(self.descriptions)
                       and self.subscription.get_publisher_count() > 0,
-                      'the plant to be discovered', DISCOVERY_TIMEOUT_S, process)
+                      'the plant to be discovered')
 
     def input_changes(self) -> list[tuple[float, float]]:
         """(core time [s], θi [rad]) of every input_change event so far."""
         return [(float(values['time']), float(values['input_angle']))
                 for kind, values in list(self.events) if kind == 'input_change']
 
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=5.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-        self.thread.join(10.0)
-
 
 @contextmanager
 def plant_and_listener(domain_id: int, log_dir: Path, namespace: str,
                        *ros_args: str) -> Iterator[tuple[NodeProcess, EventListener]]:
-    env = ros_environment(domain_id)
-    env['ROS_LOG_DIR'] = str(log_dir / 'ros_log')
+    """A plant (exit 0, no traceback, checked at the end) and a listener that has found it;
+    waits fail at once if the plant exits."""
     args = [*ros_args, *(['-r', f'__ns:={namespace}'] if namespace else [])]
-    with NodeProcess('plant', args, env, str(log_dir / 'plant.log')) as plant:
-        listener = EventListener(namespace)
-        try:
-            listener.wait_ready(plant)
-            yield plant, listener
-        finally:
-            listener.close()
-        assert plant.stop() == 0, (log_dir / 'plant.log').read_text()
+    with harness.started('plant', args, ros_environment(domain_id), log_dir) as plant, \
+            EventListener(namespace) as listener:
+        listener.watch('the plant', plant)
+        listener.wait_ready()
+        yield plant, listener
 
 
 @pytest.mark.parametrize('where', [['--ns', '/servo'], ['--ros-args', '-r', '__ns:=/servo']])
@@ -198,12 +156,12 @@ def test_step_reaches_the_plant(capsys: pytest.CaptureFixture[str], ros_domain_i
         assert out == ('sent input_angle = 2.0 rad on /servo/input_angle: applied by '
                        '/servo/servo_plant\n')
         listener.wait_for(lambda: bool(listener.input_changes()), 'the input_change event',
-                          15.0, plant)
+                          15.0)
         (when, value), = listener.input_changes()
         assert value == 2.0 and when >= 0.0
         # K*θe = 4 * 2 > C = 0: the motor breaks away right at the input change.
         listener.wait_for(lambda: any(kind == 'breakaway' for kind, _ in listener.events),
-                          'the breakaway', 15.0, plant)
+                          'the breakaway', 15.0)
 
 
 def test_step_without_subscriber_is_one_line(capsys: pytest.CaptureFixture[str],
@@ -279,7 +237,7 @@ def test_steps_arrive_at_their_sim_times(capsys: pytest.CaptureFixture[str],
         printed = [float(line.split()[2]) for line in lines]  # 't = 8.004 s: ...'
         assert printed == pytest.approx([0.0, 8.0, 16.0], abs=0.5), out
         listener.wait_for(lambda: len(listener.input_changes()) >= 3,
-                          'three input_change events', 15.0, plant)
+                          'three input_change events', 15.0)
         changes = listener.input_changes()
         assert [value for _, value in changes] == [10.0, 0.0, 5.0]
         first = changes[0][0]
@@ -291,19 +249,10 @@ def test_steps_with_sim_time_but_no_clock_is_one_line(
         capsys: pytest.CaptureFixture[str], ros_domain_id: int) -> None:
     """Something subscribes to input_angle but nobody publishes /clock: one line, exit 2."""
     del ros_domain_id  # the private domain: only this test's subscriber is there
-    from std_msgs.msg import Float64
-
-    context = Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node('servo_plant', context=context)  # (no events: acknowledged)
-    node.create_subscription(Float64, '/input_angle', lambda msg: None, RELIABLE)
-    try:
+    with Subscriber('servo_plant'):  # (no events: acknowledged)
         started = time.monotonic()
         code = main(['steps', '0:1', '--use-sim-time', '--timeout', '3'])
         elapsed = time.monotonic() - started
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
     out, err = capsys.readouterr()
     assert (code, out) == (2, '')
     assert err == ('servo-backlash: error: no /clock message within 3 s (--use-sim-time): '
@@ -313,58 +262,22 @@ def test_steps_with_sim_time_but_no_clock_is_one_line(
 
 # --- whom the command waits for, and what it confirms ----------------------------------------
 
-class Received:
-    """The values a subscriber got, with a wait for them."""
-
-    def __init__(self) -> None:
-        self.values: list[float] = []
-        self._condition = threading.Condition()
-
-    def add(self, value: float) -> None:
-        with self._condition:
-            self.values.append(value)
-            self._condition.notify_all()
-
-    def wait_for(self, count: int, timeout: float = 15.0) -> list[float]:
-        with self._condition:
-            self._condition.wait_for(lambda: len(self.values) >= count, timeout)
-            return list(self.values)
-
-
-@contextmanager
-def subscriber(node_name: str, namespace: str = '/') -> Iterator[Received]:
+class Subscriber(Observer):
     """A node other than the plant subscribed to ``input_angle`` (a recorder, or a foreign
-    plant), spun by a thread; what it received."""
-    from std_msgs.msg import Float64
+    plant); the values it received."""
 
-    context = Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node(node_name, namespace=namespace, context=context)
-    received = Received()
+    def __init__(self, node_name: str, namespace: str = '/') -> None:
+        self.values: list[float] = []
+        super().__init__(node_name, namespace, 15.0)
 
-    def on_input(msg: Float64) -> None:
-        received.add(msg.data)
+    def _setup(self) -> None:
+        super()._setup()
+        self.record(Float64, 'input_angle', self.values, RELIABLE, lambda msg: msg.data)
 
-    node.create_subscription(Float64, 'input_angle', on_input, RELIABLE)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    thread = threading.Thread(target=lambda: _spin_quietly(executor, context), daemon=True)
-    thread.start()
-    try:
-        yield received
-    finally:
-        executor.shutdown(timeout_sec=5.0)
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        thread.join(10.0)
-
-
-def _spin_quietly(executor: SingleThreadedExecutor, context: Context) -> None:
-    try:
-        executor.spin()
-    except Exception:  # the context was shut down under the wait
-        if context.ok():
-            raise
+    def received(self, count: int, timeout: float = 15.0) -> list[float]:
+        """The values received once there are ``count`` (or ``timeout`` [s] has passed)."""
+        self.wait_until(lambda: len(self.values) >= count, timeout)
+        return list(self.values)
 
 
 @pytest.mark.parametrize(('namespace', 'ros_args', 'topic', 'plant'), [
@@ -391,7 +304,7 @@ def test_a_recorder_alone_is_not_the_plant(capsys: pytest.CaptureFixture[str],
                                            ros_domain_id: int) -> None:
     """Only a recorder-like subscriber (another node name): nothing is published, exit 2."""
     del ros_domain_id  # the private domain: only this test's subscriber is there
-    with subscriber('recorder') as received:
+    with Subscriber('recorder') as received:
         code = main(['step', '1.0', '--timeout', '3'])
     out, err = capsys.readouterr()
     assert (code, out, received.values) == (2, '', [])
@@ -405,14 +318,14 @@ def test_a_plant_of_another_name_without_events_is_acknowledged(
         capsys: pytest.CaptureFixture[str], ros_domain_id: int) -> None:
     """``--plant-node``: a foreign plant that publishes no events; DDS acknowledgement."""
     del ros_domain_id
-    with subscriber('rig_driver', '/rig') as received:
+    with Subscriber('rig_driver', '/rig') as received:
         code = main(['step', '-1e3', '--ns', '/rig', '--plant-node', 'rig_driver',
                      '--timeout', str(DISCOVERY_TIMEOUT_S)])
         out, err = capsys.readouterr()
         assert (code, err) == (0, '')
         assert out == ('sent input_angle = -1000.0 rad on /rig/input_angle: acknowledged (the '
                        'plant publishes no events to confirm it applied it)\n')
-        assert received.wait_for(1) == [-1000.0]
+        assert received.received(1) == [-1000.0]
 
 
 def test_a_value_the_plant_rejects_is_an_error(capsys: pytest.CaptureFixture[str],
@@ -433,10 +346,10 @@ def test_a_value_the_plant_rejects_is_an_error(capsys: pytest.CaptureFixture[str
 def test_verbose_names_every_subscriber_waited_for(
         capsys: pytest.CaptureFixture[str], ros_domain_id: int, tmp_path: Path) -> None:
     with plant_and_listener(ros_domain_id, tmp_path, '/servo') as (plant, listener), \
-            subscriber('recorder', '/servo') as received:
+            Subscriber('recorder', '/servo') as received:
         listener.wait_for(
             lambda: listener.node.count_subscribers('/servo/input_angle') >= 2,
-            'the recorder to be discovered', DISCOVERY_TIMEOUT_S, plant)
+            'the recorder to be discovered')
         code = main(['steps', '0:-1.5', '--ns', '/servo', '--verbose',
                      '--timeout', str(DISCOVERY_TIMEOUT_S)])
         out, err = capsys.readouterr()
@@ -450,7 +363,7 @@ def test_verbose_names_every_subscriber_waited_for(
             'confirming by its input_change events' in lines[1], err
         assert lines[2].startswith('1 of 1 applied by the plant after ') and len(lines) == 3, err
         assert [value for _, value in listener.input_changes()] == [-1.5]
-        assert received.wait_for(1) == [-1.5]
+        assert received.received(1) == [-1.5]
 
 
 # --- the race of issue 13: plant and a recording analysis node, step after step ---------------
@@ -474,17 +387,15 @@ def test_every_step_reaches_the_plant_and_the_recording(
     node's recording subscription was often matched first, and a step published to it alone;
     DDS shows a new participant one node up to ~2 s after another here: the plant's
     input_subscribers names the recorder it has long discovered)."""
-    env = ros_environment(ros_domain_id)
-    env['ROS_LOG_DIR'] = str(tmp_path / 'ros_log')
     recording = tmp_path / 'race.mcap'
     values = [0.5 * k - 2.0 for k in range(10)]  # a new value each time, negative ones too
-    with NodeProcess('analysis', ['-r', '__ns:=/servo', '-p', f'output_dir:={tmp_path}',
-                                  '-p', f'file_name:={recording.name}'],
-                     env, str(tmp_path / 'analysis.log')) as analysis, \
+    with harness.started('analysis', ['-r', '__ns:=/servo', '-p', f'output_dir:={tmp_path}',
+                                      '-p', f'file_name:={recording.name}'],
+                         ros_environment(ros_domain_id), tmp_path / 'analysis') as analysis, \
             plant_and_listener(ros_domain_id, tmp_path, '/servo') as (plant, listener):
         listener.wait_for(
             lambda: listener.node.count_subscribers('/servo/input_angle') >= 2,
-            'the analysis node to subscribe to input_angle', DISCOVERY_TIMEOUT_S, plant)
+            'the analysis node to subscribe to input_angle')
         for count, value in enumerate(values, start=1):
             code = main(['step', repr(value), '--ns', '/servo',
                          '--timeout', str(DISCOVERY_TIMEOUT_S)])
@@ -492,35 +403,29 @@ def test_every_step_reaches_the_plant_and_the_recording(
             assert (code, err) == (0, ''), f'step {count}: {err}'
             assert out.endswith(': applied by /servo/servo_plant\n'), out
             listener.wait_for(functools.partial(has_changes, listener, count),
-                              f'input_change {count}', 15.0, plant)
+                              f'input_change {count}', 15.0)
             assert listener.input_changes()[-1][1] == value
         assert analysis.running()
-        assert analysis.stop() == 0, (tmp_path / 'analysis.log').read_text()
+        assert analysis.stop() == 0, analysis.output()
     assert recorded_inputs(recording, '/servo/input_angle') == values
 
 
 # --- the plant's list of subscribers, and --wait-for ------------------------------------------
 
 @contextmanager
-def listing_plant(listed: dict[str, int], hardware_id: str) -> Iterator[Received]:
+def listing_plant(listed: dict[str, int], hardware_id: str) -> Iterator[Subscriber]:
     """A stand-in plant /lst/servo_plant: subscribed to input_angle, publishing no events, and
     a latched input_subscribers built here from the layout nodes/messages.py documents."""
     from diagnostic_msgs.msg import KeyValue
 
-    with subscriber('servo_plant', '/lst') as received:
-        context = Context()
-        rclpy.init(context=context)
-        node = rclpy.create_node('servo_plant_lister', namespace='/lst', context=context)
-        # (published by another node of the stand-in: the commander reads hardware_id)
-        publisher = node.create_publisher(DiagnosticStatus, 'input_subscribers', LATCHED)
+    # (published by another node of the stand-in: the commander reads hardware_id)
+    with Subscriber('servo_plant', '/lst') as received, \
+            Observer('servo_plant_lister', '/lst') as lister:
+        publisher = lister.node.create_publisher(DiagnosticStatus, 'input_subscribers', LATCHED)
         publisher.publish(DiagnosticStatus(
             name='/lst/input_angle', hardware_id=hardware_id, message='listed',
             values=[KeyValue(key=name, value=str(count)) for name, count in listed.items()]))
-        try:
-            yield received
-        finally:
-            node.destroy_node()
-            rclpy.try_shutdown(context=context)
+        yield received
 
 
 @pytest.mark.parametrize(('hardware_id', 'waits'), [
@@ -552,13 +457,13 @@ def test_a_listed_recorder_is_waited_for_and_gets_the_command(ros_domain_id: int
     del ros_domain_id
     listed = {'/lst/servo_plant': 1, '/lst/late_recorder': 1}
     with listing_plant(listed, '/lst/servo_plant') as plant, \
-            subscriber('late_recorder', '/lst') as recorder, Commander('/lst') as commander:
+            Subscriber('late_recorder', '/lst') as recorder, Commander('/lst') as commander:
         assert commander.wait_for_plant(DISCOVERY_TIMEOUT_S) == (
             '/lst/servo_plant', '/lst/late_recorder')
         assert commander.plant_listeners == ('/lst/late_recorder', '/lst/servo_plant')
         commander.send(-3.25)
         assert commander.confirm(DISCOVERY_TIMEOUT_S) == [Delivery(-3.25, False, True)]
-        assert (plant.wait_for(1), recorder.wait_for(1)) == ([-3.25], [-3.25])
+        assert (plant.received(1), recorder.received(1)) == ([-3.25], [-3.25])
 
 
 @pytest.mark.parametrize(('wait_for', 'code', 'error'), [
@@ -572,11 +477,11 @@ def test_wait_for_names_a_recorder_of_a_plant_without_a_list(
     """``--wait-for`` (a foreign plant publishes no input_subscribers): published once the
     named node matched too, or not at all."""
     del ros_domain_id
-    with subscriber('rig_driver', '/rig') as plant, subscriber('logger', '/rig') as logger:
+    with Subscriber('rig_driver', '/rig') as plant, Subscriber('logger', '/rig') as logger:
         status = main(['step', '1.5', '--ns', '/rig', '--plant-node', 'rig_driver',
                        '--wait-for', wait_for, '--timeout', '6' if code else '30'])
         out, err = capsys.readouterr()
         assert (status, err.startswith(error) if error else err == '') == (code, True), err
         expected = [1.5] if code == 0 else []
-        assert (plant.wait_for(len(expected), 5.0), logger.wait_for(len(expected), 5.0)) == (
+        assert (plant.received(len(expected), 5.0), logger.received(len(expected), 5.0)) == (
             expected, expected)

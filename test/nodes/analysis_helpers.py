@@ -1,12 +1,10 @@
 """Helpers of the analysis-node tests: the node in a child process, a watcher node, references.
 
 The nodes run as child processes (``harness.started``, the fixture ``analysis_node``).
-``Watcher`` is a node in a private ``rclpy.Context`` that records what the plant and the
-analysis publish, publishes input_angle and calls the plant's and the analysis's parameter
-services. It is spun by an ``EventsExecutor`` (one FIFO queue of events, so
-``barrier()`` returns only once everything that arrived before it was taken) from a background
-thread; every wait is a wait for a condition with a timeout. Each test puts its nodes and the
-watcher in a namespace of its own (``isolation_args``).
+``Watcher`` (a ``harness.Observer``) records what the plant and the analysis publish,
+publishes input_angle and calls the plant's and the analysis's parameter services; every wait
+is a wait for a condition with a timeout. Each test puts its nodes and the watcher in a
+namespace of its own (``isolation_args``).
 
 Messages are parsed here from the message fields the analysis node's docstring documents,
 independently of servo_backlash.nodes.messages.
@@ -19,21 +17,17 @@ from contextlib import AbstractContextManager, contextmanager
 import math
 from pathlib import Path
 import time
-from typing import Any, TYPE_CHECKING, TypeVar
+from typing import Any, TYPE_CHECKING
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from harness import NodeProcess, NS, Observer, stamp_ns
+from harness import all_matched, NodeProcess, NS, Observer, stamp_ns
 import pytest
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, SetParameters
-from rclpy.client import Client
-from rclpy.experimental import EventsExecutor
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.subscription import Subscription
-from ros_calls import call_service, parameter_msgs
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, String
+from std_msgs.msg import Float64
 
 from servo_backlash.core.halfcycles import half_cycles_from_events
 from servo_backlash.core.online import predict
@@ -64,7 +58,9 @@ LATCHED = QoSProfile(
     depth=10, reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-T = TypeVar('T')
+
+def _data(msg: Float64) -> float:
+    return float(msg.data)
 
 
 def values(status: DiagnosticStatus) -> dict[str, str]:
@@ -90,12 +86,6 @@ def expected_half_cycles(
     return rows
 
 
-def all_matched(subscriptions: Sequence[Subscription]) -> bool:
-    """Every one of ``subscriptions`` has matched a publisher (reader-side counts: the
-    writer's side matches in the same discovery exchange, usually within milliseconds)."""
-    return all(sub.get_publisher_count() > 0 for sub in subscriptions)
-
-
 def isolation_args(namespace: str) -> list[str]:
     """ROS arguments putting a node and its absolute /clock and /diagnostics under
     ``namespace``: test runs of other engineers on this machine may share the ROS_DOMAIN_ID
@@ -110,8 +100,6 @@ class Watcher(Observer):
     input_angle; calls the parameter services."""
 
     def __init__(self, namespace: str) -> None:
-        super().__init__('analysis_test_watcher', WAIT_TIMEOUT_S, EventsExecutor)
-        self.namespace = namespace
         self.joint_states: list[JointState] = []
         self.received_ns: list[int] = []  # time.monotonic_ns of each joint_states receipt
         self.events: list[DiagnosticStatus] = []
@@ -121,49 +109,26 @@ class Watcher(Observer):
         self.half_periods: list[float] = []
         self.predictions: list[DiagnosticStatus] = []
         self.diagnostics: list[DiagnosticArray] = []
-        self._tokens: list[str] = []
-        node = self.node
-        name = self.name
+        super().__init__('analysis_test_watcher', namespace, WAIT_TIMEOUT_S)
+
+    def _setup(self) -> None:
+        super()._setup()
+        node, record = self.node, self.record
         # Volatile streams: what is published on them before they match is lost (their
         # readers' match counts are waited for; see conftest.Listener.matched).
         self._streams = [
-            node.create_subscription(
-                JointState, name('joint_states'), self._on_joint, RELIABLE),
-            self._subscribe(DiagnosticStatus, name('events'), self.events, RELIABLE),
-            self._subscribe(JointState, name('half_cycle'), self.half_cycles, RELIABLE),
-            node.create_subscription(
-                Float64, name('decrement'), self._scalar(self.decrements), RELIABLE),
-            node.create_subscription(
-                Float64, name('half_period'), self._scalar(self.half_periods), RELIABLE)]
-        self._subscribe(DiagnosticStatus, name('plant_description'), self.descriptions, LATCHED)
-        self._subscribe(DiagnosticStatus, name('predictions'), self.predictions, LATCHED)
-        self._subscribe(DiagnosticArray, name('diagnostics'), self.diagnostics, RELIABLE)
-        node.create_subscription(String, name('test_barrier'), self._on_token, RELIABLE)
-        self.input_pub = node.create_publisher(Float64, name('input_angle'), RELIABLE)
-        self._barrier_pub = node.create_publisher(String, name('test_barrier'), RELIABLE)
-        self._plant_set = node.create_client(
-            SetParameters, name('servo_plant/set_parameters'))
-        self._analysis_get = node.create_client(
-            GetParameters, name('servo_analysis/get_parameters'))
-        self._analysis_set = node.create_client(
-            SetParameters, name('servo_analysis/set_parameters'))
-        self._start()
-
-    def name(self, relative: str) -> str:
-        """``relative`` under the namespace."""
-        return f'{self.namespace}/{relative}'
-
-    def _subscribe(self, msg_class: Any, topic: str, target: list[Any],
-                   qos: QoSProfile) -> Subscription:
-        return self.node.create_subscription(
-            msg_class, topic, lambda m: self._record(target, m), qos)
-
-    # --- recording --------------------------------------------------------------------------
-    def _scalar(self, target: list[float]) -> Callable[[Float64], None]:
-        return lambda msg: self._record(target, float(msg.data))
-
-    def _on_token(self, msg: String) -> None:
-        self._record(self._tokens, str(msg.data))
+            node.create_subscription(JointState, 'joint_states', self._on_joint, RELIABLE),
+            record(DiagnosticStatus, 'events', self.events, RELIABLE),
+            record(JointState, 'half_cycle', self.half_cycles, RELIABLE),
+            record(Float64, 'decrement', self.decrements, RELIABLE, _data),
+            record(Float64, 'half_period', self.half_periods, RELIABLE, _data)]
+        record(DiagnosticStatus, 'plant_description', self.descriptions, LATCHED)
+        record(DiagnosticStatus, 'predictions', self.predictions, LATCHED)
+        record(DiagnosticArray, 'diagnostics', self.diagnostics, RELIABLE)
+        self.input_pub = node.create_publisher(Float64, 'input_angle', RELIABLE)
+        self._plant_set = node.create_client(SetParameters, 'servo_plant/set_parameters')
+        self._analysis_get = node.create_client(GetParameters, 'servo_analysis/get_parameters')
+        self._analysis_set = node.create_client(SetParameters, 'servo_analysis/set_parameters')
 
     def _on_joint(self, msg: JointState) -> None:
         with self._condition:
@@ -212,25 +177,13 @@ class Watcher(Observer):
         publisher would look like another plant to ``wait_ready``)."""
         return self.node.create_publisher(JointState, self.name('joint_states'), RELIABLE)
 
-    def barrier(self) -> None:
-        """Return once this node has taken every message that arrived before the call."""
-        token = f'{time.monotonic_ns()}'
-        self._barrier_pub.publish(String(data=token))
-        self.wait_for(lambda: token in self._tokens, 'the watcher barrier')
-
     # --- services ---------------------------------------------------------------------------
-    def call(self, client: Client, request: Any, timeout: float = WAIT_TIMEOUT_S) -> Any:
-        """Call a service (spun by the background thread); its response."""
-        return call_service(client, request, timeout)
-
     def set_plant_parameters(self, parameters: Mapping[str, Any]) -> list[SetParametersResult]:
-        request = SetParameters.Request(parameters=parameter_msgs(parameters))
-        return list(self.call(self._plant_set, request).results)
+        return self.set_parameters_with(self._plant_set, parameters)
 
     def set_analysis_parameters(
             self, parameters: Mapping[str, Any]) -> list[SetParametersResult]:
-        request = SetParameters.Request(parameters=parameter_msgs(parameters))
-        return list(self.call(self._analysis_set, request).results)
+        return self.set_parameters_with(self._analysis_set, parameters)
 
     def analysis_barrier(self) -> None:
         """Return once the analysis (an EventsExecutor: one FIFO queue) has handled every

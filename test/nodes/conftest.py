@@ -4,11 +4,11 @@
 in a child process (``harness.started``) with the test's ROS_DOMAIN_ID (``ros_env``), stops it
 with SIGINT when the ``with`` block ends and checks that it exited 0 without a traceback.
 
-``make_listener(namespace)`` (fixture) returns a ``Listener``: a node in a private
-``rclpy.Context`` spun by a background thread, which records joint_states, events,
-plant_description, /diagnostics and /clock as they arrive (with the monotonic receipt time),
-publishes input_angle (and /clock), and calls the reset and parameter services. Messages are
-parsed here, independently of servo_backlash.nodes.messages.
+``make_listener(namespace)`` (fixture) returns a ``Listener`` (a ``harness.Observer``), which
+records joint_states, events, plant_description, /diagnostics and /clock as they arrive (with
+the monotonic receipt time), publishes input_angle (and /clock), and calls the reset and
+parameter services. Messages are parsed here, independently of servo_backlash.nodes.messages
+(but for its ``stamp_ns``).
 
 Every wait is a wait for a condition, with a timeout; none is a fixed sleep.
 """
@@ -21,28 +21,31 @@ from dataclasses import dataclass
 import os
 from pathlib import Path
 import subprocess
-import sys
 import time
-from typing import Any, TypeVar
+from typing import Any
 
-from analysis_helpers import all_matched, StartAnalysis, Watcher
+from analysis_helpers import StartAnalysis, Watcher
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from harness import fresh_namespace, node_env, NodeProcess, NS, Observer, REPO, stamp_ns, started
+from harness import (
+    all_matched,
+    fresh_namespace,
+    NodeProcess,
+    NS,
+    Observer,
+    parameter_msgs,
+    stamp_ns,
+    started,
+)
 import pytest
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
-from rclpy.client import Client
 from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from ros_calls import call_service, parameter_msgs
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from servo_backlash.cli.domains import held_fds
-
-NODE_CODE = 'from servo_backlash.nodes.plant_node import main; main()'
 NODE_NAME = 'servo_plant'
 READY_TIMEOUT_S = 30.0  # start-up, DDS discovery and the latched description
 WAIT_TIMEOUT_S = 20.0  # any other condition
@@ -52,8 +55,6 @@ RELIABLE = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(
     depth=10, reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-T = TypeVar('T')
 
 
 @dataclass(frozen=True)
@@ -126,6 +127,11 @@ def _values(status: DiagnosticStatus) -> dict[str, str]:
     return {item.key: item.value for item in status.values}
 
 
+def _sample(msg: JointState) -> Sample:
+    return Sample(stamp_ns(msg.header.stamp), time.monotonic_ns(), tuple(msg.name),
+                  tuple(msg.position), tuple(msg.velocity), tuple(msg.effort))
+
+
 class Listener(Observer):
     """Records what the plant publishes; publishes input_angle; calls its services.
 
@@ -140,68 +146,47 @@ class Listener(Observer):
 
     def __init__(self, namespace: str = '', process: NodeProcess | None = None,
                  record_clock: bool = False, record_events: bool = True) -> None:
-        super().__init__('plant_test_listener', WAIT_TIMEOUT_S)
-        self.namespace = namespace
-        self.process = process
-        if process is not None:
-            self.watch('plant_node', process)
         self.samples: list[Sample] = []
         self.events: list[EventRecord] = []
         self.descriptions: list[Description] = []
         self.diagnostics: list[dict[str, str]] = []
         self.clock: list[tuple[int, int]] = []  # (/clock [ns], receipt [time.monotonic_ns])
-        node = self.node
-        self.joint_sub = node.create_subscription(
-            JointState, self.name('joint_states'), self._on_joint, RELIABLE)
-        self._streams = [self.joint_sub]  # volatile: what they publish before a match is lost
-        if record_events:
-            self._streams.append(node.create_subscription(
-                DiagnosticStatus, self.name('events'), self._on_event, RELIABLE))
-        node.create_subscription(
-            DiagnosticStatus, self.name('plant_description'), self._on_description, LATCHED)
         # (topic, hardware_id, {node name: count}) of each input_subscribers message
         self.input_subscribers: list[tuple[str, str, dict[str, str]]] = []
-        node.create_subscription(
-            DiagnosticStatus, self.name('input_subscribers'), self._on_input_subscribers,
-            LATCHED)
+        self._record_clock, self._record_events = record_clock, record_events
+        super().__init__('plant_test_listener', namespace, WAIT_TIMEOUT_S)
+        self.process = process
+        if process is not None:
+            self.watch('plant_node', process)
+
+    def _setup(self) -> None:
+        super()._setup()
+        node, record = self.node, self.record
+        self.joint_sub = record(JointState, 'joint_states', self.samples, RELIABLE, _sample)
+        self._streams = [self.joint_sub]  # volatile: what they publish before a match is lost
+        if self._record_events:
+            self._streams.append(record(DiagnosticStatus, 'events', self.events, RELIABLE,
+                                        lambda msg: EventRecord(msg.name, _values(msg))))
+        record(DiagnosticStatus, 'plant_description', self.descriptions, LATCHED,
+               lambda msg: Description(_values(msg), msg.message))
+        record(DiagnosticStatus, 'input_subscribers', self.input_subscribers, LATCHED,
+               lambda msg: (msg.name, msg.hardware_id, _values(msg)))
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, RELIABLE)
-        if record_clock:
-            node.create_subscription(Clock, '/clock', self._on_clock, RELIABLE)
-        self.input_pub = node.create_publisher(Float64, self.name('input_angle'), RELIABLE)
+        if self._record_clock:
+            record(Clock, '/clock', self.clock, RELIABLE,
+                   lambda msg: (stamp_ns(msg.clock), time.monotonic_ns()))
+        self.input_pub = node.create_publisher(Float64, 'input_angle', RELIABLE)
         self.clock_pub = node.create_publisher(Clock, '/clock', RELIABLE)
-        plant = self.name(NODE_NAME)
-        self._reset = node.create_client(Trigger, self.name('reset'))
-        self._set = node.create_client(SetParameters, f'{plant}/set_parameters')
+        self._reset = node.create_client(Trigger, 'reset')
+        self._set = node.create_client(SetParameters, f'{NODE_NAME}/set_parameters')
         self._set_atomically = node.create_client(
-            SetParametersAtomically, f'{plant}/set_parameters_atomically')
-        self._get = node.create_client(GetParameters, f'{plant}/get_parameters')
-        self._start()
-
-    def name(self, relative: str) -> str:
-        return f'{self.namespace}/{relative}'
-
-    def _on_joint(self, msg: JointState) -> None:
-        self._record(self.samples, Sample(
-            stamp_ns(msg.header.stamp), time.monotonic_ns(),
-            tuple(msg.name), tuple(msg.position), tuple(msg.velocity), tuple(msg.effort)))
-
-    def _on_event(self, msg: DiagnosticStatus) -> None:
-        self._record(self.events, EventRecord(msg.name, _values(msg)))
-
-    def _on_description(self, msg: DiagnosticStatus) -> None:
-        self._record(self.descriptions, Description(_values(msg), msg.message))
-
-    def _on_input_subscribers(self, msg: DiagnosticStatus) -> None:
-        self._record(self.input_subscribers, (msg.name, msg.hardware_id, _values(msg)))
+            SetParametersAtomically, f'{NODE_NAME}/set_parameters_atomically')
+        self._get = node.create_client(GetParameters, f'{NODE_NAME}/get_parameters')
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
             if status.name == self.name(PLANT_DIAGNOSTIC):
                 self._record(self.diagnostics, _values(status))
-
-    def _on_clock(self, msg: Clock) -> None:
-        self._record(self.clock, (
-            stamp_ns(msg.clock), time.monotonic_ns()))
 
     # --- waiting ----------------------------------------------------------------------------
     def matched(self, samples: bool = True) -> bool:
@@ -256,16 +241,11 @@ class Listener(Observer):
         msg.clock.sec, msg.clock.nanosec = divmod(ns, NS)
         self.clock_pub.publish(msg)
 
-    def call(self, client: Client, request: Any, timeout: float = WAIT_TIMEOUT_S) -> Any:
-        """Call a service (spun by the background thread); its response."""
-        return call_service(client, request, timeout)
-
     def reset(self) -> Any:
         return self.call(self._reset, Trigger.Request())
 
     def set_parameters(self, parameters: dict[str, Any]) -> list[SetParametersResult]:
-        request = SetParameters.Request(parameters=parameter_msgs(parameters))
-        return list(self.call(self._set, request).results)
+        return self.set_parameters_with(self._set, parameters)
 
     def set_parameters_atomically(self, parameters: dict[str, Any]) -> SetParametersResult:
         request = SetParametersAtomically.Request(parameters=parameter_msgs(parameters))
@@ -304,15 +284,15 @@ RunNode = Callable[..., subprocess.CompletedProcess[str]]
 @pytest.fixture
 def run_plant_node(ros_env: dict[str, str], tmp_path: Path) -> RunNode:
     """``run_plant_node(*ros_args)``: run the node to its exit (for start-up errors); the
-    completed process with its stderr."""
+    completed process, its ``stderr`` all it wrote (stdout and stderr)."""
+    count = 0
 
     def run(*ros_args: str) -> subprocess.CompletedProcess[str]:
-        log_dir = tmp_path / 'run'
-        log_dir.mkdir(exist_ok=True)
-        return subprocess.run(
-            [sys.executable, '-c', NODE_CODE, '--ros-args', *ros_args],
-            env=node_env(ros_env, log_dir), cwd=REPO, stdin=subprocess.DEVNULL,
-            capture_output=True, text=True, timeout=60, pass_fds=held_fds())
+        nonlocal count
+        count += 1
+        with started('plant', ros_args, ros_env, tmp_path / f'run{count}', False) as process:
+            code = process.wait(60.0)
+        return subprocess.CompletedProcess(process.process.args, code, '', process.output())
 
     return run
 

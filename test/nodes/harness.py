@@ -1,35 +1,50 @@
-"""The node tests' harness: child nodes (the package's ``NodeProcess``), their environment, the
-base of the test's observer nodes and the one stamp conversion.
+"""The node tests' harness: child nodes (the package's ``NodeProcess``), their environment,
+the one base of the tests' observer nodes and their service calls.
 
 ``node_env`` puts this source tree on the children's PYTHONPATH (a test concern: the package's
 ``processes.ros_environment`` does not) and their ROS logs under the test's folder.
 ``started(node, ros_args, env, log_dir)`` runs a node for a ``with`` block and, with ``clean``,
-asserts afterwards that it exited 0 without a traceback. ``Observer`` is a node in a private
-``rclpy.Context`` spun by a background thread, recording under one lock; its waits are waits for
-a condition with a timeout that fail at once when a watched node process has exited
-(conftest.Listener and analysis_helpers.Watcher add the topics their tests read).
+asserts afterwards that it exited 0 without a traceback. ``Observer`` is the package's
+``ClientNode`` (a node in a private ``rclpy.Context``) spun by a background thread: it records
+what it subscribes under one lock, waits for a condition with a timeout (failing at once when
+a watched node process has exited), has a barrier and calls services with a timeout
+(conftest.Listener, analysis_helpers.Watcher and test_step's listeners add their topics).
+Stamps are converted by the package's ``messages.stamp_ns``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Mapping, Sequence
+import contextlib
 from contextlib import contextmanager
 import itertools
 import os
 from pathlib import Path
+import sys
 import threading
 import time
 from typing import Any, TypeVar
 
 import pytest
-import rclpy
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.srv import SetParameters
+from rclpy.client import Client
 from rclpy.context import Context
-from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.executors import Executor
+from rclpy.experimental import EventsExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
+from rclpy.task import Future
+from std_msgs.msg import String
 
 from servo_backlash.cli.processes import NodeProcess
+from servo_backlash.nodes.client import ClientNode, topic_in
+from servo_backlash.nodes.messages import stamp_ns
 
-__all__ = ['fresh_namespace', 'NS', 'NodeProcess', 'node_env', 'Observer', 'REPO', 'stamp_ns',
-           'started']
+__all__ = ['all_matched', 'call_service', 'fresh_namespace', 'NS', 'NodeProcess', 'node_env',
+           'Observer', 'parameter_msgs', 'REPO', 'stamp_ns', 'started']
 
 REPO = Path(__file__).resolve().parents[2]
 NS = 1_000_000_000
@@ -40,11 +55,6 @@ T = TypeVar('T')
 def fresh_namespace() -> str:
     """A ROS namespace no other test (of this run or of a concurrent one) uses."""
     return f'/analysis_test_{os.getpid()}_{next(_namespaces)}'
-
-
-def stamp_ns(stamp: Any) -> int:
-    """A builtin_interfaces/Time (``sec``, ``nanosec``) in ns."""
-    return int(stamp.sec) * NS + int(stamp.nanosec)
 
 
 def node_env(ros_env: Mapping[str, str], log_dir: Path) -> dict[str, str]:
@@ -77,32 +87,68 @@ def started(node: str, ros_args: Sequence[str], ros_env: Mapping[str, str], log_
         assert 'Traceback' not in process.output(), process.output()
 
 
-class Observer:
-    """A test node ``node_name`` in a private rclpy.Context (ROS_DOMAIN_ID from the
-    environment), spun by ``executor_class`` in a background thread once a subclass has made
-    its entities and called ``_start()``; ``close()`` ends it. ``wait_timeout`` [s]: the
-    default of ``wait_for``."""
+def parameter_msgs(parameters: Mapping[str, Any]) -> list[ParameterMsg]:
+    return [Parameter(name, value=value).to_parameter_msg()
+            for name, value in parameters.items()]
 
-    def __init__(self, node_name: str, wait_timeout: float,
-                 executor_class: Callable[..., Executor] = SingleThreadedExecutor) -> None:
+
+def call_service(client: Client, request: Any, timeout: float) -> Any:
+    """Call a service (its node spun by another thread); the response, or the test fails."""
+    if not client.wait_for_service(timeout_sec=timeout):
+        pytest.fail(f'service {client.srv_name} not available after {timeout:g} s')
+    done = threading.Event()
+    future: Future = client.call_async(request)
+    future.add_done_callback(lambda _: done.set())
+    if not done.wait(timeout):
+        pytest.fail(f'no response from {client.srv_name} after {timeout:g} s')
+    return future.result()
+
+
+def events_executor(context: Context | None = None) -> Executor:
+    """rclpy's EventsExecutor; it calls faulthandler.enable() on sys.stderr, which has no file
+    descriptor while pytest's capsys holds it: it is given the process's own."""
+    with contextlib.redirect_stderr(sys.__stderr__):
+        return EventsExecutor(context=context)
+
+
+def all_matched(subscriptions: Sequence[Subscription]) -> bool:
+    """Every one of ``subscriptions`` has matched a publisher (reader-side counts: the
+    writer's side matches in the same discovery exchange, usually within milliseconds)."""
+    return all(sub.get_publisher_count() > 0 for sub in subscriptions)
+
+
+class Observer(ClientNode):
+    """A test node ``node_name`` in ``namespace`` (ROS_DOMAIN_ID from the environment), spun
+    by ``executor_class`` in a background thread from the end of ``__init__``; a subclass
+    makes its entities in ``_setup`` (after ``super()._setup()``), ``close()`` ends it.
+    ``wait_timeout`` [s]: the default of ``wait_for`` and ``call``. The default
+    EventsExecutor takes every event from one FIFO queue, which ``barrier`` relies on."""
+
+    def __init__(self, node_name: str, namespace: str = '', wait_timeout: float = 20.0,
+                 executor_class: Callable[..., Executor] = events_executor) -> None:
+        self.namespace = namespace
         self.wait_timeout = wait_timeout
-        self.context = Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node(node_name, context=self.context)
         self._condition = threading.Condition()
         self._processes: dict[str, NodeProcess] = {}
-        self._executor = executor_class(context=self.context)
+        self._tokens: list[str] = []
         self._stop = threading.Event()
+        super().__init__(node_name, namespace, executor_class=executor_class)
         self._thread = threading.Thread(target=self._spin, daemon=True)
-
-    def _start(self) -> None:
-        self._executor.add_node(self.node)
         self._thread.start()
+
+    def _setup(self) -> None:
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        self.record(String, 'test_barrier', self._tokens, reliable, lambda msg: str(msg.data))
+        self._barrier_pub = self.node.create_publisher(String, 'test_barrier', reliable)
+
+    def name(self, relative: str) -> str:
+        """``relative`` under the namespace (a full name)."""
+        return topic_in(self.namespace, relative)
 
     def _spin(self) -> None:
         try:
             while not self._stop.is_set() and self.context.ok():
-                self._executor.spin_once(timeout_sec=0.05)
+                self.executor.spin_once(timeout_sec=0.05)
         except Exception:  # the context was shut down under the wait
             if self.context.ok() and not self._stop.is_set():
                 raise
@@ -110,9 +156,7 @@ class Observer:
     def close(self) -> None:
         self._stop.set()
         self._thread.join(10.0)
-        self._executor.shutdown(timeout_sec=5.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        super().close()
 
     def watch(self, name: str, process: NodeProcess) -> None:
         """Fail waits at once (with its output) if ``process`` exits."""
@@ -122,11 +166,21 @@ class Observer:
         """Stop watching the process ``name`` (the test ends it itself)."""
         self._processes.pop(name, None)
 
+    # --- recording --------------------------------------------------------------------------
     def _record(self, target: list[T], item: T) -> None:
         with self._condition:
             target.append(item)
             self._condition.notify_all()
 
+    def record(self, msg_class: Any, topic: str, target: list[Any], qos: QoSProfile,
+               convert: Callable[[Any], Any] | None = None) -> Subscription:
+        """Subscribe ``topic`` (relative: under the namespace) and append each message, or
+        ``convert(message)``, to ``target``."""
+        def on_message(msg: Any) -> None:
+            self._record(target, msg if convert is None else convert(msg))
+        return self.node.create_subscription(msg_class, topic, on_message, qos)
+
+    # --- waiting ----------------------------------------------------------------------------
     def wait_until(self, predicate: Callable[[], bool], timeout: float,
                    what: str = 'a condition') -> bool:
         """Wait until ``predicate()`` (evaluated under the recording lock) holds: True, or
@@ -151,3 +205,22 @@ class Observer:
         timeout = self.wait_timeout if timeout is None else timeout
         if not self.wait_until(predicate, timeout, what):
             pytest.fail(f'timed out after {timeout:g} s waiting for {what}')
+
+    def barrier(self) -> None:
+        """Return once this node has taken every message that arrived before the call (an
+        EventsExecutor: one FIFO queue)."""
+        self.wait_for(lambda: self._barrier_pub.get_subscription_count() > 0,
+                      'the barrier topic to match')
+        token = f'{time.monotonic_ns()}'
+        self._barrier_pub.publish(String(data=token))
+        self.wait_for(lambda: token in self._tokens, 'the barrier')
+
+    def call(self, client: Client, request: Any, timeout: float | None = None) -> Any:
+        """Call a service (spun by the background thread); its response."""
+        return call_service(client, request, self.wait_timeout if timeout is None else timeout)
+
+    def set_parameters_with(self, client: Client,
+                            parameters: Mapping[str, Any]) -> list[SetParametersResult]:
+        """A SetParameters call through ``client``: its results."""
+        request = SetParameters.Request(parameters=parameter_msgs(parameters))
+        return list(self.call(client, request).results)

@@ -9,20 +9,29 @@ import contextlib
 from pathlib import Path
 import subprocess
 import time
-from typing import Any
+from typing import TYPE_CHECKING
 
-from diagnostic_msgs.msg import DiagnosticArray
+from analysis_helpers import (
+    ANALYSIS_STATUS,
+    recording_args,
+    running,
+    StartAnalysis,
+    values,
+    Watcher,
+)
+from diagnostic_msgs.msg import DiagnosticStatus
 import pytest
-from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
 
-from servo_backlash.cli.processes import NodeProcess, ros_environment
-from servo_backlash.nodes.commander import Commander
 from servo_backlash.recording.reader import read_series
+
+if TYPE_CHECKING:
+    from conftest import StartNode
 
 pytestmark = pytest.mark.ros  # starts ROS participants (make test-fast leaves it out)
 
-FAST_PLANT = ['-p', 'publish_clock:=true', '-p', 'time_scale:=10.0',
-              '-p', 'publish_rate:=200.0', '-p', 'coulomb_friction:=0.0']
+# 200 samples/s (sim time) fill the small disk sooner; C = 0 rings for long.
+PLANT_ARGS = ['-p', 'publish_rate:=200.0', '-p', 'coulomb_friction:=0.0']
 
 
 @contextlib.contextmanager
@@ -38,57 +47,36 @@ def tmpfs(path: Path, options: str) -> Iterator[Path]:
         subprocess.run(['umount', '-l', str(path)], check=False)
 
 
-class Watcher:
-    """Half cycles and analysis diagnostics seen by the commander's node."""
-
-    def __init__(self, commander: Commander) -> None:
-        self.commander = commander
-        self.half_cycles: list[Any] = []
-        self.diagnostics: list[dict[str, Any]] = []
-        node = commander.node
-        node.create_subscription(JointState, '/half_cycle', self.half_cycles.append, 100)
-        node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 100)
-
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        for status in msg.status:
-            if status.name == '/servo_analysis: half cycles':  # its fully qualified name
-                level = status.level
-                level = int.from_bytes(level) if isinstance(level, bytes) else int(level)
-                values = {item.key: item.value for item in status.values}
-                self.diagnostics.append({'level': level, 'message': status.message, **values})
-
-    def wait(self, predicate: Any, what: str, timeout: float = 60.0) -> None:
-        end = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > end:
-                pytest.fail(f'timed out waiting for {what}')
-            self.commander.spin_for(0.05)
+def first_error(watcher: Watcher) -> dict[str, str] | None:
+    """The values of the analysis's first ERROR status on its diagnostics (None: none yet)."""
+    for array in list(watcher.diagnostics):
+        for status in array.status:
+            if (status.name == watcher.name(ANALYSIS_STATUS)
+                    and status.level == DiagnosticStatus.ERROR):
+                return values(status)
+    return None
 
 
-def run_until_error(output_dir: Path, ros_domain_id: int, log_dir: Path) -> tuple[Any, str]:
-    env = ros_environment(ros_domain_id)
-    analysis_args = ['-p', 'use_sim_time:=true', '-p', f'output_dir:={output_dir}',
-                     '-p', 'file_name:=run.mcap']
-    with NodeProcess('plant', FAST_PLANT, env, str(log_dir / 'plant.log')), \
-            NodeProcess('analysis', analysis_args, env, str(log_dir / 'analysis.log')) \
-            as analysis, Commander(use_sim_time=True, domain_id=ros_domain_id) as commander:
-        watcher = Watcher(commander)
-        commander.wait_for_plant(60.0, also=('servo_analysis',))
-        watcher.wait(lambda: any(d['level'] == 2 for d in watcher.diagnostics),
-                     'an ERROR on /diagnostics')
-        error = next(d for d in watcher.diagnostics if d['level'] == 2)
-        assert analysis.running()
-        # It keeps analyzing: a step still gives half cycles (C = 0 rings for long).
-        commander.send(10.0)
-        watcher.wait(lambda: len(watcher.half_cycles) >= 3, 'half cycles after the error')
-        assert analysis.stop() == 0
-    log = (log_dir / 'analysis.log').read_text()
-    return error, log
+def run_until_error(output_dir: Path, plant_node: StartNode, analysis_node: StartAnalysis,
+                    watcher: Watcher) -> tuple[dict[str, str], str]:
+    """Plant and recording analysis until the analysis reports an ERROR; it keeps analyzing
+    (a step still gives half cycles) and exits cleanly. The error's values and its log."""
+    with running(plant_node, analysis_node, watcher, PLANT_ARGS, recording_args(output_dir),
+                 'events') as (_, analysis):
+        watcher.wait_for(lambda: first_error(watcher) is not None, 'an ERROR on diagnostics',
+                         60.0)
+        error = first_error(watcher)
+        watcher.input_pub.publish(Float64(data=10.0))
+        watcher.wait_for(lambda: len(watcher.half_cycles) >= 3, 'half cycles after the error',
+                         60.0)
+    assert error is not None
+    return error, analysis.output()
 
 
-def test_full_disk(tmp_path: Path, ros_domain_id: int) -> None:
+def test_full_disk(tmp_path: Path, plant_node: StartNode, analysis_node: StartAnalysis,
+                   watcher: Watcher) -> None:
     with tmpfs(tmp_path / 'small', 'size=192k') as small:
-        error, log = run_until_error(small, ros_domain_id, tmp_path)
+        error, log = run_until_error(small, plant_node, analysis_node, watcher)
         assert 'No space left' in error['recording_error'] or 'ENOSPC' in error[
             'recording_error'], error
         assert 'recording stopped' in log
@@ -98,24 +86,23 @@ def test_full_disk(tmp_path: Path, ros_domain_id: int) -> None:
             assert series.motor_angle.size > 0
 
 
-def test_read_only_output_directory(tmp_path: Path, ros_domain_id: int) -> None:
+def test_read_only_output_directory(tmp_path: Path, plant_node: StartNode,
+                                    analysis_node: StartAnalysis, watcher: Watcher) -> None:
     with tmpfs(tmp_path / 'ro', 'ro,size=64k') as read_only:
-        error, log = run_until_error(read_only, ros_domain_id, tmp_path)
+        error, log = run_until_error(read_only, plant_node, analysis_node, watcher)
         assert 'Read-only file system' in error['recording_error'], error
         assert 'cannot record' in log and 'analysis goes on' in log
         assert list(read_only.iterdir()) == []
 
 
-def test_missing_output_directory_is_created(tmp_path: Path, ros_domain_id: int) -> None:
+def test_missing_output_directory_is_created(tmp_path: Path,
+                                             analysis_node: StartAnalysis) -> None:
     target = tmp_path / 'a' / 'b'
-    env = ros_environment(ros_domain_id)
-    args = ['-p', f'output_dir:={target}', '-p', 'file_name:=x.mcap']
-    with NodeProcess('analysis', args, env, str(tmp_path / 'analysis.log')) as analysis:
+    with analysis_node('-p', f'output_dir:={target}', '-p', 'file_name:=x.mcap') as analysis:
         end = time.monotonic() + 30.0
         while not (target / 'x.mcap').exists():
-            assert time.monotonic() < end, (tmp_path / 'analysis.log').read_text()
+            assert time.monotonic() < end, analysis.output()
             time.sleep(0.05)  # polling the file system, not synchronising with DDS
-        assert analysis.stop() == 0
     from rosbags.highlevel import AnyReader
 
     with AnyReader([target / 'x.mcap']) as reader:  # a finished, valid file

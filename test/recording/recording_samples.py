@@ -49,7 +49,7 @@ def log_time_ns(index: int) -> int:
     return T0_NS + index * PERIOD_NS
 
 
-def stamp_ns(index: int) -> int:
+def header_stamp_ns(index: int) -> int:
     return 42_000_000_000 + index * PERIOD_NS
 
 
@@ -65,8 +65,8 @@ def joint_state_cdr(index: int, *, names: tuple[str, ...] = ('motor', 'load'),
     values = {'motor': (motor_angle(index), motor_velocity(index)),
               'load': (load_angle(index), load_velocity(index))}
     message = JointState()
-    message.header.stamp.sec = stamp_ns(index) // 1_000_000_000
-    message.header.stamp.nanosec = stamp_ns(index) % 1_000_000_000
+    message.header.stamp.sec = header_stamp_ns(index) // 1_000_000_000
+    message.header.stamp.nanosec = header_stamp_ns(index) % 1_000_000_000
     message.header.frame_id = frame_id
     message.name = list(names)
     message.position = [values.get(n, (7.0, 0.0))[0] for n in names]
