@@ -26,6 +26,7 @@ from servo_backlash.cli.common import (
     recording_options,
     refuse_existing,
     time_constant_float,
+    warn_truncated,
     write_file,
 )
 from servo_backlash.cli.main import CliError
@@ -182,10 +183,7 @@ def command(args: argparse.Namespace) -> int:
         print(f'servo-backlash: error: {path}: {analysis.reason}', file=sys.stderr)
         return 2 if rec.truncated else 1
     if rec.truncated:
-        problems = '; '.join(rec.problems) or 'damaged'
-        print(f'servo-backlash: warning: {path} is truncated ({problems}); analyzed what '
-              'was readable', file=sys.stderr)
-        return 2
+        return warn_truncated(path, rec.problems, 'analyzed')
     return 0
 
 

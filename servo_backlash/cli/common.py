@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from contextlib import suppress
 import errno
 import json
@@ -226,3 +226,11 @@ def recording_options(args: argparse.Namespace) -> RecordingOptions:
         joint_topic=args.joint_topic, joint_names=(motor, load), motor_topic=args.motor_topic,
         load_topic=args.load_topic, input_topic=args.input_topic,
         events_topic=args.events_topic, start=args.start, end=args.end)
+
+
+def warn_truncated(path: object, problems: Sequence[str], done: str) -> int:
+    """Warn on stderr that ``path`` is truncated (``problems``) and what was ``done`` with what
+    was readable; the exit status 2 of a truncated file."""
+    print(f'servo-backlash: warning: {path} is truncated ({"; ".join(problems) or "damaged"}); '
+          f'{done} what was readable', file=sys.stderr)
+    return 2

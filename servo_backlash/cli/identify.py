@@ -21,6 +21,7 @@ from servo_backlash.cli.common import (
     print_json,
     recording_options,
     refuse_existing,
+    warn_truncated,
     write_file,
 )
 from servo_backlash.cli.main import CliError
@@ -182,10 +183,7 @@ def command(args: argparse.Namespace) -> int:
 
         write_file(args.plot, plot)
     if recording.truncated:
-        problems = '; '.join(recording.problems) or 'damaged'
-        print(f'servo-backlash: warning: {args.file} is truncated ({problems}); identified '
-              'from what was readable', file=sys.stderr)
-        return 2
+        return warn_truncated(args.file, recording.problems, 'identified from')
     return 0
 
 
