@@ -62,7 +62,8 @@ MIN_SAMPLES = 50
 # least_squares' xtol = ftol = gtol on the intermediate and the final windows.
 _STAGE_TOLERANCE = 1e-5
 _FINAL_TOLERANCE = 1e-8
-# The likelihood fit: runs of at most _LIKELIHOOD_ITERATIONS, at most _LIKELIHOOD_RUNS of them,
+# The likelihood fit: runs of at most _LIKELIHOOD_ITERATIONS residual evaluations (least_squares'
+# max_nfev, rejected steps included), at most _LIKELIHOOD_RUNS of them,
 # each from a fresh trust region, until one ends by ftol or gtol (least_squares' status 1, 2,
 # 4) or gains nothing on the one before. Its Gauss-Newton model of the deviance is rough away
 # from the optimum: the trust region shrinks and one run can stop (xtol, or its budget) well
@@ -90,7 +91,9 @@ class IdentifyOptions:
         noise_level: σ of the encoder noise [rad] (None: estimated from the residuals).
         replicas: Monte Carlo replicas of the spread.
         seed: seed of the Monte Carlo.
-        max_evaluations: simulation budget of the fit.
+        max_evaluations: simulation budget of the fit (the final trajectory, and with the
+            likelihood fit the noise estimate and the spread's Jacobian, one simulation per
+            free quantity and one more, come on top).
     """
 
     observe: str = 'auto'
@@ -425,7 +428,8 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     # The least-squares stages, then (quantised readings) the likelihood fit on the full
     # window, restarted (a fresh trust region) while it stops short of convergence.
     stages: list[tuple[int, bool]] = [(count, False) for count in counts]
-    if quantum > 0.0:
+    # One count size for every angle (the encoder model of the spread and of σ has one).
+    if quantum > 0.0 and all(abs(q - quantum) <= 1e-9 * quantum for q in quanta):
         stages.extend([(counts[-1], True)] * _LIKELIHOOD_RUNS)
     tables: list[DevianceTable] | None = None
     zeros = [count_zero(a, quantum) for a in (data.motor, data.load) if a is not None]
@@ -438,10 +442,11 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
             previous = fit.cost
         budget = options.max_evaluations - problem.evaluations
         if budget <= len(free) + 1:
+            where = 'in the likelihood fit' if likely else 'before the full window'
             warnings.append(f'the fit stopped at its budget of {options.max_evaluations} '
-                            'evaluations before the full window')
+                            f'evaluations {where}')
             break
-        final_window = likely or (quantum == 0.0 and stage == len(counts) - 1)
+        final_window = likely or (len(stages) == len(counts) and stage == len(counts) - 1)
         tol = _FINAL_TOLERANCE if final_window else _STAGE_TOLERANCE
         residuals: Callable[..., FloatArray] = problem.residuals
         args: tuple[Any, ...] = (count,)
@@ -459,7 +464,7 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
         z = fit.x
         if progress is not None:
             rms = math.sqrt(2.0 * fit.cost / fit.fun.size)
-            planned = len(counts) + (quantum > 0.0)
+            planned = len(counts) + (len(stages) > len(counts))
             number = min(stage + 1, planned)
             what = (f'likelihood fit (run {stage + 2 - planned}), deviance {rms:.3g}' if likely
                     else f'rms {rms:.3g} rad')

@@ -35,6 +35,8 @@ MIN_NOISE_FRACTION = 0.05
 # The table's step in u and its reach beyond the count's edge (r is linear beyond it).
 _STEP = 2e-3
 _REACH = 40.0
+# The largest |u| / step evaluated (further errors count as this far).
+_FAR = 1e12
 
 
 def log_count_probability(u: FloatArray, h: float) -> FloatArray:
@@ -103,7 +105,9 @@ class DevianceTable:
     def evaluate(self, error: FloatArray) -> tuple[FloatArray, FloatArray]:
         """r and dr/d(error) [1/rad] at ``error`` = model - reading [rad]."""
         u = np.asarray(error, dtype=float) * (1.0 / self.sigma)
-        position = np.abs(u) * (1.0 / self.step)
+        # Non-finite or huge errors (a simulation gone astray) become a large finite misfit.
+        position = np.nan_to_num(np.abs(u) * (1.0 / self.step), nan=_FAR, posinf=_FAR)
+        position = np.minimum(position, _FAR)
         index = np.minimum(position.astype(np.intp), self.rises.size - 1)
         rise = self.rises[index]
         r = self.values[index] + (position - index) * rise

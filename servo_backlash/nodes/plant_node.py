@@ -81,7 +81,7 @@ __all__ = ['ServoPlantNode', 'StartupError', 'main', 'run']
 
 _NS = 1_000_000_000
 _POLL_S = 0.002  # longest wait [s of wall time] of a command for a tick, else it is polled
-_ACK_WAIT_S = 1.0  # longest wait [s of wall time] at shutdown for subscribers to acknowledge
+_ACK_WAIT_S = 0.5  # longest wait [s of wall time] at shutdown for subscribers to acknowledge
 _PHYSICS = frozenset(spec.name for spec in PLANT_PHYSICS)
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 COMMANDS = QoSProfile(depth=100_000, reliability=ReliabilityPolicy.RELIABLE)

@@ -215,6 +215,30 @@ def test_progress_reports_each_stage() -> None:
     assert math.isfinite(result.seconds) and result.seconds > 0.0
 
 
+@pytest.mark.parametrize('load_counts', [4.0, 0.0])
+def test_angles_on_different_counts_are_fitted_by_least_squares(load_counts: float) -> None:
+    """The likelihood fit and its spread assume one count size for all angles: a load encoder
+    4x coarser than the motor's, or readings of the motor not quantised, keep the
+    least-squares fit (no likelihood stage), still close to the truth."""
+    truth = PlantParams(4.0, 1.0, 1.0, 1.0)
+    times = stamps(6.0, 2)
+    exact = simulate_at(truth, [0.5], [4.0], times)
+    rng = np.random.default_rng(2)
+    motor = exact.motor_angle + 3e-4 * rng.standard_normal(times.size)
+    load = exact.load_angle + 3e-4 * rng.standard_normal(times.size)
+    if load_counts:  # motor 12 bit, load coarser
+        motor = TWELVE_BIT * np.round(motor / TWELVE_BIT)
+        load = load_counts * TWELVE_BIT * np.round(load / (load_counts * TWELVE_BIT))
+    else:  # motor not quantised, load 12 bit
+        load = TWELVE_BIT * np.round(load / TWELVE_BIT)
+    lines: list[str] = []
+    result = identify(times, motor, load, [0.5], [4.0],
+                      options=IdentifyOptions(fit_time_shift=False), progress=lines.append)
+    assert lines and not any('likelihood' in line for line in lines)
+    assert re.search(r'stage (\d+)/\1,', lines[-1])  # the last stage is the last planned
+    assert max(errors(result, truth).values()) < 1e-2
+
+
 # --- the error model of the spread --------------------------------------------------------------
 @pytest.mark.parametrize(('zeros', 'shared'), [
     ([0.3e-3, 0.3e-3], True),

@@ -115,3 +115,12 @@ def test_no_noise_is_floored_at_a_fraction_of_the_count() -> None:
 def test_bad_table_arguments_are_refused(quantum: float, sigma: float, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         DevianceTable.build(quantum, sigma)
+
+
+@pytest.mark.parametrize('error', [np.nan, np.inf, -np.inf, 1e300, -1e15])
+def test_non_finite_or_huge_errors_are_a_large_finite_misfit(error: float) -> None:
+    table = DevianceTable.build(TWELVE_BIT, 3e-4)
+    r, slope = table.evaluate(np.array([error, 0.0, 1e-3]))
+    assert np.all(np.isfinite(r)) and np.all(np.isfinite(slope))
+    assert abs(r[0]) > 1e9
+    assert r[1] == 0.0 and r[2] > 0.0
