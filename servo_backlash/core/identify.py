@@ -31,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import least_squares
 
-from servo_backlash.core.identify_likelihood import DevianceTable, MIN_NOISE_FRACTION
+from servo_backlash.core.identify_likelihood import DevianceTable
 from servo_backlash.core.identify_problem import (
     bounds,
     candidates,
@@ -315,15 +315,18 @@ def _check_rest(data: Data, first: float, quantum: float) -> None:
                 'the servo stands still)')
 
 
-def _noise(problem: Problem, z: FloatArray, data: Data, quantum: float, zeros: list[float],
-           options: IdentifyOptions) -> float:
+def _observed(data: Data, motor: FloatArray, load: FloatArray) -> list[FloatArray]:
+    """Of (θm, θo), the angles the record observes (motor first)."""
+    return [angle for angle, seen in ((motor, data.motor), (load, data.load))
+            if seen is not None]
+
+
+def _noise(fitted: list[FloatArray], readings: list[FloatArray], zeros: list[float],
+           quantum: float, options: IdentifyOptions) -> float:
     """σ [rad]: the given noise level, else what the encoder model needs to give the rms of
-    the least-squares fit's residuals at z (``identify_spread.noise_sigma``)."""
+    the residuals of the ``fitted`` angles (``identify_spread.noise_sigma``)."""
     if options.noise_level is not None:
         return float(options.noise_level)
-    motor, load = problem.simulate(problem.values(z), data.times.size)
-    fitted = [f for f, a in ((motor, data.motor), (load, data.load)) if a is not None]
-    readings = [a for a in (data.motor, data.load) if a is not None]
     return noise_sigma(fitted, zeros, [f - a for f, a in zip(fitted, readings, strict=True)],
                        quantum)
 
@@ -432,7 +435,9 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     if quantum > 0.0 and all(abs(q - quantum) <= 1e-9 * quantum for q in quanta):
         stages.extend([(counts[-1], True)] * _LIKELIHOOD_RUNS)
     tables: list[DevianceTable] | None = None
-    zeros = [count_zero(a, quantum) for a in (data.motor, data.load) if a is not None]
+    readings = [a for a in (data.motor, data.load) if a is not None]
+    zeros = [count_zero(a, quantum) for a in readings]
+    planned = len(counts) + (len(stages) > len(counts))  # stages the progress lines count
     sigma = math.nan
     previous = math.inf  # the deviance of the likelihood run before
     for stage, (count, likely) in enumerate(stages):
@@ -451,10 +456,10 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
         residuals: Callable[..., FloatArray] = problem.residuals
         args: tuple[Any, ...] = (count,)
         if likely:
-            if tables is None:
-                sigma = _noise(problem, z, data, quantum, zeros, options)
-                tables = [DevianceTable.build(q, max(sigma, MIN_NOISE_FRACTION * quantum))
-                          for q in quanta]
+            if tables is None:  # σ of the least-squares fit (the table floors it)
+                least = _observed(data, *problem.simulate(problem.values(z), data.times.size))
+                sigma = _noise(least, readings, zeros, quantum, options)
+                tables = [DevianceTable.build(q, sigma) for q in quanta]
             residuals, args = problem.likelihood_residuals, (count, tables)
         iterations = _LIKELIHOOD_ITERATIONS if likely else _STAGE_ITERATIONS
         fit = least_squares(residuals, z, bounds=(low, high), args=args,
@@ -464,7 +469,6 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
         z = fit.x
         if progress is not None:
             rms = math.sqrt(2.0 * fit.cost / fit.fun.size)
-            planned = len(counts) + (len(stages) > len(counts))
             number = min(stage + 1, planned)
             what = (f'likelihood fit (run {stage + 2 - planned}), deviance {rms:.3g}' if likely
                     else f'rms {rms:.3g} rad')
@@ -473,15 +477,12 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
                      f'evaluations, {what}')
     assert fit is not None
     final = problem.values(z)
-    fitted_motor, fitted_load = problem.simulate(final, data.times.size)
-    fitted = [f for f, a in ((fitted_motor, data.motor), (fitted_load, data.load))
-              if a is not None]
-    residual = np.concatenate([f - a for f, a in ((fitted_motor, data.motor),
-                                                  (fitted_load, data.load)) if a is not None])
+    fitted = _observed(data, *problem.simulate(final, data.times.size))
+    misfits = [f - a for f, a in zip(fitted, readings, strict=True)]
     if tables is None:
-        sigma = options.noise_level if options.noise_level is not None else noise_sigma(
-            fitted, zeros, np.split(residual, len(fitted)), quantum)
-    jacobian = fit.jac if fit.fun.size == residual.size and tables is None else None
+        sigma = _noise(fitted, readings, zeros, quantum, options)
+    jacobian = fit.jac if tables is None and fit.fun.size == sum(m.size for m in misfits) \
+        else None
     spreads, correlations, spread_notes = monte_carlo_spread(
         problem, z, jacobian, fitted, sigma, quantum, options.replicas, options.seed,
         shared_zero=same_grid(zeros, quantum), tables=tables)
@@ -498,8 +499,7 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     for first_name, second_name, rho in correlations:
         warnings.append(f'{first_name} and {second_name} are strongly correlated '
                         f'(correlation {rho:+.3f}): the record does not tell them apart well')
-    residual_parts = np.split(residual, len(fitted))
-    rms_values = [float(np.sqrt(np.mean(part ** 2))) for part in residual_parts]
+    rms_values = [float(np.sqrt(np.mean(part ** 2))) for part in misfits]
     rms_motor = rms_values[0] if data.motor is not None else None
     rms_load = rms_values[-1] if data.load is not None else None
     return IdentificationResult(
