@@ -45,7 +45,7 @@ from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import EventKind
 from servo_backlash.core.sensor import Encoder, TWELVE_BIT
 from servo_backlash.core.simulate import simulate, simulate_at
-from servo_backlash.nodes.analysis_node import check_file_name
+from servo_backlash.nodes.topic_recorder import check_file_name
 
 if TYPE_CHECKING:
     from conftest import StartNode

@@ -84,6 +84,14 @@ def core_step(params: PlantParams, change_time: float) -> tuple[Event, ...]:
     return events
 
 
+def step_and_predict(watcher: Watcher) -> tuple[float, tuple[Event, ...],
+                                                 list[dict[str, float]]]:
+    """``step``; its time [s], the core's events for it and the half cycles they give."""
+    change_time = step(watcher)
+    events = core_step(DEFAULTS, change_time)
+    return change_time, events, expected_half_cycles(events, 1.0, lambda t: DEFAULTS)
+
+
 def wait_for_events(watcher: Watcher, events: Sequence[Event]) -> None:
     watcher.wait_for(lambda: len(watcher.events) >= len(events), f'{len(events)} events')
     assert [e.name for e in watcher.events] == [e.kind.value for e in events]
@@ -119,9 +127,7 @@ def test_events_half_cycles_equal_the_core(
                  'events'):
         assert params_of(watcher.descriptions[-1]) == DEFAULTS
         assert params_of(watcher.predictions[-1]) == DEFAULTS  # the model from the plant
-        change_time = step(watcher)
-        events = core_step(DEFAULTS, change_time)
-        expected = expected_half_cycles(events, 1.0, lambda t: DEFAULTS)
+        change_time, events, expected = step_and_predict(watcher)
         wait_for_events(watcher, events)
         watcher.wait_for(lambda: len(watcher.half_cycles) >= len(expected),
                          f'{len(expected)} half cycles')
@@ -168,9 +174,7 @@ def test_samples_half_cycles_match_the_core_within_the_sample_tolerance(
         tmp_path: Path) -> None:
     args = recording_args(tmp_path / 'rec', '-p', 'source:=samples')
     with running(plant_node, analysis_node, watcher, [], args, 'samples'):
-        change_time = step(watcher)
-        events = core_step(DEFAULTS, change_time)
-        expected = expected_half_cycles(events, 1.0, lambda t: DEFAULTS)
+        change_time, events, expected = step_and_predict(watcher)
         stop_ns = round(events[-1].time * NS)
         watcher.wait_for(lambda: bool(watcher.joint_states) and stamp_ns(
             watcher.joint_states[-1].header.stamp) > stop_ns + 2 * PERIOD_NS,
@@ -297,9 +301,7 @@ def recorded_run(module_ros_domain_id: int,
     try:
         with running(plant_node, analysis_node, watcher, [], recording_args(directory),
                      'events') as (plant, analysis):
-            change_time = step(watcher)
-            events = core_step(DEFAULTS, change_time)
-            expected = expected_half_cycles(events, 1.0, lambda t: DEFAULTS)
+            change_time, events, expected = step_and_predict(watcher)
             wait_for_events(watcher, events)
             watcher.wait_for(lambda: len(watcher.half_periods) >= len(expected),
                              f'{len(expected)} half cycles')
