@@ -105,11 +105,13 @@ def test_malformed_schedule_is_one_line(capsys: pytest.CaptureFixture[str]) -> N
 # --- against a running plant -------------------------------------------------------------------
 
 class EventListener(Observer):
-    """Records the plant's events and its latched description (in ``namespace``)."""
+    """Records the plant's events, its latched description and its latched list of command
+    subscribers (in ``namespace``)."""
 
     def __init__(self, namespace: str = '') -> None:
         self.events: list[tuple[str, dict[str, str]]] = []
         self.descriptions: list[DiagnosticStatus] = []
+        self.listed: list[set[str]] = []  # the node names of each input_subscribers message
         super().__init__('step_test_listener', namespace, DISCOVERY_TIMEOUT_S)
 
     def _setup(self) -> None:
@@ -118,6 +120,8 @@ class EventListener(Observer):
             DiagnosticStatus, 'events', self.events, RELIABLE,
             lambda msg: (msg.name, {item.key: item.value for item in msg.values}))
         self.record(DiagnosticStatus, 'plant_description', self.descriptions, LATCHED)
+        self.record(DiagnosticStatus, 'input_subscribers', self.listed, LATCHED,
+                    lambda msg: {item.key for item in msg.values})
 
     def wait_ready(self) -> None:
         """The plant is discovered: its description arrived and events are matched."""
@@ -347,9 +351,11 @@ def test_verbose_names_every_subscriber_waited_for(
         capsys: pytest.CaptureFixture[str], ros_domain_id: int, tmp_path: Path) -> None:
     with plant_and_listener(ros_domain_id, tmp_path, '/servo') as (plant, listener), \
             Subscriber('recorder', '/servo') as received:
+        # the plant's view of the graph, which the command trusts, not this listener's (DDS
+        # shows a new participant to one node up to ~2 s after another here)
         listener.wait_for(
-            lambda: listener.node.count_subscribers('/servo/input_angle') >= 2,
-            'the recorder to be discovered')
+            lambda: bool(listener.listed) and '/servo/recorder' in listener.listed[-1],
+            'the plant to list the recorder on input_subscribers')
         code = main(['steps', '0:-1.5', '--ns', '/servo', '--verbose',
                      '--timeout', str(DISCOVERY_TIMEOUT_S)])
         out, err = capsys.readouterr()
@@ -393,9 +399,9 @@ def test_every_step_reaches_the_plant_and_the_recording(
                                       '-p', f'file_name:={recording.name}'],
                          ros_environment(ros_domain_id), tmp_path / 'analysis') as analysis, \
             plant_and_listener(ros_domain_id, tmp_path, '/servo') as (plant, listener):
-        listener.wait_for(
-            lambda: listener.node.count_subscribers('/servo/input_angle') >= 2,
-            'the analysis node to subscribe to input_angle')
+        listener.wait_for(  # in the plant's view of the graph, which the command trusts
+            lambda: bool(listener.listed) and '/servo/servo_analysis' in listener.listed[-1],
+            'the plant to list the analysis node on input_subscribers')
         for count, value in enumerate(values, start=1):
             code = main(['step', repr(value), '--ns', '/servo',
                          '--timeout', str(DISCOVERY_TIMEOUT_S)])
