@@ -6,7 +6,9 @@ C/α ∈ {0, 1, 2.5}, α ∈ {1, 0.05}; a step of max(1, 4α) rad at 0.5 s (odd 
 back to -half of it at 7.5 s); both encoders and the load encoder alone; with
 ``--random-zero`` each record starts at a random place on the count grid (the spread is a
 spread over encoder zeros: with the grid held, the quantisation error of one trajectory
-repeats across noise seeds). Targets: K, T_m, α
+repeats across noise seeds); ``--motor-bits``/``--load-bits`` give each angle an encoder of
+its own resolution (2π/2^bits per count, one encoder of the project's model each; the same
+σ). Targets: K, T_m, α
 within 0.1 % relative, C within 0.2 % of max(C, α); the spread covering the actual error in
 >= 90 % of cases; < 2 s and < 500 evaluations per record.
 
@@ -15,7 +17,8 @@ of eq. (1) with the friction smoothed, C*tanh(θm'/0.01), and the backlash smoot
 θm' * logistic((s*(θm - θo) - α)/1e-3) with s = tanh(θm'/0.01), fitted by ``least_squares``
 (at most 20 iterations) from the same data-derived start (``identify_start.data_start``).
 
-Run: ``.venv/bin/python bench/bench_identify.py [--seeds 3] [--baseline-cases 6]``.
+Run: ``.venv/bin/python bench/bench_identify.py [--seeds 3] [--baseline-cases 6]
+[--random-zero] [--motor-bits 12] [--load-bits 12]``.
 """
 
 from __future__ import annotations
@@ -60,6 +63,8 @@ class Case:
     seed: int
     observe: str
     zero: float = 0.0  # [rad] where the motion starts on the encoder's count grid
+    motor_count: float = TWELVE_BIT  # q [rad] of each angle's encoder
+    load_count: float = TWELVE_BIT
 
     @property
     def params(self) -> PlantParams:
@@ -76,11 +81,18 @@ def make_record(case: Case) -> tuple[Any, Any, Any]:
     count = int(DURATION * 1000.0)
     times = np.sort(np.clip(np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count),
                             0.0, None))
+    one = case.motor_count == case.load_count
     run = simulate_at(case.params, [t for t, _ in case.steps],
                       [case.zero + v for _, v in case.steps], times,
                       initial=PlantState(0.0, case.zero, 0.0, case.zero, case.zero),
-                      encoder=Encoder(TWELVE_BIT, 3e-4, case.seed))
-    return times, run.motor_angle, run.load_angle
+                      encoder=Encoder(case.motor_count, 3e-4, case.seed) if one else None)
+    if one:
+        return times, run.motor_angle, run.load_angle
+    motor, _ = Encoder(case.motor_count, 3e-4, case.seed).reader().read(
+        run.motor_angle, run.load_angle)
+    _, load = Encoder(case.load_count, 3e-4, 10_000 + case.seed).reader().read(
+        run.motor_angle, run.load_angle)
+    return times, motor, load
 
 
 def relative_errors(values: dict[str, float], truth: PlantParams) -> dict[str, float]:
@@ -184,10 +196,15 @@ def main() -> int:
     parser.add_argument('--baseline-cases', type=int, default=6)
     parser.add_argument('--random-zero', action='store_true',
                         help='start each record at a random place on the count grid')
+    parser.add_argument('--motor-bits', type=int, default=12,
+                        help='counts per turn of the motor encoder, 2^bits (default 12)')
+    parser.add_argument('--load-bits', type=int, default=12,
+                        help='counts per turn of the load encoder, 2^bits (default 12)')
     args = parser.parse_args()
     rng = np.random.default_rng(77)
+    counts = [2.0 * math.pi / 2.0 ** bits for bits in (args.motor_bits, args.load_bits)]
     cases = [Case(k, r, a, seed, observe,
-                  float(rng.uniform(0.0, TWELVE_BIT)) if args.random_zero else 0.0)
+                  float(rng.uniform(0.0, TWELVE_BIT)) if args.random_zero else 0.0, *counts)
              for observe in ('both', 'load') for k in (2.0, 4.0, 10.0)
              for r in (0.0, 1.0, 2.5) for a in (1.0, 0.05) for seed in range(args.seeds)]
     outcomes = []

@@ -31,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import least_squares
 
-from servo_backlash.core.identify_likelihood import DevianceTable
+from servo_backlash.core.identify_likelihood import DevianceTable, MIN_NOISE_FRACTION
 from servo_backlash.core.identify_problem import (
     bounds,
     candidates,
@@ -133,7 +133,8 @@ class IdentificationResult:
         window: (first, last) sample time of the fit [s].
         residual_rms_motor, residual_rms_load: rms of measured - fitted [rad] (None: not
             observed).
-        noise_level: σ of the encoder noise [rad]; quantum: q [rad per count] (0: none).
+        noise_level: σ of the encoder noise [rad]; quantum: q [rad per count] (0: none; the
+            coarser angle's when the angles count in different sizes).
         evaluations: simulations run; seconds: wall time of ``identify``.
         observed: 'both', 'motor' or 'load'.
         correlations: pairs of fitted names with |correlation| > 0.99 (Monte Carlo).
@@ -322,13 +323,13 @@ def _observed(data: Data, motor: FloatArray, load: FloatArray) -> list[FloatArra
 
 
 def _noise(fitted: list[FloatArray], readings: list[FloatArray], zeros: list[float],
-           quantum: float, options: IdentifyOptions) -> float:
+           quanta: list[float], options: IdentifyOptions) -> float:
     """σ [rad]: the given noise level, else what the encoder model needs to give the rms of
     the residuals of the ``fitted`` angles (``identify_spread.noise_sigma``)."""
     if options.noise_level is not None:
         return float(options.noise_level)
     return noise_sigma(fitted, zeros, [f - a for f, a in zip(fitted, readings, strict=True)],
-                       quantum)
+                       quanta)
 
 
 def identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
@@ -431,12 +432,11 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     # The least-squares stages, then (quantised readings) the likelihood fit on the full
     # window, restarted (a fresh trust region) while it stops short of convergence.
     stages: list[tuple[int, bool]] = [(count, False) for count in counts]
-    # One count size for every angle (the encoder model of the spread and of σ has one).
-    if quantum > 0.0 and all(abs(q - quantum) <= 1e-9 * quantum for q in quanta):
+    if quantum > 0.0:  # (each angle on counts of its own size; q = 0: least squares)
         stages.extend([(counts[-1], True)] * _LIKELIHOOD_RUNS)
     tables: list[DevianceTable] | None = None
     readings = [a for a in (data.motor, data.load) if a is not None]
-    zeros = [count_zero(a, quantum) for a in readings]
+    zeros = [count_zero(a, q) for a, q in zip(readings, quanta, strict=True)]
     planned = len(counts) + (len(stages) > len(counts))  # stages the progress lines count
     sigma = math.nan
     previous = math.inf  # the deviance of the likelihood run before
@@ -458,8 +458,10 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
         if likely:
             if tables is None:  # σ of the least-squares fit (the table floors it)
                 least = _observed(data, *problem.simulate(problem.values(z), data.times.size))
-                sigma = _noise(least, readings, zeros, quantum, options)
-                tables = [DevianceTable.build(q, sigma) for q in quanta]
+                sigma = _noise(least, readings, zeros, quanta, options)
+                # (each angle's table with one σ, floored as the coarsest count's table is)
+                floored = max(sigma, MIN_NOISE_FRACTION * quantum)
+                tables = [DevianceTable.build(q, floored) for q in quanta]
             residuals, args = problem.likelihood_residuals, (count, tables)
         iterations = _LIKELIHOOD_ITERATIONS if likely else _STAGE_ITERATIONS
         fit = least_squares(residuals, z, bounds=(low, high), args=args,
@@ -480,12 +482,12 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     fitted = _observed(data, *problem.simulate(final, data.times.size))
     misfits = [f - a for f, a in zip(fitted, readings, strict=True)]
     if tables is None:
-        sigma = _noise(fitted, readings, zeros, quantum, options)
+        sigma = _noise(fitted, readings, zeros, quanta, options)
     jacobian = fit.jac if tables is None and fit.fun.size == sum(m.size for m in misfits) \
         else None
     spreads, correlations, spread_notes = monte_carlo_spread(
-        problem, z, jacobian, fitted, sigma, quantum, options.replicas, options.seed,
-        shared_zero=same_grid(zeros, quantum), tables=tables)
+        problem, z, jacobian, fitted, sigma, quanta, options.replicas, options.seed,
+        shared_zero=same_grid(zeros, quanta), tables=tables)
     warnings.extend(spread_notes)
     params, state, input_t, input_v = problem.model(final)
     estimates = tuple(Estimate(name, final[name], spreads.get(name), name in fixed)

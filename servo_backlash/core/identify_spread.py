@@ -1,7 +1,8 @@
 """The spread of ``identify``'s parameters: a Monte Carlo over the encoder, linearised.
 
 The model of the error: each reading is y = q*round((θ + n - z0)/q) + z0 (``core/sensor.py``):
-white Gaussian noise n of σ, then counts of q from a zero z0 that is unknown and uniform over
+white Gaussian noise n of σ (one σ for all angles), then counts of q (each angle's own: a
+motor encoder may count finer than the load's) from a zero z0 that is unknown and uniform over
 one count. The error of the least-squares fit is then Δz = J⁺·(y - f) (J: the Jacobian of the
 model at the solution, f the trajectory); that linearisation held to three digits on the bench
 records. ``identify`` ends with the likelihood fit of quantised readings
@@ -40,6 +41,7 @@ alone.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 import math
 from typing import Any, Protocol
 
@@ -82,48 +84,54 @@ def encoder_error(fitted: FloatArray, sigma: float, quantum: float,
     return np.asarray(noisy - fitted, dtype=float)
 
 
-def _moving(fitted: list[FloatArray], quantum: float) -> list[npt.NDArray[np.bool_]]:
-    """Per angle, the samples at which f moves by at least a count per sample (the fastest
-    speed of ``_MOVING_SPEEDS`` with ``_MOVING_SAMPLES`` of them; else all samples)."""
-    if quantum > 0.0:
+def _moving(fitted: list[FloatArray],
+            quanta: Sequence[float]) -> list[npt.NDArray[np.bool_]]:
+    """Per angle, the samples at which f moves by at least a count (of its own q) per sample
+    (the fastest speed of ``_MOVING_SPEEDS`` with ``_MOVING_SAMPLES`` of them; else all
+    samples)."""
+    if max(quanta) > 0.0:
         speeds = [np.abs(np.gradient(f)) if f.size > 1 else np.zeros(f.size) for f in fitted]
         for fraction in _MOVING_SPEEDS:
-            masks = [speed >= fraction * quantum for speed in speeds]
+            masks = [speed >= fraction * q for speed, q in zip(speeds, quanta, strict=True)]
             if sum(int(mask.sum()) for mask in masks) >= _MOVING_SAMPLES:
                 return masks
     return [np.ones(f.size, dtype=bool) for f in fitted]
 
 
 def noise_sigma(fitted: list[FloatArray], zeros: list[float], residuals: list[FloatArray],
-                quantum: float) -> float:
-    """σ [rad] for which the encoder model on the readings' grid (``zeros``: the zero of each
+                quanta: Sequence[float]) -> float:
+    """σ [rad] (one for all angles) for which the encoder model on the readings' grids
+    (``quanta``: each angle's count q [rad], 0: not quantised; ``zeros``: the zero of each
     angle's counts) has the rms of the fit's ``residuals`` (per angle, f - reading) over the
     samples where f moves (see the module's docstring)."""
-    masks = _moving(fitted, quantum)
+    masks = _moving(fitted, quanta)
     moving = [f[mask] for f, mask in zip(fitted, masks, strict=True)]
     target = float(np.sqrt(np.mean(np.concatenate([
         r[mask] for r, mask in zip(residuals, masks, strict=True)]) ** 2)))
 
     def rms(sigma: float) -> float:
         rng = np.random.Generator(np.random.PCG64(12345))
-        errors = [encoder_error(f, sigma, quantum, rng, zero)
-                  for f, zero in zip(moving, zeros, strict=True)]
+        errors = [encoder_error(f, sigma, q, rng, zero)
+                  for f, q, zero in zip(moving, quanta, zeros, strict=True)]
         return float(np.sqrt(np.mean(np.concatenate(errors) ** 2)))
 
-    if quantum == 0.0:
+    if max(quanta) == 0.0:
         return target
     if rms(0.0) >= target:
         return 0.0
-    low, high = 0.0, max(target, quantum)
+    low, high = 0.0, max(target, *quanta)
     for _ in range(25):
         middle = 0.5 * (low + high)
         low, high = (middle, high) if rms(middle) < target else (low, middle)
     return 0.5 * (low + high)
 
 
-def same_grid(zeros: list[float], quantum: float) -> bool:
-    """Whether the readings of all angles lie on one count grid (their zeros agree)."""
-    if quantum == 0.0 or len(zeros) < 2:
+def same_grid(zeros: list[float], quanta: Sequence[float]) -> bool:
+    """Whether the readings of all angles lie on one count grid (one count size q > 0 [rad],
+    ``quanta``, and their ``zeros`` agree)."""
+    quantum = quanta[0] if quanta else 0.0
+    if quantum == 0.0 or len(zeros) < 2 or any(
+            abs(q - quantum) > 1e-9 * quantum for q in quanta):
         return False
     gaps = [abs(zero - zeros[0]) for zero in zeros[1:]]
     return all(min(gap, quantum - gap) <= 1e-6 * quantum for gap in gaps)
@@ -141,15 +149,17 @@ def _jacobian(problem: _Problem, z: FloatArray, count: int) -> FloatArray:
     return np.column_stack(columns)
 
 
-def _replica(fitted: list[FloatArray], sigma: float, quantum: float, rng: np.random.Generator,
-             shared_zero: bool) -> FloatArray:
-    """reading - f of all angles, one replica (one drawn zero for all if ``shared_zero``)."""
-    zero = quantum * rng.uniform() if shared_zero and quantum > 0.0 else None
-    return np.concatenate([encoder_error(f, sigma, quantum, rng, zero) for f in fitted])
+def _replica(fitted: list[FloatArray], sigma: float, quanta: Sequence[float],
+             rng: np.random.Generator, shared_zero: bool) -> FloatArray:
+    """reading - f of all angles (each on counts of its q [rad]), one replica (one drawn zero
+    for all if ``shared_zero``: one count size)."""
+    zero = quanta[0] * rng.uniform() if shared_zero and quanta[0] > 0.0 else None
+    return np.concatenate([encoder_error(f, sigma, q, rng, zero)
+                           for f, q in zip(fitted, quanta, strict=True)])
 
 
-def _responses(jacobian: FloatArray, fitted: list[FloatArray], sigma: float, quantum: float,
-               replicas: int, seed: int, shared_zero: bool,
+def _responses(jacobian: FloatArray, fitted: list[FloatArray], sigma: float,
+               quanta: Sequence[float], replicas: int, seed: int, shared_zero: bool,
                tables: list[DevianceTable] | None = None) -> FloatArray:
     """Δz of each replica (rows): the fit's response to a reading of g, g a trajectory the
     truth may be: f moved by -J·Δ of an earlier reading, ``_TRUTH_DRAWS`` times (see the
@@ -165,7 +175,7 @@ def _responses(jacobian: FloatArray, fitted: list[FloatArray], sigma: float, qua
     splits = np.cumsum([f.size for f in fitted])[:-1]
 
     def response(truth: FloatArray, last: bool) -> FloatArray:
-        error = _replica(np.split(truth, splits), sigma, quantum, rng, shared_zero)
+        error = _replica(np.split(truth, splits), sigma, quanta, rng, shared_zero)
         delta = np.asarray(pseudo_inverse @ error, dtype=float)
         if tables is None or not last:
             return delta
@@ -179,7 +189,7 @@ def _responses(jacobian: FloatArray, fitted: list[FloatArray], sigma: float, qua
 
     inverse = np.zeros((jacobian.shape[1],) * 2)
     if tables is not None:
-        error = _replica(fitted, sigma, quantum, rng, shared_zero)
+        error = _replica(fitted, sigma, quanta, rng, shared_zero)
         slope = np.concatenate([t.evaluate(-e)[1] for t, e in zip(
             tables, np.split(error, splits), strict=True)])
         weighted = jacobian * slope[:, None]
@@ -196,10 +206,11 @@ def _responses(jacobian: FloatArray, fitted: list[FloatArray], sigma: float, qua
 
 def monte_carlo_spread(
         problem: Any, z: FloatArray, jacobian: FloatArray | None, fitted: list[FloatArray],
-        sigma: float, quantum: float, replicas: int, seed: int, shared_zero: bool = False,
-        tables: list[DevianceTable] | None = None,
+        sigma: float, quanta: Sequence[float], replicas: int, seed: int,
+        shared_zero: bool = False, tables: list[DevianceTable] | None = None,
 ) -> tuple[dict[str, float | None], list[tuple[str, str, float]], list[str]]:
-    """Spreads by parameter name (None: not identifiable), strongly correlated pairs, notes."""
+    """Spreads by parameter name (None: not identifiable), strongly correlated pairs, notes.
+    ``quanta``: the count q [rad] of each fitted angle (0: not quantised)."""
     names: tuple[str, ...] = problem.free
     spreads: dict[str, float | None] = {}
     notes: list[str] = []
@@ -212,7 +223,7 @@ def monte_carlo_spread(
     norms = np.linalg.norm(jacobian, axis=0)
     dead = norms <= 1e-12 * max(float(norms.max()), 1e-300)
     live = np.flatnonzero(~dead)
-    dz = _responses(jacobian[:, live], fitted, sigma, quantum, replicas, seed, shared_zero,
+    dz = _responses(jacobian[:, live], fitted, sigma, quanta, replicas, seed, shared_zero,
                     tables)
     values = problem.values(z)
     physical = np.empty_like(dz)
@@ -240,6 +251,6 @@ def monte_carlo_spread(
                 rho = float(matrix[i, j])
                 if math.isfinite(rho) and abs(rho) > _CORRELATED:
                     correlations.append((names[live[a]], names[live[wanted[j]]], rho))
-    if sigma == 0.0 and quantum == 0.0:
+    if sigma == 0.0 and max(quanta) == 0.0:
         notes.append('the residuals are zero: no spread can be estimated (exact data)')
     return spreads, correlations, notes

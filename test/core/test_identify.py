@@ -215,28 +215,49 @@ def test_progress_reports_each_stage() -> None:
     assert math.isfinite(result.seconds) and result.seconds > 0.0
 
 
-@pytest.mark.parametrize('load_counts', [4.0, 0.0])
-def test_angles_on_different_counts_are_fitted_by_least_squares(load_counts: float) -> None:
-    """The likelihood fit and its spread assume one count size for all angles: a load encoder
-    4x coarser than the motor's, or readings of the motor not quantised, keep the
-    least-squares fit (no likelihood stage), still close to the truth."""
+def quantised(angle: Any, quantum: float) -> Any:
+    """Readings on counts of ``quantum`` [rad] from 0 (0: not quantised)."""
+    return quantum * np.round(angle / quantum) + 0.0 if quantum else angle
+
+
+@pytest.mark.parametrize(('motor_counts', 'load_counts'), [
+    (1.0 / 16.0, 1.0),  # a 16-bit motor encoder beside a 12-bit load encoder
+    (1.0, 4.0),  # a 10-bit load encoder
+    (0.0, 1.0),  # motor readings not quantised
+])
+def test_angles_on_counts_of_different_sizes(motor_counts: float, load_counts: float) -> None:
+    """Each angle's readings on counts of their own size (in 12-bit counts): the likelihood
+    fit runs with each angle's count, the targets hold, and over records that start at random
+    places on the count grid the spread covers the actual error (the judge: the parameters
+    that made the records) of at least 90 % of the estimates, without being vacuous."""
     truth = PlantParams(4.0, 1.0, 1.0, 1.0)
-    times = stamps(6.0, 2)
-    exact = simulate_at(truth, [0.5], [4.0], times)
-    rng = np.random.default_rng(2)
-    motor = exact.motor_angle + 3e-4 * rng.standard_normal(times.size)
-    load = exact.load_angle + 3e-4 * rng.standard_normal(times.size)
-    if load_counts:  # motor 12 bit, load coarser
-        motor = TWELVE_BIT * np.round(motor / TWELVE_BIT)
-        load = load_counts * TWELVE_BIT * np.round(load / (load_counts * TWELVE_BIT))
-    else:  # motor not quantised, load 12 bit
-        load = TWELVE_BIT * np.round(load / TWELVE_BIT)
-    lines: list[str] = []
-    result = identify(times, motor, load, [0.5], [4.0],
-                      options=IdentifyOptions(fit_time_shift=False), progress=lines.append)
-    assert lines and not any('likelihood' in line for line in lines)
-    assert re.search(r'stage (\d+)/\1,', lines[-1])  # the last stage is the last planned
-    assert max(errors(result, truth).values()) < 1e-2
+    rng = np.random.default_rng(7)
+    covered, total = 0, 0
+    for seed in range(6):
+        zero = float(rng.uniform(0.0, TWELVE_BIT))
+        times = stamps(6.0, seed)
+        run = simulate_at(truth, [0.5], [zero + 4.0], times,
+                          initial=PlantState(0.0, zero, 0.0, zero, zero))
+        noise = np.random.default_rng(100 + seed)
+        motor = quantised(run.motor_angle + 3e-4 * noise.standard_normal(times.size),
+                          motor_counts * TWELVE_BIT)
+        load = quantised(run.load_angle + 3e-4 * noise.standard_normal(times.size),
+                         load_counts * TWELVE_BIT)
+        lines: list[str] = []
+        result = identify(times, motor, load, [0.5], [zero + 4.0], zero,
+                          options=IdentifyOptions(fit_time_shift=False), progress=lines.append)
+        assert 'likelihood fit' in lines[-1]
+        assert result.quantum == pytest.approx(load_counts * TWELVE_BIT, rel=1e-9)
+        error = errors(result, truth)
+        assert max(error.values()) < 1e-3, error
+        if load_counts == 1.0:  # (σ is poorly set by 10-bit counts 20σ wide)
+            assert result.noise_level == pytest.approx(3e-4, rel=0.1)
+        for name in NAMES:
+            item = result.estimate(name)
+            assert item.spread is not None and item.spread < 0.01
+            covered += abs(item.value - getattr(truth, name)) <= item.spread
+            total += 1
+    assert covered >= 0.9 * total, f'{covered}/{total}'
 
 
 # --- the error model of the spread --------------------------------------------------------------
@@ -250,7 +271,15 @@ def test_angles_on_different_counts_are_fitted_by_least_squares(load_counts: flo
 def test_same_grid(zeros: list[float], shared: bool) -> None:
     from servo_backlash.core.identify_spread import same_grid
 
-    assert same_grid([z % TWELVE_BIT for z in zeros], TWELVE_BIT) is shared
+    assert same_grid([z % TWELVE_BIT for z in zeros], [TWELVE_BIT] * len(zeros)) is shared
+
+
+@pytest.mark.parametrize('quanta', [[TWELVE_BIT, 4.0 * TWELVE_BIT], [0.0, TWELVE_BIT],
+                                    [0.0, 0.0]])
+def test_counts_of_different_sizes_are_not_one_grid(quanta: list[float]) -> None:
+    from servo_backlash.core.identify_spread import same_grid
+
+    assert same_grid([0.0, 0.0], quanta) is False
 
 
 @pytest.mark.parametrize(('sigma', 'offset'), [(3e-4, 0.0), (3e-4, 0.7e-3), (6e-4, 0.2e-3),
@@ -271,7 +300,8 @@ def test_noise_sigma_from_the_moving_samples(sigma: float, offset: float) -> Non
     readings = [read.motor_angle, read.load_angle]
     zeros = [count_zero(a, TWELVE_BIT) for a in readings]
     residuals = [f - a for f, a in zip(exact, readings, strict=True)]
-    assert noise_sigma(exact, zeros, residuals, TWELVE_BIT) == pytest.approx(sigma, rel=0.05)
+    assert noise_sigma(exact, zeros, residuals, [TWELVE_BIT] * 2) == pytest.approx(sigma,
+                                                                              rel=0.05)
 
 
 @pytest.mark.parametrize(('gain', 'ratio', 'alpha', 'observe'), [
