@@ -71,8 +71,13 @@ _FINAL_TOLERANCE = 1e-8
 _LIKELIHOOD_ITERATIONS = 15
 _LIKELIHOOD_RUNS = 4
 _CONVERGED = (1, 2, 4)
-# least_squares' max_nfev per window (its Jacobians cost len(free) more each).
-_STAGE_ITERATIONS = 40
+# least_squares' max_nfev per window (its Jacobians cost len(free) more each). A window that
+# stops at it hands on to the next, longer one. At 40 the first window of a load-only record
+# (K = 10, C/α = 1, α = 0.05; bench_identify --motor-bits 16 --random-zero, seed 0) took 280
+# evaluations and the record 517; at 25 it took 392. On the 216 records of bench_identify
+# --seeds 3, with and without --random-zero, 25 and 40 gave the same counts within target and
+# the same coverage (docs/performance.md#identify).
+_STAGE_ITERATIONS = 25
 
 
 class IdentificationError(ValueError):
