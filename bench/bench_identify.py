@@ -204,7 +204,8 @@ def main() -> int:
     rng = np.random.default_rng(77)
     counts = [2.0 * math.pi / 2.0 ** bits for bits in (args.motor_bits, args.load_bits)]
     cases = [Case(k, r, a, seed, observe,
-                  float(rng.uniform(0.0, TWELVE_BIT)) if args.random_zero else 0.0, *counts)
+                  float(rng.uniform(0.0, max(counts))) if args.random_zero else 0.0,
+                  *counts)
              for observe in ('both', 'load') for k in (2.0, 4.0, 10.0)
              for r in (0.0, 1.0, 2.5) for a in (1.0, 0.05) for seed in range(args.seeds)]
     outcomes = []

@@ -71,6 +71,9 @@ _FINAL_TOLERANCE = 1e-8
 _LIKELIHOOD_ITERATIONS = 15
 _LIKELIHOOD_RUNS = 4
 _CONVERGED = (1, 2, 4)
+# The relative change of σ, from the least-squares fit's trajectory to the likelihood fit's,
+# beyond which the likelihood fit runs again with the new σ.
+_NOISE_CHANGE = 0.1
 # least_squares' max_nfev per window (its Jacobians cost len(free) more each). A window that
 # stops at it hands on to the next, longer one. At 40 the first window of a load-only record
 # (K = 10, C/α = 1, α = 0.05; bench_identify --motor-bits 16 --random-zero, seed 0) took 280
@@ -327,6 +330,13 @@ def _observed(data: Data, motor: FloatArray, load: FloatArray) -> list[FloatArra
             if seen is not None]
 
 
+def _tables(quanta: list[float], sigma: float) -> list[DevianceTable]:
+    """Each angle's deviance table (its own count, one σ [rad]: floored as the coarsest
+    count's table floors it)."""
+    floored = max(sigma, MIN_NOISE_FRACTION * max(quanta))
+    return [DevianceTable.build(q, floored) for q in quanta]
+
+
 def _noise(fitted: list[FloatArray], readings: list[FloatArray], zeros: list[float],
            quanta: list[float], options: IdentifyOptions) -> float:
     """σ [rad]: the given noise level, else what the encoder model needs to give the rms of
@@ -445,46 +455,64 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     planned = len(counts) + (len(stages) > len(counts))  # stages the progress lines count
     sigma = math.nan
     previous = math.inf  # the deviance of the likelihood run before
-    for stage, (count, likely) in enumerate(stages):
-        if likely and tables is not None:
-            if fit.status in _CONVERGED or previous - fit.cost <= 1e-9 * fit.cost:
+    begin, fresh = 0, False  # (fresh: the first run with new tables, no convergence check)
+    fitted: list[FloatArray] | None = None
+    resample = options.noise_level is None  # σ once more, from the likelihood fit
+    while True:
+        for stage in range(begin, len(stages)):
+            count, likely = stages[stage]
+            if likely and tables is not None and not fresh:
+                if fit.status in _CONVERGED or previous - fit.cost <= 1e-9 * fit.cost:
+                    break
+                previous = fit.cost
+            fresh = False
+            budget = options.max_evaluations - problem.evaluations
+            if budget <= len(free) + 1:
+                where = 'in the likelihood fit' if likely else 'before the full window'
+                warnings.append(f'the fit stopped at its budget of {options.max_evaluations} '
+                                f'evaluations {where}')
                 break
-            previous = fit.cost
-        budget = options.max_evaluations - problem.evaluations
-        if budget <= len(free) + 1:
-            where = 'in the likelihood fit' if likely else 'before the full window'
-            warnings.append(f'the fit stopped at its budget of {options.max_evaluations} '
-                            f'evaluations {where}')
+            final_window = likely or (len(stages) == len(counts) and stage == len(counts) - 1)
+            tol = _FINAL_TOLERANCE if final_window else _STAGE_TOLERANCE
+            residuals: Callable[..., FloatArray] = problem.residuals
+            args: tuple[Any, ...] = (count,)
+            if likely:
+                if tables is None:  # σ of the least-squares fit
+                    least = _observed(data, *problem.simulate(problem.values(z),
+                                                              data.times.size))
+                    sigma = _noise(least, readings, zeros, quanta, options)
+                    tables = _tables(quanta, sigma)
+                residuals, args = problem.likelihood_residuals, (count, tables)
+            iterations = _LIKELIHOOD_ITERATIONS if likely else _STAGE_ITERATIONS
+            fit = least_squares(residuals, z, bounds=(low, high), args=args,
+                                method='trf', tr_solver='exact' if final_window else 'lsmr',
+                                xtol=tol, ftol=tol, gtol=tol,
+                                max_nfev=max(1, min(iterations, budget // (len(free) + 1))))
+            z = fit.x
+            if progress is not None:
+                rms = math.sqrt(2.0 * fit.cost / fit.fun.size)
+                number = min(stage + 1, planned)
+                what = (f'likelihood fit (run {stage + 2 - planned}), deviance {rms:.3g}'
+                        if likely else f'rms {rms:.3g} rad')
+                progress(f'identify: stage {number}/{planned}, samples to '
+                         f't = {float(data.times[count - 1]):.4g} s, {problem.evaluations} '
+                         f'evaluations, {what}')
+        fitted = _observed(data, *problem.simulate(problem.values(z), data.times.size))
+        if tables is None or not resample:
             break
-        final_window = likely or (len(stages) == len(counts) and stage == len(counts) - 1)
-        tol = _FINAL_TOLERANCE if final_window else _STAGE_TOLERANCE
-        residuals: Callable[..., FloatArray] = problem.residuals
-        args: tuple[Any, ...] = (count,)
-        if likely:
-            if tables is None:  # σ of the least-squares fit (the table floors it)
-                least = _observed(data, *problem.simulate(problem.values(z), data.times.size))
-                sigma = _noise(least, readings, zeros, quanta, options)
-                # (each angle's table with one σ, floored as the coarsest count's table is)
-                floored = max(sigma, MIN_NOISE_FRACTION * quantum)
-                tables = [DevianceTable.build(q, floored) for q in quanta]
-            residuals, args = problem.likelihood_residuals, (count, tables)
-        iterations = _LIKELIHOOD_ITERATIONS if likely else _STAGE_ITERATIONS
-        fit = least_squares(residuals, z, bounds=(low, high), args=args,
-                            method='trf', tr_solver='exact' if final_window else 'lsmr',
-                            xtol=tol, ftol=tol, gtol=tol,
-                            max_nfev=max(1, min(iterations, budget // (len(free) + 1))))
-        z = fit.x
-        if progress is not None:
-            rms = math.sqrt(2.0 * fit.cost / fit.fun.size)
-            number = min(stage + 1, planned)
-            what = (f'likelihood fit (run {stage + 2 - planned}), deviance {rms:.3g}' if likely
-                    else f'rms {rms:.3g} rad')
-            progress(f'identify: stage {number}/{planned}, samples to '
-                     f't = {float(data.times[count - 1]):.4g} s, {problem.evaluations} '
-                     f'evaluations, {what}')
-    assert fit is not None
+        # σ of the least-squares fit is too large where its error shows in the residuals
+        # (a load count 20 σ wide beside a 12-bit motor: 1.55x); σ of the likelihood fit's
+        # trajectory, and the likelihood fit again with it if σ moved by more than
+        # _NOISE_CHANGE.
+        resample = False
+        again = _noise(fitted, readings, zeros, quanta, options)
+        if abs(again - sigma) <= _NOISE_CHANGE * sigma:
+            break
+        sigma, tables = again, _tables(quanta, again)
+        begin, fresh, previous = len(stages), True, math.inf
+        stages.extend([(counts[-1], True)] * _LIKELIHOOD_RUNS)
+    assert fit is not None and fitted is not None
     final = problem.values(z)
-    fitted = _observed(data, *problem.simulate(final, data.times.size))
     misfits = [f - a for f, a in zip(fitted, readings, strict=True)]
     if tables is None:
         sigma = _noise(fitted, readings, zeros, quanta, options)

@@ -220,16 +220,18 @@ def quantised(angle: Any, quantum: float) -> Any:
     return quantum * np.round(angle / quantum) + 0.0 if quantum else angle
 
 
-@pytest.mark.parametrize(('motor_counts', 'load_counts'), [
-    (1.0 / 16.0, 1.0),  # a 16-bit motor encoder beside a 12-bit load encoder
-    (1.0, 4.0),  # a 10-bit load encoder
-    (0.0, 1.0),  # motor readings not quantised
+@pytest.mark.parametrize(('motor_counts', 'load_counts', 'widest'), [
+    (1.0 / 16.0, 1.0, 0.01),  # a 16-bit motor encoder beside a 12-bit load encoder
+    (1.0, 4.0, 0.03),  # a 10-bit load encoder (its spread is wide: docs/limits.md)
+    (0.0, 1.0, 0.01),  # motor readings not quantised
 ])
-def test_angles_on_counts_of_different_sizes(motor_counts: float, load_counts: float) -> None:
+def test_angles_on_counts_of_different_sizes(motor_counts: float, load_counts: float,
+                                             widest: float) -> None:
     """Each angle's readings on counts of their own size (in 12-bit counts): the likelihood
-    fit runs with each angle's count, the targets hold, and over records that start at random
-    places on the count grid the spread covers the actual error (the judge: the parameters
-    that made the records) of at least 90 % of the estimates, without being vacuous."""
+    fit runs with each angle's count, the targets hold, σ comes back, and over records that
+    start at random places on the count grid the spread covers the actual error (the judge:
+    the parameters that made the records) of at least 90 % of the estimates, and is under
+    ``widest`` of the value."""
     truth = PlantParams(4.0, 1.0, 1.0, 1.0)
     rng = np.random.default_rng(7)
     covered, total = 0, 0
@@ -247,14 +249,14 @@ def test_angles_on_counts_of_different_sizes(motor_counts: float, load_counts: f
         result = identify(times, motor, load, [0.5], [zero + 4.0], zero,
                           options=IdentifyOptions(fit_time_shift=False), progress=lines.append)
         assert 'likelihood fit' in lines[-1]
+        assert re.search(r'stage (\d+)/\1,', lines[-1])  # the last stage is the last planned
         assert result.quantum == pytest.approx(load_counts * TWELVE_BIT, rel=1e-9)
         error = errors(result, truth)
         assert max(error.values()) < 1e-3, error
-        if load_counts == 1.0:  # (σ is poorly set by 10-bit counts 20σ wide)
-            assert result.noise_level == pytest.approx(3e-4, rel=0.1)
+        assert result.noise_level == pytest.approx(3e-4, rel=0.1)
         for name in NAMES:
             item = result.estimate(name)
-            assert item.spread is not None and item.spread < 0.01
+            assert item.spread is not None and item.spread < widest * getattr(truth, name)
             covered += abs(item.value - getattr(truth, name)) <= item.spread
             total += 1
     assert covered >= 0.9 * total, f'{covered}/{total}'
@@ -302,6 +304,23 @@ def test_noise_sigma_from_the_moving_samples(sigma: float, offset: float) -> Non
     residuals = [f - a for f, a in zip(exact, readings, strict=True)]
     assert noise_sigma(exact, zeros, residuals, [TWELVE_BIT] * 2) == pytest.approx(sigma,
                                                                               rel=0.05)
+
+
+@pytest.mark.parametrize('motor_counts', [1.0 / 16.0, 0.0])
+def test_noise_sigma_of_angles_on_counts_of_different_sizes(motor_counts: float) -> None:
+    """σ comes back when the motor counts finer than the load (or is not quantised): each
+    angle's readings are modelled on their own count."""
+    from servo_backlash.core.identify_spread import noise_sigma
+
+    times = stamps(8.0, 4)
+    run = simulate_at(PlantParams(4.0, 1.0, 1.0, 1.0), [0.5], [4.0], times)
+    exact = [run.motor_angle, run.load_angle]
+    rng = np.random.default_rng(9)
+    quanta = [motor_counts * TWELVE_BIT, TWELVE_BIT]
+    readings = [quantised(angle + 3e-4 * rng.standard_normal(times.size), q)
+                for angle, q in zip(exact, quanta, strict=True)]
+    residuals = [f - a for f, a in zip(exact, readings, strict=True)]
+    assert noise_sigma(exact, [0.0, 0.0], residuals, quanta) == pytest.approx(3e-4, rel=0.05)
 
 
 @pytest.mark.parametrize(('gain', 'ratio', 'alpha', 'observe'), [
