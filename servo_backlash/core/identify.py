@@ -71,8 +71,9 @@ _FINAL_TOLERANCE = 1e-8
 _LIKELIHOOD_ITERATIONS = 15
 _LIKELIHOOD_RUNS = 4
 _CONVERGED = (1, 2, 4)
-# The relative change of σ, from the least-squares fit's trajectory to the likelihood fit's,
-# beyond which the likelihood fit runs again with the new σ.
+# The relative change of σ, from the least-squares fit's trajectory to that of the first
+# likelihood run, beyond which the runs left use the new σ (the first of them from a fresh
+# trust region, whatever the first run's status).
 _NOISE_CHANGE = 0.1
 # least_squares' max_nfev per window (its Jacobians cost len(free) more each). A window that
 # stops at it hands on to the next, longer one. At 40 the first window of a load-only record
@@ -445,7 +446,8 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     warnings: list[str] = []
     fit: Any = None
     # The least-squares stages, then (quantised readings) the likelihood fit on the full
-    # window, restarted (a fresh trust region) while it stops short of convergence.
+    # window, restarted (a fresh trust region) while it stops short of convergence; σ is
+    # taken again after its first run.
     stages: list[tuple[int, bool]] = [(count, False) for count in counts]
     if quantum > 0.0:  # (each angle on counts of its own size; q = 0: least squares)
         stages.extend([(counts[-1], True)] * _LIKELIHOOD_RUNS)
@@ -455,64 +457,61 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     planned = len(counts) + (len(stages) > len(counts))  # stages the progress lines count
     sigma = math.nan
     previous = math.inf  # the deviance of the likelihood run before
-    begin, fresh = 0, False  # (fresh: the first run with new tables, no convergence check)
-    fitted: list[FloatArray] | None = None
-    resample = options.noise_level is None  # σ once more, from the likelihood fit
-    while True:
-        for stage in range(begin, len(stages)):
-            count, likely = stages[stage]
-            if likely and tables is not None and not fresh:
+    resample = options.noise_level is None  # σ once more, after the first likelihood run
+    checked: tuple[FloatArray, list[FloatArray]] | None = None  # (z, its trajectory)
+    for stage, (count, likely) in enumerate(stages):
+        if likely and tables is not None:
+            fresh = False
+            if resample:
+                # σ of the least-squares fit is too large where its error shows in the
+                # residuals (a load count 20 σ wide beside a 12-bit motor: 1.55x): σ of the
+                # likelihood fit's trajectory, and the runs left with it if it moved by more
+                # than _NOISE_CHANGE.
+                resample = False
+                checked = (z.copy(), _observed(data, *problem.simulate(problem.values(z),
+                                                                       data.times.size)))
+                again = _noise(checked[1], readings, zeros, quanta, options)
+                if abs(again - sigma) > _NOISE_CHANGE * sigma:
+                    sigma, tables, fresh, previous = again, _tables(quanta, again), True, \
+                        math.inf
+            if not fresh:
                 if fit.status in _CONVERGED or previous - fit.cost <= 1e-9 * fit.cost:
                     break
                 previous = fit.cost
-            fresh = False
-            budget = options.max_evaluations - problem.evaluations
-            if budget <= len(free) + 1:
-                where = 'in the likelihood fit' if likely else 'before the full window'
-                warnings.append(f'the fit stopped at its budget of {options.max_evaluations} '
-                                f'evaluations {where}')
-                break
-            final_window = likely or (len(stages) == len(counts) and stage == len(counts) - 1)
-            tol = _FINAL_TOLERANCE if final_window else _STAGE_TOLERANCE
-            residuals: Callable[..., FloatArray] = problem.residuals
-            args: tuple[Any, ...] = (count,)
-            if likely:
-                if tables is None:  # σ of the least-squares fit
-                    least = _observed(data, *problem.simulate(problem.values(z),
-                                                              data.times.size))
-                    sigma = _noise(least, readings, zeros, quanta, options)
-                    tables = _tables(quanta, sigma)
-                residuals, args = problem.likelihood_residuals, (count, tables)
-            iterations = _LIKELIHOOD_ITERATIONS if likely else _STAGE_ITERATIONS
-            fit = least_squares(residuals, z, bounds=(low, high), args=args,
-                                method='trf', tr_solver='exact' if final_window else 'lsmr',
-                                xtol=tol, ftol=tol, gtol=tol,
-                                max_nfev=max(1, min(iterations, budget // (len(free) + 1))))
-            z = fit.x
-            if progress is not None:
-                rms = math.sqrt(2.0 * fit.cost / fit.fun.size)
-                number = min(stage + 1, planned)
-                what = (f'likelihood fit (run {stage + 2 - planned}), deviance {rms:.3g}'
-                        if likely else f'rms {rms:.3g} rad')
-                progress(f'identify: stage {number}/{planned}, samples to '
-                         f't = {float(data.times[count - 1]):.4g} s, {problem.evaluations} '
-                         f'evaluations, {what}')
-        fitted = _observed(data, *problem.simulate(problem.values(z), data.times.size))
-        if tables is None or not resample:
+        budget = options.max_evaluations - problem.evaluations
+        if budget <= len(free) + 1:
+            where = 'in the likelihood fit' if likely else 'before the full window'
+            warnings.append(f'the fit stopped at its budget of {options.max_evaluations} '
+                            f'evaluations {where}')
             break
-        # σ of the least-squares fit is too large where its error shows in the residuals
-        # (a load count 20 σ wide beside a 12-bit motor: 1.55x); σ of the likelihood fit's
-        # trajectory, and the likelihood fit again with it if σ moved by more than
-        # _NOISE_CHANGE.
-        resample = False
-        again = _noise(fitted, readings, zeros, quanta, options)
-        if abs(again - sigma) <= _NOISE_CHANGE * sigma:
-            break
-        sigma, tables = again, _tables(quanta, again)
-        begin, fresh, previous = len(stages), True, math.inf
-        stages.extend([(counts[-1], True)] * _LIKELIHOOD_RUNS)
-    assert fit is not None and fitted is not None
+        final_window = likely or (len(stages) == len(counts) and stage == len(counts) - 1)
+        tol = _FINAL_TOLERANCE if final_window else _STAGE_TOLERANCE
+        residuals: Callable[..., FloatArray] = problem.residuals
+        args: tuple[Any, ...] = (count,)
+        if likely:
+            if tables is None:  # σ of the least-squares fit
+                least = _observed(data, *problem.simulate(problem.values(z), data.times.size))
+                sigma = _noise(least, readings, zeros, quanta, options)
+                tables = _tables(quanta, sigma)
+            residuals, args = problem.likelihood_residuals, (count, tables)
+        iterations = _LIKELIHOOD_ITERATIONS if likely else _STAGE_ITERATIONS
+        fit = least_squares(residuals, z, bounds=(low, high), args=args,
+                            method='trf', tr_solver='exact' if final_window else 'lsmr',
+                            xtol=tol, ftol=tol, gtol=tol,
+                            max_nfev=max(1, min(iterations, budget // (len(free) + 1))))
+        z = fit.x
+        if progress is not None:
+            rms = math.sqrt(2.0 * fit.cost / fit.fun.size)
+            number = min(stage + 1, planned)
+            what = (f'likelihood fit (run {stage + 2 - planned}), deviance {rms:.3g}' if likely
+                    else f'rms {rms:.3g} rad')
+            progress(f'identify: stage {number}/{planned}, samples to '
+                     f't = {float(data.times[count - 1]):.4g} s, {problem.evaluations} '
+                     f'evaluations, {what}')
+    assert fit is not None
     final = problem.values(z)
+    fitted = checked[1] if checked is not None and np.array_equal(checked[0], z) else \
+        _observed(data, *problem.simulate(final, data.times.size))
     misfits = [f - a for f, a in zip(fitted, readings, strict=True)]
     if tables is None:
         sigma = _noise(fitted, readings, zeros, quanta, options)
