@@ -125,9 +125,10 @@ def test_input_bursts(plant_node: Any, make_listener: Any, burst_rate: float, se
               f'{int(after["lagging_samples"]) - int(first["lagging_samples"])}, longest lag '
               f'{lag:.1f} ms')
         assert longest < 250.0 and lag < 250.0  # publishing never stalled
-        drained = listener.wait_for_diagnostics(
+        drained = listener.wait_for_diagnostics(  # (the last commands may still be in transit
+            # when a report at end_s shows none pending: every command processed, too)
             lambda d: float(d['sim_time']) >= end_s and d['events_pending'] == '0'
-            and d['inputs_pending'] == '0',
+            and d['inputs_pending'] == '0' and processed(d) >= count,
             'the queued events published after the burst')
         assert int(drained['inputs_accepted']) == count - sent_bad
         assert ticks >= least_ticks * expected
