@@ -105,10 +105,11 @@ class _Printer:
 
 def command_watch(namespace: str = '', duration: float | None = None, rate: float = 4.0,
                   as_json: bool = False, ros_args: Sequence[str] = ()) -> int:
-    """Print until ``duration`` [s] of wall time has passed, or Ctrl-C (0 either way), or
-    until stdout is closed (``CLOSED_STDOUT_STATUS``)."""
+    """Print until ``duration`` [s] of wall time has passed, or Ctrl-C or SIGTERM (0 either
+    way), or until stdout is closed (``CLOSED_STDOUT_STATUS``)."""
     from rclpy.exceptions import NameValidationException
 
+    from servo_backlash.nodes.runner import stop_on_signals
     from servo_backlash.nodes.watcher import Watcher
 
     printer = _Printer(rate, as_json)
@@ -121,11 +122,14 @@ def command_watch(namespace: str = '', duration: float | None = None, rate: floa
         raise CliError(f'{where}: {str(error).splitlines()[0].split(", at /")[0]}') from None
     end = None if duration is None else time.monotonic() + duration
     announced: dict[str, int] = {}
-    with watcher:
+    # Ctrl-C (or SIGTERM) only asks the loop to stop, as in the nodes (nodes/runner.py): a
+    # KeyboardInterrupt raised anywhere inside the executor's spin may leave it in a state its
+    # shutdown waits on (a watcher once did not exit within 15 s of Ctrl-C).
+    with watcher, stop_on_signals() as stop:
         topics = ', '.join(watcher.publishers())
         print(f'watching {topics} (Ctrl-C to stop)', file=sys.stderr, flush=True)
         try:
-            while end is None or time.monotonic() < end:
+            while not stop.is_set() and (end is None or time.monotonic() < end):
                 watcher.spin_once(0.05 if end is None else
                                   max(0.0, min(0.05, end - time.monotonic())))
                 counts = watcher.publishers()
@@ -134,7 +138,7 @@ def command_watch(namespace: str = '', duration: float | None = None, rate: floa
                     print('publishers: ' + ', '.join(
                         f'{topic} {count}' for topic, count in counts.items()),
                         file=sys.stderr, flush=True)
-        except KeyboardInterrupt:
+        except KeyboardInterrupt:  # a second Ctrl-C
             pass
         except BrokenPipeError:
             _drop_stdout()

@@ -10,7 +10,8 @@ stopped dispatching after a second or two.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 import os
 import signal
 import sys
@@ -22,7 +23,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-__all__ = ['StartupError', 'default_executor', 'run_node']
+__all__ = ['StartupError', 'default_executor', 'run_node', 'stop_on_signals']
 
 N = TypeVar('N', bound=Node)
 
@@ -46,10 +47,11 @@ def default_executor() -> Executor:
     return SingleThreadedExecutor()
 
 
-def run_node(program: str, factory: Callable[[], N], args: Sequence[str] | None,
-             finish: Callable[[N], Any] | None = None) -> int:
-    """Init rclpy, build the node, spin until a signal; ``finish(node)`` runs before the node
-    is destroyed. Returns the exit status (2 for a start-up error, printed as one line)."""
+@contextmanager
+def stop_on_signals() -> Iterator[threading.Event]:
+    """An event the first SIGINT or SIGTERM sets (a second one raises KeyboardInterrupt), for
+    a loop that spins in short steps and checks it; the previous handlers are back on exit.
+    Outside the main thread (no handlers can be set there) nothing sets it."""
     stop = threading.Event()
 
     def request_stop(signum: int, frame: object) -> None:
@@ -62,10 +64,18 @@ def run_node(program: str, factory: Callable[[], N], args: Sequence[str] | None,
         previous = {number: signal.signal(number, request_stop)
                     for number in (signal.SIGINT, signal.SIGTERM)}
     try:
-        return _spin(program, factory, args, stop, finish)
+        yield stop
     finally:
         for number, handler in previous.items():
             signal.signal(number, handler)
+
+
+def run_node(program: str, factory: Callable[[], N], args: Sequence[str] | None,
+             finish: Callable[[N], Any] | None = None) -> int:
+    """Init rclpy, build the node, spin until a signal; ``finish(node)`` runs before the node
+    is destroyed. Returns the exit status (2 for a start-up error, printed as one line)."""
+    with stop_on_signals() as stop:
+        return _spin(program, factory, args, stop, finish)
 
 
 def _spin(program: str, factory: Callable[[], N], args: Sequence[str] | None,

@@ -247,3 +247,22 @@ def test_a_closed_stdout_ends_the_watch_quietly(ros_domain_id: int, tmp_path: Pa
     assert 'Traceback' not in err and 'BrokenPipeError' not in err, err
     first = json.loads(lines[0])
     assert first['kind'] == 'state' and first['time'] is not None
+
+
+@pytest.mark.parametrize('number', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_ends_the_watch_with_0(number: signal.Signals, ros_domain_id: int,
+                                         tmp_path: Path) -> None:
+    """Ctrl-C or SIGTERM only asks the watch loop to stop (nodes/runner.stop_on_signals): it
+    leaves at its next step, closes its node and exits 0 without a traceback."""
+    env = ros_environment(ros_domain_id)
+    env['ROS_LOG_DIR'] = str(tmp_path / 'ros_log')
+    with watch(env) as (process, out, err):
+        err.wait_for(lambda lines: any(line.startswith('watching ') for line in lines),
+                     'the watching line')
+        started = time.monotonic()
+        process.send_signal(number)
+        code = process.wait(15.0)
+        assert time.monotonic() - started < 5.0
+    assert code == 0, err.join()
+    assert not any('Traceback' in line for line in err.join()), err.join()
+    assert out.join() == []
