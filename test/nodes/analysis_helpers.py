@@ -20,7 +20,7 @@ import time
 from typing import Any, TYPE_CHECKING
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from harness import all_matched, NodeProcess, NS, Observer, stamp_ns
+from harness import NodeProcess, NS, Observer, stamp_ns
 import pytest
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, SetParameters
@@ -150,12 +150,6 @@ class Watcher(Observer):
         return [stamp_ns(msg.header.stamp) for msg in list(self.joint_states)]
 
     # --- waiting ----------------------------------------------------------------------------
-    def matched(self, samples: bool = True) -> bool:
-        """Our readers of the volatile streams (joint_states only if ``samples``: False where
-        our reliable reader cannot match a best-effort writer) have matched their writers:
-        what is published on them before a match is lost."""
-        return all_matched(self._streams if samples else self._streams[1:])
-
     def wait_ready(self, source: str) -> None:
         """Wait until the plant and the analysis subscribe to input_angle, the plant's
         description and the analysis's predictions have arrived and the analysis reports
@@ -163,7 +157,7 @@ class Watcher(Observer):
         def ready() -> bool:
             status = self.analysis_status()
             return (self.input_pub.get_subscription_count() >= 2 and bool(self.descriptions)
-                    and self.matched()
+                    and self.streams_matched()
                     and bool(self.predictions) and len(self.joint_states) >= 3
                     and status is not None and status['source'] == source)
         self.wait_for(ready, f'plant and analysis to be ready (source {source})',

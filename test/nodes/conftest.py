@@ -27,7 +27,6 @@ from typing import Any
 from analysis_helpers import StartAnalysis, Watcher
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from harness import (
-    all_matched,
     fresh_namespace,
     NodeProcess,
     NS,
@@ -195,9 +194,8 @@ class Listener(Observer):
         match is lost). Reader-side counts: the writer's side matches in the same discovery
         exchange, usually within milliseconds but not provably first; tests that need the
         first message move on until it comes (``start_clock``)."""
-        streams = self._streams if samples else self._streams[1:]
         return (self.input_pub.get_subscription_count() > 0
-                and all_matched(streams))
+                and self.streams_matched(samples))
 
     def wait_ready(self, samples: bool = True, timeout: float = READY_TIMEOUT_S) -> Description:
         """Wait for the latched description, the topics matched (see ``matched``) and (if

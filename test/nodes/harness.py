@@ -137,6 +137,9 @@ class Observer(ClientNode):
         self._thread.start()
 
     def _setup(self) -> None:
+        # The volatile streams a subclass subscribes (what is published on them before a
+        # match is lost), its joint_states reader first if it has one: ``streams_matched``.
+        self._streams: list[Subscription] = []
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self.record(String, 'test_barrier', self._tokens, reliable, lambda msg: str(msg.data))
         self._barrier_pub = self.node.create_publisher(String, 'test_barrier', reliable)
@@ -181,6 +184,12 @@ class Observer(ClientNode):
         return self.node.create_subscription(msg_class, topic, on_message, qos)
 
     # --- waiting ----------------------------------------------------------------------------
+    def streams_matched(self, samples: bool = True) -> bool:
+        """Our readers of the volatile streams (``_streams``; the first, joint_states, only if
+        ``samples``: False where our reliable reader cannot match a best-effort writer) have
+        matched their writers."""
+        return all_matched(self._streams if samples else self._streams[1:])
+
     def wait_until(self, predicate: Callable[[], bool], timeout: float,
                    what: str = 'a condition') -> bool:
         """Wait until ``predicate()`` (evaluated under the recording lock) holds: True, or

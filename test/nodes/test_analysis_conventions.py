@@ -99,7 +99,8 @@ def test_best_effort_joint_states_are_analysed_and_recorded(
             readers = watcher.node.get_subscriptions_info_by_topic(topic)
             status = watcher.analysis_status()
             return (watcher.input_pub.get_subscription_count() >= 2 and status is not None
-                    and bool(watcher.predictions) and watcher.matched(samples=False) and any(
+                    and bool(watcher.predictions) and watcher.streams_matched(samples=False)
+                    and any(
                         info.node_name == 'servo_analysis'
                         and info.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
                         for info in readers))
