@@ -215,9 +215,11 @@ def test_progress_reports_each_stage() -> None:
     assert math.isfinite(result.seconds) and result.seconds > 0.0
 
 
-def quantised(angle: Any, quantum: float) -> Any:
-    """Readings on counts of ``quantum`` [rad] from 0 (0: not quantised)."""
-    return quantum * np.round(angle / quantum) + 0.0 if quantum else angle
+def read_each(motor: Any, load: Any, quanta: tuple[float, float], seed: int) -> list[Any]:
+    """The motor's and the load's readings through an encoder of the project's model each
+    (counts of ``quanta`` [rad], 0: not quantised; σ = 0.3 mrad)."""
+    return [Encoder(quantum, 3e-4, seed + k).reader().read(motor, load)[k]
+            for k, quantum in enumerate(quanta)]
 
 
 @pytest.mark.parametrize(('motor_counts', 'load_counts', 'widest'), [
@@ -240,11 +242,8 @@ def test_angles_on_counts_of_different_sizes(motor_counts: float, load_counts: f
         times = stamps(6.0, seed)
         run = simulate_at(truth, [0.5], [zero + 4.0], times,
                           initial=PlantState(0.0, zero, 0.0, zero, zero))
-        noise = np.random.default_rng(100 + seed)
-        motor = quantised(run.motor_angle + 3e-4 * noise.standard_normal(times.size),
-                          motor_counts * TWELVE_BIT)
-        load = quantised(run.load_angle + 3e-4 * noise.standard_normal(times.size),
-                         load_counts * TWELVE_BIT)
+        motor, load = read_each(run.motor_angle, run.load_angle, (
+            motor_counts * TWELVE_BIT, load_counts * TWELVE_BIT), 100 + 2 * seed)
         lines: list[str] = []
         result = identify(times, motor, load, [0.5], [zero + 4.0], zero,
                           options=IdentifyOptions(fit_time_shift=False), progress=lines.append)
@@ -315,10 +314,8 @@ def test_noise_sigma_of_angles_on_counts_of_different_sizes(motor_counts: float)
     times = stamps(8.0, 4)
     run = simulate_at(PlantParams(4.0, 1.0, 1.0, 1.0), [0.5], [4.0], times)
     exact = [run.motor_angle, run.load_angle]
-    rng = np.random.default_rng(9)
     quanta = [motor_counts * TWELVE_BIT, TWELVE_BIT]
-    readings = [quantised(angle + 3e-4 * rng.standard_normal(times.size), q)
-                for angle, q in zip(exact, quanta, strict=True)]
+    readings = read_each(exact[0], exact[1], (quanta[0], quanta[1]), 9)
     residuals = [f - a for f, a in zip(exact, readings, strict=True)]
     assert noise_sigma(exact, [0.0, 0.0], residuals, quanta) == pytest.approx(3e-4, rel=0.05)
 
