@@ -9,11 +9,18 @@ and values outside the declared ranges, and calls the check once per parameter f
 SetParameters (the good ones of a request apply, each alone) and once for the whole batch for
 SetParametersAtomically (one bad value: none apply). After a change ``values`` holds the new
 values and ``on_change`` gets the names set.
+
+A start-up value (``-p``, a params file) of a name the node does not know is refused by name
+with the closest known name (a typo would otherwise leave the default in force). The names
+rclpy owns stay accepted: those it declared on the node before (``use_sim_time``,
+``start_type_description_service``) and its QoS overrides ``qos_overrides.*``, which it
+declares later, as publishers and subscriptions are created.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
+import difflib
 from typing import Any
 
 from rcl_interfaces.msg import SetParametersResult
@@ -31,7 +38,7 @@ from servo_backlash.nodes.parameters import (
 )
 from servo_backlash.nodes.runner import StartupError
 
-__all__ = ['NodeParameters', 'physics_from', 'physics_reason']
+__all__ = ['NodeParameters', 'physics_from', 'physics_reason', 'unknown_reason']
 
 Check = Callable[[dict[str, Any]], str | None]
 
@@ -50,6 +57,31 @@ def physics_reason(values: dict[str, Any]) -> str | None:
     return None
 
 
+# Start-up values of parameters rclpy declares only as they are used (QoS overrides).
+RCLPY_PREFIXES = ('qos_overrides.',)
+
+
+def unknown_reason(node: Node, known: Iterable[str]) -> str | None:
+    """Why the start-up values given to ``node`` name a parameter that is neither in ``known``
+    nor declared on it already nor rclpy's (see the module docstring), or None."""
+    overrides = getattr(node, '_parameter_overrides', None)  # name -> Parameter (rclpy)
+    if not isinstance(overrides, dict):
+        return None
+    names = set(known)
+    unknown = sorted(name for name in overrides if name not in names
+                     and not node.has_parameter(name) and not name.startswith(RCLPY_PREFIXES))
+    if not unknown:
+        return None
+    candidates = sorted(names | set(node.list_parameters([], 0).names))
+
+    def named(name: str) -> str:
+        close = difflib.get_close_matches(name, candidates, n=1)
+        return f'{name!r} (did you mean {close[0]!r}?)' if close else repr(name)
+
+    plural = 's' if len(unknown) > 1 else ''
+    return f'unknown parameter{plural} ' + ', '.join(named(name) for name in unknown)
+
+
 class NodeParameters:
     """``specs`` declared on ``node`` (see the module docstring).
 
@@ -64,6 +96,9 @@ class NodeParameters:
                  on_change: Callable[[set[str]], None]) -> None:
         self._specs = {spec.name: spec for spec in specs}
         self._check, self._on_change = check, on_change
+        reason = unknown_reason(node, self._specs)
+        if reason:
+            raise StartupError(reason)
         coerce_integer_overrides(node, specs)
         try:
             declare_all(node, specs)
