@@ -162,11 +162,12 @@ def command(args: argparse.Namespace) -> int:
         if args.json:
             print_json({'error': str(error), 'parameters': None})
         raise
+    warnings = list(result.warnings) + _source_warnings(recording)
     if args.json:
-        print_json(result.as_dict())
+        print_json({**result.as_dict(), 'warnings': warnings})
     elif not args.quiet:
         print_table(result)
-    for line in result.warnings:
+    for line in warnings:
         print(f'servo-backlash: warning: {line}', file=sys.stderr)
     if args.params_out is not None:
         text = params_yaml(result)
@@ -185,6 +186,17 @@ def command(args: argparse.Namespace) -> int:
     if recording.truncated:
         return warn_truncated(args.file, recording.problems, 'identified from')
     return 0
+
+
+def _source_warnings(recording: Recording) -> list[str]:
+    """What the spread leaves out because of where the input schedule came from."""
+    if recording.input_source != 'topic':
+        return []
+    return ['the input schedule comes from the input topic (the file has no input_change '
+            'events): each input change is taken at the time the recorder logged it, not '
+            'when the plant applied it, and the spread excludes that delivery latency (the '
+            'fitted time shift takes out a constant delay, not its variation from one change '
+            "to the next); record the plant's events topic for an exact schedule"]
 
 
 def print_table(result: IdentificationResult) -> None:

@@ -254,10 +254,11 @@ def _window(t: FloatArray, motor: FloatArray | None, load: FloatArray | None,
     """The samples in the window and the time of its first input step."""
     low = -math.inf if options.start is None else float(options.start)
     high = math.inf if options.end is None else float(options.end)
-    keep = (t >= low) & (t <= high)
+    finite = np.ones(t.size, dtype=bool)
     for angle in (motor, load):
         if angle is not None:
-            keep &= np.isfinite(angle)
+            finite &= np.isfinite(angle)
+    keep = (t >= low) & (t <= high) & finite
     times = t[keep]
     if times.size < MIN_SAMPLES:
         raise IdentificationError(f'record too short: {times.size} samples in the window, '
@@ -277,6 +278,13 @@ def _window(t: FloatArray, motor: FloatArray | None, load: FloatArray | None,
             changes.append(t_)
         value = v
     if not changes:
+        earlier = _last_change(input_times[before], input_values[before], initial_input)
+        if earlier is not None:
+            cut = options.start is not None and bool(np.any(t[finite] < earlier))
+            raise IdentificationError(
+                f'the samples begin at t = {t0:.6g} s after the input step at t = '
+                f'{earlier:.6g} s; ' + ('start the window before the step' if cut
+                                        else 'record from before the step'))
         raise IdentificationError('no input step in the window: the fit needs the servo to '
                                   'respond to a change of the input')
     first = changes[0]
@@ -287,6 +295,17 @@ def _window(t: FloatArray, motor: FloatArray | None, load: FloatArray | None,
                  None if load is None else load[keep], input_times, input_values,
                  initial_input)
     return data, first
+
+
+def _last_change(times: FloatArray, values: FloatArray, initial_input: float) -> float | None:
+    """The time [s] of the last change of θi in the schedule (``times`` sorted), starting from
+    ``initial_input``; None if θi never changes."""
+    last, value = None, initial_input
+    for t_, v in zip(times.tolist(), values.tolist(), strict=True):
+        if v != value:
+            last = t_
+        value = v
+    return last
 
 
 def _rest_guess(data: Data, first: float, quantum: float) -> tuple[float | None,

@@ -75,6 +75,7 @@ def test_json_gives_the_model_of_the_recording(
     assert 2e-4 < doc['noise_level'] < 4e-4
     assert doc['evaluations'] < 500 and doc['seconds'] > 0.0
     assert isinstance(doc['warnings'], list)
+    assert not any('input topic' in line for line in doc['warnings'])  # an exact schedule
 
 
 def test_table_params_file_and_plot(recording: Path, tmp_path: Path,
@@ -138,6 +139,41 @@ def test_a_recording_without_an_input_step_is_refused(
     code, doc, _ = run_json(capsys, str(path))
     assert code == 2
     assert 'no input step in the window' in doc['error']
+
+
+def test_an_input_from_the_topic_says_what_the_spread_leaves_out(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Without the plant's events the schedule is the input topic's log times: the JSON's
+    warnings and the warning lines on stderr say that the spread excludes its delivery
+    latency."""
+    times = jittered_times(8.0, 1000.0, seed=3)
+    run = simulate_at(TRUTH, [STEP_AT], [STEP], times, encoder=Encoder(TWELVE_BIT, 3e-4, 3))
+    path = write_recording(tmp_path / 'topic.mcap', run, inputs=((STEP_AT, STEP),),
+                           events=False)
+    code, doc, err = run_json(capsys, str(path))
+    assert code == 0, doc
+    assert doc['time_shift']['fixed'] is False  # fitted: the schedule is not exact
+    notes = [line for line in doc['warnings'] if 'input topic' in line]
+    assert len(notes) == 1 and 'spread excludes that delivery latency' in notes[0]
+    assert f'servo-backlash: warning: {notes[0]}' in err.splitlines()
+    assert main(['identify', str(path), '--quiet']) == 0
+    assert f'servo-backlash: warning: {notes[0]}' in capsys.readouterr().err.splitlines()
+
+
+def test_a_recording_that_begins_after_the_step_says_so(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The plant steps θi at 0.1 s but the samples begin at 0.3 s (the file's axis runs 0.5 s
+    ahead of the plant's time): the error names both instants and asks for an earlier
+    recording."""
+    times = jittered_times(4.0, 1000.0, seed=3)
+    times = times[times >= 0.3]
+    run = simulate_at(TRUTH, [0.1], [STEP], times, encoder=Encoder(TWELVE_BIT, 3e-4, 3))
+    path = write_recording(tmp_path / 'late.mcap', run, inputs=((0.1, STEP),))
+    code, doc, err = run_json(capsys, str(path))
+    assert code == 2 and doc['parameters'] is None
+    assert doc['error'] == (f'{path}: the samples begin at t = {float(times[0]) + 0.5:.6g} s '
+                            'after the input step at t = 0.6 s; record from before the step')
+    assert len(err.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize(('start', 'message'), [

@@ -202,16 +202,40 @@ def test_bad_input_is_one_clear_error(change: dict[str, Any], message: str) -> N
 
 
 def test_progress_reports_each_stage() -> None:
+    """One line per stage, in order, each with the simulations run so far; the result counts
+    those run after the last line too. How many evaluations a stage takes depends on the
+    rounding of the BLAS kernels the CPU gets: judged are the order, the stage numbers and
+    what comes after the last stage, not the counts."""
     times, motor, load = _base()
     lines: list[str] = []
     result = identify(times, motor, load, [0.5], [4.0], progress=lines.append)
-    assert lines and all(line.startswith('identify: stage ') for line in lines)
-    last = re.search(r'(\d+) evaluations', lines[-1])
-    assert last is not None
-    # Then the final trajectory and the forward differences of the spread's Jacobian of the
-    # likelihood fit's model (7 free: K, T_m, C, α, δ, θ0, u).
-    assert result.evaluations == int(last.group(1)) + 1 + 8
-    assert 'likelihood fit' in lines[-1]
+    pattern = re.compile(r'identify: stage (\d+)/(\d+), samples to t = ([0-9.]+) s, (\d+) '
+                         r'evaluations, (rms [0-9.e-]+ rad|likelihood fit \(run (\d+)\), '
+                         r'deviance [0-9.e-]+)$')
+    found = [pattern.match(line) for line in lines]
+    assert lines and all(found), lines
+    matches = [m for m in found if m is not None]
+    planned = int(matches[0].group(2))
+    assert all(int(m.group(2)) == planned for m in matches)
+    stages = [int(m.group(1)) for m in matches]
+    # The least-squares stages 1, 2, ... on growing windows, then the likelihood fit as the
+    # last planned stage, its runs numbered from 1.
+    squares = [m for m in matches if m.group(6) is None]
+    runs = [m for m in matches if m.group(6) is not None]
+    assert [int(m.group(1)) for m in squares] == list(range(1, planned))
+    assert 1 <= len(runs) <= 4 and all(int(m.group(1)) == planned for m in runs)
+    assert [int(m.group(6)) for m in runs] == list(range(1, len(runs) + 1))
+    assert stages == sorted(stages) and matches[-1] is runs[-1]
+    ends = [float(m.group(3)) for m in squares]
+    assert ends == sorted(ends) and len(set(ends)) == len(ends)
+    assert all(float(m.group(3)) == pytest.approx(float(times[-1]), abs=1e-3) for m in runs)
+    counts = [int(m.group(4)) for m in matches]
+    assert all(a < b for a, b in zip(counts, counts[1:], strict=False)), counts
+    # After the last line: the spread's forward-difference Jacobian of the likelihood fit's
+    # model (the base point and one per free quantity: K, T_m, C, α, δ, θ0, u), and the final
+    # trajectory unless the last run ended where σ was last checked (its trajectory is kept).
+    after = result.evaluations - counts[-1]
+    assert 1 + 7 <= after <= 1 + 7 + 1, after
     assert math.isfinite(result.seconds) and result.seconds > 0.0
 
 
@@ -259,6 +283,33 @@ def test_angles_on_counts_of_different_sizes(motor_counts: float, load_counts: f
             covered += abs(item.value - getattr(truth, name)) <= item.spread
             total += 1
     assert covered >= 0.9 * total, f'{covered}/{total}'
+
+
+@pytest.mark.parametrize(('first', 'start', 'advice'), [
+    (0.8, None, 'record from before the step'),  # the record itself begins after the step
+    (0.0, 0.8, 'start the window before the step'),  # --start cuts it off
+])
+def test_a_step_before_the_first_sample_is_named(first: float, start: float | None,
+                                                 advice: str) -> None:
+    """The input steps at 0.5 s; the samples of the window begin at 0.8 s, while the servo
+    moves: the error names both times and what to do, not "no input step"."""
+    times, motor, load = _base()
+    kept = times >= first
+    with pytest.raises(IdentificationError) as caught:
+        identify(times[kept], motor[kept], load[kept], [0.5], [4.0],
+                 options=IdentifyOptions(start=start))
+    begin = float(times[times >= 0.8][0])
+    assert str(caught.value) == (f'the samples begin at t = {begin:.6g} s after the input '
+                                 f'step at t = 0.5 s; {advice}')
+
+
+def test_a_step_back_to_the_initial_input_before_the_window_is_still_a_step() -> None:
+    """θi 0 -> 4 at 0.2 s and back to 0 at 0.5 s, both before the samples (from 0.8 s): the
+    last change is named (a schedule whose last value equals θi before it still changed)."""
+    times, motor, load = _base()
+    kept = times >= 0.8
+    with pytest.raises(IdentificationError, match='after the input step at t = 0.5 s; '):
+        identify(times[kept], motor[kept], load[kept], [0.2, 0.5], [4.0, 0.0])
 
 
 # --- the error model of the spread --------------------------------------------------------------
