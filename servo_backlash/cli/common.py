@@ -229,8 +229,10 @@ def recording_options(args: argparse.Namespace) -> RecordingOptions:
 
 
 def warn_truncated(path: object, problems: Sequence[str], done: str) -> int:
-    """Warn on stderr that ``path`` is truncated (``problems``) and what was ``done`` with what
-    was readable; the exit status 2 of a truncated file."""
-    print(f'servo-backlash: warning: {path} is truncated ({"; ".join(problems) or "damaged"}); '
-          f'{done} what was readable', file=sys.stderr)
+    """Warn on stderr that ``path`` is truncated or damaged (``problems``) and what was
+    ``done`` with what was readable; the exit status 2 of such a file."""
+    from servo_backlash.recording.errors import file_state
+
+    print(f'servo-backlash: warning: {file_state(path, problems)}; {done} what was readable',
+          file=sys.stderr)
     return 2

@@ -3,7 +3,8 @@
 Copies every readable message of IN (raw CDR, times, sequence numbers, schemas, channels
 with their QoS, Metadata) into the new complete file OUT (``recording.recover_file``), which
 rosbags and ``ros2 bag`` then read. IN is never modified; an existing OUT is never touched.
-Exit status: 0 copied (IN was complete or not), 2 a bad argument or unreadable IN. With
+Exit status: 0 copied (IN was complete, truncated or damaged), 2 a bad argument, an empty
+or unreadable IN, or an IN without any readable message (then no OUT is written). With
 ``--json`` every outcome prints one JSON object: the report, or ``{"error": ...}`` (with the
 source and destination) besides the one-line error on stderr.
 """
@@ -46,8 +47,9 @@ def command(args: argparse.Namespace) -> int:
     if args.json:
         print_json(doc)
     else:
-        state = 'complete' if doc['source_complete'] else (
-            f'damaged: {"; ".join(doc["problems"]) or "unfinished"}')
+        state = doc['source_condition']
+        if not doc['source_complete']:
+            state += f': {"; ".join(doc["problems"]) or "unfinished"}'
         print(f'{doc["destination"]}: {doc["messages"]} messages on {len(doc["topics"])} '
               f'topics copied from {doc["source"]} ({state})')
     return 0
@@ -63,7 +65,7 @@ def _recover(source: Path, destination: Path) -> dict[str, Any]:
     try:
         check_file(source)
     except RecordingError as error:
-        raise CliError(str(error).replace(': not an MCAP recording', '')) from None
+        raise CliError(str(error)) from None
     if destination.exists() or destination.is_symlink():
         raise CliError(f'{destination} exists; refusing to overwrite it')
     parent = destination.parent
@@ -78,4 +80,5 @@ def _recover(source: Path, destination: Path) -> dict[str, Any]:
         raise CliError(text if str(source) in text else f'{source}: {text}') from None
     return {'source': str(source), 'destination': str(report.destination),
             'messages': report.messages, 'topics': list(report.topics),
-            'source_complete': report.source_complete, 'problems': list(report.problems)}
+            'source_complete': report.source_complete,
+            'source_condition': report.source_condition, 'problems': list(report.problems)}

@@ -10,6 +10,7 @@ and notebooks call it alike; ``RecordingAnalysis.document()`` is the JSON the co
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 import math
 import os
@@ -20,15 +21,17 @@ import numpy as np
 
 from servo_backlash.core.online import AnalyzedHalfCycle
 from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import MotorMode
+from servo_backlash.core.plant import Event, MotorMode
 from servo_backlash.core.run_analysis import (
     analyze_events,
+    rest_summary,
+    RestSummary,
     RunAnalysis,
     sample_analysis,
     SampleAnalysis,
     summarize,
 )
-from servo_backlash.recording.errors import RecordingError
+from servo_backlash.recording.errors import condition_note, empty_file, RecordingError
 from servo_backlash.recording.load import load_recording, Recording, RecordingOptions
 from servo_backlash.recording.mcap_scan import Progress
 from servo_backlash.recording.reader import resolve_topic, STATUS
@@ -137,6 +140,8 @@ class RecordingAnalysis:
             'reason': self.reason, 'observe': self.observe, 'input_source': rec.input_source,
             'final_input': rec.final_input(), 'rejected_inputs': rec.rejected_inputs,
             'time_source': rec.time_source, 'sample_count': rec.sample_count,
+            'first_sample_time': rec.first_sample_time,
+            'parameter_sets': [item.as_dict() for item in rec.parameter_sets],
             'warnings': list(self.warnings),
             'noise': None if math.isnan(self.noise_sigma) else {
                 'sigma': self.noise_sigma, 'quantum': self.noise_quantum}}}
@@ -160,7 +165,7 @@ def check_file(path: Path) -> None:
                 if stat.S_ISSOCK(mode) else 'special')
         raise AnalysisError(f'{path} is {kind}, not a regular file: not an MCAP recording')
     if os.stat(path).st_size == 0:
-        raise AnalysisError(f'{path} is empty (0 bytes): not an MCAP recording')
+        raise AnalysisError(empty_file(path))
 
 
 def model(options: AnalyzeOptions, stored: dict[str, str], path: str) -> PlantParams:
@@ -200,23 +205,50 @@ def analyze_recording(path: str | os.PathLike[str], options: AnalyzeOptions | No
         text = str(error)
         raise AnalysisError(text if text.startswith(str(path)) else f'{path}: {text}') from None
     params = model(options, dict(rec.stored_model), rec.path)
+    sets = _model_sets(options, rec)
+    if sets:
+        params = sets[-1][1]  # the model in force at the end
     source = _source(options, rec)
     observe = 'motor' if rec.motor_angle is not None else 'load'
     sigma = quantum = math.nan
     detector_warnings: tuple[str, ...] = ()
     if source == 'events':
-        found = analyze_events(params, rec.events)
+        found = analyze_events(params, rec.events, [
+            sets[k][1] if sets and k >= 0 else params for k in _set_indices(rec, sets)])
     else:
-        samples = _from_samples(options, rec, params, observe)
+        samples = _from_samples(options, rec, sets[0][1] if sets else params, observe, sets)
         found = list(samples.half_cycles)
         sigma, quantum = samples.noise_sigma, samples.noise_quantum
         detector_warnings = samples.warnings()
     level = options.noise_level if options.noise_level is not None else (
         None if math.isnan(sigma) else sigma)
-    run = _ending(rec, params, source, found, observe, level)
+    run = _ending(rec, params, source, found, observe, level, sets)
     return RecordingAnalysis(rec, params, run, observe,
-                             None if found else _reason(options, rec), sigma, quantum,
-                             detector_warnings)
+                             None if found or run.rests else _reason(options, rec), sigma,
+                             quantum, detector_warnings)
+
+
+def _model_sets(options: AnalyzeOptions, rec: Recording) -> list[tuple[float, PlantParams]]:
+    """(time [s], model) of each parameter set of the file, with the quantities the options
+    give in place of the file's; empty when the options give the whole model, or the file's
+    model is the analysis node's own (model_override), or the file states no set."""
+    given = {name: getattr(options, name) for name in MODEL_QUANTITIES
+             if getattr(options, name) is not None}
+    if len(given) == len(MODEL_QUANTITIES) or rec.metadata.get('servo_backlash', {}).get(
+            'model_source') == 'model_override':
+        return []
+    try:
+        return [(item.time, PlantParams(**{**item.params.as_dict(), **given}))
+                for item in rec.parameter_sets]
+    except ValueError as error:
+        raise AnalysisError(f'{rec.path}: {error}') from None
+
+
+def _set_indices(rec: Recording, sets: list[tuple[float, PlantParams]]) -> tuple[int, ...]:
+    """Each event's index in ``sets`` (-1: the default model)."""
+    if not sets:
+        return (-1,) * len(rec.events)
+    return rec.event_models
 
 
 def _source(options: AnalyzeOptions, rec: Recording) -> str:
@@ -240,7 +272,7 @@ def _source(options: AnalyzeOptions, rec: Recording) -> str:
 
 
 def _from_samples(options: AnalyzeOptions, rec: Recording, params: PlantParams,
-                  observe: str) -> SampleAnalysis:
+                  observe: str, sets: list[tuple[float, PlantParams]]) -> SampleAnalysis:
     nan = np.full(rec.time.size, np.nan)
     motor = rec.motor_angle if rec.motor_angle is not None else nan
     load = rec.load_angle if rec.load_angle is not None else nan
@@ -248,27 +280,37 @@ def _from_samples(options: AnalyzeOptions, rec: Recording, params: PlantParams,
         return sample_analysis(
             params, rec.time, motor, load, rec.motor_velocity, rec.input_time,
             rec.input_value, rec.initial_input, noise_level=options.noise_level,
-            observe=observe)
+            observe=observe, model_changes=sets[1:])
     except ValueError as error:
         raise AnalysisError(f'{rec.path}: {error}') from None
 
 
 def _ending(rec: Recording, params: PlantParams, source: str,
             found: list[AnalyzedHalfCycle], observe: str,
-            noise_level: float | None) -> RunAnalysis:
+            noise_level: float | None, sets: list[tuple[float, PlantParams]]) -> RunAnalysis:
     """The ending: by the exact events in the window when they are the source, else (no
-    event in the window) by the samples."""
+    event in the window) by the samples; and the rests of the steps before the last."""
     final_input = rec.final_input()
     exact = source == 'events' and bool(rec.events)
+
+    def model_at(time: float) -> PlantParams:
+        current = params if not sets else sets[0][1]
+        for since, item in sets:
+            if since <= time:
+                current = item
+        return current
+
+    earlier = (_exact_step_rests(rec, model_at) if exact else
+               _sample_step_rests(rec, observe, noise_level, model_at))
     if exact:
         stopped = _exact_rest(rec)
         if stopped is not None:
             state = rec.events[-1][1].state
             return summarize(params, source, found, stopped, state.motor_angle,
-                             state.load_angle, final_input, True)
+                             state.load_angle, final_input, True, earlier)
     if not rec.sample_count:
         return summarize(params, source, found, math.nan, math.nan, math.nan, final_input,
-                         False)
+                         False, earlier)
     angle = rec.motor_angle if observe == 'motor' else rec.load_angle
     assert angle is not None
     # The exact events say the motor still moves at the end; else the samples decide.
@@ -280,22 +322,71 @@ def _ending(rec: Recording, params: PlantParams, source: str,
     load = math.nan if rec.load_angle is None else float(rec.load_angle[-1])
     stopped = float(rec.time[onset]) if onset is not None else float(rec.time[-1])
     return summarize(params, source, found, stopped, motor, load, final_input,
-                     onset is not None)
+                     onset is not None, earlier)
 
 
-def _exact_rest(rec: Recording) -> float | None:
+def _exact_rest(rec: Recording, events: Sequence[tuple[float, Event]] | None = None
+                ) -> float | None:
     """When [s] the motor stopped for good by the exact events (the first of the final
     run of events with a stuck motor at one angle: a stick, or a reset to rest), None if it
-    moves at the end."""
+    moves at the end (``events``: these instead of the recording's)."""
     stopped: float | None = None
     angle = math.nan
-    for offset, event in rec.events:
+    for offset, event in rec.events if events is None else events:
         state = event.state
         if state.motor_mode is not MotorMode.STUCK:
             stopped = None
         elif stopped is None or state.motor_angle != angle:
             stopped, angle = offset + event.time, state.motor_angle
     return stopped
+
+
+def _steps(rec: Recording) -> list[tuple[float, float]]:
+    """(start, end) [s] of each step but the last: from an input change to the next."""
+    times = [float(t) for t in rec.input_time]
+    return list(zip(times[:-1], times[1:], strict=True))
+
+
+def _exact_step_rests(rec: Recording, model_at: Callable[[float], PlantParams]
+                      ) -> list[RestSummary]:
+    """By the exact events, the rest each step but the last came to (its last events show a
+    stuck motor at one angle before the next input change)."""
+    rests = []
+    for start, end in _steps(rec):
+        inside = [(offset, e) for offset, e in rec.events if start <= offset + e.time < end]
+        stopped = _exact_rest(rec, inside) if inside else None
+        if stopped is None:
+            continue
+        state = inside[-1][1].state
+        rests.append(rest_summary(model_at(stopped), stopped, state.motor_angle,
+                                  state.load_angle, state.input_angle))
+    return rests
+
+
+def _sample_step_rests(rec: Recording, observe: str, noise_level: float | None,
+                       model_at: Callable[[float], PlantParams]) -> list[RestSummary]:
+    """By the samples, the rest each step but the last came to (``core.extrema.rest_onset``
+    on its samples)."""
+    from servo_backlash.core.extrema import rest_onset
+
+    angle = rec.motor_angle if observe == 'motor' else rec.load_angle
+    if angle is None:
+        return []
+    rests = []
+    for start, end in _steps(rec):
+        first, stop = (int(np.searchsorted(rec.time, t)) for t in (start, end))
+        if stop - first < 3:
+            continue
+        onset = rest_onset(rec.time[first:stop], angle[first:stop], noise_level,
+                           params=model_at(start))
+        if onset is None:
+            continue
+        last = stop - 1
+        motor = math.nan if rec.motor_angle is None else float(rec.motor_angle[last])
+        load = math.nan if rec.load_angle is None else float(rec.load_angle[last])
+        time = float(rec.time[first + int(onset)])
+        rests.append(rest_summary(model_at(time), time, motor, load, rec.input_at(time)))
+    return rests
 
 
 def _rest_onset(rec: Recording, angle: np.ndarray, noise_level: float | None,
@@ -311,5 +402,5 @@ def _rest_onset(rec: Recording, angle: np.ndarray, noise_level: float | None,
 def _reason(options: AnalyzeOptions, rec: Recording) -> str:
     start, end = options.recording.start, options.recording.end
     window = '' if start is None and end is None else f' between {start} s and {end} s'
-    damage = f'; the file is truncated: {"; ".join(rec.problems)}' if rec.truncated else ''
+    damage = f'; {condition_note(rec.problems)}' if rec.truncated else ''
     return f'no half cycle{window} ({rec.sample_count} samples read{damage})'

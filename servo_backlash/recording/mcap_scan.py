@@ -8,6 +8,12 @@ messages go to a sink as (buffer, record offsets). The pass stops at DataEnd, at
 the file, or at the first record that cannot be read (a cut or garbled tail); a chunk whose
 CRC or decompression fails is skipped. What went wrong is listed in ``problems``;
 ``complete`` means DataEnd and a valid Footer were reached cleanly.
+
+A file that ends with a valid Footer also has its summary read first (when its CRC holds):
+its Schema and Channel records stand in for those of a damaged chunk, so the messages of the
+intact chunks keep their channels, and its Chunk Index records let the pass go on at the
+next chunk after a record it cannot read. A problem of a file cut short is a
+``Truncation``; every other one is damage inside the file (``errors.condition``).
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ from mcap.stream_reader import StreamReader
 import numpy as np
 from numpy.typing import NDArray
 
-from servo_backlash.recording.errors import RecordingError
+from servo_backlash.recording.errors import condition, empty_file, RecordingError, Truncation
 
 __all__ = ['ChannelInfo', 'ScanResult', 'MessageSink', 'Progress', 'scan', 'MAGIC',
            'RECORD_PREFIX', 'MESSAGE_HEADER', 'SEQUENCE_AT', 'LOG_TIME_AT', 'PUBLISH_TIME_AT']
@@ -40,6 +46,8 @@ RECORD_PREFIX = 9  # every record: opcode (1) and body length (8), then the body
 MESSAGE_HEADER = 31
 CHANNEL_AT, SEQUENCE_AT, LOG_TIME_AT, PUBLISH_TIME_AT = 9, 11, 15, 23
 _U64 = struct.Struct('<Q')
+_FOOTER_BODY = 20  # summary start, summary offset start (uint64 each), summary CRC (uint32)
+_FOOTER_TAIL = RECORD_PREFIX + _FOOTER_BODY + len(MAGIC)
 _LOOSE_BATCH = 4 << 20
 _NO_SCHEMA = Schema(id=0, data=b'', encoding='', name='')
 
@@ -73,6 +81,11 @@ class ScanResult:
     first_log_ns: int | None = None
     complete: bool = False
     problems: list[str] = field(default_factory=list)
+
+    @property
+    def condition(self) -> str:
+        """'complete', else 'truncated' or 'damaged' (``errors.condition``)."""
+        return 'complete' if self.complete else condition(self.problems)
 
 
 @dataclass(frozen=True)
@@ -113,6 +126,7 @@ class _Scanner:
         self.loose = bytearray()
 
     def problem(self, text: str) -> None:
+        """Damage inside the file (a ``Truncation`` for a file cut short)."""
         self.result.problems.append(text)
 
     def record(self, record: Any) -> None:
@@ -148,7 +162,8 @@ class _Scanner:
             counts[channel_id] = counts.get(channel_id, 0) + len(offsets)
             info = self.result.channels.get(channel_id)
             if info is None:
-                self.problem(f'{len(offsets)} messages on unknown channel {channel_id}')
+                self.problem(f'{len(offsets)} messages on channel {channel_id}, which no '
+                             f'Channel record describes; left out')
                 continue
             self.sink(info, buffer, offsets)
         if self.batch_end is not None:
@@ -222,14 +237,17 @@ class _Scanner:
             if chunk.uncompressed_crc and zlib.crc32(raw) != chunk.uncompressed_crc:
                 raise ValueError('CRC mismatch')
         except Exception as error:  # noqa: BLE001 - any damage: skip this chunk
-            self.problem(f'chunk at byte {offset} unreadable ({error}); skipped')
+            lost = sum(struct.unpack_from('<HI', body, 0)[1] // 16 for body in indexes or ()
+                       if len(body) >= 6)
+            self.problem(f'chunk at byte {offset} unreadable ({error}); skipped'
+                         + (f', its {lost} messages lost' if lost else ''))
             return
         buffer = np.frombuffer(raw, dtype=np.uint8)
         by_channel = self.indexed(raw, buffer, indexes) if indexes else None
         if by_channel is None:
             collect: dict[int, list[int]] = {}
             if not self.walk(raw, 0, len(raw), collect):
-                self.problem(f'chunk at byte {offset} has a cut record; read up to it')
+                self.problem(f'chunk at byte {offset} holds a garbled record; read up to it')
             by_channel = {k: np.asarray(v, dtype=np.int64) for k, v in collect.items()}
         self.deliver(buffer, by_channel, chunk.message_start_time)
 
@@ -246,21 +264,76 @@ class _Scanner:
         self.deliver(buffer, by_channel, int(buffer[index].view('<u8').min()))
 
 
-def _footer(stream: BinaryIO, size: int) -> bool:
-    """The file ends with a Footer record and the magic."""
-    body = 20  # summary start, summary offset start (uint64 each), summary CRC (uint32)
-    tail = RECORD_PREFIX + body + len(MAGIC)
-    if size < len(MAGIC) + tail:
-        return False
-    stream.seek(size - tail)
-    data = stream.read(tail)
-    return (data[-len(MAGIC):] == MAGIC and data[0] == Opcode.FOOTER
-            and _U64.unpack_from(data, 1)[0] == body)
+@dataclass(frozen=True)
+class _Summary:
+    """What the summary section holds for a pass over a damaged data section."""
+
+    schemas: list[Schema]
+    channels: list[Channel]
+    chunk_starts: list[int]  # offsets of the Chunk records, ascending
+
+
+def _footer(stream: BinaryIO, size: int) -> tuple[int, int] | None:
+    """(summary start, summary CRC) if the file ends with a Footer record and the magic."""
+    if size < len(MAGIC) + _FOOTER_TAIL:
+        return None
+    stream.seek(size - _FOOTER_TAIL)
+    data = stream.read(_FOOTER_TAIL)
+    if not (data[-len(MAGIC):] == MAGIC and data[0] == Opcode.FOOTER
+            and _U64.unpack_from(data, 1)[0] == _FOOTER_BODY):
+        return None
+    summary_start, = _U64.unpack_from(data, RECORD_PREFIX)
+    summary_crc, = struct.unpack_from('<I', data, RECORD_PREFIX + 16)
+    return summary_start, summary_crc
+
+
+def _summary(scanner: _Scanner, stream: BinaryIO, size: int, footer: tuple[int, int]
+             ) -> _Summary | None:
+    """The summary's Schema, Channel and Chunk Index records; None if there is no summary
+    or it cannot be trusted (a damage problem then says why)."""
+    start, crc = footer
+    end = size - _FOOTER_TAIL  # where the Footer record starts
+    if start == 0:
+        return None
+    if not len(MAGIC) < start <= end:
+        scanner.problem(f'the Footer gives the summary start {start}, outside the file; '
+                        f'summary not used')
+        return None
+    stream.seek(start)
+    data = stream.read(end - start)
+    footer_head = stream.read(RECORD_PREFIX + 16)  # the Footer up to its CRC field
+    if crc and zlib.crc32(footer_head, zlib.crc32(data)) != crc:
+        scanner.problem(f'summary at byte {start} fails its CRC; summary not used')
+        return None
+    summary = _Summary([], [], [])
+    position = 0
+    try:
+        while position < len(data):
+            opcode = data[position]
+            body = position + RECORD_PREFIX
+            following = body + _U64.unpack_from(data, position + 1)[0]
+            if following > len(data):
+                raise ValueError('a record runs past the Footer')
+            record = ReadDataStream(io.BytesIO(data[body:following]))
+            if opcode == Opcode.SCHEMA:
+                summary.schemas.append(Schema.read(record))
+            elif opcode == Opcode.CHANNEL:
+                summary.channels.append(Channel.read(record))
+            elif opcode == Opcode.CHUNK_INDEX:
+                summary.chunk_starts.append(_U64.unpack_from(data, body + 16)[0])
+            position = following
+    except (McapError, struct.error, UnicodeDecodeError, ValueError) as error:
+        scanner.problem(f'summary record at byte {start + position} is garbled ({error}); '
+                        f'summary not used')
+        return None
+    summary.chunk_starts.sort()
+    return summary
 
 
 def scan(path: str | os.PathLike[str], sink: MessageSink, progress: Progress | None = None,
          batch_end: Callable[[], None] | None = None) -> ScanResult:
-    """Read ``path`` once; RecordingError if it does not start like an MCAP file.
+    """Read ``path`` once; RecordingError if it is empty or does not start like an MCAP
+    file.
 
     ``sink`` gets each chunk's messages channel by channel, then ``batch_end()`` is called.
     """
@@ -272,28 +345,80 @@ def scan(path: str | os.PathLike[str], sink: MessageSink, progress: Progress | N
         raise RecordingError(f'cannot open {path}: {error.strerror or error}') from error
     with stream:
         size = os.fstat(stream.fileno()).st_size
+        if size == 0:
+            raise RecordingError(empty_file(path))
         head = stream.read(len(MAGIC))
         if head != MAGIC[:len(head)]:
             raise RecordingError(f'{path} is not an MCAP file (bad magic)')
         if len(head) < len(MAGIC):
-            scanner.problem(f'file is {size} bytes: no MCAP data')
+            scanner.problem(Truncation(f'cut short at byte {size}, inside the magic: '
+                                       f'no MCAP data'))
             return result
-        footer_ok = _footer(stream, size)
+        footer = _footer(stream, size)
+        summary = None if footer is None else _summary(scanner, stream, size, footer)
+        if summary is not None:
+            for record in (*summary.schemas, *summary.channels):
+                scanner.record(record)
         stream.seek(len(MAGIC))
-        data_end = _read_data_section(scanner, stream, size, progress)
-        result.complete = data_end and footer_ok and not result.problems
-        if not footer_ok and not result.problems:
-            scanner.problem('no footer: the recording was not finished (killed or cut)')
+        data_end = _read_data_section(scanner, stream, size, progress, footer is not None,
+                                      summary.chunk_starts if summary is not None else [])
+        result.complete = data_end and footer is not None and not result.problems
+        if data_end and footer is None:
+            scanner.problem('no Footer and magic at the end of the file, after its data '
+                            'section')
+        elif footer is None and not any(isinstance(p, Truncation) for p in result.problems):
+            scanner.problem(Truncation(
+                'no footer: the recording was not finished (killed or cut)'))
     return result
 
 
+def _cut_short(stream: BinaryIO, position: int, size: int) -> bool:
+    """The record at ``position`` would run past the end of the file."""
+    if size - position < RECORD_PREFIX:
+        return True
+    stream.seek(position + 1)
+    length, = _U64.unpack(stream.read(8))
+    return position + RECORD_PREFIX + length > size
+
+
 def _read_data_section(scanner: _Scanner, stream: BinaryIO, size: int,
-                       progress: Progress | None) -> bool:
-    """Returns True if DataEnd was reached."""
+                       progress: Progress | None, footer: bool, chunk_starts: list[int]
+                       ) -> bool:
+    """Returns True if DataEnd was reached. After a record it cannot read, the pass goes on
+    at the next of ``chunk_starts`` (the summary's chunks), if any."""
+    position = len(MAGIC)
+    while True:
+        reached_end, failure = _read_records(scanner, stream, size, progress, position)
+        if failure is None:
+            break
+        at, reason, end_of_file = failure
+        if not footer and (end_of_file or _cut_short(stream, at, size)):
+            scanner.problem(Truncation(
+                f'cut short at byte {size}, inside the record at byte {at}; read up to it'))
+            break
+        following = [start for start in chunk_starts if start > at]
+        if not following:
+            scanner.problem(f'record at byte {at} is garbled ({reason}); read up to it')
+            break
+        position = following[0]
+        scanner.problem(f'record at byte {at} is garbled ({reason}); read on from the next '
+                        f'chunk, at byte {position}')
+        stream.seek(position)
+    scanner.flush_loose()
+    if progress is not None:
+        progress(size, size)
+    return reached_end
+
+
+def _read_records(scanner: _Scanner, stream: BinaryIO, size: int, progress: Progress | None,
+                  position: int) -> tuple[bool, tuple[int, str, bool] | None]:
+    """Read the records from ``position`` (the stream is there) to DataEnd or the first
+    record that cannot be read: (DataEnd reached, None) or (False, (offset of that record,
+    why, the file ended inside it))."""
     pending: tuple[Chunk, int] | None = None
     indexes: list[bytes] = []
     reached_end = False
-    position = len(MAGIC)
+    failure: tuple[int, str, bool] | None = None
     records = iter(_Records(stream, skip_magic=True, emit_chunks=True,
                             record_size_limit=size).records)
     while True:
@@ -303,14 +428,13 @@ def _read_data_section(scanner: _Scanner, stream: BinaryIO, size: int,
             break
         except EndOfFile:
             if position < size:
-                scanner.problem(f'file cut inside the record at byte {position}; read up to it')
+                failure = (position, 'the file ends inside it', True)
             break
         except Exception as error:  # noqa: BLE001 - a cut or garbled record ends the pass
-            scanner.problem(f'record at byte {position} is cut or garbled '
-                            f'({type(error).__name__}: {error}); read up to it')
+            failure = (position, f'{type(error).__name__}: {error}', False)
             break
         if position == len(MAGIC) and not isinstance(record, Header):
-            scanner.problem('no Header record after the magic')
+            scanner.problem(f'no Header record at byte {position}, after the magic')
             break
         if pending is not None and not isinstance(record, _RawIndex):
             scanner.chunk(pending[0], indexes, pending[1])
@@ -330,7 +454,4 @@ def _read_data_section(scanner: _Scanner, stream: BinaryIO, size: int,
         position = stream.tell()
     if pending is not None:
         scanner.chunk(pending[0], indexes if reached_end else None, pending[1])
-    scanner.flush_loose()
-    if progress is not None:
-        progress(size, size)
-    return reached_end
+    return reached_end, failure

@@ -17,8 +17,9 @@ Joints: ``joint_names`` is (motor, load); a None entry is a joint the file does 
 diagnostic_msgs/DiagnosticStatus message (the plant's events and description) is kept per
 topic in ``status_records``, so one pass serves the events too.
 
-Damaged files are read as far as they are readable (see mcap_scan) and give
-``truncated=True``; a file that is not MCAP raises RecordingError.
+Truncated and damaged files are read as far as they are readable (see mcap_scan) and give
+``truncated=True`` (``errors.condition(problems)`` says which); a file that is empty or not
+MCAP raises RecordingError.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from servo_backlash.recording.cdr import (
     record_fields,
     status_records,
 )
-from servo_backlash.recording.errors import RecordingError
+from servo_backlash.recording.errors import condition_note, RecordingError
 from servo_backlash.recording.mcap_scan import ChannelInfo, Progress, scan, ScanResult
 from servo_backlash.recording.schemas import canonical_type
 
@@ -72,8 +73,8 @@ class RecordedSeries:
         topics: (topic, message type) of every channel in the file, sorted.
         message_counts: messages read per topic (all topics).
         metadata: the file's Metadata records, by name.
-        truncated: the file was not finished or is damaged; what was readable is here.
-        problems: why it counts as truncated.
+        truncated: the file is truncated or damaged; what was readable is here.
+        problems: why (``errors.condition`` tells truncated from damaged).
         status_records: per DiagnosticStatus topic, (log time [ns], CDR bytes) of each
             message in file order (only with ``statuses=True``).
     """
@@ -190,7 +191,7 @@ def resolve_topic(requested: str, present: Mapping[str, str]) -> str | None:
 
 def _listing(present: Mapping[str, str], result: ScanResult) -> str:
     topics = ', '.join(f'{t} ({m})' for t, m in sorted(present.items())) or 'none'
-    note = ' (the file is truncated)' if not result.complete else ''
+    note = f' ({condition_note(result.problems)})' if not result.complete else ''
     return f'topics present: {topics}{note}'
 
 

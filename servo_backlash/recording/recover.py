@@ -6,6 +6,9 @@ streaming readers and ``read_series`` read it. ``recover_file(src, dst)`` copies
 readable message (raw CDR, log and publish times, sequence numbers), the schemas as stored,
 the channels with their QoS metadata and the Metadata records into a new complete file,
 plus a Metadata record ``recovered_from`` saying what was lost. ``src`` is not modified.
+Every channel the source names is kept, also one whose messages were all lost, and its
+summary stands in for a damaged chunk's Schema and Channel records (``mcap_scan``). A copy
+without any message is refused: nothing is written.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from servo_backlash.recording.cdr import record_fields, rows
+from servo_backlash.recording.errors import condition_note, RecordingError
 from servo_backlash.recording.mcap_scan import (
     ChannelInfo,
     MESSAGE_HEADER,
@@ -40,6 +44,7 @@ class RecoveryReport:
     topics: tuple[str, ...]
     source_complete: bool
     problems: tuple[str, ...]
+    source_condition: str = 'complete'  # or 'truncated', 'damaged' (errors.condition)
 
 
 class _Copier:
@@ -49,8 +54,8 @@ class _Copier:
         self.known: set[int] = set()
         self.messages = 0
 
-    def sink(self, info: ChannelInfo, buffer: NDArray[np.uint8],
-             offsets: NDArray[np.int64]) -> None:
+    def channel(self, info: ChannelInfo) -> None:
+        """Add ``info``'s channel to the new file (once)."""
         if info.channel_id not in self.known:
             definition = MessageDefinition(canonical_type(info.schema_name),
                                            info.schema_encoding, info.schema_data.decode())
@@ -58,6 +63,10 @@ class _Copier:
                                       info.metadata.get('offered_qos_profiles'),
                                       definition=definition)
             self.known.add(info.channel_id)
+
+    def sink(self, info: ChannelInfo, buffer: NDArray[np.uint8],
+             offsets: NDArray[np.int64]) -> None:
+        self.channel(info)
         log_ns, starts, sizes = record_fields(buffer, offsets)
         header = rows(buffer, offsets, MESSAGE_HEADER)
         sequence = np.ascontiguousarray(
@@ -82,24 +91,34 @@ def recover_file(source: str | os.PathLike[str],
                  destination: str | os.PathLike[str]) -> RecoveryReport:
     """Copy what is readable of ``source`` into the new complete file ``destination``.
 
-    Raises RecordingError if ``source`` is not MCAP or cannot be read, FileExistsError if
-    ``destination`` exists (left untouched). On any failure the new file is deleted.
+    Raises RecordingError if ``source`` is empty, not MCAP, cannot be read or holds no
+    readable message, FileExistsError if ``destination`` exists (left untouched). On any
+    failure the new file is deleted.
     """
     target = Path(destination)
     recorder = McapRecorder(target, fsync=True)
     try:
         copier = _Copier(recorder)
         result = scan(source, copier.sink, batch_end=copier.batch_end)
+        if not copier.messages:
+            raise RecordingError(
+                f'{source} holds no message; nothing written' if result.complete else
+                f'{source}: no message could be read ({condition_note(result.problems)}); '
+                f'nothing written')
+        for info in result.channels.values():
+            if info.schema_name:
+                copier.channel(info)
         for name, values in result.metadata.items():
             recorder.add_metadata(name, values)
         recorder.add_metadata('recovered_from', {
             'path': str(source), 'library': result.library or '',
-            'complete': str(result.complete).lower(), 'problems': '; '.join(result.problems),
+            'complete': str(result.complete).lower(), 'condition': result.condition,
+            'problems': '; '.join(result.problems),
             'messages': str(copier.messages)})
         recorder.finish()
     except BaseException:
         recorder.discard()
         raise
-    topics = tuple(sorted({info.topic for info in result.channels.values()}))
+    topics = tuple(sorted({result.channels[known].topic for known in copier.known}))
     return RecoveryReport(target, copier.messages, topics, result.complete,
-                          tuple(result.problems))
+                          tuple(result.problems), result.condition)

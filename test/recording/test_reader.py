@@ -27,7 +27,7 @@ from recording_samples import (
 from rosbags.typesys.store import Typestore
 
 from servo_backlash.recording import read_series
-from servo_backlash.recording.errors import RecordingError
+from servo_backlash.recording.errors import condition, RecordingError
 from servo_backlash.recording.schemas import message_definition
 from servo_backlash.recording.writer import McapRecorder
 
@@ -268,10 +268,12 @@ def test_cut_files_give_the_readable_prefix(recording: Standard, tmp_path: Path,
 
 
 @pytest.mark.parametrize(('content', 'match'), [
-    (b'', "topic 'joint_states' not found; topics present: none \\(the file is truncated\\)"),
-    (b'\x89MCA', 'topics present: none'),
-    (b'\x89MCAP0\r\n', 'topics present: none'),
-    (b'\x89MCAP0\r\n\x01\x10\x00', 'topics present: none'),
+    (b'', 'bad.mcap is empty \\(0 bytes\\): not an MCAP recording$'),
+    (b'\x89MCA', 'topics present: none \\(the file is truncated: cut short at byte 4'),
+    (b'\x89MCAP0\r\n', 'topics present: none \\(the file is truncated: no footer'),
+    (b'\x89MCAP0\r\n\x01\x10\x00',
+     'topics present: none \\(the file is truncated: cut short at byte 11, inside the record '
+     'at byte 8'),
     (b'hello, this is text\n', 'is not an MCAP file'),
     (bytes(range(256)) * 4, 'is not an MCAP file'),
 ])
@@ -316,12 +318,44 @@ def test_a_garbled_chunk_is_skipped(recording: Standard, tmp_path: Path) -> None
     assert set(series.motor_angle.tolist()) <= set(_expected(SAMPLES)['motor'])
 
 
-def test_garbage_in_a_record_header_stops_the_scan(recording: Standard,
-                                                   tmp_path: Path) -> None:
+def _damage(data: bytearray, chunk: ChunkIndex, where: str) -> None:
+    """Garble ``chunk``'s record length, or flip one byte of its compressed records."""
+    if where == 'length':
+        data[chunk.chunk_start_offset + 1:chunk.chunk_start_offset + 9] = b'\xff' * 8
+    else:
+        data[chunk.chunk_start_offset + chunk.chunk_length - chunk.compressed_size + 50] ^= 0xFF
+
+
+@pytest.mark.parametrize('where', ['length', 'data'])
+@pytest.mark.parametrize('which', ['first', 'middle'])
+def test_a_damaged_chunk_of_a_finished_file_loses_only_its_messages(
+        recording: Standard, tmp_path: Path, which: str, where: str) -> None:
+    """The first chunk also holds the Schema and Channel records: the summary stands in."""
     data = bytearray(recording.path.read_bytes())
-    chunks = _chunks(recording.path)
-    chunk = chunks[len(chunks) // 2]
-    data[chunk.chunk_start_offset + 1:chunk.chunk_start_offset + 9] = b'\xff' * 8  # length
+    chunks = sorted(_chunks(recording.path), key=lambda c: c.chunk_start_offset)
+    chunk = chunks[0 if which == 'first' else len(chunks) // 2]
+    _damage(data, chunk, where)
+    path = tmp_path / 'damaged.mcap'
+    path.write_bytes(bytes(data))
+    series = read_series(path)
+    kept = [i for i in range(SAMPLES)
+            if not chunk.message_start_time <= log_time_ns(i) <= chunk.message_end_time]
+    assert 0 < len(kept) < SAMPLES
+    np.testing.assert_array_equal(series.motor_angle, [motor_angle(i) for i in kept])
+    assert series.topics == (('/servo/input_angle', 'std_msgs/msg/Float64'),
+                             ('/servo/joint_states', 'sensor_msgs/msg/JointState'))
+    assert series.truncated and condition(series.problems) == 'damaged'
+    assert f'at byte {chunk.chunk_start_offset}' in series.problems[0]
+
+
+def test_garbage_in_a_record_header_of_a_killed_file_stops_the_scan(
+        recording: Standard, tmp_path: Path) -> None:
+    """Without a summary nothing tells where the next chunk starts: the readable prefix."""
+    chunks = sorted(_chunks(recording.path), key=lambda c: c.chunk_start_offset)
+    end = chunks[-1].chunk_start_offset + chunks[-1].chunk_length + (
+        chunks[-1].message_index_length)
+    data = bytearray(recording.path.read_bytes()[:end])  # no summary, no footer
+    _damage(data, chunks[len(chunks) // 2], 'length')
     path = tmp_path / 'header.mcap'
     path.write_bytes(bytes(data))
     series = read_series(path)
