@@ -165,12 +165,24 @@ def test_half_cycle_equals_paper_closed_form(
 
 
 def test_friction_only_turning_points_and_true_stiction() -> None:
+    # The closed form (α = 0): each half cycle is a damped oscillation about θi - C·sgn(θm')/K
+    # (θi = 0) from one extremum at rest to the next, the distance to that centre shrinking by
+    # r = exp(-π/(2·T_m·ω)) in π/ω, ω² = K/T_m - 1/(4·T_m²); the motor sticks at the first
+    # extremum where K·|θm| <= C.
+    omega = math.sqrt(10.0 - 0.25)
+    shrink = math.exp(-0.5 * math.pi / omega)
+    expected = [1.0]
+    while 10.0 * abs(expected[-1]) > 1.0:
+        centre = math.copysign(0.1, expected[-1])
+        expected.append(centre - (expected[-1] - centre) * shrink)
+    expected = expected[1:]
     result = simulate(PlantParams(10.0, 1.0, 1.0, 0.0), [], [], 100.0, 10.0,
                       PlantState(motor_angle=1.0, load_angle=1.0), engine='compiled')
     extrema = result.extrema
     assert [e.kind for e in extrema] == [EventKind.REVERSAL] * 2 + [EventKind.STICK]
-    assert [round(e.state.motor_angle, 6) for e in extrema] == [-0.444211, 0.108137, 0.095080]
-    assert round(extrema[-1].time, 6) == 3.018345
+    assert [e.state.motor_angle for e in extrema] == pytest.approx(expected, rel=1e-12)
+    assert [e.time for e in extrema] == pytest.approx(
+        [k * math.pi / omega for k in range(1, len(expected) + 1)], rel=1e-12)
     still = result.t >= extrema[-1].time
     assert np.all(result.motor_angle[still] == extrema[-1].state.motor_angle)
     assert np.all(result.motor_velocity[still] == 0.0)
