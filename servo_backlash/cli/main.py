@@ -27,6 +27,8 @@ SUBCOMMANDS = (
     'nodes',
     'step',
     'watch',
+    'reset',
+    'param',
     'analyze',
     'recover',
     'identify',

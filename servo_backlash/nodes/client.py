@@ -1,24 +1,28 @@
-"""A node of its own in a private rclpy context, for the CLI's clients (``step``, ``watch``).
+"""A node of its own in a private rclpy context, for the CLI's clients (``step``, ``watch``,
+``reset``, ``param``).
 
 ``ClientNode`` starts the context (no signal handlers: the CLI handles Ctrl-C), creates the
 node in the namespace, lets the subclass create its publishers and subscriptions in
 ``_setup`` (a failure there shuts the context down again), and adds an executor (single-threaded
-unless told otherwise); ``with`` closes it all.
+unless told otherwise); ``with`` closes it all. ``ServiceCaller`` is a ClientNode that calls
+services and waits for each, and for its response, with a timeout.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Self
+import time
+from typing import Any, Self
 
 import rclpy
+from rclpy.client import Client
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-__all__ = ['ClientNode', 'topic_in']
+__all__ = ['ClientNode', 'NoResponse', 'ServiceCaller', 'ServiceUnavailable', 'topic_in']
 
 
 def topic_in(namespace: str, name: str) -> str:
@@ -74,3 +78,37 @@ class ClientNode:
             self.executor.shutdown()
             self.node.destroy_node()
             rclpy.try_shutdown(context=self.context)
+
+
+class ServiceUnavailable(Exception):
+    """No server of the service (its full name: ``args[0]``) appeared within the timeout."""
+
+
+class NoResponse(Exception):
+    """The server of the service (its full name: ``args[0]``) did not answer in time."""
+
+
+class ServiceCaller(ClientNode):
+    """A ClientNode that calls services (``call``); its executor is spun by ``call``, so no
+    other thread may spin it. Its clients are kept for further calls."""
+
+    def _setup(self) -> None:
+        self._clients: dict[tuple[Any, str], Client] = {}
+
+    def call(self, srv_type: Any, name: str, request: Any, timeout: float) -> Any:
+        """The response of service ``name`` (relative: under the namespace; remaps apply) to
+        ``request``, waiting up to ``timeout`` s for a server (``ServiceUnavailable``) and up
+        to ``timeout`` s more for its response (``NoResponse``)."""
+        client = self._clients.get((srv_type, name))
+        if client is None:
+            client = self._clients[srv_type, name] = self.node.create_client(srv_type, name)
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise ServiceUnavailable(client.srv_name)
+        future = client.call_async(request)
+        deadline = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=min(0.1, max(0.0, deadline - time.monotonic())))
+        if not future.done():
+            client.remove_pending_request(future)
+            raise NoResponse(client.srv_name)
+        return future.result()
