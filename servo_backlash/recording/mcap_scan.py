@@ -431,7 +431,7 @@ def _read_records(scanner: _Scanner, stream: BinaryIO, size: int, progress: Prog
                 failure = (position, 'the file ends inside it', True)
             break
         except Exception as error:  # noqa: BLE001 - a cut or garbled record ends the pass
-            failure = (position, f'{type(error).__name__}: {error}', False)
+            failure = (position, f'{type(error).__name__}: {error}'.rstrip(': '), False)
             break
         if position == len(MAGIC) and not isinstance(record, Header):
             scanner.problem(f'no Header record at byte {position}, after the magic')

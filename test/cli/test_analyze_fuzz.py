@@ -86,6 +86,10 @@ def test_mutated_bytes_never_give_a_traceback(
     assert code in (0, 1, 2), err
     assert 'Traceback' not in err
     lines = [line for line in err.splitlines() if line]
-    assert len(lines) <= 2, err
+    # One line per warning (what was assumed or left out), at most one error line.
+    assert all(line.startswith(('servo-backlash: warning: ', 'servo-backlash: error: '))
+               for line in lines), err
+    assert sum(line.startswith('servo-backlash: error: ') for line in lines) <= 1, err
+    assert len(lines) == len(set(lines)), err
     if code:
-        assert lines and lines[0].startswith('servo-backlash'), err
+        assert lines, err
