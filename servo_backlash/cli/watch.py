@@ -12,6 +12,7 @@ status 141 (128 + SIGPIPE, as ``yes | head`` gives).
 from __future__ import annotations
 
 from collections.abc import Sequence
+import math
 import os
 import sys
 import time
@@ -46,11 +47,14 @@ def register(subparsers: Any) -> None:
 
 
 def state_line(state: Any) -> str:
-    """One readable line of a PlantState."""
+    """One readable line of a PlantState; the velocity only where the message had one (a
+    plant with ``publish_velocity:=false`` publishes positions alone, NaN here)."""
     when = (f't = {state.time:.3f} s' if state.time is not None
             else f'stamp {state.stamp:.3f} s')
-    return (f'{when}: motor {state.motor_angle:.6f} rad, load {state.load_angle:.6f} rad, '
-            f'motor velocity {state.motor_velocity:.6f} rad/s')
+    velocity = ('' if math.isnan(state.motor_velocity)
+                else f', motor velocity {state.motor_velocity:.6f} rad/s')
+    return (f'{when}: motor {state.motor_angle:.6f} rad, load {state.load_angle:.6f} rad'
+            f'{velocity}')
 
 
 def half_cycle_line(record: Any) -> str:

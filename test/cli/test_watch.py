@@ -204,6 +204,33 @@ def test_state_line(time_s: float | None, start: str) -> None:
     assert line == f'{start}motor 1.250000 rad, load 0.500000 rad, motor velocity -2.000000 rad/s'
 
 
+def test_a_state_without_velocity_leaves_it_out() -> None:
+    from servo_backlash.nodes.watcher import PlantState
+
+    line = state_line(PlantState(7.0, 2.5, 1.25, 0.5, math.nan, math.nan))
+    assert line == 't = 2.500 s: motor 1.250000 rad, load 0.500000 rad'
+
+
+def test_watch_of_a_positions_only_plant_prints_no_velocity(
+        ros_domain_id: int, tmp_path: Path) -> None:
+    """``publish_velocity:=false``: joint_states without velocities; the state lines give
+    the angles alone (no "nan")."""
+    env = ros_environment(ros_domain_id)
+    env['ROS_LOG_DIR'] = str(tmp_path / 'ros_log')
+    with NodeProcess('plant', ['-r', '__ns:=/servo', '-p', 'publish_velocity:=false'], env,
+                     str(tmp_path / 'plant.log')) as plant, \
+            watch(env, '--rate', '10') as (process, out, err):
+        out.wait_for(lambda lines: sum(line.startswith('t = ') for line in lines) >= 3,
+                     'three state lines')
+        process.send_signal(signal.SIGINT)
+        assert process.wait(15.0) == 0, err.join()
+        assert plant.running()
+    states = [line for line in out.join() if line.startswith('t = ')]
+    assert len(states) >= 3
+    for line in states:
+        assert line.endswith(' s: motor 0.000000 rad, load 0.000000 rad'), line
+
+
 def test_watch_is_registered() -> None:
     assert build_parser('watch').parse_args(['watch', '--json']).json is True
 
