@@ -167,7 +167,7 @@ def command(args: argparse.Namespace) -> int:
     doc = analysis.document()
     if args.json:
         print_json(doc)
-    elif not args.quiet and analysis.half_cycles:
+    elif not args.quiet and (analysis.half_cycles or analysis.run.rests):
         print_table(doc)
     if args.csv is not None:
         _write_csv(args.csv, analysis.rows())
@@ -188,12 +188,15 @@ def command(args: argparse.Namespace) -> int:
 
 
 def print_table(doc: dict[str, Any]) -> None:
-    print(f"{'t_start [s]':>12} {'phi-1':>9} {'Δ meas':>10} {'Δ eq.28':>10} "
-          f"{'T/2 meas':>10} {'T/2 pred':>10}")
+    """The half cycles (a row each, with the θi they ran under), then the summary: how many,
+    a sustained oscillation or not, and one line per rest (one per step that came to rest)."""
+    if doc['half_cycles']:
+        print(f"{'t_start [s]':>12} {'phi-1':>9} {'Δ meas':>10} {'Δ eq.28':>10} "
+              f"{'T/2 meas':>10} {'T/2 pred':>10} {'θi [rad]':>12}")
     for c in doc['half_cycles']:
         print(f"{c['t_start']:12.4f} {c['amplitude'] - 1:9.4f} {c['decrement']:10.6f} "
               f"{c['predicted_decrement']:10.6f} {c['half_period']:10.5f} "
-              f"{c['predicted_half_period']:10.5f}")
+              f"{c['predicted_half_period']:10.5f} {c['input_angle']:12.6g}")
     s = doc['summary']
     print(f"{s['half_cycle_count']} half cycles (from {s['source']})")
     lc = s['limit_cycle']
@@ -204,13 +207,21 @@ def print_table(doc: dict[str, Any]) -> None:
               f"{lc['df_amplitude']:.5f} rad, {lc['df_half_period']:.5f} s")
     else:
         print('no sustained oscillation')
-    rest = s['rest']
-    if rest:
-        inside = 'inside' if rest['within_dead_band'] else 'outside'
-        print(f"at rest from t = {rest['time']:.4f} s: motor {rest['motor_angle']:.6f} rad, "
-              f"load {rest['load_angle']:.6f} rad; steady-state error "
-              f"{rest['steady_state_error']:.6f} rad, {inside} the dead band "
-              f"C/K = {rest['dead_band']:.6f} rad")
+    for rest in s['rests']:
+        print(rest_line(rest))
+
+
+def rest_line(rest: dict[str, Any]) -> str:
+    """One rest of the summary as a line: where, under which θi, and the dead-band check
+    (none when θi is not known)."""
+    where = (f"at rest from t = {rest['time']:.4f} s: motor {rest['motor_angle']:.6f} rad, "
+             f"load {rest['load_angle']:.6f} rad")
+    if rest['input_angle'] is None:
+        return f'{where}; θi not known (not in the recording): no dead-band check'
+    inside = 'inside' if rest['within_dead_band'] else 'outside'
+    return (f"{where}; θi {rest['input_angle']:.6g} rad, steady-state error "
+            f"{rest['steady_state_error']:.6f} rad, {inside} the dead band "
+            f"C/K = {rest['dead_band']:.6f} rad")
 
 
 def _write_csv(path: Path, rows: list[dict[str, object]]) -> None:

@@ -22,7 +22,8 @@ from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event
 
 __all__ = [
-    'RunAnalysis', 'LimitCycleSummary', 'RestSummary', 'analyze_samples', 'analyze_events',
+    'RunAnalysis', 'LimitCycleSummary', 'RestSummary', 'rest_summary', 'analyze_samples',
+    'analyze_events',
     'summarize', 'sample_analysis', 'SampleAnalysis',
 ]
 
@@ -58,8 +59,9 @@ class RestSummary:
 
     Attributes:
         time: when it stopped [s]; motor_angle, load_angle: θm, θo at rest [rad];
-        input_angle: θi [rad]; steady_state_error: θe = θi - θo [rad];
-        dead_band: C/K [rad]; within_dead_band: |θe| <= C/K (eq. 4 holds it still).
+        input_angle: θi [rad] (NaN: not known); steady_state_error: θe = θi - θo [rad]
+        (NaN when θi is not known); dead_band: C/K [rad] of the model in force;
+        within_dead_band: |θe| <= C/K (eq. 4 holds it still); None when θi is not known.
     """
 
     time: float
@@ -68,18 +70,34 @@ class RestSummary:
     input_angle: float
     steady_state_error: float
     dead_band: float
-    within_dead_band: bool
+    within_dead_band: bool | None
+
+
+def rest_summary(params: PlantParams, time: float, motor_angle: float, load_angle: float,
+                 input_angle: float) -> RestSummary:
+    """The rest at ``time`` [s] of the motor at ``motor_angle`` (load at ``load_angle``)
+    under θi = ``input_angle`` [rad] (NaN: not known, and no dead-band claim)."""
+    error = input_angle - load_angle
+    dead_band = params.dead_band
+    within = None if math.isnan(error) else bool(
+        abs(error) <= dead_band * (1.0 + 1e-9) + 1e-12)
+    return RestSummary(time, motor_angle, load_angle, input_angle, error, dead_band, within)
 
 
 @dataclass(frozen=True)
 class RunAnalysis:
-    """Half cycles of a recording and what the run ended in."""
+    """Half cycles of a recording and what the run ended in.
+
+    ``params``: the model in force at the end; ``rest``: the final rest; ``rests``: every rest
+    after an input change (one per step that came to rest), the final one last.
+    """
 
     params: PlantParams
     source: str
     half_cycles: tuple[AnalyzedHalfCycle, ...]
     limit_cycle: LimitCycleSummary | None
     rest: RestSummary | None
+    rests: tuple[RestSummary, ...] = ()
 
     def summary_dict(self) -> dict[str, object]:
         lc, rest = self.limit_cycle, self.rest
@@ -89,16 +107,21 @@ class RunAnalysis:
             'sustained_oscillation': lc is not None,
             'limit_cycle': None if lc is None else dict(lc.__dict__),
             'rest': None if rest is None else dict(rest.__dict__),
+            'rests': [dict(item.__dict__) for item in self.rests],
         }
 
 
 def analyze_events(
-        params: PlantParams, events: Sequence[tuple[float, Event]]) -> list[AnalyzedHalfCycle]:
+        params: PlantParams, events: Sequence[tuple[float, Event]],
+        models: Sequence[PlantParams] | None = None) -> list[AnalyzedHalfCycle]:
     """Half cycles from exact events, each given with the offset [s] that moves its (core)
-    time onto the reported time axis."""
+    time onto the reported time axis; ``models``: the model each event ran under (None:
+    ``params`` for all), so each half cycle is judged with the model in force."""
     analyzer = HalfCycleAnalyzer(params)
     found = []
-    for offset, event in events:
+    for k, (offset, event) in enumerate(events):
+        if models is not None and models[k] != analyzer.params:
+            analyzer.set_params(models[k])
         analyzed = analyzer.on_event(event)
         if analyzed is not None:
             found.append(_shift(analyzed, offset))
@@ -163,8 +186,10 @@ def sample_analysis(
         params: PlantParams, time: FloatArray, motor_angle: FloatArray, load_angle: FloatArray,
         motor_velocity: FloatArray | None, input_time: FloatArray, input_value: FloatArray,
         initial_input: float = 0.0, noise_level: float | None = None,
-        observe: str = 'motor') -> SampleAnalysis:
-    """Half cycles from samples; input changes take effect at their times [s].
+        observe: str = 'motor',
+        model_changes: Sequence[tuple[float, PlantParams]] = ()) -> SampleAnalysis:
+    """Half cycles from samples; input changes take effect at their times [s], and so do
+    ``model_changes`` ((time [s], model in force from then on), in order).
 
     ``noise_level`` [rad] (None: estimated by the detector) and ``observe`` ('motor', or
     'load' when only θo is valid) go to the sample detector (``HalfCycleAnalyzer``).
@@ -175,8 +200,13 @@ def sample_analysis(
     k_input = 0
     velocity = motor_velocity if motor_velocity is not None and not np.all(
         np.isnan(motor_velocity)) else None
+    k_model = 0
     for k in range(time.size):
         t = float(time[k])
+        while k_model < len(model_changes) and model_changes[k_model][0] <= t:
+            if model_changes[k_model][1] != analyzer.params:
+                analyzer.set_params(model_changes[k_model][1])
+            k_model += 1
         while k_input < input_time.size and input_time[k_input] <= t:
             value = float(input_value[k_input])
             if math.isfinite(value):
@@ -199,12 +229,14 @@ def sample_analysis(
 def summarize(
         params: PlantParams, source: str, half_cycles: Sequence[AnalyzedHalfCycle],
         final_time: float, final_motor: float, final_load: float, final_input: float,
-        at_rest: bool) -> RunAnalysis:
+        at_rest: bool, earlier_rests: Sequence[RestSummary] = ()) -> RunAnalysis:
     """The run's ending: a sustained oscillation, a rest position, or neither.
 
     ``final_time`` [s]: when the motor came to rest if ``at_rest`` (e.g. the first sample of
     the constant tail), else the last sample's time. The rest time reported is the end of the
     final half cycle instead when that half cycle ended in this stop (same θm and θi).
+    ``final_input`` NaN: θi is not known (no dead-band claim). ``earlier_rests``: the rests
+    of the steps before the last, listed before the final rest in ``rests``.
     """
     cycles = tuple(half_cycles)
     limit = _sustained(params, cycles) if not at_rest else None
@@ -214,12 +246,9 @@ def summarize(
         stopped = last.t_end if (
             last is not None and last.final and last.motor_end == final_motor
             and last.input_angle == final_input) else final_time
-        error = final_input - final_load
-        dead_band = params.dead_band
-        rest = RestSummary(
-            stopped, final_motor, final_load, final_input, error, dead_band,
-            abs(error) <= dead_band * (1.0 + 1e-9) + 1e-12)
-    return RunAnalysis(params, source, cycles, limit, rest)
+        rest = rest_summary(params, stopped, final_motor, final_load, final_input)
+    rests = (*earlier_rests, *(() if rest is None else (rest,)))
+    return RunAnalysis(params, source, cycles, limit, rest, rests)
 
 
 def _sustained(

@@ -7,10 +7,11 @@
   line, values = key/value strings (floats in ``repr`` form, so they parse back exactly):
   time (s since the time origin), stamp_ns, motor_angle, motor_velocity, load_angle,
   input_angle, motor_mode, coupling.
-* plant_description (latched): ``diagnostic_msgs/DiagnosticStatus`` named 'servo_plant', values
-  = the four model parameters (velocity_constant K [1/s], motor_time_constant T_m [s],
+* plant_description (latched, with a history: ``interface_qos``):
+  ``diagnostic_msgs/DiagnosticStatus`` named 'servo_plant', values = the four model parameters (velocity_constant K [1/s], motor_time_constant T_m [s],
   coulomb_friction C [rad/s], backlash_half_width α [rad]), time_origin_ns (the stamp of t = 0
-  of the core), parameter_set (a counter of model changes, 0 at start-up), software_version,
+  of the core), parameter_set (a counter of model changes, 0 at start-up), parameter_time
+  (the core time [s] since which this parameter set is in force), software_version,
   input_limit [rad] (the largest |θi| the plant accepts on input_angle; larger or non-finite
   commands are rejected) and input_angle [rad] (θi in force when the description is
   published: the initial input at start-up and after a clock restart, else the current one).
@@ -102,12 +103,14 @@ def event_from_status(msg: DiagnosticStatus) -> Event:
 
 def description_status(
         params: PlantParams, origin_ns: int, parameter_set: int, *,
-        input_limit: float | None = None, input_angle: float | None = None,
+        parameter_time: float | None = None, input_limit: float | None = None,
+        input_angle: float | None = None,
 ) -> DiagnosticStatus:
-    """The plant_description message (``input_limit``, ``input_angle`` [rad]: left out when
-    None)."""
+    """The plant_description message (``parameter_time`` [s since the time origin],
+    ``input_limit``, ``input_angle`` [rad]: left out when None)."""
     extra = {name: value for name, value in (
-        ('input_limit', input_limit), ('input_angle', input_angle)) if value is not None}
+        ('parameter_time', parameter_time), ('input_limit', input_limit),
+        ('input_angle', input_angle)) if value is not None}
     return DiagnosticStatus(
         level=DiagnosticStatus.OK, name='servo_plant', hardware_id='servo_plant',
         message=f'K = {params.velocity_constant:g} 1/s, T_m = {params.motor_time_constant:g} s, '

@@ -71,6 +71,7 @@ from servo_backlash.nodes.cdr_encode import JointStateEncoder
 from servo_backlash.nodes.clock_watch import ClockWatch, ready_line
 from servo_backlash.nodes.commands import CommandQueue, EventQueue
 from servo_backlash.nodes.intake import CommandIntake
+from servo_backlash.nodes.interface_qos import DESCRIPTION_QOS, EVENTS_QOS
 from servo_backlash.nodes.listeners import Listeners
 from servo_backlash.nodes.node_parameters import NodeParameters, physics_from, physics_reason
 from servo_backlash.nodes.parameters import PLANT_PARAMETERS, PLANT_PHYSICS
@@ -126,6 +127,7 @@ class ServoPlantNode(Node):
         self._origin_ns: int | None = None
         self._clock_ns = 0  # the latest reading of the node clock (ns), to see it go back
         self._parameter_set = 0
+        self._parameter_time = 0.0  # core time [s] since which the parameter set is in force
         self._description_due = False  # a change made while the clock is not valid
         self._last_sample_ns = -1  # stamp of the last joint_states sample
         self._stats = dict.fromkeys(
@@ -142,9 +144,9 @@ class ServoPlantNode(Node):
         self._joint_encoder = JointStateEncoder(
             messages.JOINT_NAMES, positions_only=not self._publish_velocity)
         self._events = EventQueue(
-            self.create_publisher(DiagnosticStatus, 'events', RELIABLE).publish)
+            self.create_publisher(DiagnosticStatus, 'events', EVENTS_QOS).publish)
         self._description_pub = self.create_publisher(
-            DiagnosticStatus, 'plant_description', LATCHED)
+            DiagnosticStatus, 'plant_description', DESCRIPTION_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         time = self._time = time_source(
             self, max(1, round(_NS / float(values['publish_rate']))),
@@ -212,6 +214,7 @@ class ServoPlantNode(Node):
         self._flush_events()
         self._commands.restart(now)
         self._plant.reset(time=0.0)
+        self._parameter_time = 0.0
         self._origin_ns = now
         self._last_sample_ns = -1
         self._window = (wall.monotonic(), 0.0)
@@ -373,6 +376,7 @@ class ServoPlantNode(Node):
         if names & _PHYSICS:
             self._plant.set_params(physics_from(self._values))
             self._parameter_set += 1
+            self._parameter_time = self._plant.time
         if now is None:  # published once the clock is valid (again)
             self._description_due = self._origin_ns is not None
             return
@@ -391,7 +395,7 @@ class ServoPlantNode(Node):
         self._description_due = False
         self._description_pub.publish(messages.description_status(
             self._plant.params, self._origin_ns, self._parameter_set,
-            input_limit=self._commands.input_limit, input_angle=self._plant.state.input_angle))
+            parameter_time=self._parameter_time, input_limit=self._commands.input_limit, input_angle=self._plant.state.input_angle))
 
     def _on_diagnostics(self) -> None:
         now = self._now_ns()

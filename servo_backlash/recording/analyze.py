@@ -395,6 +395,8 @@ def _rest_onset(rec: Recording, angle: np.ndarray, noise_level: float | None,
     (the samples from ``first`` on are examined)."""
     from servo_backlash.core.extrema import rest_onset
 
+    if rec.time.size - first < 2:
+        return None  # one sample shows no rest
     onset = rest_onset(rec.time[first:], angle[first:], noise_level, params=params)
     return None if onset is None else first + int(onset)
 

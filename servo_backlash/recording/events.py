@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     'event_from_values', 'description_from_values', 'PlantDescription', 'RecordedEvents',
-    'read_events', 'events_from_records',
+    'read_events', 'events_from_records', 'event_origin_ns',
 ]
 
 
@@ -48,6 +48,7 @@ class PlantDescription:
     parameter_set: int
     input_limit: float | None = None  # [rad] the largest |θi| the plant takes, if stated
     input_angle: float | None = None  # [rad] θi when the description was published, if stated
+    parameter_time: float | None = None  # [s] core time since which the set is in force
 
 
 def description_from_values(values: Mapping[str, str]) -> PlantDescription:
@@ -56,9 +57,18 @@ def description_from_values(values: Mapping[str, str]) -> PlantDescription:
         float(values['coulomb_friction']), float(values['backlash_half_width']))
     limit = values.get('input_limit')
     angle = values.get('input_angle')
+    since = values.get('parameter_time')
     return PlantDescription(
         params, int(values['time_origin_ns']), int(values['parameter_set']),
-        None if limit is None else float(limit), None if angle is None else float(angle))
+        None if limit is None else float(limit), None if angle is None else float(angle),
+        None if since is None else float(since))
+
+
+def event_origin_ns(event: Event, values: Mapping[str, str]) -> int | None:
+    """The time origin [ns] of an events record: its ``stamp_ns`` less its core time (the
+    plant stamps each event at origin + round(time * 1e9)); None without ``stamp_ns``."""
+    stamp = values.get('stamp_ns')
+    return None if stamp is None else int(stamp) - round(event.time * 1_000_000_000)
 
 
 @dataclass(frozen=True)
@@ -66,11 +76,14 @@ class RecordedEvents:
     """Events and descriptions of one recording, each with its log time [ns].
 
     ``truncated``: reading stopped at a damaged or unfinished part of the file.
+    ``origins``: each event's own time origin [ns] (``event_origin_ns``; None for a record
+    without ``stamp_ns``), in the order of ``events``.
     """
 
     events: tuple[tuple[int, Event], ...]
     descriptions: tuple[tuple[int, PlantDescription], ...]
     truncated: bool
+    origins: tuple[int | None, ...] = ()
 
 
 def read_events(
@@ -93,7 +106,7 @@ def read_events(
     recorded = events_from_records(kept.get(events_topic or '', []),
                                    kept.get(description_topic or '', []))
     return RecordedEvents(recorded.events, recorded.descriptions,
-                          recorded.truncated or not result.complete)
+                          recorded.truncated or not result.complete, recorded.origins)
 
 
 def events_from_records(
@@ -107,15 +120,19 @@ def events_from_records(
 
     truncated = False
     found: list[tuple[int, Event]] = []
+    origins: list[int | None] = []
     described: list[tuple[int, PlantDescription]] = []
     for records, into_events in ((events, True), (descriptions, False)):
         for log_ns, data in records:
             try:
                 name, values = decode_status(data, 'DiagnosticStatus')
                 if into_events:
-                    found.append((log_ns, event_from_values(name, values)))
+                    event = event_from_values(name, values)
+                    origin = event_origin_ns(event, values)
+                    found.append((log_ns, event))
+                    origins.append(origin)
                 else:
                     described.append((log_ns, description_from_values(values)))
             except (RecordingError, KeyError, ValueError):
                 truncated = True
-    return RecordedEvents(tuple(found), tuple(described), truncated)
+    return RecordedEvents(tuple(found), tuple(described), truncated, tuple(origins))

@@ -7,11 +7,19 @@ missing or repeated stamps) at their log times. Stamps on another clock than the
 (the median log - stamp lag is over ``CLOCK_GAP`` s, e.g. sim time) are moved by that median
 lag, and the plant's events with them.
 
+The plant's events are placed by their own stamps (each carries its time origin), so events
+a recorder received late, from the plant's history, sit where the plant made them: before the
+first sample when the recorder joined after them.
+
 The input schedule is the one the plant accepted: from its exact ``input_change`` and
-``reset`` events when the file has them (the plant's own account), else from the input
-topic without the values the plant rejects (NaN, ±inf, beyond ``input_limit`` when the
-plant_description or the metadata states it). ``start``/``end`` select [start, end) on the
-time axis; ``initial_input`` is θi in force at ``start``.
+``reset`` events when the file has them (the plant's own account; every event states the θi
+in force, so the first event fixes it from then on), else from the input topic without the
+values the plant rejects (NaN, ±inf, beyond ``input_limit`` when the plant_description or the
+metadata states it). ``start``/``end`` select [start, end) on the time axis;
+``initial_input`` is θi in force at ``start``.
+
+The model in force: each parameter set of the plant's descriptions (``ParameterSet``, from
+its time on), so that every half cycle is judged with the model it ran under.
 """
 
 from __future__ import annotations
@@ -25,12 +33,17 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event, EventKind
-from servo_backlash.recording.events import events_from_records, PlantDescription
+from servo_backlash.recording.events import (
+    events_from_records,
+    PlantDescription,
+    RecordedEvents,
+)
 from servo_backlash.recording.mcap_scan import Progress
 from servo_backlash.recording.reader import read_series, RecordedSeries, resolve_topic, STATUS
 
-__all__ = ['RecordingOptions', 'Recording', 'load_recording', 'CLOCK_GAP']
+__all__ = ['RecordingOptions', 'Recording', 'ParameterSet', 'load_recording', 'CLOCK_GAP']
 
 FloatArray = NDArray[np.float64]
 CLOCK_GAP = 1.0  # [s] a median log - stamp lag beyond this means another clock
@@ -64,6 +77,30 @@ class RecordingOptions:
 
 
 @dataclass(frozen=True)
+class ParameterSet:
+    """One model the plant ran under, as its plant_description states it.
+
+    Attributes:
+        time: [s on the time axis] from when it was in force.
+        params: the model.
+        parameter_set: the plant's counter of model changes (0 at start-up).
+        time_origin_ns: the plant's time origin (a new one after a clock restart).
+        parameter_time: [s of core time] the plant's own instant of the change (None when
+            the description does not state it; ``time`` is then its log time).
+    """
+
+    time: float
+    params: PlantParams
+    parameter_set: int
+    time_origin_ns: int
+    parameter_time: float | None
+
+    def as_dict(self) -> dict[str, object]:
+        return {'time': self.time, 'parameter_set': self.parameter_set,
+                'time_origin_ns': self.time_origin_ns, 'params': self.params.as_dict()}
+
+
+@dataclass(frozen=True)
 class Recording:
     """A recording's samples, accepted inputs and exact events in a window (arrays read-only).
 
@@ -76,9 +113,16 @@ class Recording:
         input_value: θi [rad] from then on (only values the plant accepted).
         initial_input: θi [rad] in force at the window's start: the last accepted input
             before it, else the θi the plant stated in its plant_description, else 0 (with a
-            warning).
+            warning, and ``input_known`` false).
         events: (offset [s] from the event's core time to the time axis, event) for each
             exact event in the window, in order.
+        event_models: for each of ``events``, the index in ``parameter_sets`` of the model
+            it ran under (-1: unknown).
+        parameter_sets: every model the plant's descriptions state, in order.
+        input_known: θi is known from the window's start (else only from ``input_time[0]``
+            on).
+        first_sample_time: [s] the first sample of the file (NaN: none), whatever the
+            window: the recorder's samples begin there.
         stored_model: the model the file states: its 'servo_backlash' metadata, else the
             first plant_description's parameters (repr strings); empty if neither.
         truncated: the file is damaged or unfinished (what was readable is here).
@@ -124,14 +168,36 @@ class Recording:
     time_origin_ns: int = 0
     events_in_file: int = 0
     warnings: tuple[str, ...] = ()
+    event_models: tuple[int, ...] = ()
+    parameter_sets: tuple[ParameterSet, ...] = ()
+    input_known: bool = True
+    first_sample_time: float = math.nan
 
     @property
     def sample_count(self) -> int:
         return int(self.time.size)
 
     def final_input(self) -> float:
-        """θi [rad] in force at the window's end."""
-        return float(self.input_value[-1]) if self.input_value.size else self.initial_input
+        """θi [rad] in force at the window's end (NaN when it is not known)."""
+        if self.input_value.size:
+            return float(self.input_value[-1])
+        return self.initial_input if self.input_known else math.nan
+
+    def input_at(self, time: float) -> float:
+        """θi [rad] in force at ``time`` [s] in the window (NaN when it is not known)."""
+        k = int(np.searchsorted(self.input_time, time, side='right'))
+        if k:
+            return float(self.input_value[k - 1])
+        return self.initial_input if self.input_known else math.nan
+
+    def params_at(self, time: float, default: PlantParams) -> PlantParams:
+        """The model in force at ``time`` [s] by ``parameter_sets`` (``default`` before the
+        first or without any)."""
+        current = default
+        for item in self.parameter_sets:
+            if item.time <= time:
+                current = item.params
+        return current
 
 
 def _frozen(values: NDArray[np.float64]) -> FloatArray:
@@ -166,8 +232,13 @@ def load_recording(path: str | os.PathLike[str], options: RecordingOptions | Non
     ).items()} if descriptions else {})
     limit = _input_limit(metadata_model, [d for _, d in descriptions])
     # Event time + its origin is a plant stamp: onto the axis as the stamps are (+ clock_ns).
-    timed = _timed_events(recorded.events, descriptions, series.time_origin_ns - clock_ns)
-    schedule_time, schedule_value, source, rejected = _schedule(series, timed, limit)
+    axis_zero_ns = series.time_origin_ns - clock_ns
+    timed, origins = _timed_events(recorded, descriptions, axis_zero_ns)
+    parameter_sets = _parameter_sets(descriptions, axis_zero_ns, series.time_origin_ns)
+    models = _event_models(timed, origins, parameter_sets)
+    stated = _initial_input(np.empty(0), descriptions, series.time_origin_ns, -math.inf)
+    schedule_time, schedule_value, source, rejected = _schedule(
+        series, timed, limit, stated[0] if stated[1] else None)
     low = -math.inf if options.start is None else options.start
     high = math.inf if options.end is None else options.end
     keep = order[(time[order] >= low) & (time[order] < high)]
@@ -183,8 +254,9 @@ def load_recording(path: str | os.PathLike[str], options: RecordingOptions | Non
     joint = series.motor_topic if series.motor_topic == series.load_topic else (
         f'{series.motor_topic},{series.load_topic}')
     initial = _initial_input(before, descriptions, series.time_origin_ns, low)
+    in_window = [k for k, (offset, e) in enumerate(timed) if low <= e.time + offset < high]
     float_topics = ', '.join(t for t, kind in series.topics if kind == 'std_msgs/msg/Float64')
-    warnings = list(() if initial[1] or schedule_time.size else (
+    warnings = list(() if initial[1] or schedule_time.size or source != 'none' else (
         'the file has neither an input topic nor input events, and the plant stated no '
         'input: θi is taken as 0 rad (name the input with --input-topic'
         + (f'; Float64 topics here: {float_topics})' if float_topics else ')'),))
@@ -196,7 +268,10 @@ def load_recording(path: str | os.PathLike[str], options: RecordingOptions | Non
         motor_velocity=pick(series.motor_velocity, motor),
         input_time=_frozen(schedule_time[used]), input_value=_frozen(schedule_value[used]),
         initial_input=initial[0],
-        events=tuple((offset, e) for offset, e in timed if low <= e.time + offset < high),
+        events=tuple(timed[k] for k in in_window),
+        event_models=tuple(models[k] for k in in_window), parameter_sets=parameter_sets,
+        input_known=initial[1] or bool(np.any(schedule_time <= low)),
+        first_sample_time=float(time[order[0]]) if order.size else math.nan,
         stored_model=stored, truncated=series.truncated or recorded.truncated,
         problems=series.problems + (
             ('an events record could not be decoded',) if recorded.truncated else ()),
@@ -279,26 +354,76 @@ def _input_limit(metadata: Mapping[str, str],
         return None
 
 
-def _timed_events(events: tuple[tuple[int, Event], ...],
-                  descriptions: list[tuple[int, PlantDescription]],
-                  axis_zero_ns: int) -> list[tuple[float, Event]]:
-    """Each event with its offset: its time origin is that of the last plant_description
-    logged before it (the first one for events logged earlier); none without one."""
-    if not descriptions:
-        return []
+def _timed_events(recorded: RecordedEvents, descriptions: list[tuple[int, PlantDescription]],
+                  axis_zero_ns: int) -> tuple[list[tuple[float, Event]], list[int]]:
+    """Each event with its offset, in log order, and its time origin [ns]: the event's own
+    (its stamp less its time), else that of the last plant_description logged before it (the
+    first one for events logged earlier); an event with neither is left out."""
     logged = [log_ns for log_ns, _ in descriptions]
-    timed = []
-    for log_ns, event in sorted(events, key=lambda item: item[0]):
-        k = max(int(np.searchsorted(logged, log_ns, side='right')) - 1, 0)
-        timed.append(((descriptions[k][1].time_origin_ns - axis_zero_ns) * 1e-9, event))
-    return timed
+    origins = recorded.origins or (None,) * len(recorded.events)
+    timed, kept = [], []
+    order = sorted(range(len(recorded.events)), key=lambda k: recorded.events[k][0])
+    for k in order:
+        log_ns, event = recorded.events[k]
+        origin = origins[k]
+        if origin is None:
+            if not descriptions:
+                continue
+            j = max(int(np.searchsorted(logged, log_ns, side='right')) - 1, 0)
+            origin = descriptions[j][1].time_origin_ns
+        timed.append(((origin - axis_zero_ns) * 1e-9, event))
+        kept.append(origin)
+    return timed, kept
 
 
-def _schedule(series: RecordedSeries, timed: list[tuple[float, Event]], limit: float | None
-              ) -> tuple[FloatArray, FloatArray, str, int]:
-    """(instants, values, source, rejected count) of the inputs the plant accepted."""
+def _parameter_sets(descriptions: list[tuple[int, PlantDescription]], axis_zero_ns: int,
+                    log_zero_ns: int) -> tuple[ParameterSet, ...]:
+    """One ``ParameterSet`` per (time origin, parameter_set) of the descriptions (a
+    description published again, e.g. for an input_limit change, counts once), ordered by
+    the time from which it was in force."""
+    seen: dict[tuple[int, int], ParameterSet] = {}
+    for log_ns, d in descriptions:
+        key = (d.time_origin_ns, d.parameter_set)
+        if key in seen:
+            continue
+        time = ((d.time_origin_ns - axis_zero_ns) * 1e-9 + d.parameter_time
+                if d.parameter_time is not None else (log_ns - log_zero_ns) * 1e-9)
+        seen[key] = ParameterSet(time, d.params, d.parameter_set, d.time_origin_ns,
+                                 d.parameter_time)
+    return tuple(sorted(seen.values(), key=lambda item: item.time))
+
+
+def _event_models(timed: list[tuple[float, Event]], origins: list[int],
+                  sets: tuple[ParameterSet, ...]) -> list[int]:
+    """For each event, the index in ``sets`` of the model it ran under: of its own time
+    origin, the latest set in force at its time (the plant's parameter_time); -1 if none."""
+    models = []
+    for (_, event), origin in zip(timed, origins, strict=True):
+        best = -1
+        for k, item in enumerate(sets):
+            if item.time_origin_ns != origin:
+                continue
+            since = item.parameter_time if item.parameter_time is not None else -math.inf
+            if since <= event.time and (best < 0 or item.parameter_set
+                                        >= sets[best].parameter_set):
+                best = k
+        models.append(best)
+    return models
+
+
+def _schedule(series: RecordedSeries, timed: list[tuple[float, Event]], limit: float | None,
+              stated: float | None) -> tuple[FloatArray, FloatArray, str, int]:
+    """(instants, values, source, rejected count) of the inputs the plant accepted.
+
+    From the events, every input_change and reset; and when the first event is neither, the
+    θi it states from its time on, unless the plant's first description (``stated``) said the
+    same (so the input is known even when the event of its change is not in the file)."""
     changes = [(e.time + offset, e.state.input_angle) for offset, e in timed
                if e.kind in _INPUT_KINDS]
+    if timed and timed[0][1].kind not in _INPUT_KINDS:
+        offset, first = timed[0]
+        if stated is None or stated != first.state.input_angle:
+            changes.insert(0, (first.time + offset, first.state.input_angle))
     if changes:
         return (np.array([t for t, _ in changes]), np.array([v for _, v in changes]),
                 'events', 0)
@@ -307,6 +432,6 @@ def _schedule(series: RecordedSeries, timed: list[tuple[float, Event]], limit: f
     if limit is not None:
         accepted &= np.abs(values) <= limit
     order = np.argsort(series.input_time[accepted], kind='stable')
-    source = 'topic' if series.input_topic is not None else 'none'
+    source = 'topic' if series.input_topic is not None and values.size else 'none'
     return (series.input_time[accepted][order], values[accepted][order], source,
             int(values.size - np.count_nonzero(accepted)))

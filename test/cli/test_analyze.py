@@ -59,7 +59,7 @@ ROW_KEYS = {'t_start', 't_end', 'amplitude', 'decrement', 'half_period', 'predic
 SUMMARY_KEYS = {'source', 'params', 'half_cycle_count', 'sustained_oscillation', 'limit_cycle',
                 'rest', 'file', 'truncated', 'reason', 'observe', 'input_source',
                 'final_input', 'rejected_inputs', 'time_source', 'sample_count', 'noise',
-                'warnings'}
+                'warnings', 'rests', 'parameter_sets', 'first_sample_time'}
 
 RING = PlantParams(4.0, 1.0, 0.0, 1.0)  # Fig. 12a, C/α = 0
 FRICTION = PlantParams(4.0, 1.0, 2.5, 1.0)  # Fig. 12a, C/α = 2.5
@@ -355,26 +355,45 @@ def test_window_of_samples_keeps_the_input_set_before_it(
     assert all(start <= row['t_start'] and row['t_end'] < end for row in doc['half_cycles'])
 
 
-@pytest.mark.parametrize(('start', 'end'), [(30.0, 31.0), (15.0, None)])
-def test_window_without_half_cycle_is_one_line_exit_1(
-        capsys: pytest.CaptureFixture[str], ours: dict[str, Path], start: float,
-        end: float | None) -> None:
-    """The friction run stops at 5.7 s: nothing to analyze after it."""
-    argv: list[object] = [ours['friction'], '--start', start]
-    if end is not None:
-        argv += ['--end', end]
-    err = run(capsys, *argv).one_error_line(code=1)
-    assert 'no half cycle' in err and f'{start}' in err
+def test_window_after_the_file_is_one_line_exit_1(
+        capsys: pytest.CaptureFixture[str], ours: dict[str, Path]) -> None:
+    """A window after the last sample: nothing to analyze."""
+    err = run(capsys, ours['friction'], '--start', 30, '--end', 31).one_error_line(code=1)
+    assert 'no half cycle' in err and '30' in err
 
 
-def test_run_without_half_cycle_is_one_line_exit_1(
+def test_window_without_half_cycle_reports_the_rest(
+        capsys: pytest.CaptureFixture[str], ours: dict[str, Path],
+        runs: dict[str, SimulationResult]) -> None:
+    """The friction run stops at 5.7 s: a window after it holds no half cycle but the rest,
+    at the run's final angles, inside the dead band: a result, exit 0."""
+    summary = run_json(capsys, ours['friction'], '--start', 15)['summary']
+    final = runs['friction'].final
+    assert summary['half_cycle_count'] == 0 and summary['reason'] is None
+    assert [(r['motor_angle'], r['load_angle'], r['within_dead_band'])
+            for r in summary['rests']] == [(final.motor_angle, final.load_angle, True)]
+
+
+def test_window_in_motion_without_half_cycle_is_one_line_exit_1(
+        capsys: pytest.CaptureFixture[str], ours: dict[str, Path]) -> None:
+    """A window inside the ringing run's first swing: no half cycle, no rest."""
+    err = run(capsys, ours['ring'], '--source', 'samples', '--start', 1.6, '--end', 2.4
+              ).one_error_line(code=1)
+    assert 'no half cycle' in err and '1.6' in err
+
+
+def test_run_without_half_cycle_reports_its_rest(
         capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    """K = 2, C/α = 4 (Fig. 12b): the first overshoot already sticks: no half cycle."""
+    """K = 2, C/α = 4 (Fig. 12b): the first overshoot already sticks: no half cycle, and
+    the rest is the result (exit 0)."""
     result = step_run(PlantParams(2.0, 1.0, 4.0, 1.0))
     assert not exact_half_cycles(result)
     path = write_rosbags(tmp_path / 'bag', result)
-    err = run(capsys, path, *ROSBAGS_ARGS, *model_flags(result.params)).one_error_line(code=1)
-    assert err.endswith(f'{path}: no half cycle ({result.t.size} samples read)\n')
+    outcome = run(capsys, path, *ROSBAGS_ARGS, *model_flags(result.params))
+    assert outcome.code == 0 and outcome.err == ''
+    lines = outcome.out.splitlines()
+    assert lines[0] == '0 half cycles (from samples)'
+    assert lines[-1].startswith('at rest from t = ') and 'inside the dead band' in lines[-1]
 
 
 def test_start_after_end_is_refused(capsys: pytest.CaptureFixture[str],
@@ -568,7 +587,7 @@ def test_ambiguous_namespaces_are_named(capsys: pytest.CaptureFixture[str], tmp_
     err = run(capsys, path, *model_flags(RING)).one_error_line()
     assert 'ambiguous' in err and '/left/joint_states, /right/joint_states' in err
     chosen = run(capsys, path, '--joint-topic', '/left/joint_states', *model_flags(RING))
-    assert chosen.code == 1
+    assert chosen.code == 1  # one sample: neither a half cycle nor a rest
     warning, error = chosen.err.splitlines()
     assert 'no half cycle' in error and 'θi is taken as 0 rad' in warning
 
@@ -584,13 +603,13 @@ def test_table_lists_every_half_cycle(capsys: pytest.CaptureFixture[str],
     assert table.code == 0 and table.err == ''
     lines = table.out.splitlines()
     assert lines[0].split() == ['t_start', '[s]', 'phi-1', 'Δ', 'meas', 'Δ', 'eq.28', 'T/2',
-                                'meas', 'T/2', 'pred']
+                                'meas', 'T/2', 'pred', 'θi', '[rad]']
     rows = doc['half_cycles']
     for line, row in zip(lines[1:1 + len(rows)], rows, strict=True):
         assert [float(v) for v in line.split()] == pytest.approx([
             row['t_start'], row['amplitude'] - 1.0, row['decrement'],
-            row['predicted_decrement'], row['half_period'], row['predicted_half_period']],
-            abs=1e-4)
+            row['predicted_decrement'], row['half_period'], row['predicted_half_period'],
+            STEP], abs=1e-4)
     assert lines[1 + len(rows)] == f'{len(rows)} half cycles (from events)'
     assert lines[2 + len(rows)] == 'no sustained oscillation'
     final, params = runs[case].final, runs[case].params
@@ -600,7 +619,8 @@ def test_table_lists_every_half_cycle(capsys: pytest.CaptureFixture[str],
         assert len(lines) == 4 + len(rows)
         assert lines[-1] == (
             f'at rest from t = {stick_time(runs[case]) + LEAD_S:.4f} s: motor '
-            f'{final.motor_angle:.6f} rad, load {final.load_angle:.6f} rad; steady-state error '
+            f'{final.motor_angle:.6f} rad, load {final.load_angle:.6f} rad; θi {STEP:.6g} rad, '
+            'steady-state error '
             f'{STEP - final.load_angle:.6f} rad, inside the dead band C/K = '
             f'{params.coulomb_friction / params.velocity_constant:.6f} rad')
 
@@ -821,22 +841,21 @@ def test_after_a_reset_the_summary_shows_the_reset_input(
 
 # --- --json in every outcome -----------------------------------------------------------------
 
-def test_json_without_half_cycle_is_one_document_with_the_reason(
+def test_json_without_half_cycle_is_one_document_with_the_rest(
         capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    """K = 2, C/α = 4 (Fig. 12b): no half cycle; exit 1, the reason in the document, and the
-    CSV (header only) and the plot are written all the same."""
+    """K = 2, C/α = 4 (Fig. 12b): no half cycle; exit 0 with the rest in the document, and
+    the CSV (header only) and the plot are written."""
     result = step_run(PlantParams(2.0, 1.0, 4.0, 1.0))
     path = write_rosbags(tmp_path / 'bag', result)
     table_csv, plot = tmp_path / 'c.csv', tmp_path / 'p.png'
     outcome = run(capsys, path, *ROSBAGS_ARGS, *model_flags(result.params), '--json',
                   '--csv', table_csv, '--plot', plot)
-    assert outcome.code == 1
-    assert outcome.err.count('\n') == 1 and 'no half cycle' in outcome.err
+    assert outcome.code == 0 and outcome.err == ''
     assert outcome.out.count('\n') == 1
     doc = json.loads(outcome.out)
     assert doc['half_cycles'] == []
     summary = doc['summary']
-    assert summary['reason'] == f'no half cycle ({result.t.size} samples read)'
+    assert summary['reason'] is None
     assert summary['rest']['within_dead_band'] is True
     with table_csv.open(newline='') as handle:
         reader = csv.DictReader(handle)
@@ -958,7 +977,7 @@ def test_window_after_the_last_event_rests_by_the_samples(
     """The friction run sticks at 5.7 s: a window from 10 s holds no event and no half cycle;
     the motor is at rest there, inside the dead band, at the run's final angles."""
     outcome = run(capsys, ours['friction'], '--start', 10, '--json')
-    assert outcome.code == 1
+    assert outcome.code == 0
     summary = json.loads(outcome.out)['summary']
     assert summary['source'] == 'events' and summary['half_cycle_count'] == 0
     rest = summary['rest']

@@ -35,11 +35,11 @@ STEP = 10.0
 # time (0.29 s wall at 10x) for its delivery to the plant on a loaded machine.
 DURATION = 10.0
 # Half a unit in the last digit printed: t_start, φ - 1 (4 decimals), Δ meas, Δ eq.28 (6),
-# T/2 meas, T/2 pred (5).
-TABLE_TOLERANCE = (5e-5, 5e-5, 5e-7, 5e-7, 5e-6, 5e-6)
+# T/2 meas, T/2 pred (5), θi (6 significant digits: 10 rad here).
+TABLE_TOLERANCE = (5e-5, 5e-5, 5e-7, 5e-7, 5e-6, 5e-6, 5e-6)
 HEADER = re.compile(r'^=== K = (\S+), C/alpha = (\S+) \(recording (.+)\)$')
 REST = re.compile(r'^at rest from t = (\S+) s: motor (\S+) rad, load (\S+) rad; '
-                  r'steady-state error (\S+) rad, (inside|outside) the dead band '
+                  r'θi \S+ rad, steady-state error (\S+) rad, (inside|outside) the dead band '
                   r'C/K = (\S+) rad$')
 
 
@@ -108,7 +108,7 @@ def check_table(case: PrintedCase, doc: dict[str, Any]) -> None:
     for printed, row in zip(case.rows, rows, strict=True):
         expected = [row['t_start'], row['amplitude'] - 1.0, row['decrement'],
                     row['predicted_decrement'], row['half_period'],
-                    row['predicted_half_period']]
+                    row['predicted_half_period'], row['input_angle']]
         for got, value, tolerance in zip(printed, expected, TABLE_TOLERANCE, strict=True):
             assert abs(got - value) <= tolerance * (1 + 1e-9), (printed, expected)
     summary = doc['summary']
