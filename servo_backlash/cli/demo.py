@@ -9,6 +9,11 @@ than real time), waits until the analysis node has caught up with that time (its
 stamps), stops the analysis with SIGINT (it finishes its MCAP file), analyzes the
 recording with ``analyze`` and prints its half-cycle table (measured vs eq. 28), and writes a
 plot per case plus a comparison plot. Every file goes into a new run directory.
+
+The ROS_DOMAIN_ID: ``--domain-id``, else an exported ROS_DOMAIN_ID, else a private id leased
+machine-wide (``domains``). An exported id among those our runs lease (1..101) is leased too
+while the demo runs, so that no other demo, test run or benchmark of ours shares it; one that
+another run of ours holds is refused.
 """
 
 from __future__ import annotations
@@ -34,7 +39,13 @@ from servo_backlash.cli.common import (
     step_float,
     time_constant_float,
 )
-from servo_backlash.cli.domains import cycle_from, DOMAIN_COUNT, lease_domain_id
+from servo_backlash.cli.domains import (
+    cycle_from,
+    DOMAIN_COUNT,
+    DOMAIN_ID_MAX,
+    DOMAIN_ID_MIN,
+    lease_domain_id,
+)
 from servo_backlash.cli.main import CliError
 from servo_backlash.core.params import LIMITS, PlantParams
 from servo_backlash.nodes.parameters import PLANT_PARAMETERS
@@ -166,6 +177,14 @@ def case_params(args: argparse.Namespace, ratio: float) -> PlantParams:
     return PlantParams(args.gain, args.time_constant, ratio * args.backlash, args.backlash)
 
 
+def starting_line(args: argparse.Namespace, ratio: float, domain_id: int) -> str:
+    """The line a case starts with: its model and the ROS_DOMAIN_ID, and where that came from
+    (``args.domain_origin``, set by ``command``)."""
+    origin = getattr(args, 'domain_origin', '')
+    return (f'--- K = {args.gain:g}, C/alpha = {ratio:g}: starting plant and analysis '
+            f'(ROS_DOMAIN_ID {domain_id}{", " + origin if origin else ""})')
+
+
 def run_case(args: argparse.Namespace, ratio: float, run_dir: Path, domain_id: int) -> DemoCase:
     from servo_backlash.cli.analyze import analyze_or_fail, plot_analysis
     from servo_backlash.cli.processes import NodeProcess, ros_environment
@@ -177,8 +196,7 @@ def run_case(args: argparse.Namespace, ratio: float, run_dir: Path, domain_id: i
     plant_args, analysis_args = _node_args(args, params)
     analysis_args += [f'output_dir:={run_dir}', f'file_name:={recording.name}']
     env = ros_environment(domain_id)
-    print(f'--- K = {args.gain:g}, C/alpha = {ratio:g}: starting plant and analysis '
-          f'(ROS_DOMAIN_ID {domain_id})', flush=True)
+    print(starting_line(args, ratio, domain_id), flush=True)
     with NodeProcess('plant', _with_p(plant_args), env, str(run_dir / f'{name}_plant.log')) \
             as plant, NodeProcess('analysis', _with_p(analysis_args), env,
                                   str(run_dir / f'{name}_analysis.log')) as analysis, \
@@ -243,13 +261,43 @@ def command(args: argparse.Namespace) -> int:
     if args.out.exists() and not args.out.is_dir():
         raise CliError(f'--out {args.out} exists and is not a directory')
     if args.domain_id is not None:
+        args.domain_origin = 'from --domain-id'
         return run_demo(args, args.domain_id)
+    exported = exported_domain_id()
+    if exported is not None:
+        args.domain_origin = 'the exported one'
+        if not DOMAIN_ID_MIN <= exported <= DOMAIN_ID_MAX:  # (ids our runs never lease)
+            return run_demo(args, exported)
+    else:
+        args.domain_origin = 'a private one leased for the demo'
+    candidates = [exported] if exported is not None else cycle_from(
+        1 + os.getpid() % DOMAIN_COUNT)
     try:  # held while the demo runs: no other demo, test run or benchmark gets it
-        lease = lease_domain_id(cycle_from(1 + os.getpid() % DOMAIN_COUNT))
+        lease = lease_domain_id(candidates)
     except RuntimeError as error:
+        if exported is not None:
+            raise CliError(f'the exported ROS_DOMAIN_ID {exported} is held by another demo, '
+                           'test run or benchmark of ours; unset ROS_DOMAIN_ID for a free one, '
+                           'or pass --domain-id') from None
         raise CliError(f'{error}; pass --domain-id') from None
     with lease:
         return run_demo(args, lease.domain_id)
+
+
+def exported_domain_id() -> int | None:
+    """The ROS_DOMAIN_ID of the environment (None: unset or empty, as for ROS); CliError for
+    one the nodes cannot take."""
+    text = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    if not text:
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= ROS_DOMAIN_ID_MAX:
+        raise CliError(f'the exported ROS_DOMAIN_ID {text!r} is not an id in '
+                       f'0..{ROS_DOMAIN_ID_MAX}; unset it, or pass --domain-id')
+    return value
 
 
 def what_it_shows(friction_ratios: Sequence[float]) -> str:

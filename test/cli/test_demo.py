@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from servo_backlash.cli import demo
-from servo_backlash.cli.domains import lease_domain_id
+from servo_backlash.cli.domains import cycle_from, DOMAIN_ID_MIN, lease_domain_id
 from servo_backlash.cli.main import build_parser, main
 from servo_backlash.core.halfcycles import half_cycles_from_events
 from servo_backlash.core.params import PlantParams
@@ -183,8 +183,9 @@ def test_demo_short_run(capsys: pytest.CaptureFixture[str], ros_domain_id: int,
 
 
 def test_demo_leases_its_domain_id_while_it_runs(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Without --domain-id the demo runs in an id it holds machine-wide (another lease of that
-    id fails meanwhile) and gives it back afterwards."""
+    """Without --domain-id or an exported ROS_DOMAIN_ID the demo runs in an id it holds
+    machine-wide (another lease of that id fails meanwhile) and gives it back afterwards."""
+    monkeypatch.delenv('ROS_DOMAIN_ID')
     seen: list[int] = []
 
     def fake_run(args: Any, domain_id: int) -> int:
@@ -214,10 +215,93 @@ def test_no_free_domain_id_is_one_line(capsys: pytest.CaptureFixture[str],
         raise RuntimeError('no free ROS_DOMAIN_ID among 101 tried: other runs hold their leases')
 
     monkeypatch.setattr(demo, 'lease_domain_id', taken)
+    monkeypatch.delenv('ROS_DOMAIN_ID')
     assert main(['demo']) == 2
     err = capsys.readouterr().err
     assert err.endswith('other runs hold their leases; pass --domain-id\n')
     assert err.count('\n') == 1
+
+
+def free_domain_id() -> int:
+    """An id in our lease range that no lease holds now (released again)."""
+    with lease_domain_id(cycle_from(DOMAIN_ID_MIN)) as lease:
+        return lease.domain_id
+
+
+def demo_domains(monkeypatch: pytest.MonkeyPatch, argv: list[str]) -> tuple[int, list[str]]:
+    """``demo ARGV`` with run_demo replaced: the exit status and the starting line of each
+    run, `` held`` added when a lease of its id fails meanwhile (an id beyond our lease range
+    gets none)."""
+    lines: list[str] = []
+
+    def fake_run(args: Any, domain_id: int) -> int:
+        held = ''
+        try:
+            with lease_domain_id([domain_id]):
+                pass
+        except RuntimeError:
+            held = ' held'
+        except ValueError:  # not an id our runs lease
+            pass
+        lines.append(demo.starting_line(args, 0.0, domain_id) + held)
+        return 0
+
+    monkeypatch.setattr(demo, 'run_demo', fake_run)
+    return main(['demo', *argv]), lines
+
+
+def test_an_exported_domain_id_is_used_leased_and_named(monkeypatch: pytest.MonkeyPatch) -> None:
+    domain_id = free_domain_id()
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+    assert demo_domains(monkeypatch, []) == (0, [
+        f'--- K = 4, C/alpha = 0: starting plant and analysis (ROS_DOMAIN_ID {domain_id}, '
+        'the exported one) held'])
+    with lease_domain_id([domain_id]):  # free again
+        pass
+
+
+@pytest.mark.parametrize('domain_id', [0, 150, 232])
+def test_an_exported_domain_id_beyond_our_leases_is_used_as_it_is(
+        monkeypatch: pytest.MonkeyPatch, domain_id: int) -> None:
+    monkeypatch.setenv('ROS_DOMAIN_ID', f' {domain_id}')
+    code, lines = demo_domains(monkeypatch, [])
+    assert code == 0 and len(lines) == 1
+    assert lines[0].endswith(f'(ROS_DOMAIN_ID {domain_id}, the exported one)')
+
+
+def test_domain_id_beats_the_exported_one_and_empty_is_unset(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv('ROS_DOMAIN_ID', '7')
+    code, lines = demo_domains(monkeypatch, ['--domain-id', '150'])
+    assert code == 0 and lines[0].endswith('(ROS_DOMAIN_ID 150, from --domain-id)')
+    monkeypatch.setenv('ROS_DOMAIN_ID', '')
+    code, lines = demo_domains(monkeypatch, [])
+    assert code == 0 and len(lines) == 1
+    assert re.search(r'\(ROS_DOMAIN_ID (\d+), a private one leased for the demo\) held$',
+                     lines[0]), lines
+
+
+@pytest.mark.parametrize(('value', 'message'), [
+    ('abc', "the exported ROS_DOMAIN_ID 'abc' is not an id in 0..232; unset it, or pass "
+     '--domain-id'),
+    ('233', "the exported ROS_DOMAIN_ID '233' is not an id in 0..232; unset it, or pass "
+     '--domain-id'),
+    ('held', 'the exported ROS_DOMAIN_ID {id} is held by another demo, test run or benchmark '
+     'of ours; unset ROS_DOMAIN_ID for a free one, or pass --domain-id'),
+])
+def test_an_exported_domain_id_the_demo_cannot_take_is_one_line(
+        capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
+        value: str, message: str) -> None:
+    with lease_domain_id(cycle_from(DOMAIN_ID_MIN)) as other_run:
+        if value == 'held':
+            value = str(other_run.domain_id)
+            message = message.format(id=value)
+        monkeypatch.setenv('ROS_DOMAIN_ID', value)
+        code, lines = demo_domains(monkeypatch, ['--out', str(tmp_path / 'out')])
+    out, err = capsys.readouterr()
+    assert (code, lines, out) == (2, [], '')
+    assert err == f'servo-backlash: error: {message}\n'
+    assert not (tmp_path / 'out').exists()
 
 
 @pytest.mark.parametrize(('argv', 'message'), [
