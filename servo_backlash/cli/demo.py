@@ -98,7 +98,7 @@ def register(subparsers: Any) -> None:
                         help='parent directory of the run directory (default demo_output)')
     parser.add_argument('--domain-id', type=int, default=None,
                         help=f'ROS_DOMAIN_ID, 0..{ROS_DOMAIN_ID_MAX} (default: the exported '
-                        'ROS_DOMAIN_ID, else one no other run of ours holds; either leased '
+                        'ROS_DOMAIN_ID, else one no other run of ours holds, leased '
                         'machine-wide while the demo runs)')
     parser.add_argument('--timeout', type=positive_float, default=60.0,
                         help='seconds to wait for the nodes (default 60)')
