@@ -39,6 +39,7 @@ is finished.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 import inspect
@@ -61,6 +62,7 @@ from servo_backlash.core.roots import refine_root
 from servo_backlash.nodes import messages
 from servo_backlash.nodes.analysis_source import Source, SourceChoice
 from servo_backlash.nodes.clock_watch import ClockWatch, ready_line
+from servo_backlash.nodes.interface_qos import EVENTS_HISTORY
 from servo_backlash.nodes.node_parameters import NodeParameters, physics_from, physics_reason
 from servo_backlash.nodes.parameters import ANALYSIS_PARAMETERS
 from servo_backlash.nodes.predictions import predictions_status
@@ -68,6 +70,7 @@ from servo_backlash.nodes.raw_subscriptions import LATCHED, RawSubscriptions, RE
 from servo_backlash.nodes.runner import run_node
 from servo_backlash.nodes.throttle import Throttled
 from servo_backlash.nodes.topic_recorder import check_file_name, TopicRecorder
+from servo_backlash.recording.events import event_origin_ns
 
 __all__ = ['ServoAnalysisNode', 'main', 'run', 'HALF_CYCLE_FIELDS']
 
@@ -114,6 +117,12 @@ class ServoAnalysisNode(Node):
         # the one whose model is in use (None while model_override rules).
         self._plant_model: tuple[PlantParams, int, int] | None = None
         self._model_in_use: tuple[PlantParams, int, int] | None = None
+        # Every parameter set described, by time origin: (parameter_time [s], parameter_set,
+        # model); each event is analysed with the set in force at its time.
+        self._models: dict[int, list[tuple[float, int, PlantParams]]] = {}
+        # Events that came before any description (a late join: the plant's history arrives
+        # on two topics in no set order), analysed once the first description is in.
+        self._early_events: deque[DiagnosticStatus] = deque(maxlen=EVENTS_HISTORY)
         self._source = SourceChoice(str(values['source']))
         self._stats = {'half_cycles': 0, 'plant_restarts': 0}
         self._raw = RawSubscriptions(self, self._on_raw)
@@ -216,10 +225,17 @@ class ServoAnalysisNode(Node):
     # --- analysis ---------------------------------------------------------------------------
     def _on_description(self, msg: DiagnosticStatus) -> None:
         try:
-            params, origin_ns, parameter_set = messages.description_from_status(msg)
+            description = messages.plant_description(msg)
         except (KeyError, ValueError) as error:
             self.get_logger().warning(f'ignored a malformed plant_description: {error}')
             return
+        params, origin_ns = description.params, description.time_origin_ns
+        parameter_set = description.parameter_set
+        sets = self._models.setdefault(origin_ns, [])
+        since = description.parameter_time
+        if since is not None and all(item[1] != parameter_set for item in sets):
+            sets.append((since, parameter_set, params))
+            sets.sort(key=lambda item: (item[0], item[1]))
         if self._origin_ns is not None and origin_ns != self._origin_ns:
             self._stats['plant_restarts'] += 1
             self.get_logger().warning('the plant restarted: the half-cycle chain restarts')
@@ -232,6 +248,8 @@ class ServoAnalysisNode(Node):
         if self._override is not None or self._plant_model == self._model_in_use:
             return
         self._use_plant_model(params, origin_ns, parameter_set)
+        while self._early_events:
+            self._on_event(self._early_events.popleft())
 
     def _use_plant_model(self, params: PlantParams, origin_ns: int, parameter_set: int) -> None:
         self._model_in_use = (params, origin_ns, parameter_set)
@@ -252,14 +270,32 @@ class ServoAnalysisNode(Node):
             'software_version': __version__, **extra})
 
     def _on_event(self, msg: DiagnosticStatus) -> None:
-        if not self._source.event() or self._analyzer is None:
+        if not self._source.event():
+            return
+        if self._analyzer is None:
+            self._early_events.append(msg)
             return
         try:
             event = messages.event_from_status(msg)
         except (KeyError, ValueError) as error:
             self._warn_event.warning(f'ignored a malformed event: {error}')
             return
+        if self._override is None:
+            model = self._model_at(
+                event_origin_ns(event, {item.key: item.value for item in msg.values}),
+                event.time)
+            if model is not None and model != self._analyzer.params:
+                self._analyzer.set_params(model)  # an event of the history, or of a change
         self._publish(self._analyzer.on_event(event))
+
+    def _model_at(self, origin_ns: int | None, time: float) -> PlantParams | None:
+        """The model described as in force at ``time`` [s] of the timeline ``origin_ns``
+        (None: no description of it states its parameter_time)."""
+        current = None
+        for since, _, params in self._models.get(origin_ns or -1, ()):
+            if since <= time:
+                current = params
+        return current
 
     def _on_joint_state(self, msg: JointState) -> None:
         if self._analyzer is None:

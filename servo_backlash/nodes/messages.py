@@ -8,8 +8,9 @@
   time (s since the time origin), stamp_ns, motor_angle, motor_velocity, load_angle,
   input_angle, motor_mode, coupling.
 * plant_description (latched, with a history: ``interface_qos``):
-  ``diagnostic_msgs/DiagnosticStatus`` named 'servo_plant', values = the four model parameters (velocity_constant K [1/s], motor_time_constant T_m [s],
-  coulomb_friction C [rad/s], backlash_half_width α [rad]), time_origin_ns (the stamp of t = 0
+  ``diagnostic_msgs/DiagnosticStatus`` named 'servo_plant', values = the four model
+  parameters (velocity_constant K [1/s], motor_time_constant T_m [s], coulomb_friction C
+  [rad/s], backlash_half_width α [rad]), time_origin_ns (the stamp of t = 0
   of the core), parameter_set (a counter of model changes, 0 at start-up), parameter_time
   (the core time [s] since which this parameter set is in force), software_version,
   input_limit [rad] (the largest |θi| the plant accepts on input_angle; larger or non-finite
@@ -41,12 +42,17 @@ from servo_backlash import __version__
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event
 from servo_backlash.nodes.cdr_encode import encode_diagnostic_status
-from servo_backlash.recording.events import description_from_values, event_from_values
+from servo_backlash.recording.events import (
+    description_from_values,
+    event_from_values,
+    PlantDescription,
+)
 
 __all__ = [
     'stamp', 'stamp_ns', 'event_status', 'event_cdr',
     'event_from_status',
-    'description_status', 'description_from_status', 'key_values', 'JOINT_NAMES',
+    'description_status', 'description_from_status', 'plant_description', 'key_values',
+    'JOINT_NAMES',
     'subscribers_status', 'record_cdr',
 ]
 
@@ -119,6 +125,11 @@ def description_status(
             **params.as_dict(), 'time_origin_ns': str(origin_ns),
             'parameter_set': str(parameter_set), 'software_version': __version__,
             **{name: float(value) for name, value in extra.items()}}))
+
+
+def plant_description(msg: DiagnosticStatus) -> PlantDescription:
+    """The whole plant_description (raises ValueError/KeyError if malformed)."""
+    return description_from_values(_values(msg))
 
 
 def description_from_status(msg: DiagnosticStatus) -> tuple[PlantParams, int, int]:

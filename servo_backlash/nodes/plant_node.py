@@ -395,7 +395,8 @@ class ServoPlantNode(Node):
         self._description_due = False
         self._description_pub.publish(messages.description_status(
             self._plant.params, self._origin_ns, self._parameter_set,
-            parameter_time=self._parameter_time, input_limit=self._commands.input_limit, input_angle=self._plant.state.input_angle))
+            parameter_time=self._parameter_time, input_limit=self._commands.input_limit,
+            input_angle=self._plant.state.input_angle))
 
     def _on_diagnostics(self) -> None:
         now = self._now_ns()
