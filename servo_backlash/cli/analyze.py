@@ -127,7 +127,8 @@ def analyze_or_fail(path: Path, options: AnalyzeOptions, progress: Any = None
 
 
 def plot_analysis(analysis: RecordingAnalysis, path: Path) -> None:
-    """The analysis plot of ``analysis`` into ``path`` (the format from its suffix)."""
+    """The analysis plot of ``analysis`` into ``path`` (the format from its suffix); θi is
+    drawn only where the recording shows it."""
     from servo_backlash.plotting.run_analysis import plot_run_analysis
 
     rec, params = analysis.recording, analysis.params
@@ -135,7 +136,7 @@ def plot_analysis(analysis: RecordingAnalysis, path: Path) -> None:
                 rec.input_value, analysis.half_cycles,
                 f'{Path(rec.path).name}: K = {params.velocity_constant:g}, '
                 f'C/α = {params.friction_ratio:g}, α = {params.backlash_half_width:g}',
-                initial_input=rec.initial_input)
+                initial_input=rec.initial_input if rec.input_known else None)
 
 
 def _check_outputs(args: argparse.Namespace) -> None:

@@ -478,7 +478,8 @@ def test_sigkill_mid_run_leaves_a_prefix_that_recover_completes(
     assert path.read_bytes() == original
     assert not report.source_complete and report.messages == total
     _, decoded, _ = read_with_rosbags(directory / 'recovered.mcap', watcher.namespace)
-    assert {watcher.name(topic): len(v) for topic, v in decoded.items()} == dict(
+    # Every channel of the source is kept, those whose messages were all lost too.
+    assert {watcher.name(topic): len(v) for topic, v in decoded.items() if v} == dict(
         series.message_counts)
     metadata = metadata_of(directory / 'recovered.mcap')
     assert 'servo_backlash' in metadata and 'recovered_from' in metadata

@@ -1,0 +1,258 @@
+"""``analyze`` of what the plant did: each parameter set, each step's rest, late-joined records.
+
+The recordings are laid out as the analysis node writes them (our McapRecorder, the plant's
+own message builders), from a run of the core plant with a parameter change and several steps.
+The judge of each half cycle is the paper's closed form: from exact events the measured Δ and
+T/2 equal eq. (28)'s for the model the half cycle ran under (≤ 1e-9), and differ for any
+other model; rests are judged by the plant's own final states.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from servo_backlash.cli.main import main
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.plant import Event, Plant, PlantState
+from servo_backlash.core.transient import half_cycle
+
+T0_NS = 1_700_000_000_000_000_000  # the plant's time origin (core t = 0)
+FRICTION = PlantParams(4.0, 1.0, 2.5, 1.0)
+NO_FRICTION = PlantParams(4.0, 1.0, 0.0, 1.0)
+RATE = 100.0
+LATENCY_S = 3e-4  # every message is logged this long after its stamp
+
+
+@dataclass(frozen=True)
+class Run:
+    """A plant run: its events, samples (t [s], θm, θo) and the models with their times."""
+
+    events: tuple[Event, ...]
+    samples: tuple[tuple[float, float, float], ...]
+    models: tuple[tuple[float, PlantParams], ...]
+    finals: tuple[PlantState, ...]  # the state just before each step after the first, and at end
+
+
+def run_plant(schedule: Sequence[tuple[float, str, Any]], duration: float) -> Run:
+    """The core plant driven by ``schedule`` ((time, 'input' | 'params', value), in order)."""
+    plant = Plant(FRICTION, PlantState())
+    events: list[Event] = []
+    samples: list[tuple[float, float, float]] = []
+    models = [(0.0, FRICTION)]
+    finals: list[PlantState] = []
+    grid = iter(np.arange(0.0, duration, 1.0 / RATE))
+    t = next(grid)
+    for at, kind, value in [*schedule, (duration, 'end', None)]:
+        while t < at:
+            plant.run_until(float(t))
+            samples.append((float(t), plant.state.motor_angle, plant.state.load_angle))
+            t = next(grid, duration)
+        plant.run_until(at)
+        if kind == 'input':
+            if at > 0.0:
+                finals.append(plant.state)
+            plant.set_input(value)
+        elif kind == 'params':
+            plant.set_params(value)
+            models.append((at, value))
+        else:
+            finals.append(plant.state)
+        events.extend(plant.pop_events())
+    return Run(tuple(events), tuple(samples), tuple(models), tuple(finals))
+
+
+def write(path: Path, run: Run, join_s: float | None = None) -> Path:
+    """The recording of ``run``: every message logged 0.3 ms after its stamp; with
+    ``join_s``, as a recorder that matched the plant at core time ``join_s`` gets it: the
+    plant's history (descriptions, events) all logged then, samples only from then on."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from servo_backlash.nodes import messages
+    from servo_backlash.recording.writer import McapRecorder
+
+    def ns(t: float) -> int:
+        return T0_NS + round((t + LATENCY_S) * 1e9)
+
+    join = -math.inf if join_s is None else join_s
+    records: list[tuple[int, str, bytes]] = []
+    for k, (since, params) in enumerate(run.models):
+        status = messages.description_status(params, T0_NS, k, parameter_time=since,
+                                             input_limit=1000.0, input_angle=0.0)
+        records.append((ns(max(since, join)), 'plant_description',
+                        bytes(serialize_message(status))))
+    for event in run.events:
+        records.append((ns(max(event.time, join)), 'events',
+                        bytes(serialize_message(messages.event_status(event, T0_NS)))))
+    for t, motor, load in run.samples:
+        if t >= join:
+            message = JointState(name=['motor', 'load'], position=[motor, load])
+            message.header.stamp = messages.stamp(T0_NS + round(t * 1e9))
+            records.append((ns(t), 'joint_states', bytes(serialize_message(message))))
+    records.sort(key=lambda record: record[0])  # stable: the history keeps its order
+    with McapRecorder(path, fsync=False, clock=lambda: 0.0) as recorder:
+        recorder.add_channel('/servo/joint_states', 'sensor_msgs/msg/JointState')
+        recorder.add_channel('/servo/events', 'diagnostic_msgs/msg/DiagnosticStatus')
+        recorder.add_channel('/servo/plant_description', 'diagnostic_msgs/msg/DiagnosticStatus')
+        recorder.add_channel('/servo/input_angle', 'std_msgs/msg/Float64')
+        for log_ns, topic, data in records:
+            recorder.write(f'/servo/{topic}', data, log_ns)
+    return path
+
+
+def analyze_json(capsys: pytest.CaptureFixture[str], path: Path, *argv: str) -> dict[str, Any]:
+    capsys.readouterr()
+    code = main(['analyze', str(path), '--json', *argv])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    doc: dict[str, Any] = json.loads(out)
+    return doc
+
+
+def model_in_force(run: Run, t: float) -> PlantParams:
+    return [params for since, params in run.models if since <= t][-1]
+
+
+# Step 10, C set to 0 while at rest, then step 0: rings without friction.
+CHANGE = ((0.0, 'input', 10.0), (8.0, 'params', NO_FRICTION), (9.0, 'input', 0.0))
+
+
+@pytest.mark.parametrize('join_s', [None, 12.0])
+def test_each_half_cycle_is_judged_with_the_model_in_force(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], join_s: float | None) -> None:
+    """A run-time change of C: the half cycles before it match eq. (28) with C = 2.5, those
+    after with C = 0; the summary lists both sets with their times. Also when the recorder
+    joined after the change (join_s: the history logged at once, after both steps)."""
+    run = run_plant(CHANGE, 16.0)
+    doc = analyze_json(capsys, write(tmp_path / 'run.mcap', run, join_s))
+    summary, rows = doc['summary'], doc['half_cycles']
+    # The axis counts from the first message logged, 0.3 ms after its stamp (at the join).
+    first = -LATENCY_S - (join_s or 0.0)
+    before = [row for row in rows if row['t_start'] - first < 8.0]
+    after = [row for row in rows if row['t_start'] - first > 9.0]
+    assert len(before) == 2 and len(after) >= 2 and len(before) + len(after) == len(rows)
+    for row in rows:
+        params = model_in_force(run, row['t_start'] - first)
+        exact = half_cycle(params, row['amplitude'])
+        assert row['predicted_half_period'] == pytest.approx(exact.half_period, abs=1e-12)
+        assert row['half_period'] == pytest.approx(row['predicted_half_period'], abs=1e-9)
+        if not math.isnan(row['predicted_decrement']) and row['outcome'] != 'stuck':
+            assert row['decrement'] == pytest.approx(row['predicted_decrement'], abs=1e-9)
+    # The other model misjudges the first half cycle (0.621 against 0.387 measured).
+    other = half_cycle(NO_FRICTION, before[0]['amplitude'])
+    assert abs(other.decrement - before[0]['decrement']) > 0.2
+    assert abs(other.half_period - before[0]['half_period']) > 0.03
+    sets = summary['parameter_sets']
+    assert [(s['time'] - first, s['params']) for s in sets] == [
+        (pytest.approx(0.0, abs=1e-9), FRICTION.as_dict()),
+        (pytest.approx(8.0, abs=1e-9), NO_FRICTION.as_dict())]
+    assert summary['params'] == NO_FRICTION.as_dict()
+    assert summary['input_source'] == 'events' and summary['final_input'] == 0.0
+
+
+def test_a_late_recorder_knows_the_input_and_where_its_samples_begin(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The recorder matched the plant 3 s after the step (the race at start-up): the
+    plant's history gives θi and the half cycles; the samples begin at the join."""
+    run = run_plant(((0.2, 'input', 10.0),), 10.0)
+    doc = analyze_json(capsys, write(tmp_path / 'run.mcap', run, 3.0))
+    summary = doc['summary']
+    assert summary['input_source'] == 'events' and summary['final_input'] == 10.0
+    assert len(doc['half_cycles']) == 2
+    assert all(row['input_angle'] == 10.0 for row in doc['half_cycles'])
+    rest = summary['rest']
+    assert rest['input_angle'] == 10.0 and rest['within_dead_band'] is True
+    assert (rest['motor_angle'], rest['load_angle']) == (
+        run.finals[-1].motor_angle, run.finals[-1].load_angle)
+    # The axis zero is the first message logged (at the join): the step lies before it.
+    assert summary['first_sample_time'] == pytest.approx(-LATENCY_S, abs=1e-9)
+    assert doc['half_cycles'][0]['t_start'] < 0.0
+
+
+def test_one_rest_per_step_that_came_to_rest(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``steps "0:10, 8:0, 16:5"``: each step comes to rest; one rest each, with its θi, at
+    the plant's own state before the next step (by events and by samples alike)."""
+    run = run_plant(((0.0, 'input', 10.0), (8.0, 'input', 0.0), (16.0, 'input', 5.0)), 24.0)
+    path = write(tmp_path / 'run.mcap', run)
+    for source in ('events', 'samples'):
+        rests = analyze_json(capsys, path, '--source', source)['summary']['rests']
+        assert [rest['input_angle'] for rest in rests] == [10.0, 0.0, 5.0], source
+        for rest, final in zip(rests, run.finals, strict=True):
+            assert rest['motor_angle'] == pytest.approx(final.motor_angle, abs=1e-9)
+            assert rest['steady_state_error'] == pytest.approx(
+                rest['input_angle'] - final.load_angle, abs=1e-9)
+            assert rest['within_dead_band'] is True
+    capsys.readouterr()
+    assert main(['analyze', str(path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line for line in lines if line.startswith('at rest')] == [
+        line for line in lines[-3:]]
+    assert all(f'θi {value:g} rad' in line for value, line in zip((10, 0, 5), lines[-3:],
+                                                                      strict=True))
+
+
+def test_steps_inside_the_dead_band_report_the_rests(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Every step stays inside the dead band C/K = 0.625 rad: the motor never moves; no half
+    cycle, a rest per step, exit 0."""
+    run = run_plant(((0.0, 'input', 0.3), (2.0, 'input', -0.4), (4.0, 'input', 0.5)), 6.0)
+    assert all(state.motor_angle == 0.0 for state in run.finals)
+    doc = analyze_json(capsys, write(tmp_path / 'run.mcap', run))
+    summary = doc['summary']
+    assert doc['half_cycles'] == [] and summary['reason'] is None
+    assert [(r['input_angle'], r['motor_angle'], r['within_dead_band'])
+            for r in summary['rests']] == [(0.3, 0.0, True), (-0.4, 0.0, True), (0.5, 0.0, True)]
+
+
+def test_an_unknown_input_makes_no_dead_band_claim(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Samples alone (no events, no input topic, no description): the rest is reported with
+    θi unknown and no claim about the dead band, and the text says so."""
+    from servo_backlash.cli.analyze import rest_line
+
+    run = run_plant(((0.0, 'input', 10.0),), 8.0)
+    path = write(tmp_path / 'run.mcap', Run((), run.samples, (), run.finals))
+    code = main(['analyze', str(path), '--json', '--gain', '4', '--time-constant', '1',
+                 '--friction', '2.5', '--backlash', '1'])
+    out, _ = capsys.readouterr()
+    assert code == 0
+    summary = json.loads(out)['summary']
+    assert summary['input_source'] == 'none' and summary['final_input'] is None
+    rest = summary['rest']
+    assert rest['input_angle'] is None and rest['within_dead_band'] is None
+    assert 'no dead-band check' in rest_line(rest)
+
+
+def test_the_plot_draws_the_input_only_where_it_is_known(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """No events, no input topic, no description: no θi trace (not a flat 0); with the
+    events, θi from the step on."""
+    import servo_backlash.plotting.run_analysis as plotting
+
+    drawn: list[float | None] = []
+    real = plotting.plot_run_analysis
+
+    def spy(*args: Any, initial_input: float | None = None, **kwargs: Any) -> None:
+        drawn.append(initial_input)
+        real(*args, initial_input=initial_input, **kwargs)
+
+    monkeypatch.setattr(plotting, 'plot_run_analysis', spy)
+    run = run_plant(((0.0, 'input', 10.0),), 8.0)
+    bare = write(tmp_path / 'bare.mcap', Run((), run.samples, (), run.finals))
+    assert main(['analyze', str(bare), '--gain', '4', '--time-constant', '1', '--friction',
+                 '2.5', '--backlash', '1', '--plot', str(tmp_path / 'bare.png')]) == 0
+    full = write(tmp_path / 'full.mcap', run)
+    assert main(['analyze', str(full), '--plot', str(tmp_path / 'full.png')]) == 0
+    assert drawn == [None, 0.0]
+    steps = plotting._input_steps(np.array([0.0, 1.0]), np.empty(0), np.empty(0), None)
+    assert steps[0].size == 0
