@@ -11,6 +11,8 @@ from diagnostic_msgs.msg import DiagnosticStatus
 import harness
 from harness import Observer, stamp_ns
 import pytest
+import rclpy
+from rclpy.context import Context
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
@@ -107,6 +109,28 @@ def test_no_plant_is_one_line_after_the_timeout(
     assert err == ('servo-backlash: error: no service /nobody/reset within 2 s: is the plant '
                    'running in this namespace and ROS_DOMAIN_ID?\n')
     assert 2.0 <= elapsed < 12.0
+
+
+def test_a_plant_that_does_not_answer_is_exit_1(
+        capsys: pytest.CaptureFixture[str], ros_domain_id: int) -> None:
+    """A reset server whose node nobody spins: the service is there, no answer comes."""
+    del ros_domain_id  # requested for its private ROS_DOMAIN_ID
+    from std_srvs.srv import Trigger
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node('stuck_plant', namespace='/stuck', context=context)
+        node.create_service(Trigger, 'reset', lambda request, response: response)
+        started = time.monotonic()
+        code, out, err = run(capsys, '--ns', '/stuck', '--timeout', '8')
+        elapsed = time.monotonic() - started
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert (code, out) == (1, '')
+    assert err == 'servo-backlash: error: /stuck/reset did not answer within 8 s\n'
+    assert 8.0 <= elapsed < 30.0  # (found within 8 s, then 8 s for the answer)
 
 
 @pytest.mark.parametrize(('argv', 'message'), [
