@@ -6,8 +6,8 @@ found from the Message Index records that follow it (kept as bytes and read by n
 per-message Python) or, without a usable index, by walking the chunk. Each channel's
 messages go to a sink as (buffer, record offsets). The pass stops at DataEnd, at the end of
 the file, or at the first record that cannot be read (a cut or garbled tail; but see the
-summary below); a chunk whose CRC or decompression fails is skipped. What went wrong is listed in ``problems``;
-``complete`` means DataEnd and a valid Footer were reached cleanly.
+summary below); a chunk whose CRC or decompression fails is skipped. What went wrong is
+listed in ``problems``; ``complete`` means DataEnd and a valid Footer were reached cleanly.
 
 A file that ends with a valid Footer also has its summary read first (when its CRC holds):
 its Schema and Channel records stand in for those of a damaged chunk, so the messages of the

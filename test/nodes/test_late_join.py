@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 import subprocess
 import sys
-from typing import TYPE_CHECKING
+from typing import Any, TYPE_CHECKING
 
 from analysis_helpers import isolation_args, StartAnalysis, values, Watcher
 from harness import node_env
@@ -81,16 +81,15 @@ def check_recording(path: Path, namespace: str, capsys: pytest.CaptureFixture[st
     the rest inside the dead band, at the core's rest angles."""
     with AnyReader([path]) as reader:
         kinds = {c.topic: c for c in reader.connections}
-        events = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(
-            connections=[kinds[f'{namespace}/events']])]
+        events: list[Any] = [reader.deserialize(raw, c.msgtype) for c, _, raw in
+                             reader.messages(connections=[kinds[f'{namespace}/events']])]
         described = list(reader.messages(connections=[kinds[f'{namespace}/plant_description']]))
     changes = [values(e) for e in events if e.name == 'input_change']
     assert [float(change['input_angle']) for change in changes] == [STEP], [e.name for e in events]
     assert described
     assert main(['analyze', str(path), '--json']) == 0
-    out, err = capsys.readouterr()
-    summary = json.loads(out)['summary']
-    doc_rows = json.loads(out)['half_cycles']
+    doc = json.loads(capsys.readouterr().out)
+    summary, doc_rows = doc['summary'], doc['half_cycles']
     assert summary['input_source'] == 'events' and summary['final_input'] == STEP, summary
     assert doc_rows and all(row['input_angle'] == STEP for row in doc_rows)
     rest = summary['rest']
