@@ -240,7 +240,7 @@ def test_the_plot_draws_the_input_only_where_it_is_known(
     import servo_backlash.plotting.run_analysis as plotting
 
     drawn: list[float | None] = []
-    real = plotting.plot_run_analysis
+    real: Any = plotting.plot_run_analysis
 
     def spy(*args: Any, initial_input: float | None = None, **kwargs: Any) -> None:
         drawn.append(initial_input)
