@@ -8,7 +8,9 @@ measured half-period decrement follows eq. (28), with the angles taken about the
     T/2 = t_end - t_start                                     (half period)
 
 Without backlash (α = 0) the amplitude is |θm,start - θi| in radians and Δ is the plain ratio
-|θm,end - θi| / |θm,start - θi|. A change of input or of parameters restarts the chain: the
+|θm,end - θi| / |θm,start - θi|. With a drive offset θ_d (``PlantParams.input_offset``) the
+equilibrium is θi + θ_d and every θi above reads θi + θ_d; the extrema and half cycles keep θi
+as commanded. A change of input or of parameters restarts the chain: the
 extremum before it does not pair with the one after it.
 
 ``HalfCycleTracker`` is the online form (fed one extremum at a time, used by the analysis node and
@@ -69,11 +71,14 @@ class HalfCycle:
         return dict(self.__dict__)
 
 
-def make_half_cycle(start: Extremum, end: Extremum, backlash_half_width: float) -> HalfCycle:
-    """The half cycle from ``start`` to ``end`` (both about start.input_angle)."""
+def make_half_cycle(start: Extremum, end: Extremum, backlash_half_width: float,
+                    input_offset: float = 0.0) -> HalfCycle:
+    """The half cycle from ``start`` to ``end``, both about the equilibrium
+    start.input_angle + ``input_offset`` (θi + θ_d [rad])."""
     alpha = backlash_half_width
-    dev_start = abs(start.motor_angle - start.input_angle)
-    dev_end = abs(end.motor_angle - start.input_angle)
+    equilibrium = start.input_angle + input_offset
+    dev_start = abs(start.motor_angle - equilibrium)
+    dev_end = abs(end.motor_angle - equilibrium)
     if alpha > 0.0:
         amplitude = dev_start / alpha
         denom = dev_start - alpha
@@ -94,16 +99,21 @@ class HalfCycleTracker:
 
     Args:
         backlash_half_width: α [rad] used for φ and Δ.
+        input_offset: θ_d [rad]: the amplitudes are taken about θi + θ_d.
     """
 
-    def __init__(self, backlash_half_width: float) -> None:
+    def __init__(self, backlash_half_width: float, input_offset: float = 0.0) -> None:
         self.backlash_half_width = backlash_half_width
+        self.input_offset = input_offset
         self._last: Extremum | None = None
 
-    def restart(self, backlash_half_width: float | None = None) -> None:
-        """Break the chain (an input or parameter change); optionally a new α."""
+    def restart(self, backlash_half_width: float | None = None,
+                input_offset: float | None = None) -> None:
+        """Break the chain (an input or parameter change); optionally a new α and θ_d."""
         if backlash_half_width is not None:
             self.backlash_half_width = backlash_half_width
+        if input_offset is not None:
+            self.input_offset = input_offset
         self._last = None
 
     def feed(self, extremum: Extremum) -> HalfCycle | None:
@@ -111,7 +121,7 @@ class HalfCycleTracker:
         previous, self._last = self._last, (None if extremum.final else extremum)
         if previous is None or previous.input_angle != extremum.input_angle:
             return None
-        return make_half_cycle(previous, extremum, self.backlash_half_width)
+        return make_half_cycle(previous, extremum, self.backlash_half_width, self.input_offset)
 
 
 def extremum_from_event(event: Event) -> Extremum:
@@ -122,9 +132,11 @@ def extremum_from_event(event: Event) -> Extremum:
 
 
 def half_cycles_from_events(
-        events: Iterable[Event], backlash_half_width: float) -> list[HalfCycle]:
-    """Every half cycle of an exact event log (restarting at input/parameter changes)."""
-    tracker = HalfCycleTracker(backlash_half_width)
+        events: Iterable[Event], backlash_half_width: float,
+        input_offset: float = 0.0) -> list[HalfCycle]:
+    """Every half cycle of an exact event log (restarting at input/parameter changes), the
+    amplitudes about θi + ``input_offset``."""
+    tracker = HalfCycleTracker(backlash_half_width, input_offset)
     cycles = []
     for event in events:
         if event.kind in RESTART_KINDS:

@@ -93,9 +93,10 @@ UNLOCATED = -1
 
 STUCK_PIECE, GAP_PIECE, CONTACT_PIECE = 0.0, 1.0, 2.0
 
-# Slots of the parameter vector: K, T_m, C, α, C/K.
-P_GAIN, P_TIME_CONSTANT, P_FRICTION, P_ALPHA, P_DEAD_BAND = 0, 1, 2, 3, 4
-PARAM_SIZE = 5
+# Slots of the parameter vector: K, T_m, C, α, C/K, θ_d (the drive acts on θi + θ_d; st[INPUT]
+# and the event rows keep θi as commanded).
+P_GAIN, P_TIME_CONSTANT, P_FRICTION, P_ALPHA, P_DEAD_BAND, P_OFFSET = 0, 1, 2, 3, 4, 5
+PARAM_SIZE = 6
 
 # Codes of the event kinds: their index here (the values of plant.EventKind); -1: none.
 EVENT_KIND_NAMES = ('reversal', 'stick', 'breakaway', 'contact', 'separation', 'input_change',
@@ -119,9 +120,9 @@ SCALAR_SAMPLES = 16
 
 
 def param_vector(params: PlantParams) -> list[float]:
-    """The constants as the vector ``p``: K, T_m, C, α, C/K."""
+    """The constants as the vector ``p``: K, T_m, C, α, C/K, θ_d."""
     return [params.velocity_constant, params.motor_time_constant, params.coulomb_friction,
-            params.backlash_half_width, params.dead_band]
+            params.backlash_half_width, params.dead_band, params.input_offset]
 
 
 # --- the state machine ----------------------------------------------------------------------
@@ -212,10 +213,11 @@ def stick(st: Any, theta: float) -> None:
 
 
 def _rest_direction(st: Any, p: Any, theta: float) -> float:
-    """At rest at θ: 0 if the motor sticks (|K*θe| <= C, eq. 4), else the drive's sign."""
+    """At rest at θ: 0 if the motor sticks (|K*(θi + θ_d - θo)| <= C, eq. 4), else the
+    drive's sign."""
     side = st[SIDE]
     load = theta - side * p[P_ALPHA] if side != 0.0 else st[LOAD]
-    drive = p[P_GAIN] * (st[INPUT] - load)
+    drive = p[P_GAIN] * (st[INPUT] + p[P_OFFSET] - load)
     if abs(drive) <= p[P_FRICTION]:
         return 0.0
     return 1.0 if drive > 0.0 else -1.0
@@ -239,7 +241,7 @@ def _move(st: Any, p: Any, events: Any, counts: Any, theta: float, omega: float,
     st[OMEGA0] = omega
     st[DIRECTION] = direction
     if st[SIDE] != 0.0:
-        equilibrium = st[INPUT] + direction * (alpha - p[P_DEAD_BAND])
+        equilibrium = (st[INPUT] + p[P_OFFSET]) + direction * (alpha - p[P_DEAD_BAND])
         tau = contact_next_event(theta, omega, p[P_GAIN], p[P_TIME_CONSTANT], equilibrium)
         st[KIND] = CONTACT_PIECE
         st[COEF_A] = p[P_GAIN]
@@ -251,7 +253,8 @@ def _move(st: Any, p: Any, events: Any, counts: Any, theta: float, omega: float,
         far_side = st[LOAD] + direction * alpha
         st[KIND] = GAP_PIECE
         st[COEF_A] = p[P_TIME_CONSTANT]
-        st[COEF_B] = p[P_GAIN] * (st[INPUT] - st[LOAD]) - direction * p[P_FRICTION]
+        st[COEF_B] = (p[P_GAIN] * (st[INPUT] + p[P_OFFSET] - st[LOAD])
+                      - direction * p[P_FRICTION])
         st[COEF_C] = max(direction * (far_side - theta), 0.0)
         st[EVENT_TAU] = math.nan
         st[EVENT_CODE] = UNLOCATED
@@ -560,7 +563,7 @@ def _compile() -> Callable[..., int]:
         config.CACHE_DIR = saved
     compiled: Callable[..., int] = namespace['run_schedule']
     # Compile now, for the argument types of simulate's call: a stuck plant, two samples.
-    params = np.array([1.0, 1.0, 1.0, 0.0, 1.0])
+    params = np.array([1.0, 1.0, 1.0, 0.0, 1.0, 0.0])
     state = np.zeros(STATE_SIZE)
     state[EVENT_TAU] = math.inf
     counts = np.array([0, 0, 4], dtype=np.int64)

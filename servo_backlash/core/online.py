@@ -151,7 +151,7 @@ class HalfCycleAnalyzer:
         self.input_angle = input_angle
         self.noise_level = None if noise_level is None else float(noise_level)
         self.observe = observe
-        self._tracker = HalfCycleTracker(params.backlash_half_width)
+        self._tracker = HalfCycleTracker(params.backlash_half_width, params.input_offset)
         self._queue: deque[AnalyzedHalfCycle] = deque()
         self._guard: SampleGuard[Reading] = SampleGuard(self.noise_level)
         self._gap_list: deque[Gap] = deque(maxlen=_GAPS_KEPT)
@@ -194,7 +194,7 @@ class HalfCycleAnalyzer:
         self._take(self._guard.flush())
         self._queue.extend(self._settle(self._flush_samples()))
         self.params = params
-        self._tracker.restart(params.backlash_half_width)
+        self._tracker.restart(params.backlash_half_width, params.input_offset)
         self._new_detectors()
 
     def set_input(self, input_angle: float) -> None:

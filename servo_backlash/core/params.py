@@ -19,6 +19,7 @@ LIMITS: dict[str, tuple[float, float]] = {
     'motor_time_constant': (1e-6, 1e6),
     'coulomb_friction': (0.0, 1e6),
     'backlash_half_width': (0.0, 1e6),
+    'input_offset': (-INPUT_LIMIT, INPUT_LIMIT),
 }
 
 
@@ -43,12 +44,17 @@ class PlantParams:
         coulomb_friction: C >= 0 [rad/s], the Coulomb friction level of eq. (4), in the
             paper's normalised torque units (torque divided by the viscous coefficient).
         backlash_half_width: α >= 0 [rad], half the width of the play of eq. (3).
+        input_offset: θ_d [rad], a constant drive offset: a constant torque D on the motor
+            (in the normalised units of C) is K*θe + D = K*(θi + D/K - θo), the input shifted
+            by θ_d = D/K. Eq. (1) becomes ``T_m*θm'' + θm' + F = K*(θi + θ_d - θo)``; every
+            closed form holds with θi + θ_d for θi. 0 (the default) is the paper's model.
     """
 
     velocity_constant: float = 4.0
     motor_time_constant: float = 1.0
     coulomb_friction: float = 0.0
     backlash_half_width: float = 1.0
+    input_offset: float = 0.0
 
     def __post_init__(self) -> None:
         checks = (
@@ -57,6 +63,11 @@ class PlantParams:
             ('coulomb_friction', 'C', True),
             ('backlash_half_width', 'alpha', True),
         )
+        offset = check_finite('input_offset', self.input_offset)
+        low, high = LIMITS['input_offset']
+        if not low <= offset <= high:
+            raise ValueError(f'input_offset must be in [{low:g}, {high:g}], got {offset!r}')
+        object.__setattr__(self, 'input_offset', offset)
         for name, symbol, zero_ok in checks:
             value = check_finite(name, getattr(self, name))
             if value < 0.0 or (value == 0.0 and not zero_ok):
@@ -81,5 +92,5 @@ class PlantParams:
         return self.coulomb_friction / self.backlash_half_width
 
     def as_dict(self) -> dict[str, float]:
-        """The four parameters by their names (JSON-ready)."""
+        """The five parameters by their names (JSON-ready)."""
         return asdict(self)

@@ -283,13 +283,15 @@ class Plant:
         return events
 
     def drive(self) -> float:
-        """K*θe [rad/s]: the drive of eq. (1) at the current time."""
+        """K*(θi + θ_d - θo) [rad/s]: the drive of eq. (1) at the current time (K*θe plus the
+        constant drive K*θ_d of ``PlantParams.input_offset``)."""
         st = self._st
         load = st[kernel.LOAD]
         if st[kernel.SIDE]:
             theta, _ = kernel.piece_state(st, st[kernel.TIME] - st[kernel.T0])
             load = theta - st[kernel.SIDE] * self._p[kernel.P_ALPHA]
-        return self._params.velocity_constant * (st[kernel.INPUT] - load)
+        return self._params.velocity_constant * (
+            st[kernel.INPUT] + self._params.input_offset - load)
 
     def friction(self) -> float:
         """F of eq. (4) at the current time [rad/s]: ±C while moving, the balancing value

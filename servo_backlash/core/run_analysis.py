@@ -37,7 +37,8 @@ class LimitCycleSummary:
     """A sustained oscillation at the end of the run.
 
     Attributes:
-        amplitude: mean |θm - θi| at the last extrema [rad].
+        amplitude: mean |θm - (θi + θ_d)| at the last extrema [rad] (θ_d: the model's
+            input_offset).
         half_period: mean T/2 of the last half cycles [s].
         exact_amplitude, exact_half_period: the stable fixed point of the half-cycle map
             (eqs. 21-28) [rad], [s]; NaN if there is none.
@@ -59,9 +60,11 @@ class RestSummary:
 
     Attributes:
         time: when it stopped [s]; motor_angle, load_angle: θm, θo at rest [rad];
-        input_angle: θi [rad] (NaN: not known); steady_state_error: θe = θi - θo [rad]
-        (NaN when θi is not known); dead_band: C/K [rad] of the model in force;
-        within_dead_band: |θe| <= C/K (eq. 4 holds it still); None when θi is not known.
+        input_angle: θi [rad] as commanded (NaN: not known); steady_state_error:
+        θi + θ_d - θo [rad], the error about the equilibrium θi + θ_d of the model's
+        input_offset θ_d (θe = θi - θo of eq. 2 when θ_d = 0; NaN when θi is not known);
+        dead_band: C/K [rad] of the model in force; within_dead_band:
+        |θi + θ_d - θo| <= C/K (eq. 4 holds it still); None when θi is not known.
     """
 
     time: float
@@ -76,8 +79,9 @@ class RestSummary:
 def rest_summary(params: PlantParams, time: float, motor_angle: float, load_angle: float,
                  input_angle: float) -> RestSummary:
     """The rest at ``time`` [s] of the motor at ``motor_angle`` (load at ``load_angle``)
-    under θi = ``input_angle`` [rad] (NaN: not known, and no dead-band claim)."""
-    error = input_angle - load_angle
+    under θi = ``input_angle`` [rad] (NaN: not known, and no dead-band claim); the error is
+    taken about θi + θ_d (``params.input_offset``)."""
+    error = input_angle + params.input_offset - load_angle
     dead_band = params.dead_band
     within = None if math.isnan(error) else bool(
         abs(error) <= dead_band * (1.0 + 1e-9) + 1e-12)
@@ -257,7 +261,8 @@ def _sustained(
     if len(last) < SUSTAINED_COUNT or any(
             c.final or abs(c.decrement - 1.0) > SUSTAINED_TOLERANCE for c in last):
         return None
-    amplitude = float(np.mean([abs(c.motor_end - c.input_angle) for c in last]))
+    offset = params.input_offset
+    amplitude = float(np.mean([abs(c.motor_end - (c.input_angle + offset)) for c in last]))
     half_period = float(np.mean([c.half_period for c in last]))
     exact_a = exact_t = df_a = df_t = math.nan
     if params.backlash_half_width > 0.0:

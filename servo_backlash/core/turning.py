@@ -105,7 +105,8 @@ class TurningDetector:
         noise_level: σ of the white noise [rad] (None: estimated from the data); the count q is
             always found from the data.
         frozen_after: True for the load, which does not move after the motor turns.
-        input_angle: θi [rad] (it sets how long the load may rest in the gap).
+        input_angle: θi [rad] (with params.input_offset it sets how long the load may rest
+            in the gap).
         fit_hystereses: the fit band in hystereses h (``FIT_HYSTERESES``; narrower when the
             shapes are only approximate).
     """
@@ -343,7 +344,8 @@ class TurningDetector:
         motor = self._ext_x + self._direction * alpha
         if alpha <= 0.0:
             return 0.0
-        phi = (motor - self.input_angle) * self._direction / alpha
+        equilibrium = self.input_angle + self.params.input_offset
+        phi = (motor - equilibrium) * self._direction / alpha
         if not phi > 1.0:
             return 0.0  # the drive pushes on: the motor sticks there
         solution = half_cycle(self.params, phi)

@@ -54,7 +54,8 @@ class PlantDescription:
 def description_from_values(values: Mapping[str, str]) -> PlantDescription:
     params = PlantParams(
         float(values['velocity_constant']), float(values['motor_time_constant']),
-        float(values['coulomb_friction']), float(values['backlash_half_width']))
+        float(values['coulomb_friction']), float(values['backlash_half_width']),
+        float(values.get('input_offset', 0.0)))  # (descriptions before θ_d: 0)
     limit = values.get('input_limit')
     angle = values.get('input_angle')
     since = values.get('parameter_time')

@@ -50,7 +50,7 @@ def test_derived_quantities() -> None:
     assert PlantParams(4.0, 1.0, 1.0, 0.0).friction_ratio == math.inf
     assert params.as_dict() == {
         'velocity_constant': 4.0, 'motor_time_constant': 1.0,
-        'coulomb_friction': 2.5, 'backlash_half_width': 2.0}
+        'coulomb_friction': 2.5, 'backlash_half_width': 2.0, 'input_offset': 0.0}
 
 
 def test_integers_become_floats() -> None:
