@@ -19,15 +19,24 @@ import subprocess
 import sys
 from typing import Any, TYPE_CHECKING
 
-from analysis_helpers import isolation_args, StartAnalysis, values, Watcher
+from analysis_helpers import (
+    isolation_args,
+    recording_args,
+    running,
+    StartAnalysis,
+    values,
+    Watcher,
+)
 from harness import node_env
 import pytest
 from rosbags.highlevel import AnyReader
+from std_msgs.msg import Float64
 
 from servo_backlash.cli.main import main
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.run_analysis import analyze_events
 from servo_backlash.core.simulate import simulate
+from servo_backlash.core.transient import half_cycle
 
 if TYPE_CHECKING:
     from conftest import StartNode
@@ -130,3 +139,37 @@ def test_a_step_right_after_start_up_under_load(
     del cpu_burner, attempt
     path = startup_then_step(plant_node, analysis_node, watcher, ros_env, tmp_path)
     check_recording(path, watcher.namespace, capsys)
+
+
+def test_a_run_time_parameter_change_is_judged_per_parameter_set(
+        plant_node: StartNode, analysis_node: StartAnalysis, watcher: Watcher,
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Record; step 10; set coulomb_friction to 0 at run time; step 0; ``analyze``: every
+    half cycle is judged by eq. (28) with the model it ran under (its measured T/2 equals that
+    model's closed form), and the summary lists both parameter sets with their times."""
+    directory = tmp_path / 'rec'
+    with running(plant_node, analysis_node, watcher, [], recording_args(directory),
+                 'events'):
+        watcher.input_pub.publish(Float64(data=STEP))
+        watcher.wait_for_event('stick')
+        assert watcher.set_plant_parameters({'coulomb_friction': 0.0})[0].successful
+        watcher.wait_for_event('parameter_change')
+        watcher.input_pub.publish(Float64(data=0.0))
+        watcher.wait_for(lambda: len(watcher.half_cycles) >= 4, 'two half cycles after C = 0')
+        watcher.analysis_barrier()
+    assert main(['analyze', str(directory / 'run.mcap'), '--json']) == 0
+    doc = json.loads(capsys.readouterr().out)
+    sets = doc['summary']['parameter_sets']
+    friction = PlantParams(4.0, 1.0, 2.5, 1.0)
+    free = PlantParams(4.0, 1.0, 0.0, 1.0)
+    assert [s['params']['coulomb_friction'] for s in sets] == [2.5, 0.0]
+    rows = doc['half_cycles']
+    judged = {2.5: 0, 0.0: 0}
+    for row in rows:
+        in_force = [s for s in sets if s['time'] <= row['t_start']][-1]
+        params = friction if in_force['params']['coulomb_friction'] else free
+        assert row['predicted_half_period'] == pytest.approx(
+            half_cycle(params, row['amplitude']).half_period, abs=1e-12)
+        assert row['half_period'] == pytest.approx(row['predicted_half_period'], abs=1e-9)
+        judged[params.coulomb_friction] += 1
+    assert judged[2.5] == 2 and judged[0.0] >= 2, judged
