@@ -9,6 +9,7 @@
     motor_time_constant: 1.0      # T_m [s], eq. (1), in [1e-6, 1e6]
     coulomb_friction: 2.5         # C [rad/s], eq. (4), in [0, 1e6]
     backlash_half_width: 1.0      # alpha [rad], eq. (3), in [0, 1e6]
+    input_offset: 0.0             # theta_d [rad], constant drive K*theta_d, eq. (1)
     publish_rate: 500.0           # joint_states samples per second [Hz]
     initial_motor_angle: 0.0      # theta_m(0) [rad]
     initial_load_angle: 0.0       # theta_o(0) [rad], |theta_m - theta_o| <= alpha
@@ -25,11 +26,12 @@
 /**/servo_analysis:
   ros__parameters:
     source: auto                  # auto | events | samples
-    model_override: false         # true: use the four model parameters below, not the plant's
+    model_override: false         # true: use the five model parameters below, not the plant's
     velocity_constant: 4.0        # K [1/s] (only with model_override)
     motor_time_constant: 1.0      # T_m [s] (only with model_override)
     coulomb_friction: 2.5         # C [rad/s] (only with model_override)
     backlash_half_width: 1.0      # alpha [rad] (only with model_override)
+    input_offset: 0.0             # theta_d [rad] (only with model_override)
     motor_joint: motor            # JointState name of theta_m
     load_joint: load              # JointState name of theta_o
     noise_level: 0.0              # sigma [rad] of the samples; 0: estimated from the data

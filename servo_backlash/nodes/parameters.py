@@ -88,6 +88,10 @@ PLANT_PHYSICS = (
               *LIMITS['coulomb_friction']),
     ParamSpec('backlash_half_width', 1.0, 'rad', 'alpha',
               'Half-width of the backlash, eq. (3).', *LIMITS['backlash_half_width']),
+    ParamSpec('input_offset', 0.0, 'rad', 'theta_d',
+              'Constant drive offset: a constant torque D on the motor as the input shift '
+              'D/K, eq. (1) with K*(theta_i + theta_d - theta_o); 0: the model of the paper.',
+              *LIMITS['input_offset']),
 )
 
 PLANT_PARAMETERS = PLANT_PHYSICS + (
