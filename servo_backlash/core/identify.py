@@ -464,6 +464,7 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     z = np.clip(z, low + margin, high - margin)
     warnings: list[str] = []
     fit: Any = None
+    fit_likely = False  # the last fit that ran was a likelihood run
     # The least-squares stages, then (quantised readings) the likelihood fit on the full
     # window, restarted (a fresh trust region) while it stops short of convergence; σ is
     # taken again after its first run.
@@ -514,10 +515,21 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
                 tables = _tables(quanta, sigma)
             residuals, args = problem.likelihood_residuals, (count, tables)
         iterations = _LIKELIHOOD_ITERATIONS if likely else _STAGE_ITERATIONS
-        fit = least_squares(residuals, z, bounds=(low, high), args=args,
-                            method='trf', tr_solver='exact' if final_window else 'lsmr',
-                            xtol=tol, ftol=tol, gtol=tol,
-                            max_nfev=max(1, min(iterations, budget // (len(free) + 1))))
+        try:
+            attempt = least_squares(
+                residuals, z, bounds=(low, high), args=args, method='trf',
+                tr_solver='exact' if final_window else 'lsmr', xtol=tol, ftol=tol, gtol=tol,
+                max_nfev=max(1, min(iterations, budget // (len(free) + 1))))
+        except ValueError as error:  # residuals not finite where the run starts
+            if not likely:
+                raise IdentificationError(f'the least-squares fit failed: {error}') from None
+            warnings.append('the likelihood fit of the counts could not run (its residuals '
+                            'are not finite at the least-squares fit): the least-squares fit '
+                            'is kept; give --noise-level if the noise is known')
+            if not fit_likely:
+                tables = None
+            break
+        fit, fit_likely = attempt, likely
         z = fit.x
         if progress is not None:
             rms = math.sqrt(2.0 * fit.cost / fit.fun.size)

@@ -22,6 +22,7 @@ every replica.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 import numpy.typing as npt
@@ -37,11 +38,23 @@ _STEP = 2e-3
 _REACH = 40.0
 # The largest |u| / step evaluated (further errors count as this far).
 _FAR = 1e12
+# h = q/σ below which the count's mass is taken by the midpoint rule (its error, of order
+# h⁴*u⁴/1920, is below 1e-13 over the table's reach; the cdf difference loses 1e-16/(h*φ)).
+_FINE = 1e-4
 
 
 def log_count_probability(u: FloatArray, h: float) -> FloatArray:
     """log P(y | x) [unitless] for u = (x - y)/σ and h = q/σ (> 0): the log of the Gaussian
-    mass over the count [-h/2 - u, h/2 - u], computed without cancellation."""
+    mass over the count [-h/2 - u, h/2 - u], computed without cancellation.
+
+    For a count far finer than the noise (h < ``_FINE``) the mass is the midpoint rule with
+    its first correction, h*φ(u)*(1 + h²*(u² - 1)/24): the difference of two cdfs would
+    round to 0 there (a log of 0) while the mass is h*φ(u), small but not 0.
+    """
+    u = np.asarray(u, dtype=float)
+    if h < _FINE:
+        return (math.log(h) - 0.5 * math.log(2.0 * math.pi) - 0.5 * u * u
+                + np.log1p(h * h * (u * u - 1.0) / 24.0))
     a, b = -u - 0.5 * h, -u + 0.5 * h
     out = np.empty_like(u)
     above, below = a > 0.0, b < 0.0

@@ -31,6 +31,9 @@ FloatArray = npt.NDArray[np.float64]
 
 # Fraction of the largest speed above which the load counts as moving (contact, eq. 3).
 _FAST = 0.15
+# A step between readings within this many ulps of the largest |reading| is the rounding of
+# floats (every float64 in [1, 2) is a whole number of 2^-52), not an encoder's count.
+_ROUNDING_ULPS = 1024.0
 
 
 @dataclass(frozen=True)
@@ -44,14 +47,15 @@ class Start:
 
 
 def quantum_of(angle: FloatArray) -> float:
-    """q [rad]: the count size of quantised readings, 0 if they are not quantised."""
+    """q [rad]: the count size of quantised readings, 0 if they are not quantised (or the
+    smallest step is a float's rounding, within ``_ROUNDING_ULPS`` ulps)."""
     values = np.unique(angle[np.isfinite(angle)])
     if values.size < 2:
         return 0.0
     steps = np.diff(values)
     step = float(steps.min())
-    if step <= 0.0:
-        return 0.0
+    if step <= _ROUNDING_ULPS * float(np.spacing(np.max(np.abs(values)))):
+        return 0.0  # floats that differ by their rounding: no encoder counts so fine
     counts = (values - values[0]) / step
     if np.max(np.abs(counts - np.round(counts))) > 1e-6:
         return 0.0

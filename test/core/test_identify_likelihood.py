@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.integrate import quad
 from scipy.stats import norm
 
 from servo_backlash.core.identify_likelihood import (
@@ -124,3 +125,25 @@ def test_non_finite_or_huge_errors_are_a_large_finite_misfit(error: float) -> No
     assert np.all(np.isfinite(r)) and np.all(np.isfinite(slope))
     assert abs(r[0]) > 1e9
     assert r[1] == 0.0 and r[2] > 0.0
+
+
+@pytest.mark.parametrize('h', [1e-17 / 0.04, 2.2e-16 / 0.04, 1e-12, 1e-6, 9.9e-5, 1e-4])
+def test_a_count_far_finer_than_the_noise_has_a_finite_likelihood(h: float) -> None:
+    """q/σ tiny (a count of a float's rounding beside a misfit of centiradians): no reading is
+    impossible; the log mass is that of the Gaussian over the count, judged by quadrature over
+    the count of φ(u + s)/φ(u) = exp(-u*s - s²/2) (φ(u) itself underflows far out)."""
+    u = np.array([0.0, 0.3, -2.0, 7.5, 40.0, -1e3])
+    got = log_count_probability(u, h)
+    assert np.all(np.isfinite(got))
+    for value, mine in zip(u.tolist(), got.tolist(), strict=True):
+        scale = 0.5 * h
+        mass, _ = quad(lambda x, v=value, c=scale: float(np.exp(-v * x * c - 0.5 * (x * c) ** 2)),
+                       -1.0, 1.0, epsabs=0.0, epsrel=1e-13)
+        assert mine == pytest.approx(norm.logpdf(value) + np.log(mass * scale), rel=1e-10,
+                                     abs=1e-9)
+    table = DevianceTable.build(1e-17, 0.04)
+    assert np.all(np.isfinite(table.values)) and np.all(table.rises > 0.0)
+    error = np.array([-0.1, -1e-3, 0.0, 2e-3, 0.05])
+    r, slope = table.evaluate(error)
+    assert np.allclose(r, error / 0.04, rtol=1e-9, atol=1e-12)  # plain least squares
+    assert np.all(np.isfinite(slope))
