@@ -14,6 +14,7 @@ from pathlib import Path
 import sys
 from typing import Any, TYPE_CHECKING
 
+from servo_backlash.cli import identify_validate as validation
 from servo_backlash.cli.common import (
     add_topic_flags,
     finite_float,
@@ -64,6 +65,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                         help='write measured vs fitted angles and the residuals')
     parser.add_argument('--quiet', action='store_true',
                         help='print neither the table nor the progress lines')
+    validation.add_validate_flag(parser)
     parser.set_defaults(handler=command)
     return parser
 
@@ -157,16 +159,21 @@ def command(args: argparse.Namespace) -> int:
     try:
         parse_fixed(args.fix)
         _check_outputs(args)
+        validation.check_outputs(args)
+        others = validation.load_records(args)
         recording, result = _identify(args)
+        validated = validation.validate_all(args, result, others)
     except CliError as error:
         if args.json:
             print_json({'error': str(error), 'parameters': None})
         raise
     warnings = list(result.warnings) + _source_warnings(recording)
     if args.json:
-        print_json({**result.as_dict(), 'warnings': warnings})
+        print_json({**result.as_dict(), 'warnings': warnings,
+                    **({'validation': validation.as_json(validated)} if validated else {})})
     elif not args.quiet:
         print_table(result)
+        validation.print_scores(validated)
     for line in warnings:
         print(f'servo-backlash: warning: {line}', file=sys.stderr)
     if args.params_out is not None:
@@ -183,6 +190,7 @@ def command(args: argparse.Namespace) -> int:
                 raise CliError(f'cannot plot {args.plot}: {error}') from None
 
         write_file(args.plot, plot)
+    validation.write_plots(args, validated)
     if recording.truncated:
         return warn_truncated(args.file, recording.problems, 'identified from')
     return 0
