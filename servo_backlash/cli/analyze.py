@@ -21,6 +21,7 @@ from servo_backlash.cli.common import (
     finite_float,
     friction_float,
     gain_float,
+    model_float,
     nonnegative_float,
     print_json,
     recording_options,
@@ -38,7 +39,8 @@ __all__ = ['register', 'command', 'options_from_args', 'analyze_or_fail', 'plot_
            'print_table']
 
 MODEL_FLAGS = {'velocity_constant': '--gain', 'motor_time_constant': '--time-constant',
-               'coulomb_friction': '--friction', 'backlash_half_width': '--backlash'}
+               'coulomb_friction': '--friction', 'backlash_half_width': '--backlash',
+               'input_offset': '--input-offset'}
 
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
@@ -59,6 +61,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     model.add_argument('--friction', type=friction_float, help='Coulomb friction C [rad/s]')
     model.add_argument('--backlash', type=backlash_float,
                        help='backlash half-width alpha [rad]')
+    model.add_argument('--input-offset', type=model_float('input_offset'), metavar='RAD',
+                       help='constant drive offset θ_d [rad]: the equilibrium is θi + θ_d '
+                       '(default: from the file, else 0)')
     parser.add_argument('--noise-level', type=nonnegative_float, metavar='SIGMA',
                         help='σ [rad] of the angle noise for the sample detector (default: '
                         'estimated from the data)')
@@ -100,7 +105,8 @@ def options_from_args(args: argparse.Namespace) -> AnalyzeOptions:
     return AnalyzeOptions(
         recording=recording, source=args.source, velocity_constant=args.gain,
         motor_time_constant=args.time_constant, coulomb_friction=args.friction,
-        backlash_half_width=args.backlash, noise_level=getattr(args, 'noise_level', None))
+        backlash_half_width=args.backlash, noise_level=getattr(args, 'noise_level', None),
+        input_offset=getattr(args, 'input_offset', None))
 
 
 def analyze_or_fail(path: Path, options: AnalyzeOptions, progress: Any = None
@@ -209,18 +215,19 @@ def print_table(doc: dict[str, Any]) -> None:
     else:
         print('no sustained oscillation')
     for rest in s['rests']:
-        print(rest_line(rest))
+        print(rest_line(rest, s['params'].get('input_offset', 0.0)))
 
 
-def rest_line(rest: dict[str, Any]) -> str:
+def rest_line(rest: dict[str, Any], input_offset: float = 0.0) -> str:
     """One rest of the summary as a line: where, under which θi, and the dead-band check
-    (none when θi is not known)."""
+    (none when θi is not known); with a drive offset θ_d [rad] the error is about θi + θ_d."""
     where = (f"at rest from t = {rest['time']:.4f} s: motor {rest['motor_angle']:.6f} rad, "
              f"load {rest['load_angle']:.6f} rad")
     if rest['input_angle'] is None:
         return f'{where}; θi not known (not in the recording): no dead-band check'
     inside = 'inside' if rest['within_dead_band'] else 'outside'
-    return (f"{where}; θi {rest['input_angle']:.6g} rad, steady-state error "
+    about = f' (about θi + θ_d, θ_d = {input_offset:.6g} rad)' if input_offset else ''
+    return (f"{where}; θi {rest['input_angle']:.6g} rad, steady-state error{about} "
             f"{rest['steady_state_error']:.6f} rad, {inside} the dead band "
             f"C/K = {rest['dead_band']:.6f} rad")
 

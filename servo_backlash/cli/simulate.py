@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import argparse
 import csv
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from servo_backlash.cli.common import (
     add_plant_arguments,
+    model_float,
     nonnegative_float,
     plant_params_from_args,
     positive_float,
@@ -40,6 +42,10 @@ def register(subparsers: Any) -> None:
         description='Step θi at t = 0 with motor and load at rest at 0; print the motor extrema '
         '(exact velocity zeros) and the half cycles (eq. 28 decrement, half period).')
     add_plant_arguments(parser)
+    parser.add_argument(
+        '--input-offset', type=offset_float, default=0.0, metavar='RAD',
+        help='constant drive offset θ_d [rad]: eq. (1) with K*(θi + θ_d - θo), a constant '
+        'torque K*θ_d on the motor; the motor settles about θi + θ_d (default %(default)s)')
     parser.add_argument('--step', type=step_float, default=10.0,
                         help='input step θi [rad] (default %(default)s)')
     parser.add_argument('--duration', type=nonnegative_float, default=40.0,
@@ -67,10 +73,14 @@ def register(subparsers: Any) -> None:
         '--max-events', type=positive_int, default=MAX_EVENTS,
         help='event budget: a run with more stops with an error (default %(default)s)')
     parser.set_defaults(handler=lambda args: command(
-        plant_params_from_args(args), step=args.step, duration=args.duration, rate=args.rate,
-        output=args.output, as_json=args.json, engine=args.engine,
+        replace(plant_params_from_args(args), input_offset=args.input_offset),
+        step=args.step, duration=args.duration, rate=args.rate, output=args.output,
+        as_json=args.json, engine=args.engine,
         max_events=args.max_events, encoder=Encoder(
             args.encoder_resolution, args.position_noise, args.seed)))
+
+
+offset_float = model_float('input_offset')
 
 
 def seed_int(text: str) -> int:
@@ -98,7 +108,7 @@ def summary(result: SimulationResult) -> dict[str, Any]:
         'half_cycles': [
             {'t_start': c.t_start, 't_end': c.t_end, 'amplitude': c.amplitude,
              'decrement': c.decrement, 'half_period': c.half_period}
-            for c in half_cycles_from_events(result.events, alpha)],
+            for c in half_cycles_from_events(result.events, alpha, result.params.input_offset)],
     }
 
 
@@ -119,7 +129,8 @@ def write_csv(result: SimulationResult, path: Path) -> None:
 def _print_table(doc: dict[str, Any]) -> None:
     p = doc['params']
     print(f"K = {p['velocity_constant']:g} 1/s, T_m = {p['motor_time_constant']:g} s, "
-          f"C = {p['coulomb_friction']:g} rad/s, alpha = {p['backlash_half_width']:g} rad")
+          f"C = {p['coulomb_friction']:g} rad/s, alpha = {p['backlash_half_width']:g} rad"
+          + (f", theta_d = {p['input_offset']:g} rad" if p['input_offset'] else ''))
     print(f"{'t_start [s]':>12} {'t_end [s]':>12} {'phi':>10} {'decrement':>11} "
           f"{'T/2 [s]':>10}")
     for c in doc['half_cycles']:

@@ -42,6 +42,8 @@ __all__ = ['AnalyzeOptions', 'RecordingAnalysis', 'analyze_recording', 'Analysis
 SOURCES = ('auto', 'events', 'samples')
 MODEL_QUANTITIES = ('velocity_constant', 'motor_time_constant', 'coulomb_friction',
                     'backlash_half_width')
+# Model quantities a file may lack (files written before them): PlantParams' default then.
+OPTIONAL_QUANTITIES = ('input_offset',)
 ROW_KEYS = ('t_start', 't_end', 'amplitude', 'decrement', 'half_period', 'predicted_decrement',
             'predicted_half_period', 'input_angle', 'outcome')
 
@@ -75,7 +77,8 @@ class AnalyzeOptions:
         source: 'auto' (the exact events when the file has usable ones, else the samples),
             'events' or 'samples'.
         velocity_constant [1/s] K, motor_time_constant [s] T_m, coulomb_friction [rad/s] C,
-            backlash_half_width [rad] α: the model; None takes the file's.
+            backlash_half_width [rad] α, input_offset [rad] θ_d: the model; None takes the
+            file's (θ_d: 0 when the file has none).
         noise_level: σ [rad] of the angle noise for the sample detector (None: estimated).
     """
 
@@ -86,6 +89,7 @@ class AnalyzeOptions:
     coulomb_friction: float | None = None
     backlash_half_width: float | None = None
     noise_level: float | None = None
+    input_offset: float | None = None
 
 
 @dataclass(frozen=True)
@@ -171,7 +175,7 @@ def check_file(path: Path) -> None:
 def model(options: AnalyzeOptions, stored: dict[str, str], path: str) -> PlantParams:
     """The model: each quantity from ``options``, else from ``stored`` (the file's)."""
     values: dict[str, float] = {}
-    for name in MODEL_QUANTITIES:
+    for name in MODEL_QUANTITIES + OPTIONAL_QUANTITIES:
         given = getattr(options, name)
         if given is not None:
             values[name] = given
@@ -232,10 +236,10 @@ def _model_sets(options: AnalyzeOptions, rec: Recording) -> list[tuple[float, Pl
     """(time [s], model) of each parameter set of the file, with the quantities the options
     give in place of the file's; empty when the options give the whole model, or the file's
     model is the analysis node's own (model_override), or the file states no set."""
-    given = {name: getattr(options, name) for name in MODEL_QUANTITIES
+    given = {name: getattr(options, name) for name in MODEL_QUANTITIES + OPTIONAL_QUANTITIES
              if getattr(options, name) is not None}
-    if len(given) == len(MODEL_QUANTITIES) or rec.metadata.get('servo_backlash', {}).get(
-            'model_source') == 'model_override':
+    whole = all(name in given for name in MODEL_QUANTITIES)
+    if whole or rec.metadata.get('servo_backlash', {}).get('model_source') == 'model_override':
         return []
     try:
         return [(item.time, PlantParams(**{**item.params.as_dict(), **given}))

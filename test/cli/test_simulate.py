@@ -29,7 +29,7 @@ RATE = 1000.0
 EXACT = 1e-12
 
 PARAMS_KEYS = {'velocity_constant', 'motor_time_constant', 'coulomb_friction',
-               'backlash_half_width'}
+               'backlash_half_width', 'input_offset'}
 EXTREMUM_KEYS = {'t', 'motor', 'load'}
 FINAL_KEYS = {'t', 'motor', 'load', 'stuck'}
 HALF_CYCLE_KEYS = {'t_start', 't_end', 'amplitude', 'decrement', 'half_period'}
@@ -147,6 +147,7 @@ def test_json_has_the_documented_keys_and_fields(
         'motor_time_constant': params.motor_time_constant,
         'coulomb_friction': params.coulomb_friction,
         'backlash_half_width': params.backlash_half_width,
+        'input_offset': 0.0,
     }
     assert doc['extrema'], 'a step of 10 rad must overshoot at least once'
     for extremum in doc['extrema']:
