@@ -26,6 +26,7 @@ from servo_backlash.cli.common import (
     write_file,
 )
 from servo_backlash.cli.main import CliError
+from servo_backlash.cli.units import add_unit_flag, params_comment, printed, relabel
 
 if TYPE_CHECKING:
     from servo_backlash.core.identify import IdentificationResult, IdentifyOptions
@@ -66,6 +67,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument('--quiet', action='store_true',
                         help='print neither the table nor the progress lines')
     validation.add_validate_flag(parser)
+    add_unit_flag(parser)
     parser.set_defaults(handler=command)
     return parser
 
@@ -145,7 +147,7 @@ def _identify(args: argparse.Namespace) -> tuple[Recording, IdentificationResult
     recording = _load(args)
     options = _options(args, recording)
     show = None if args.quiet or args.json else (
-        lambda line: print(line, file=sys.stderr, flush=True))
+        lambda line: print(relabel(line, args.unit), file=sys.stderr, flush=True))
     try:
         result = identify(recording.time, recording.motor_angle, recording.load_angle,
                           recording.input_time, recording.input_value,
@@ -164,20 +166,22 @@ def command(args: argparse.Namespace) -> int:
         recording, result = _identify(args)
         validated = validation.validate_all(args, result, others)
     except CliError as error:
+        error = CliError(relabel(str(error), args.unit))
         if args.json:
             print_json({'error': str(error), 'parameters': None})
-        raise
-    warnings = list(result.warnings) + _source_warnings(recording)
+        raise error from None
+    warnings = [relabel(line, args.unit)
+                for line in list(result.warnings) + _source_warnings(recording)]
     if args.json:
-        print_json({**result.as_dict(), 'warnings': warnings,
+        print_json({**result.as_dict(), 'warnings': warnings, 'unit': args.unit,
                     **({'validation': validation.as_json(validated)} if validated else {})})
     elif not args.quiet:
-        print_table(result)
-        validation.print_scores(validated)
+        printed(args.unit, lambda: print_table(result))
+        printed(args.unit, lambda: validation.print_scores(validated))
     for line in warnings:
         print(f'servo-backlash: warning: {line}', file=sys.stderr)
     if args.params_out is not None:
-        text = params_yaml(result)
+        text = params_comment(params_yaml(result), args.unit)
         write_file(args.params_out, lambda target: target.write_text(text))
     if args.plot is not None:
         from servo_backlash.plotting.identify import plot_identification
@@ -185,12 +189,13 @@ def command(args: argparse.Namespace) -> int:
         def plot(target: Path) -> None:
             try:
                 plot_identification(target, result, recording.time, recording.motor_angle,
-                                    recording.load_angle, f'{args.file.name}: identified')
+                                    recording.load_angle, f'{args.file.name}: identified',
+                                    unit=args.unit)
             except (RuntimeError, ValueError) as error:
                 raise CliError(f'cannot plot {args.plot}: {error}') from None
 
         write_file(args.plot, plot)
-    validation.write_plots(args, validated)
+    validation.write_plots(args, validated, args.unit)
     if recording.truncated:
         return warn_truncated(args.file, recording.problems, 'identified from')
     return 0

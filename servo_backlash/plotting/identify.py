@@ -17,8 +17,9 @@ FloatArray = npt.NDArray[np.float64]
 
 def plot_identification(path: Path, result: IdentificationResult, time: FloatArray,
                         motor_angle: FloatArray | None, load_angle: FloatArray | None,
-                        title: str) -> None:
-    """Write the plot to ``path`` (the format from its suffix)."""
+                        title: str, unit: str = 'rad') -> None:
+    """Write the plot to ``path`` (the format from its suffix); ``unit``: 'rad' or 'm' (a
+    linear axis)."""
     import matplotlib
 
     matplotlib.use('Agg')
@@ -42,9 +43,9 @@ def plot_identification(path: Path, result: IdentificationResult, time: FloatArr
     top.set_title(f'{title}: K = {p.velocity_constant:.5g}, T_m = '
                   f'{p.motor_time_constant:.5g}, C = {p.coulomb_friction:.5g}, '
                   f'α = {p.backlash_half_width:.5g}')
-    top.set_ylabel('angle [rad]')
+    top.set_ylabel('angle [rad]' if unit == 'rad' else 'position [m]')
     top.legend(loc='best', fontsize='small')
-    bottom.set_ylabel('residual [mrad]')
+    bottom.set_ylabel('residual [mrad]' if unit == 'rad' else 'residual [mm]')
     bottom.set_xlabel('time [s]')
     bottom.legend(loc='best', fontsize='small')
     figure.tight_layout()
