@@ -22,6 +22,8 @@
     position_noise: 0.0           # sigma [rad] of white noise before quantisation, 0: none
     noise_seed: 0                 # seed of that noise (reproducible)
     publish_velocity: true        # false: joint_states positions only (velocity, effort empty)
+    joints: []                    # joint names, one servo each; []: the single servo motor/load
+    command_rate: 0.0             # joint_trajectory samples per second [Hz]; 0: publish_rate
 
 /**/servo_analysis:
   ros__parameters:

@@ -169,14 +169,20 @@ class EventQueue:
 
     def __init__(self, publish: Callable[[bytes], Any]) -> None:
         self._publish = publish
-        self._pending: deque[Event] = deque()
+        # (event, its joint's name or None) or an already serialised message
+        self._pending: deque[tuple[Event, str | None] | bytes] = deque()
         self.deadline = 0.0  # time.perf_counter until which ``publish_some`` goes on
 
     def __len__(self) -> int:
         return len(self._pending)
 
-    def extend(self, events: Iterable[Event]) -> None:
-        self._pending.extend(events)
+    def extend(self, events: Iterable[Event], joint: str | None = None) -> None:
+        """Events of one joint (None: the single servo)."""
+        self._pending.extend((event, joint) for event in events)
+
+    def append_cdr(self, data: bytes) -> None:
+        """A serialised events message, published in its turn."""
+        self._pending.append(data)
 
     def start_tick(self, start: float, period_s: float) -> float:
         """A tick of ``period_s`` [s] from ``start`` (perf_counter): events may take a fifth of
@@ -201,12 +207,18 @@ class EventQueue:
         ticks that overrun their budget (a loaded machine catching up many grid samples)."""
         pending, publish = self._pending, self._publish
         if pending:
-            publish(messages.event_cdr(pending.popleft(), origin_ns))
+            publish(_cdr(pending.popleft(), origin_ns))
         deadline = self.deadline
         while pending and wall.perf_counter() < deadline:
-            publish(messages.event_cdr(pending.popleft(), origin_ns))
+            publish(_cdr(pending.popleft(), origin_ns))
 
     def publish_all(self, origin_ns: int) -> None:
         pending, publish = self._pending, self._publish
         while pending:
-            publish(messages.event_cdr(pending.popleft(), origin_ns))
+            publish(_cdr(pending.popleft(), origin_ns))
+
+
+def _cdr(item: tuple[Event, str | None] | bytes, origin_ns: int) -> bytes:
+    if isinstance(item, bytes):
+        return item
+    return messages.event_cdr(item[0], origin_ns, item[1])

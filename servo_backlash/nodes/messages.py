@@ -6,7 +6,7 @@
 * events: ``diagnostic_msgs/DiagnosticStatus``, name = the event kind, message = a readable
   line, values = key/value strings (floats in ``repr`` form, so they parse back exactly):
   time (s since the time origin), stamp_ns, motor_angle, motor_velocity, load_angle,
-  input_angle, motor_mode, coupling.
+  input_angle, motor_mode, coupling; with ``joints`` also joint (the joint's name).
 * plant_description (latched, with a history: ``interface_qos``):
   ``diagnostic_msgs/DiagnosticStatus`` named 'servo_plant', values = the four model
   parameters (velocity_constant K [1/s], motor_time_constant T_m [s], coulomb_friction C
@@ -18,7 +18,10 @@
   published: the initial input at start-up and after a clock restart, else the current one).
   The plant publishes it at start-up (once its clock is valid), after a clock restart (new
   time_origin_ns), when the model changes (parameter_set + 1) and when input_limit changes
-  (the same parameter_set and time_origin_ns: not a model change).
+  (the same parameter_set and time_origin_ns: not a model change). With ``joints`` there is
+  one description per joint (values also hold joint = its name; parameter_set, parameter_time
+  and input_angle are that joint's), all of them at start-up and after a clock restart, the
+  changed joint's alone when its model changes.
 * input_subscribers (latched, published whenever the set changes; the count is checked every
   0.2 s of steady time, the names when it changes and once a second):
   ``diagnostic_msgs/DiagnosticStatus`` named after the plant's resolved command
@@ -77,28 +80,35 @@ def _values(msg: DiagnosticStatus) -> dict[str, str]:
     return {item.key: item.value for item in msg.values}
 
 
-def _event_fields(event: Event, origin_ns: int) -> tuple[str, list[tuple[str, str]]]:
-    """The readable line and the key/value strings of an events message."""
+def _event_fields(event: Event, origin_ns: int, joint: str | None = None,
+                  ) -> tuple[str, list[tuple[str, str]]]:
+    """The readable line and the key/value strings of an events message (``joint``: the
+    joint's name, None for the single servo)."""
     s = event.state
     ns = origin_ns + round(event.time * _NS)
-    return (f'{event.kind.value} at t = {event.time:.9f} s: motor {s.motor_angle:.6f} rad, '
-            f'load {s.load_angle:.6f} rad'), [
+    pairs = [
         ('time', repr(event.time)), ('stamp_ns', str(ns)),
         ('motor_angle', repr(s.motor_angle)), ('motor_velocity', repr(s.motor_velocity)),
         ('load_angle', repr(s.load_angle)), ('input_angle', repr(s.input_angle)),
         ('motor_mode', s.motor_mode.value), ('coupling', s.coupling.value)]
+    line = (f'{event.kind.value} at t = {event.time:.9f} s: motor {s.motor_angle:.6f} rad, '
+            f'load {s.load_angle:.6f} rad')
+    if joint is not None:
+        pairs.append(('joint', joint))
+        line = f'{joint}: {line}'
+    return line, pairs
 
 
-def event_status(event: Event, origin_ns: int) -> DiagnosticStatus:
-    message, pairs = _event_fields(event, origin_ns)
+def event_status(event: Event, origin_ns: int, joint: str | None = None) -> DiagnosticStatus:
+    message, pairs = _event_fields(event, origin_ns, joint)
     return DiagnosticStatus(
         level=DiagnosticStatus.OK, name=event.kind.value, hardware_id='servo_plant',
         message=message, values=[KeyValue(key=key, value=value) for key, value in pairs])
 
 
-def event_cdr(event: Event, origin_ns: int) -> bytes:
+def event_cdr(event: Event, origin_ns: int, joint: str | None = None) -> bytes:
     """``event_status`` serialised (what the plant publishes: ~4x cheaper than the message)."""
-    message, pairs = _event_fields(event, origin_ns)
+    message, pairs = _event_fields(event, origin_ns, joint)
     return encode_diagnostic_status(0, event.kind.value, message, 'servo_plant', pairs)
 
 
@@ -110,21 +120,25 @@ def event_from_status(msg: DiagnosticStatus) -> Event:
 def description_status(
         params: PlantParams, origin_ns: int, parameter_set: int, *,
         parameter_time: float | None = None, input_limit: float | None = None,
-        input_angle: float | None = None,
+        input_angle: float | None = None, joint: str | None = None,
 ) -> DiagnosticStatus:
     """The plant_description message (``parameter_time`` [s since the time origin],
-    ``input_limit``, ``input_angle`` [rad]: left out when None)."""
+    ``input_limit``, ``input_angle`` [rad]: left out when None; ``joint``: the joint it
+    describes, None for the single servo)."""
     extra = {name: value for name, value in (
         ('parameter_time', parameter_time), ('input_limit', input_limit),
         ('input_angle', input_angle)) if value is not None}
+    message = (
+        f'K = {params.velocity_constant:g} 1/s, T_m = {params.motor_time_constant:g} s, '
+        f'C = {params.coulomb_friction:g} rad/s, alpha = {params.backlash_half_width:g} rad')
     return DiagnosticStatus(
         level=DiagnosticStatus.OK, name='servo_plant', hardware_id='servo_plant',
-        message=f'K = {params.velocity_constant:g} 1/s, T_m = {params.motor_time_constant:g} s, '
-        f'C = {params.coulomb_friction:g} rad/s, alpha = {params.backlash_half_width:g} rad',
+        message=message if joint is None else f'{joint}: {message}',
         values=key_values({
             **params.as_dict(), 'time_origin_ns': str(origin_ns),
             'parameter_set': str(parameter_set), 'software_version': __version__,
-            **{name: float(value) for name, value in extra.items()}}))
+            **{name: float(value) for name, value in extra.items()},
+            **({} if joint is None else {'joint': joint})}))
 
 
 def plant_description(msg: DiagnosticStatus) -> PlantDescription:

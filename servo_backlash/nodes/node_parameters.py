@@ -41,6 +41,7 @@ from servo_backlash.nodes.runner import StartupError
 __all__ = ['NodeParameters', 'physics_from', 'physics_reason', 'unknown_reason']
 
 Check = Callable[[dict[str, Any]], str | None]
+Derived = Callable[[dict[str, Any]], Sequence[ParamSpec]]
 
 
 def physics_from(values: dict[str, Any]) -> PlantParams:
@@ -90,25 +91,30 @@ class NodeParameters:
         specs: its parameters.
         check: the reason a full set of values (name -> value) is refused, or None.
         on_change: called with the names set, after ``values`` took them.
+        derived: the further parameters the start-up values of ``specs`` call for (the
+            plant's ``<joint>.<name>``), declared after them; StartupError if the values
+            make none.
     """
 
     def __init__(self, node: Node, specs: Sequence[ParamSpec], check: Check,
-                 on_change: Callable[[set[str]], None]) -> None:
+                 on_change: Callable[[set[str]], None], derived: Derived | None = None
+                 ) -> None:
         self._specs = {spec.name: spec for spec in specs}
         self._check, self._on_change = check, on_change
-        reason = unknown_reason(node, self._specs)
-        if reason:
-            raise StartupError(reason)
-        coerce_integer_overrides(node, specs)
-        try:
-            declare_all(node, specs)
-        except Exception as error:  # rclpy's InvalidParameter*Exception: name + reason
-            raise StartupError(str(error)) from None
+        if derived is None:
+            self._refuse_unknown(node)
+        self._declare(node, specs)
         self.values = values_of(node, specs)
-        for name, value in self.values.items():
-            reason = self._specs[name].check(value)
-            if reason:
-                raise StartupError(reason)
+        self._check_each(self.values)
+        if derived is not None:
+            more = tuple(derived(self.values))
+            self._specs.update((spec.name, spec) for spec in more)
+            self._refuse_unknown(node)
+            self._declare(node, more)
+            further = values_of(node, more)
+            self._check_each(further)
+            self.values.update(further)
+        specs = tuple(self._specs.values())
         reason = check(self.values)
         if reason:
             raise StartupError(reason)
@@ -116,6 +122,25 @@ class NodeParameters:
             lambda parameters: doubles_from_integers(parameters, specs))
         node.add_on_set_parameters_callback(self._validate)
         node.add_post_set_parameters_callback(self._apply)
+
+    def _check_each(self, values: dict[str, Any]) -> None:
+        for name, value in values.items():
+            reason = self._specs[name].check(value)
+            if reason:
+                raise StartupError(reason)
+
+    def _refuse_unknown(self, node: Node) -> None:
+        reason = unknown_reason(node, self._specs)
+        if reason:
+            raise StartupError(reason)
+
+    @staticmethod
+    def _declare(node: Node, specs: Sequence[ParamSpec]) -> None:
+        coerce_integer_overrides(node, specs)
+        try:
+            declare_all(node, specs)
+        except Exception as error:  # rclpy's InvalidParameter*Exception: name + reason
+            raise StartupError(str(error)) from None
 
     def _validate(self, parameters: Sequence[Parameter]) -> SetParametersResult:
         """Veto a bad value with the reason; nothing of the call changes."""

@@ -57,7 +57,7 @@ def _default(spec: ParamSpec) -> str:
     if isinstance(value, bool):
         return f'`{str(value).lower()}`'
     if isinstance(value, tuple):
-        return ', '.join(value)
+        return ', '.join(value) if value else '`[]`'
     if isinstance(value, str):
         return f'`{value}`' if value else "`''`"
     return f'`{value!r}`'

@@ -35,6 +35,8 @@ class ParamSpec:
         read_only: only settable at start-up.
         choices: allowed values for strings.
         non_empty: a string that must not be empty or only white space.
+        per_joint: with ``joints``, each joint has its own ``<joint>.<name>`` (this one is
+            every joint's default); the physics (``PLANT_PHYSICS``) always are.
     """
 
     name: str
@@ -47,6 +49,7 @@ class ParamSpec:
     read_only: bool = False
     choices: tuple[str, ...] = ()
     non_empty: bool = False
+    per_joint: bool = False
 
     @property
     def type_name(self) -> str:
@@ -99,12 +102,12 @@ PLANT_PARAMETERS = PLANT_PHYSICS + (
               'joint_states samples per second (one per timer tick).',
               minimum=1.0, maximum=10000.0, read_only=True),
     ParamSpec('initial_motor_angle', 0.0, 'rad', 'theta_m(0)',
-              'Motor angle at start-up and after reset.', read_only=True),
+              'Motor angle at start-up and after reset.', read_only=True, per_joint=True),
     ParamSpec('initial_load_angle', 0.0, 'rad', 'theta_o(0)',
               'Load angle at start-up and after reset; |theta_m - theta_o| <= alpha.',
-              read_only=True),
+              read_only=True, per_joint=True),
     ParamSpec('initial_input_angle', 0.0, 'rad', 'theta_i(0)',
-              'Input angle at start-up and after reset.', read_only=True),
+              'Input angle at start-up and after reset.', read_only=True, per_joint=True),
     ParamSpec('input_limit', 1000.0, 'rad', '',
               'Largest |theta_i| accepted on input_angle; larger commands are rejected.',
               minimum=0.0, maximum=INPUT_LIMIT),
@@ -120,16 +123,25 @@ PLANT_PARAMETERS = PLANT_PHYSICS + (
     ParamSpec('encoder_resolution', 0.0, 'rad', 'q',
               'Encoder counts of joint_states: readings rounded to the nearest multiple of q '
               '(a fixed zero at 0 rad), motor and load alike; 0: exact.',
-              minimum=0.0, maximum=1.0, read_only=True),
+              minimum=0.0, maximum=1.0, read_only=True, per_joint=True),
     ParamSpec('position_noise', 0.0, 'rad', 'sigma',
               'Standard deviation of white Gaussian noise added to each joint_states angle '
-              'before the quantisation; 0: none.', minimum=0.0, maximum=1.0, read_only=True),
+              'before the quantisation; 0: none.', minimum=0.0, maximum=1.0, read_only=True,
+              per_joint=True),
     ParamSpec('noise_seed', 0, '', '',
-              'Seed of the noise (the same seed gives the noise of simulate --seed).',
-              minimum=0, maximum=2**62, read_only=True),
+              'Seed of the noise (the same seed gives the noise of simulate --seed); the k-th '
+              'joint\'s default is noise_seed + k.',
+              minimum=0, maximum=2**62, read_only=True, per_joint=True),
     ParamSpec('publish_velocity', True, '', '',
               'Fill joint_states velocity and effort; false: positions only, as from a '
               'position encoder.', read_only=True),
+    ParamSpec('joints', (), '', '',
+              'Joint names, one servo each (<joint>.<parameter> overrides a model, initial or '
+              'sensor parameter for one joint); empty: the single servo motor/load.',
+              read_only=True),
+    ParamSpec('command_rate', 0.0, 'Hz', '',
+              'Samples per second of a joint_trajectory, on the plant\'s time grid; 0: '
+              'publish_rate.', minimum=0.0, maximum=10000.0, read_only=True),
 )
 
 
@@ -178,6 +190,7 @@ ANALYSIS_PARAMETERS = (
 def declare_all(node: Any, specs: Sequence[ParamSpec]) -> None:
     """Declare ``specs`` on an rclpy node with full descriptors (ranges, read-only)."""
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+    from rclpy.parameter import Parameter
 
     declarations = []
     for spec in specs:
@@ -192,14 +205,24 @@ def declare_all(node: Any, specs: Sequence[ParamSpec]) -> None:
                 from_value=int(spec.minimum or 0), to_value=int(spec.maximum or 2**62), step=1)]
         if spec.choices:
             descriptor.additional_constraints = 'one of: ' + ', '.join(spec.choices)
-        default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
+        default: Any = list(spec.default) if isinstance(spec.default, tuple) else spec.default
+        if default == []:  # an empty list has no ROS type: declared by type, read as ()
+            default = Parameter.Type.STRING_ARRAY
         declarations.append((spec.name, default, descriptor))
     node.declare_parameters('', declarations)
 
 
 def values_of(node: Any, specs: Sequence[ParamSpec]) -> dict[str, Any]:
-    """Current values of ``specs`` on a node, by name."""
-    return {spec.name: node.get_parameter(spec.name).value for spec in specs}
+    """Current values of ``specs`` on a node, by name (an empty string array: ``()``)."""
+    from rclpy.exceptions import ParameterUninitializedException
+
+    values: dict[str, Any] = {}
+    for spec in specs:
+        try:
+            values[spec.name] = node.get_parameter(spec.name).value
+        except ParameterUninitializedException:
+            values[spec.name] = spec.default
+    return values
 
 
 def doubles_from_integers(parameters: Sequence[Any], specs: Sequence[ParamSpec]) -> list[Any]:

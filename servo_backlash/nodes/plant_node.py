@@ -61,20 +61,31 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from servo_backlash.core.plant import Plant, PlantState
-from servo_backlash.core.sensor import Encoder
 from servo_backlash.nodes import messages
 from servo_backlash.nodes.cdr_encode import JointStateEncoder
 from servo_backlash.nodes.clock_watch import ClockWatch, ready_line
 from servo_backlash.nodes.commands import CommandQueue, EventQueue
 from servo_backlash.nodes.intake import CommandIntake
 from servo_backlash.nodes.interface_qos import DESCRIPTION_QOS, EVENTS_QOS
+from servo_backlash.nodes.joint_commands import ArrayCommandQueue
+from servo_backlash.nodes.joints import (
+    build_joints,
+    Joint,
+    joint_names_reason,
+    joint_of,
+    joint_specs,
+    joint_values,
+    joints_reason,
+    PHYSICS_NAMES,
+    physics_of,
+    state_names,
+)
 from servo_backlash.nodes.listeners import Listeners
-from servo_backlash.nodes.node_parameters import NodeParameters, physics_from, physics_reason
-from servo_backlash.nodes.parameters import PLANT_PARAMETERS, PLANT_PHYSICS
+from servo_backlash.nodes.node_parameters import NodeParameters, physics_reason
+from servo_backlash.nodes.parameters import ParamSpec, PLANT_PARAMETERS, PLANT_PHYSICS
 from servo_backlash.nodes.runner import run_node, StartupError
 from servo_backlash.nodes.time_source import time_source
 
@@ -91,26 +102,13 @@ LATCHED = QoSProfile(
     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def _initial_plant(values: dict[str, Any]) -> Plant:
-    """The plant in its initial state (the model is checked by ``NodeParameters``)."""
-    motor, load = values['initial_motor_angle'], values['initial_load_angle']
-    try:
-        return Plant(physics_from(values), PlantState(
-            motor_angle=motor, load_angle=load, input_angle=values['initial_input_angle']))
-    except ValueError as error:  # the only check left: the load outside the gap
-        raise StartupError(
-            f'initial_load_angle = {load!r} rad does not fit initial_motor_angle = '
-            f'{motor!r} rad: {error}') from None
-
-
-def _sensor(values: dict[str, Any]) -> Any:
-    """The encoder's reader of the joint_states angles (None: exact angles)."""
-    try:
-        encoder = Encoder(float(values['encoder_resolution']),
-                          float(values['position_noise']), int(values['noise_seed']))
-    except ValueError as error:
-        raise StartupError(str(error)) from None
-    return None if encoder.exact else encoder.reader()
+def _joint_specs(values: dict[str, Any]) -> Sequence[ParamSpec]:
+    """The ``<joint>.<name>`` parameters the start-up ``joints`` call for (joints.py)."""
+    joints = tuple(values['joints'])
+    reason = joint_names_reason(joints)
+    if reason:
+        raise StartupError(reason)
+    return joint_specs(joints, values)
 
 
 class ServoPlantNode(Node):
@@ -118,16 +116,20 @@ class ServoPlantNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('servo_plant', **kwargs)
+        self._values: dict[str, Any] = {}  # until NodeParameters has the start-up values
         self._values = NodeParameters(
-            self, PLANT_PARAMETERS, physics_reason, self._on_parameters).values
+            self, PLANT_PARAMETERS, self._check, self._on_parameters, _joint_specs).values
         values = self._values
-        self._plant = _initial_plant(values)
-        self._reader = _sensor(values)
+        self._joint_names: tuple[str, ...] = tuple(values['joints'])
+        try:
+            self._joints: list[Joint] = build_joints(values, self._joint_names)
+        except ValueError as error:
+            raise StartupError(str(error)) from None
+        # Every joint runs to the same instants: the first one's plant keeps the time.
+        self._plant = self._joints[0].plant
         self._publish_velocity = bool(values['publish_velocity'])
         self._origin_ns: int | None = None
         self._clock_ns = 0  # the latest reading of the node clock (ns), to see it go back
-        self._parameter_set = 0
-        self._parameter_time = 0.0  # core time [s] since which the parameter set is in force
         self._description_due = False  # a change made while the clock is not valid
         self._last_sample_ns = -1  # stamp of the last joint_states sample
         self._stats = dict.fromkeys(
@@ -142,7 +144,7 @@ class ServoPlantNode(Node):
             RELIABLE)
         self._joint_pub = self.create_publisher(JointState, 'joint_states', qos)
         self._joint_encoder = JointStateEncoder(
-            messages.JOINT_NAMES, positions_only=not self._publish_velocity)
+            state_names(self._joint_names), positions_only=not self._publish_velocity)
         self._events = EventQueue(
             self.create_publisher(DiagnosticStatus, 'events', EVENTS_QOS).publish)
         self._description_pub = self.create_publisher(
@@ -151,15 +153,25 @@ class ServoPlantNode(Node):
         time = self._time = time_source(
             self, max(1, round(_NS / float(values['publish_rate']))),
             bool(values['publish_clock']), float(values['time_scale']))
-        self._intake = CommandIntake(self, Float64, 'input_angle', COMMANDS)
-        self._commands = CommandQueue(
-            self._intake, self.get_logger(), self._now_ns, time.arrival_scale, self._core_ns,
-            self._apply_input, float(values['input_limit']))
+        limit = float(values['input_limit'])
+        self._commands: CommandQueue
+        if self._joint_names:  # a robot: forward_command_controller's commands
+            self._intake = CommandIntake(self, Float64MultiArray, 'commands', COMMANDS)
+            self._commands = ArrayCommandQueue(
+                self._intake, self.get_logger(), self._now_ns, time.arrival_scale,
+                self._core_ns, self._apply_inputs, limit, len(self._joints))
+            command_topics = ['commands']
+        else:
+            self._intake = CommandIntake(self, Float64, 'input_angle', COMMANDS)
+            self._commands = CommandQueue(
+                self._intake, self.get_logger(), self._now_ns, time.arrival_scale,
+                self._core_ns, self._apply_input, limit)
+            command_topics = ['input_angle']
         self._listeners = Listeners(self, self._intake.topic, LATCHED)
         self.create_service(Trigger, 'reset', self._on_reset)
         self._clock_watch = ClockWatch(self)
         self._ready_line = ready_line(self, [
-            'joint_states', 'events', 'plant_description', '/diagnostics', 'input_angle',
+            'joint_states', 'events', 'plant_description', '/diagnostics', *command_topics,
             'input_subscribers', *time.topics])
         self.create_timer(time.tick_s, self._on_tick, clock=time.timer_clock)
         self.create_timer(1.0, self._on_diagnostics, clock=time.timer_clock)
@@ -213,8 +225,9 @@ class ServoPlantNode(Node):
             'from its initial state with this instant as its time origin')
         self._flush_events()
         self._commands.restart(now)
-        self._plant.reset(time=0.0)
-        self._parameter_time = 0.0
+        for joint in self._joints:
+            joint.plant.reset(time=0.0)
+            joint.parameter_time = 0.0
         self._origin_ns = now
         self._last_sample_ns = -1
         self._window = (wall.monotonic(), 0.0)
@@ -233,38 +246,58 @@ class ServoPlantNode(Node):
         """The core up to ``ns`` (never backwards)."""
         t = self._seconds(ns)
         if t > self._plant.time:
-            self._plant.run_until(t)
+            for joint in self._joints:
+                joint.plant.run_until(t)
+
+    def _queue_events(self) -> None:
+        """The core's events into the queue, each joint's oldest first."""
+        for joint in self._joints:
+            self._events.extend(joint.plant.pop_events(), joint.name)
 
     def _publish_events(self) -> None:
         """The core's events, oldest first, until the tick's deadline (``EventQueue``)."""
         assert self._origin_ns is not None
-        self._events.extend(self._plant.pop_events())
+        self._queue_events()
         self._events.publish_some(self._origin_ns)
 
     def _flush_events(self) -> None:
         """Every event of the core, oldest first."""
         assert self._origin_ns is not None
-        self._events.extend(self._plant.pop_events())
+        self._queue_events()
         self._events.publish_all(self._origin_ns)
 
     def _publish_sample(self, ns: int) -> None:
         """The sample at ``ns``, then the events up to it (samples first: they are the
         real-time output; a subscriber busy with events would receive them late)."""
         self._run_to(ns)
-        plant = self._plant
         if ns <= self._last_sample_ns:  # a tick held back by a backlog at the same instant
             self._publish_events()
             return
         self._last_sample_ns = ns
         self._stats['samples'] += 1
-        state = plant.state
         sec, nanosec = divmod(ns, _NS)
-        position = (state.motor_angle, state.load_angle)
-        if self._reader is not None:  # the sensor: joint_states only, events stay exact
-            position = self._reader.read_one(*position)
-        rates = ((state.motor_velocity, state.load_velocity), (plant.drive(), plant.friction())
-                 ) if self._publish_velocity else ((), ())
-        self._joint_pub.publish(self._joint_encoder.encode(sec, nanosec, position, *rates))
+        motors: list[float] = []
+        loads: list[float] = []
+        velocities: tuple[list[float], list[float]] = ([], [])  # motors, loads
+        efforts: tuple[list[float], list[float]] = ([], [])  # drives, frictions
+        for joint in self._joints:
+            plant = joint.plant
+            state = plant.state
+            angles = (state.motor_angle, state.load_angle)
+            if joint.reader is not None:  # the sensor: joint_states only, events stay exact
+                angles = joint.reader.read_one(*angles)
+            motors.append(angles[0])
+            loads.append(angles[1])
+            if self._publish_velocity:
+                velocities[0].append(state.motor_velocity)
+                velocities[1].append(state.load_velocity)
+                efforts[0].append(plant.drive())
+                efforts[1].append(plant.friction())
+        if self._joint_names:  # the joints' (load) angles first, then their motors'
+            arrays = [loads + motors, velocities[1] + velocities[0], efforts[1] + efforts[0]]
+        else:  # motor, load
+            arrays = [motors + loads, velocities[0] + velocities[1], efforts[0] + efforts[1]]
+        self._joint_pub.publish(self._joint_encoder.encode(sec, nanosec, *arrays))
         self._publish_events()
 
     def _catch_up_grid(self, now: int) -> None:
@@ -324,6 +357,16 @@ class ServoPlantNode(Node):
         self._plant.set_input(value)
         self._events.extend(self._plant.pop_events())
 
+    def _apply_inputs(self, values: Sequence[float], ns: int) -> None:
+        """Valid inputs [rad] of every joint, in ``joints`` order, effective at ``ns``; a
+        joint whose input does not change has no event."""
+        self._catch_up_grid(ns)
+        self._run_to(ns)
+        for joint, value in zip(self._joints, values, strict=True):
+            if value != joint.plant.state.input_angle:
+                joint.plant.set_input(value)
+                self._events.extend(joint.plant.pop_events(), joint.name)
+
     def _sync(self, now: int) -> None:
         """Everything up to ``now``: received inputs, grid samples, events (all published)."""
         self._commands.take(now)
@@ -351,14 +394,36 @@ class ServoPlantNode(Node):
             response.success, response.message = False, 'the clock is not valid yet'
             return response
         self._sync(now)
-        self._plant.reset()
+        for joint in self._joints:
+            joint.plant.reset()
         self._run_to(now)
         self._flush_events()
-        state = self._plant.state
+        lines = []
+        for joint in self._joints:
+            state = joint.plant.state
+            lines.append(
+                f'{"" if joint.name is None else joint.name + ": "}motor '
+                f'{state.motor_angle!r} rad, load {state.load_angle!r} rad, input '
+                f'{state.input_angle!r} rad')
         response.success = True
-        response.message = (f'reset at t = {state.time:.9f} s: motor {state.motor_angle!r} rad, '
-                            f'load {state.load_angle!r} rad, input {state.input_angle!r} rad')
+        response.message = f'reset at t = {self._plant.time:.9f} s: ' + '; '.join(lines)
         return response
+
+    def _check(self, values: dict[str, Any]) -> str | None:
+        """The cross-parameter checks (``NodeParameters``): the model of the top level and of
+        every joint; with joints, the top-level model is the start-up default only."""
+        reason = physics_reason(values)
+        joints = tuple(values['joints'])
+        if reason or not joints:
+            return reason
+        reason = joints_reason(values, joints)
+        if reason:
+            return reason
+        for name in PHYSICS_NAMES:
+            if self._values and values[name] != self._values[name]:
+                return (f'{name} is the joints\' start-up default: set it per joint '
+                        f'({joints[0]}.{name})')
+        return None
 
     def _on_parameters(self, names: set[str]) -> None:
         """After a change (checked by ``NodeParameters``; ``self._values`` has it)."""
@@ -366,23 +431,34 @@ class ServoPlantNode(Node):
             if self.get_parameter('use_sim_time').value:
                 self._start_polling()
             self._clock_watch.check(changed=True)
-        if not names & {'input_limit', *_PHYSICS}:
+        changed = self._changed_joints(names)
+        if 'input_limit' not in names and not changed:
             return
         now = self._now_ns()
         if now is not None:
             self._sync(now)  # inputs that arrived before the change, judged by the old limit
+        described = changed
         if 'input_limit' in names:
             self._commands.input_limit = float(self._values['input_limit'])
-        if names & _PHYSICS:
-            self._plant.set_params(physics_from(self._values))
-            self._parameter_set += 1
-            self._parameter_time = self._plant.time
+            described = self._joints  # every description states the limit
+        for joint in changed:
+            joint.plant.set_params(physics_of(joint_values(self._values, joint.name)))
+            joint.parameter_set += 1
+            joint.parameter_time = joint.plant.time
         if now is None:  # published once the clock is valid (again)
             self._description_due = self._origin_ns is not None
             return
         self._run_to(now)
         self._flush_events()
-        self._publish_description()
+        self._publish_description(described)
+
+    def _changed_joints(self, names: set[str]) -> list[Joint]:
+        """The joints whose physics ``names`` set (the single servo: the top-level ones)."""
+        if not self._joint_names:
+            return list(self._joints) if names & _PHYSICS else []
+        touched = {found[0] for found in (joint_of(name, self._joint_names) for name in names)
+                   if found is not None and found[1] in _PHYSICS}
+        return [joint for joint in self._joints if joint.name in touched]
 
     def _on_watch(self) -> None:
         """Steady 1 Hz: a line when the node waits for /clock (use_sim_time without one) and
@@ -390,13 +466,15 @@ class ServoPlantNode(Node):
         self._clock_watch.check()
         self._time.check()
 
-    def _publish_description(self) -> None:
+    def _publish_description(self, joints: Sequence[Joint] | None = None) -> None:
+        """The description of each of ``joints`` (None: every joint)."""
         assert self._origin_ns is not None
         self._description_due = False
-        self._description_pub.publish(messages.description_status(
-            self._plant.params, self._origin_ns, self._parameter_set,
-            parameter_time=self._parameter_time, input_limit=self._commands.input_limit,
-            input_angle=self._plant.state.input_angle))
+        for joint in self._joints if joints is None else joints:
+            self._description_pub.publish(messages.description_status(
+                joint.plant.params, self._origin_ns, joint.parameter_set,
+                parameter_time=joint.parameter_time, input_limit=self._commands.input_limit,
+                input_angle=joint.plant.state.input_angle, joint=joint.name))
 
     def _on_diagnostics(self) -> None:
         now = self._now_ns()
@@ -428,11 +506,23 @@ class ServoPlantNode(Node):
                 'clock_jumps_back': str(stats['clock_jumps_back']),
                 'max_sample_lag_ms': 1e3 * self._max_lag,  # since the last report
                 'real_time_factor': factor, 'motor_mode': state.motor_mode.value,
-                'coupling': state.coupling.value, 'parameter_set': str(self._parameter_set)}))
+                'coupling': state.coupling.value,
+                'parameter_set': str(self._joints[0].parameter_set), **self._joint_diagnostics()}))
         self._max_interval = self._max_lag = 0.0
         array = DiagnosticArray(status=[status])
         array.header.stamp = messages.stamp(now)
         self._diag_pub.publish(array)
+
+    def _joint_diagnostics(self) -> dict[str, str]:
+        """With joints: each joint's motor mode, coupling and parameter set."""
+        out = {}
+        for joint in self._joints:
+            if joint.name is not None:
+                state = joint.plant.state
+                out[f'{joint.name}.motor_mode'] = state.motor_mode.value
+                out[f'{joint.name}.coupling'] = state.coupling.value
+                out[f'{joint.name}.parameter_set'] = str(joint.parameter_set)
+        return out
 
 
 def run(args: Sequence[str] | None = None) -> int:

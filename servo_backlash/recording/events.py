@@ -49,6 +49,7 @@ class PlantDescription:
     input_limit: float | None = None  # [rad] the largest |θi| the plant takes, if stated
     input_angle: float | None = None  # [rad] θi when the description was published, if stated
     parameter_time: float | None = None  # [s] core time since which the set is in force
+    joint: str | None = None  # the joint described (a plant with joints), None: single servo
 
 
 def description_from_values(values: Mapping[str, str]) -> PlantDescription:
@@ -62,7 +63,7 @@ def description_from_values(values: Mapping[str, str]) -> PlantDescription:
     return PlantDescription(
         params, int(values['time_origin_ns']), int(values['parameter_set']),
         None if limit is None else float(limit), None if angle is None else float(angle),
-        None if since is None else float(since))
+        None if since is None else float(since), values.get('joint'))
 
 
 def event_origin_ns(event: Event, values: Mapping[str, str]) -> int | None:
@@ -79,12 +80,30 @@ class RecordedEvents:
     ``truncated``: reading stopped at a damaged or unfinished part of the file.
     ``origins``: each event's own time origin [ns] (``event_origin_ns``; None for a record
     without ``stamp_ns``), in the order of ``events``.
+    ``joints``: each event's joint (None: the single servo's), in the order of ``events``.
     """
 
     events: tuple[tuple[int, Event], ...]
     descriptions: tuple[tuple[int, PlantDescription], ...]
     truncated: bool
     origins: tuple[int | None, ...] = ()
+    joints: tuple[str | None, ...] = ()
+
+    def of_joint(self, joint: str | None) -> RecordedEvents:
+        """The events and descriptions of one joint (None: the single servo's)."""
+        joints = self.joints or (None,) * len(self.events)
+        keep = [index for index, name in enumerate(joints) if name == joint]
+        return RecordedEvents(
+            tuple(self.events[i] for i in keep),
+            tuple(item for item in self.descriptions if item[1].joint == joint),
+            self.truncated, tuple(self.origins[i] for i in keep) if self.origins else (),
+            tuple(joints[i] for i in keep))
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The joints named by the descriptions and events, in order of appearance."""
+        names = [d.joint for _, d in self.descriptions] + list(self.joints)
+        return tuple(dict.fromkeys(name for name in names if name is not None))
 
 
 def read_events(
@@ -107,7 +126,8 @@ def read_events(
     recorded = events_from_records(kept.get(events_topic or '', []),
                                    kept.get(description_topic or '', []))
     return RecordedEvents(recorded.events, recorded.descriptions,
-                          recorded.truncated or not result.complete, recorded.origins)
+                          recorded.truncated or not result.complete, recorded.origins,
+                          recorded.joints)
 
 
 def events_from_records(
@@ -122,6 +142,7 @@ def events_from_records(
     truncated = False
     found: list[tuple[int, Event]] = []
     origins: list[int | None] = []
+    joints: list[str | None] = []
     described: list[tuple[int, PlantDescription]] = []
     for records, into_events in ((events, True), (descriptions, False)):
         for log_ns, data in records:
@@ -132,8 +153,10 @@ def events_from_records(
                     origin = event_origin_ns(event, values)
                     found.append((log_ns, event))
                     origins.append(origin)
+                    joints.append(values.get('joint'))
                 else:
                     described.append((log_ns, description_from_values(values)))
             except (RecordingError, KeyError, ValueError):
                 truncated = True
-    return RecordedEvents(tuple(found), tuple(described), truncated, tuple(origins))
+    return RecordedEvents(tuple(found), tuple(described), truncated, tuple(origins),
+                          tuple(joints))

@@ -1,0 +1,102 @@
+"""The plant's ``commands`` (std_msgs/Float64MultiArray): one θi per joint, in ``joints`` order.
+
+As forward_command_controller's ``~/commands``: ``data`` holds the inputs, ``layout`` is
+ignored. A message of the wrong length, with a non-finite value or one beyond ``input_limit``
+is rejected whole (counted, warned about at most once a second) and changes nothing. The
+messages are taken like input_angle's (``CommandQueue``): each at its arrival instant.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+import math
+import struct
+from typing import Any
+
+from servo_backlash.nodes.commands import CommandQueue, Intake
+from servo_backlash.nodes.throttle import Throttled
+
+__all__ = ['ArrayCommandQueue', 'float64_array_from_cdr']
+
+_U32 = (struct.Struct('>I'), struct.Struct('<I'))
+
+
+def float64_array_from_cdr(data: bytes) -> tuple[float, ...] | None:
+    """The ``data`` of a CDR-serialised std_msgs/msg/Float64MultiArray (None if malformed)."""
+    if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+        return None
+    little = data[1]
+    u32 = _U32[little]
+    end = '<' if little else '>'
+    body = memoryview(data)[4:]
+    at = 0
+
+    def count() -> int:
+        nonlocal at
+        at += -at % 4
+        value = int(u32.unpack_from(body, at)[0])
+        at += 4
+        return value
+
+    try:
+        for _ in range(count()):  # layout.dim: label, size, stride
+            length = count()  # (not ``at += count()``: that reads ``at`` first)
+            at += length
+            count()
+            count()
+        count()  # layout.data_offset
+        n = count()
+        if n:
+            at += -at % 8
+        if at + 8 * n > len(body):
+            return None
+        return struct.unpack_from(f'{end}{n}d', body, at)
+    except struct.error:
+        return None
+
+
+class ArrayCommandQueue(CommandQueue):
+    """``commands`` messages, applied each at its arrival instant (see ``CommandQueue``).
+
+    Args:
+        count: the number of joints (the length a message must have).
+        apply: ``apply(values, ns)``: the inputs [rad] of every joint, effective at ``ns``.
+        the others: as ``CommandQueue``.
+    """
+
+    def __init__(self, intake: Intake, logger: Any, clock: Callable[[], int | None],
+                 arrival_scale: Callable[[], float], core_ns: Callable[[], int],
+                 apply: Callable[[Sequence[float], int], None], input_limit: float,
+                 count: int, topic: str = 'commands') -> None:
+        super().__init__(intake, logger, clock, arrival_scale, core_ns,
+                         lambda value, ns: None, input_limit)
+        self._apply_values, self._count, self._topic = apply, count, topic
+        self._warn_values = Throttled(logger, 1.0)
+
+    def _apply_one(self, data: bytes, ns: int) -> None:
+        values = float64_array_from_cdr(data)
+        if values is None:
+            self._refuse(f'{len(data)} bytes are not a serialised std_msgs/msg/Float64MultiArray')
+            return
+        if len(values) != self._count:
+            self._refuse(f'{len(values)} values for {self._count} joints')
+            return
+        for index, value in enumerate(values):
+            if not math.isfinite(value) or abs(value) > self.input_limit:
+                self._refuse(f'data[{index}] = {value!r}: each must be finite with |value| <= '
+                             f'input_limit = {self.input_limit!r} rad')
+                return
+        self._apply_values(values, ns)
+        self.accepted += 1
+
+    def _refuse(self, reason: str) -> None:
+        self.rejected += 1
+        self._warn_values.warning(f'rejected a {self._topic} message whole: {reason}')
+
+    def reject_all(self) -> None:
+        taken = self._intake.take()
+        if taken:
+            self.rejected += len(taken)
+            self._warn_clock.warning(
+                f'rejected {len(taken)} {self._topic} message(s): the clock is not valid yet '
+                '(use_sim_time without /clock)')
