@@ -1,0 +1,135 @@
+"""``identify FILE FILE ...``: each recording fitted on its own, ``--jobs N`` of them at a time
+in a process pool.
+
+Each file runs ``identify``'s own path (``identify._identify``, then ``--validate`` if given)
+in a worker process with the same flags. With ``--json`` every file is one line of JSON Lines,
+in the order given, printed as soon as it and the ones before it are done: ``file``,
+``parameters``, ``time_shift``, ``residual_rms``, ... (as for one file) and ``warnings``; a
+file that fails is ``{"file": ..., "error": ..., "parameters": null}`` and the others go on.
+Without it a summary table, one row per file. Exit status: 0 when every file was identified,
+2 when any failed or was truncated. ``--params-out`` and ``--plot`` name one file and are
+refused with several recordings.
+
+The workers are started by 'spawn' with OPENBLAS_NUM_THREADS=1 (and the other BLAS thread
+variables) in their environment: N fits on N cores, not N times the BLAS threads (each fit
+runs with one OpenBLAS thread anyway, ``core/identify_threads.py``; this also covers reading
+and validation).
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Iterator
+import os
+from pathlib import Path
+import sys
+from typing import Any
+
+from servo_backlash.cli.common import print_json
+from servo_backlash.cli.main import CliError
+from servo_backlash.cli.units import printed, relabel
+
+__all__ = ['command', 'fit_file']
+
+_BLAS_VARIABLES = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
+
+
+def _one_thread() -> None:
+    """Worker initializer: one BLAS thread (before numpy is imported in the worker)."""
+    for name in _BLAS_VARIABLES:
+        os.environ[name] = '1'
+
+
+def fit_file(args: argparse.Namespace, path: Path) -> dict[str, Any]:
+    """Identify ``path`` with the flags of ``args`` (quiet): the JSON Lines object of it."""
+    from servo_backlash.cli import identify, identify_validate
+
+    mine = argparse.Namespace(**{**vars(args), 'file': path, 'quiet': True, 'json': True})
+    try:
+        others = identify_validate.load_records(mine)
+        recording, result = identify._identify(mine)
+        validated = identify_validate.validate_all(mine, result, others)
+    except CliError as error:
+        return {'file': str(path), 'error': relabel(str(error), args.unit),
+                'parameters': None}
+    warnings = list(result.warnings) + identify._source_warnings(recording)
+    if recording.truncated:
+        from servo_backlash.recording.errors import file_state
+
+        warnings.append(f'{file_state(path, recording.problems)}; identified from what was '
+                        'readable')
+    document = {'file': str(path), **result.as_dict(),
+                'warnings': [relabel(line, args.unit) for line in warnings],
+                'unit': args.unit, 'truncated': recording.truncated}
+    if validated:
+        document['validation'] = identify_validate.as_json(validated)
+    return document
+
+
+def _results(args: argparse.Namespace) -> Iterator[dict[str, Any]]:
+    """Each file's object, in the order given."""
+    files: list[Path] = args.file
+    jobs = min(args.jobs, len(files))
+    if jobs <= 1:
+        for path in files:
+            yield fit_file(args, path)
+        return
+    import concurrent.futures
+    import multiprocessing
+
+    context = multiprocessing.get_context('spawn')
+    with concurrent.futures.ProcessPoolExecutor(jobs, mp_context=context,
+                                                initializer=_one_thread) as pool:
+        yield from pool.map(fit_file, [args] * len(files), files)
+
+
+def command(args: argparse.Namespace) -> int:
+    """Several recordings: JSON Lines or a summary table; 2 if any failed."""
+    for flag, value in (('--params-out', args.params_out), ('--plot', args.plot)):
+        if value is not None:
+            message = (f'{flag} names one file: give one recording with it, not '
+                       f'{len(args.file)}')
+            if args.json:
+                print_json({'error': message, 'parameters': None})
+            raise CliError(message)
+    failed = False
+    rows: list[dict[str, Any]] = []
+    for document in _results(args):
+        failed |= 'error' in document or bool(document.get('truncated'))
+        if args.json:
+            print_json(document)
+            sys.stdout.flush()
+        else:
+            rows.append(document)
+        if 'error' in document:
+            print(f'servo-backlash: error: {document["error"]}', file=sys.stderr)
+        for line in document.get('warnings', ()):
+            print(f'servo-backlash: warning: {document["file"]}: {line}', file=sys.stderr)
+    if not args.json and not args.quiet:
+        printed(args.unit, lambda: print_summary(rows))
+    return 2 if failed else 0
+
+
+def print_summary(rows: list[dict[str, Any]]) -> None:
+    """One row per file: the fitted parameters, the residual rms, how it went."""
+    names = next((list(row['parameters']) for row in rows if row.get('parameters')), [])
+    from servo_backlash.cli.identify import SYMBOLS
+
+    symbols = [SYMBOLS.get(name, (name, ''))[0] for name in names]
+    width = max([len('file')] + [len(row['file']) for row in rows])
+    print(f"{'file':<{width}} " + ' '.join(f'{symbol:>12}' for symbol in symbols)
+          + f" {'rms motor':>10} {'rms load':>10}  status")
+    for row in rows:
+        if row.get('parameters') is None:
+            print(f'{row["file"]:<{width}} ' + ' '.join(f'{"-":>12}' for _ in symbols)
+                  + f' {"-":>10} {"-":>10}  error')
+            continue
+        values = ' '.join(f'{row["parameters"][name]["value"]:12.6g}' for name in names)
+        rms = ' '.join('         -' if value is None else f'{value:10.3g}'
+                       for value in (row['residual_rms']['motor'], row['residual_rms']['load']))
+        status = 'ok' if not row['warnings'] else f'{len(row["warnings"])} warning' + (
+            's' if len(row['warnings']) > 1 else '')
+        print(f'{row["file"]:<{width}} {values} {rms}  {status}')
+    units = ', '.join(f'{symbol} [{SYMBOLS[name][1]}]' for name, symbol in zip(
+        names, symbols, strict=True) if name in SYMBOLS)
+    print(f'units: {units}; rms [rad]')
