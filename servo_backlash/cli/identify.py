@@ -19,7 +19,6 @@ from servo_backlash.cli.common import (
     add_topic_flags,
     finite_float,
     nonnegative_float,
-    positive_int,
     print_json,
     recording_options,
     refuse_existing,
@@ -37,7 +36,7 @@ __all__ = ['register', 'command', 'params_yaml', 'parse_fixed', 'print_table']
 
 SYMBOLS = {'velocity_constant': ('K', '1/s'), 'motor_time_constant': ('T_m', 's'),
            'coulomb_friction': ('C', 'rad/s'), 'backlash_half_width': ('alpha', 'rad'),
-           'time_shift': ('delta', 's')}
+           'input_offset': ('theta_d', 'rad'), 'time_shift': ('delta', 's')}
 
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
@@ -46,9 +45,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         description='Fit the exact model (eqs. 1-4) to a recording: K, T_m, C, alpha, with a '
         'time shift of the input and where the motor rests in the gap; no starting guess '
         'needed.')
-    parser.add_argument('file', type=Path, nargs='+',
-                        help='the .mcap file; several: each fitted on its own (JSON Lines '
-                        'with --json)')
+    parser.add_argument('file', type=Path, help='the .mcap file')
     add_topic_flags(parser)
     parser.add_argument('--observe', choices=('both', 'motor', 'load'),
                         help='the angles to fit (default: those recorded)')
@@ -71,9 +68,6 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                         help='print neither the table nor the progress lines')
     validation.add_validate_flag(parser)
     add_unit_flag(parser)
-    parser.add_argument('--jobs', type=positive_int, default=1, metavar='N',
-                        help='with several files: fit N at a time in worker processes '
-                        '(default 1)')
     parser.set_defaults(handler=command)
     return parser
 
@@ -101,6 +95,7 @@ def params_yaml(result: IdentificationResult) -> str:
               ('motor_time_constant', p.motor_time_constant),
               ('coulomb_friction', p.coulomb_friction),
               ('backlash_half_width', p.backlash_half_width),
+              ('input_offset', p.input_offset),
               ('initial_motor_angle', state.motor_angle),
               ('initial_load_angle', state.load_angle),
               ('initial_input_angle', state.input_angle))
@@ -164,12 +159,6 @@ def _identify(args: argparse.Namespace) -> tuple[Recording, IdentificationResult
 
 
 def command(args: argparse.Namespace) -> int:
-    if isinstance(args.file, list):
-        if len(args.file) > 1:
-            from servo_backlash.cli import identify_many
-
-            return identify_many.command(args)
-        args.file = args.file[0]
     try:
         parse_fixed(args.fix)
         _check_outputs(args)

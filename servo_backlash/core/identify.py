@@ -43,7 +43,12 @@ from servo_backlash.core.identify_problem import (
     Problem,
     TIME_SHIFT_LIMIT,
 )
-from servo_backlash.core.identify_spread import monte_carlo_spread, noise_sigma, same_grid
+from servo_backlash.core.identify_spread import (
+    at_bound,
+    monte_carlo_spread,
+    noise_sigma,
+    same_grid,
+)
 from servo_backlash.core.identify_start import count_zero, data_start, quantum_of
 from servo_backlash.core.identify_threads import single_blas_thread
 from servo_backlash.core.params import LIMITS, PlantParams
@@ -127,6 +132,7 @@ class Estimate:
     value: float
     spread: float | None
     fixed: bool
+    at_bound: bool = False
 
 
 @dataclass(frozen=True)
@@ -183,7 +189,8 @@ class IdentificationResult:
         """JSON-ready: parameters, time_shift, residual_rms, noise_level, ..."""
         return {
             'parameters': {item.name: {'value': item.value, 'spread': item.spread,
-                                       'fixed': item.fixed} for item in self.estimates},
+                                       'fixed': item.fixed, 'at_bound': item.at_bound}
+                           for item in self.estimates},
             'time_shift': {'value': self.time_shift.value, 'spread': self.time_shift.spread,
                            'fixed': self.time_shift.fixed},
             'residual_rms': {'motor': self.residual_rms_motor, 'load': self.residual_rms_load},
@@ -429,6 +436,7 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
         'motor_time_constant': start.motor_time_constant,
         'coulomb_friction': start.coulomb_friction,
         'backlash_half_width': start.backlash_half_width or 0.0,
+        'input_offset': 0.0,
         'time_shift': 0.0,
         'initial_angle': load0 if load0 is not None else float(motor0 or 0.0),
         'initial_offset': 0.0,
@@ -438,6 +446,7 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     scale = {'coulomb_friction': max(values['coulomb_friction'], 0.01 * size
                                      * values['velocity_constant']),
              'backlash_half_width': max(values['backlash_half_width'], 0.01 * size),
+             'input_offset': 0.01 * size,
              'time_shift': 0.01 * period(values['velocity_constant'],
                                           values['motor_time_constant']),
              'initial_angle': max(quantum, 1e-3 * size), 'initial_offset': 1.0}
@@ -552,12 +561,16 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
         problem, z, jacobian, fitted, sigma, quanta, options.replicas, options.seed,
         shared_zero=same_grid(zeros, quanta), tables=tables)
     warnings.extend(spread_notes)
+    held = at_bound(problem, z)
+    final.update(dict.fromkeys(held, 0.0))
     params, state, input_t, input_v = problem.model(final)
-    estimates = tuple(Estimate(name, final[name], spreads.get(name), name in fixed)
-                      for name in PHYSICAL)
+    estimates = tuple(Estimate(name, final[name], spreads.get(name), name in fixed,
+                               name in held) for name in PHYSICAL)
     for item in estimates:
-        if not item.fixed and (item.spread is None or item.spread >= max(
-                abs(item.value), quantum)):
+        # θ_d's natural value is 0: its spread is judged against the record's span.
+        floor = 0.01 * max(span, quantum) if item.name == 'input_offset' else quantum
+        if not item.fixed and not item.at_bound and (item.spread is None or item.spread >= max(
+                abs(item.value), floor)):
             warnings.append(f'{item.name} is not identifiable from this record (spread '
                             f'{item.spread if item.spread is not None else "unbounded"} vs '
                             f'value {item.value:.4g})')

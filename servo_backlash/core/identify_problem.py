@@ -1,8 +1,9 @@
 """The least-squares problem of ``identify``: the residual function over the free parameters,
 their bounds and scaling, and the candidate starting points.
 
-Optimizer variables z: log K, log T_m (K [1/s], T_m [s]), and C [rad/s], α [rad], δ [s], θ0
-[rad], u (unitless, in [-1, 1]) each divided by a scale of the record. The model at z is the
+Optimizer variables z: log K, log T_m (K [1/s], T_m [s]), and C [rad/s], α [rad], the drive
+offset θ_d [rad], δ [s], θ0 [rad], u (unitless, in [-1, 1]) each divided by a scale of the
+record. The model at z is the
 exact simulation (``simulate_at``) from rest at the window start: θo = θ0 and θm = θ0 + u*α when
 the load is observed (θm = θ0, θo = θ0 - u*α when only the motor is), the input schedule
 shifted by δ.
@@ -28,7 +29,7 @@ __all__ = ['Data', 'Problem', 'bounds', 'candidates', 'period', 'PHYSICAL', 'FIX
 FloatArray = npt.NDArray[np.float64]
 
 PHYSICAL = ('velocity_constant', 'motor_time_constant', 'coulomb_friction',
-            'backlash_half_width')
+            'backlash_half_width', 'input_offset')
 FIXABLE = PHYSICAL + ('time_shift',)
 # |δ| [s] the fit allows between the input schedule and the sample stamps.
 TIME_SHIFT_LIMIT = 0.1

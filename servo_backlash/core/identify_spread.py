@@ -37,6 +37,12 @@ spread too small. (With too few moving samples, slower ones are taken, then all.
 The zero is drawn, not taken from the readings: f is fitted to the readings, so the fit's
 response to readings of f on their own grid vanishes, and the spread would shrink to the noise
 alone.
+
+A parameter fitted to its bound (C = 0 or α = 0, ``at_bound``) is held there: the fit cannot
+move it below, so the linearised response of the others is that with its column removed (their
+spreads and correlations with it held), and its own spread is one-sided, the 95th percentile of
+how far above the bound the unconstrained response would take it (the width of [0, spread]
+the record allows).
 """
 
 from __future__ import annotations
@@ -50,7 +56,8 @@ import numpy.typing as npt
 
 from servo_backlash.core.identify_likelihood import DevianceTable
 
-__all__ = ['monte_carlo_spread', 'noise_sigma', 'encoder_error', 'same_grid']
+__all__ = ['monte_carlo_spread', 'noise_sigma', 'encoder_error', 'same_grid', 'at_bound',
+           'BOUNDED']
 
 FloatArray = npt.NDArray[np.float64]
 _CORRELATED = 0.99
@@ -62,6 +69,11 @@ _TRUTH_DRAWS = 1
 # Gauss-Newton steps of the likelihood response from the least-squares response (on the 11
 # hardest bench records one step covered the actual error as often as two, or more often).
 _LIKELIHOOD_STEPS = 1
+# The parameters bounded below by 0, and how close to 0 (in units of the parameter's scale, the
+# optimizer's variable z) a fitted one is taken as at the bound: the trust-region fit keeps its
+# iterates strictly inside the bounds, so a parameter pressed against 0 ends a little above it.
+BOUNDED = ('coulomb_friction', 'backlash_half_width')
+_AT_BOUND = 1e-6
 
 
 class _Problem(Protocol):
@@ -137,6 +149,13 @@ def same_grid(zeros: list[float], quanta: Sequence[float]) -> bool:
     return all(min(gap, quantum - gap) <= 1e-6 * quantum for gap in gaps)
 
 
+def at_bound(problem: _Problem, z: FloatArray) -> tuple[str, ...]:
+    """The free parameters of ``BOUNDED`` the fit at z left at their bound 0 (z <=
+    ``_AT_BOUND``)."""
+    return tuple(name for name, value in zip(problem.free, z.tolist(), strict=True)
+                 if name in BOUNDED and value <= _AT_BOUND)
+
+
 def _jacobian(problem: _Problem, z: FloatArray, count: int) -> FloatArray:
     """Forward differences of the residuals at z."""
     base = problem.residuals(z, count)
@@ -210,7 +229,9 @@ def monte_carlo_spread(
         shared_zero: bool = False, tables: list[DevianceTable] | None = None,
 ) -> tuple[dict[str, float | None], list[tuple[str, str, float]], list[str]]:
     """Spreads by parameter name (None: not identifiable), strongly correlated pairs, notes.
-    ``quanta``: the count q [rad] of each fitted angle (0: not quantised)."""
+    ``quanta``: the count q [rad] of each fitted angle (0: not quantised). Parameters at their
+    bound (``at_bound``) are held there for the others' spreads and correlations; their own
+    spread is one-sided (see the module's docstring)."""
     names: tuple[str, ...] = problem.free
     spreads: dict[str, float | None] = {}
     notes: list[str] = []
@@ -222,10 +243,21 @@ def monte_carlo_spread(
     jacobian = np.asarray(jacobian, dtype=float)
     norms = np.linalg.norm(jacobian, axis=0)
     dead = norms <= 1e-12 * max(float(norms.max()), 1e-300)
-    live = np.flatnonzero(~dead)
+    held = np.array([name in at_bound(problem, z) for name in names])
+    live = np.flatnonzero(~dead & ~held)
     dz = _responses(jacobian[:, live], fitted, sigma, quanta, replicas, seed, shared_zero,
                     tables)
     values = problem.values(z)
+    bound_spreads: dict[str, float | None] = {}
+    if held.any():
+        unconstrained = np.flatnonzero(~dead)
+        free_dz = _responses(jacobian[:, unconstrained], fitted, sigma, quanta, replicas,
+                             seed, shared_zero, tables)
+        for k, index in enumerate(unconstrained.tolist()):
+            if held[index]:
+                above = np.maximum(free_dz[:, k], 0.0) * problem.scale[names[index]]
+                spread = float(np.percentile(above, 95.0)) if above.size else 0.0
+                bound_spreads[names[index]] = spread if math.isfinite(spread) else None
     physical = np.empty_like(dz)
     with np.errstate(over='ignore', invalid='ignore'):
         for k, index in enumerate(live.tolist()):
@@ -239,11 +271,12 @@ def monte_carlo_spread(
         spread = float(np.percentile(np.abs(physical[:, k]), 95.0)) if (
             physical.shape[0]) else 0.0
         spreads[names[index]] = spread if math.isfinite(spread) else None
+    spreads.update(bound_spreads)
     physical = np.where(np.isfinite(physical), physical, 0.0)
     correlations: list[tuple[str, str, float]] = []
     wanted = [k for k, index in enumerate(live.tolist()) if names[index] in (
         'velocity_constant', 'motor_time_constant', 'coulomb_friction',
-        'backlash_half_width', 'time_shift')]
+        'backlash_half_width', 'input_offset', 'time_shift')]
     if physical.shape[0] > 2 and len(wanted) > 1:
         matrix = np.atleast_2d(np.asarray(np.corrcoef(physical[:, wanted], rowvar=False)))
         for i, a in enumerate(wanted):

@@ -232,10 +232,11 @@ def test_progress_reports_each_stage() -> None:
     counts = [int(m.group(4)) for m in matches]
     assert all(a < b for a, b in zip(counts, counts[1:], strict=False)), counts
     # After the last line: the spread's forward-difference Jacobian of the likelihood fit's
-    # model (the base point and one per free quantity: K, T_m, C, α, δ, θ0, u), and the final
-    # trajectory unless the last run ended where σ was last checked (its trajectory is kept).
+    # model (the base point and one per free quantity: K, T_m, C, α, θ_d, δ, θ0, u), and the
+    # final trajectory unless the last run ended where σ was last checked (its trajectory is
+    # kept).
     after = result.evaluations - counts[-1]
-    assert 1 + 7 <= after <= 1 + 7 + 1, after
+    assert 1 + 8 <= after <= 1 + 8 + 1, after
     assert math.isfinite(result.seconds) and result.seconds > 0.0
 
 
