@@ -19,6 +19,7 @@ from servo_backlash.cli.common import (
     add_topic_flags,
     finite_float,
     nonnegative_float,
+    positive_int,
     print_json,
     recording_options,
     refuse_existing,
@@ -45,7 +46,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         description='Fit the exact model (eqs. 1-4) to a recording: K, T_m, C, alpha, with a '
         'time shift of the input and where the motor rests in the gap; no starting guess '
         'needed.')
-    parser.add_argument('file', type=Path, help='the .mcap file')
+    parser.add_argument('file', type=Path, nargs='+',
+                        help='the .mcap file; several: each fitted on its own (JSON Lines '
+                        'with --json)')
     add_topic_flags(parser)
     parser.add_argument('--observe', choices=('both', 'motor', 'load'),
                         help='the angles to fit (default: those recorded)')
@@ -68,6 +71,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                         help='print neither the table nor the progress lines')
     validation.add_validate_flag(parser)
     add_unit_flag(parser)
+    parser.add_argument('--jobs', type=positive_int, default=1, metavar='N',
+                        help='with several files: fit N at a time in worker processes '
+                        '(default 1)')
     parser.set_defaults(handler=command)
     return parser
 
@@ -159,6 +165,12 @@ def _identify(args: argparse.Namespace) -> tuple[Recording, IdentificationResult
 
 
 def command(args: argparse.Namespace) -> int:
+    if isinstance(args.file, list):
+        if len(args.file) > 1:
+            from servo_backlash.cli import identify_many
+
+            return identify_many.command(args)
+        args.file = args.file[0]
     try:
         parse_fixed(args.fix)
         _check_outputs(args)
