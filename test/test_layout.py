@@ -31,6 +31,7 @@ ENTRY_POINTS = {
 }
 EXEC_DEPENDS = (
     'rclpy', 'std_msgs', 'sensor_msgs', 'std_srvs', 'diagnostic_msgs', 'rosgraph_msgs',
+    'trajectory_msgs',
     'builtin_interfaces', 'rcl_interfaces', 'ament_index_python', 'launch', 'launch_ros',
     'python3-numpy', 'python3-scipy', 'python3-matplotlib', 'python3-yaml',
 )

@@ -1,4 +1,5 @@
-"""The plant's ``commands`` (std_msgs/Float64MultiArray): one θi per joint, in ``joints`` order.
+"""The plant's ``commands`` (std_msgs/Float64MultiArray): one θi per joint, in ``joints`` order,
+and its ``joint_trajectory`` (trajectory_msgs/JointTrajectory, ``TrajectoryQueue``).
 
 As forward_command_controller's ``~/commands``: ``data`` holds the inputs, ``layout`` is
 ignored. A message of the wrong length, with a non-finite value or one beyond ``input_limit``
@@ -15,8 +16,9 @@ from typing import Any
 
 from servo_backlash.nodes.commands import CommandQueue, Intake
 from servo_backlash.nodes.throttle import Throttled
+from servo_backlash.nodes.trajectory import check_trajectory, Trajectory
 
-__all__ = ['ArrayCommandQueue', 'float64_array_from_cdr']
+__all__ = ['ArrayCommandQueue', 'CommandQueues', 'float64_array_from_cdr', 'TrajectoryQueue']
 
 _U32 = (struct.Struct('>I'), struct.Struct('<I'))
 
@@ -100,3 +102,103 @@ class ArrayCommandQueue(CommandQueue):
             self._warn_clock.warning(
                 f'rejected {len(taken)} {self._topic} message(s): the clock is not valid yet '
                 '(use_sim_time without /clock)')
+
+
+class TrajectoryQueue(CommandQueue):
+    """``joint_trajectory`` messages (trajectory_msgs/JointTrajectory), checked whole at
+    their arrival instant (``trajectory.check_trajectory``): a bad one is rejected, counted
+    and warned about (at most once a second) and changes nothing; ``apply(trajectory, ns)``
+    takes a good one. ``velocities``/``accelerations`` are not used (one warning)."""
+
+    def __init__(self, intake: Intake, logger: Any, clock: Callable[[], int | None],
+                 arrival_scale: Callable[[], float], core_ns: Callable[[], int],
+                 apply: Callable[[Trajectory, int], None], input_limit: float,
+                 joints: Sequence[str]) -> None:
+        super().__init__(intake, logger, clock, arrival_scale, core_ns,
+                         lambda value, ns: None, input_limit)
+        self._apply_trajectory, self._joints = apply, tuple(joints)
+        self._warn_values = Throttled(logger, 1.0)
+        self._logger = logger
+        self._warned_derivatives = False
+
+    def _apply_one(self, data: bytes, ns: int) -> None:
+        from rclpy.serialization import deserialize_message
+        from trajectory_msgs.msg import JointTrajectory
+
+        try:
+            msg = deserialize_message(data, JointTrajectory)
+        except Exception:  # rclpy raises its own error types for bad CDR
+            self._refuse(f'{len(data)} bytes are not a serialised '
+                         'trajectory_msgs/msg/JointTrajectory')
+            return
+        names = [str(name) for name in msg.joint_names]
+        offsets = [int(p.time_from_start.sec) * 1_000_000_000 + int(p.time_from_start.nanosec)
+                   for p in msg.points]
+        positions = [[float(v) for v in p.positions] for p in msg.points]
+        reason = check_trajectory(names, self._joints, offsets, positions, self.input_limit)
+        if reason:
+            self._refuse(reason)
+            return
+        unused = [field for field in ('velocities', 'accelerations')
+                  if any(len(getattr(p, field)) for p in msg.points)]
+        if unused and not self._warned_derivatives:
+            self._warned_derivatives = True
+            self._logger.warning(
+                f'joint_trajectory: {" and ".join(unused)} are not used (linear '
+                'interpolation of the positions only)')
+        stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        self._apply_trajectory(Trajectory(
+            tuple(self._joints.index(name) for name in names), tuple(offsets),
+            tuple(tuple(point) for point in positions), stamp or ns), ns)
+        self.accepted += 1
+
+    def _refuse(self, reason: str) -> None:
+        self.rejected += 1
+        self._warn_values.warning(f'rejected a joint_trajectory whole: {reason}')
+
+    def reject_all(self) -> None:
+        taken = self._intake.take()
+        if taken:
+            self.rejected += len(taken)
+            self._warn_clock.warning(
+                f'rejected {len(taken)} joint_trajectory message(s): the clock is not valid '
+                'yet (use_sim_time without /clock)')
+
+
+class CommandQueues:
+    """Several command queues taken as one (``CommandQueue``'s interface): the plant's
+    ``commands`` and ``joint_trajectory``, each in its own arrival order."""
+
+    def __init__(self, queues: Sequence[CommandQueue]) -> None:
+        self._queues = tuple(queues)
+
+    def __len__(self) -> int:
+        return sum(len(queue) for queue in self._queues)
+
+    @property
+    def accepted(self) -> int:
+        return sum(queue.accepted for queue in self._queues)
+
+    @property
+    def rejected(self) -> int:
+        return sum(queue.rejected for queue in self._queues)
+
+    @property
+    def input_limit(self) -> float:
+        return self._queues[0].input_limit
+
+    @input_limit.setter
+    def input_limit(self, value: float) -> None:
+        for queue in self._queues:
+            queue.input_limit = value
+
+    def take(self, now: int, deadline: float | None = None) -> int:
+        return min(queue.take(now, deadline) for queue in self._queues)
+
+    def reject_all(self) -> None:
+        for queue in self._queues:
+            queue.reject_all()
+
+    def restart(self, now: int) -> None:
+        for queue in self._queues:
+            queue.restart(now)

@@ -63,14 +63,15 @@ from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, Rel
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from servo_backlash.nodes import messages
-from servo_backlash.nodes.cdr_encode import JointStateEncoder
+from servo_backlash.nodes.cdr_encode import encode_diagnostic_status, JointStateEncoder
 from servo_backlash.nodes.clock_watch import ClockWatch, ready_line
 from servo_backlash.nodes.commands import CommandQueue, EventQueue
 from servo_backlash.nodes.intake import CommandIntake
 from servo_backlash.nodes.interface_qos import DESCRIPTION_QOS, EVENTS_QOS
-from servo_backlash.nodes.joint_commands import ArrayCommandQueue
+from servo_backlash.nodes.joint_commands import ArrayCommandQueue, CommandQueues, TrajectoryQueue
 from servo_backlash.nodes.joints import (
     build_joints,
     Joint,
@@ -88,6 +89,7 @@ from servo_backlash.nodes.node_parameters import NodeParameters, physics_reason
 from servo_backlash.nodes.parameters import ParamSpec, PLANT_PARAMETERS, PLANT_PHYSICS
 from servo_backlash.nodes.runner import run_node, StartupError
 from servo_backlash.nodes.time_source import time_source
+from servo_backlash.nodes.trajectory import points_text, Running, Trajectory, TRAJECTORY_KIND
 
 __all__ = ['ServoPlantNode', 'StartupError', 'main', 'run']
 
@@ -154,13 +156,22 @@ class ServoPlantNode(Node):
             self, max(1, round(_NS / float(values['publish_rate']))),
             bool(values['publish_clock']), float(values['time_scale']))
         limit = float(values['input_limit'])
-        self._commands: CommandQueue
-        if self._joint_names:  # a robot: forward_command_controller's commands
+        self._commands: CommandQueue | CommandQueues
+        self._intakes: list[CommandIntake] = []
+        rate = float(values['command_rate']) or float(values['publish_rate'])
+        self._command_period_ns = max(1, round(_NS / rate))
+        self._pending: tuple[Trajectory, int] | None = None  # (trajectory, start [ns])
+        self._running: Running | None = None
+        if self._joint_names:  # a robot: ros2_control's commands and joint_trajectory
             self._intake = CommandIntake(self, Float64MultiArray, 'commands', COMMANDS)
-            self._commands = ArrayCommandQueue(
+            trajectories = CommandIntake(self, JointTrajectory, 'joint_trajectory', COMMANDS)
+            self._intakes.append(trajectories)
+            self._commands = CommandQueues([ArrayCommandQueue(
                 self._intake, self.get_logger(), self._now_ns, time.arrival_scale,
-                self._core_ns, self._apply_inputs, limit, len(self._joints))
-            command_topics = ['commands']
+                self._core_ns, self._apply_inputs, limit, len(self._joints)), TrajectoryQueue(
+                trajectories, self.get_logger(), self._now_ns, time.arrival_scale,
+                self._core_ns, self._accept_trajectory, limit, self._joint_names)])
+            command_topics = ['commands', 'joint_trajectory']
         else:
             self._intake = CommandIntake(self, Float64, 'input_angle', COMMANDS)
             self._commands = CommandQueue(
@@ -225,6 +236,7 @@ class ServoPlantNode(Node):
             'from its initial state with this instant as its time origin')
         self._flush_events()
         self._commands.restart(now)
+        self._pending = self._running = None  # a trajectory is of the old timeline
         for joint in self._joints:
             joint.plant.reset(time=0.0)
             joint.parameter_time = 0.0
@@ -244,10 +256,86 @@ class ServoPlantNode(Node):
 
     def _run_to(self, ns: int) -> None:
         """The core up to ``ns`` (never backwards)."""
+        if self._pending is not None or self._running is not None:
+            self._follow_trajectory(ns)
         t = self._seconds(ns)
         if t > self._plant.time:
             for joint in self._joints:
                 joint.plant.run_until(t)
+
+    # --- trajectories -----------------------------------------------------------------------
+    def _accept_trajectory(self, trajectory: Trajectory, ns: int) -> None:
+        """A valid trajectory that arrived at ``ns``: it starts at its start (not before its
+        arrival) and replaces one that has not started yet."""
+        self._pending = (trajectory, max(trajectory.start_ns, ns))
+
+    def _follow_trajectory(self, ns: int) -> None:
+        """The trajectory's starts and samples up to ``ns``, each at its instant (a start
+        before a sample at the same instant)."""
+        assert self._origin_ns is not None
+        origin = self._origin_ns
+        while True:
+            pending, running = self._pending, self._running
+            start = None if pending is None else pending[1]
+            sample = None if running is None or running.next_ns is None else (
+                origin + running.next_ns)
+            if start is not None and start <= ns and (sample is None or start <= sample):
+                self._run_plants_to(start)
+                self._start_trajectory(start)
+            elif sample is not None and sample <= ns:
+                assert running is not None
+                self._run_plants_to(sample)
+                _, values = running.take()
+                for index, value in zip(running.trajectory.joints, values, strict=True):
+                    plant = self._joints[index].plant
+                    if value != plant.state.input_angle:
+                        self._events.extend(plant.pop_events(), self._joints[index].name)
+                        plant.set_input(value)
+                        plant.pop_events()  # the trajectory event states the samples
+                if running.next_ns is None:
+                    self._running = None
+            else:
+                return
+
+    def _run_plants_to(self, ns: int) -> None:
+        t = self._seconds(ns)
+        if t > self._plant.time:
+            for joint in self._joints:
+                joint.plant.run_until(t)
+
+    def _start_trajectory(self, ns: int) -> None:
+        """The pending trajectory starts at ``ns``: one trajectory event per joint it names,
+        one without points for each joint of the replaced one it leaves out."""
+        assert self._pending is not None and self._origin_ns is not None
+        trajectory, _ = self._pending
+        self._pending = None
+        origin = self._origin_ns
+        starts = [self._joints[i].plant.state.input_angle for i in trajectory.joints]
+        replaced = self._running
+        self._running = Running(trajectory, trajectory.start_ns - origin, ns - origin,
+                                self._command_period_ns, starts)
+        self._queue_events()
+        for column, index in enumerate(trajectory.joints):
+            self._trajectory_event(ns, index, trajectory, starts[column], points_text(
+                trajectory.offsets_ns, [point[column] for point in trajectory.positions]))
+        if replaced is not None and replaced.next_ns is not None:
+            for index in sorted(set(replaced.trajectory.joints) - set(trajectory.joints)):
+                self._trajectory_event(
+                    ns, index, trajectory, self._joints[index].plant.state.input_angle, '')
+
+    def _trajectory_event(self, ns: int, index: int, trajectory: Trajectory, start: float,
+                          points: str) -> None:
+        """The trajectory event of joint ``index`` at ``ns`` (see trajectory.py)."""
+        joint = self._joints[index]
+        name = str(joint.name)
+        t = self._seconds(ns)
+        self._events.append_cdr(encode_diagnostic_status(
+            0, TRAJECTORY_KIND, f'{name}: trajectory at t = {t:.9f} s from {start!r} rad',
+            'servo_plant', [
+                ('time', repr(t)), ('stamp_ns', str(ns)), ('joint', name),
+                ('input_angle', repr(start)), ('start_ns', str(trajectory.start_ns)),
+                ('active_ns', str(ns)), ('period_ns', str(self._command_period_ns)),
+                ('points', points)]))
 
     def _queue_events(self) -> None:
         """The core's events into the queue, each joint's oldest first."""
@@ -386,6 +474,8 @@ class ServoPlantNode(Node):
             left = max(0.0, deadline - wall.monotonic())
             publisher.wait_for_all_acked(Duration(nanoseconds=round(left * 1e9)))
         self._intake.destroy()
+        for intake in self._intakes:
+            intake.destroy()
         super().destroy_node()
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
@@ -394,6 +484,7 @@ class ServoPlantNode(Node):
             response.success, response.message = False, 'the clock is not valid yet'
             return response
         self._sync(now)
+        self._pending = self._running = None  # back to the initial state: no trajectory
         for joint in self._joints:
             joint.plant.reset()
         self._run_to(now)

@@ -15,13 +15,16 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
 import pytest
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 import yaml
 
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Plant, PlantState
 from servo_backlash.nodes.joints import JOINT_SPECS, PHYSICS_NAMES
+from servo_backlash.nodes.trajectory import applied_inputs
 
 if TYPE_CHECKING:
     from conftest import Description, EventRecord, RunNode, Sample, StartNode
@@ -207,3 +210,100 @@ def test_bad_joint_parameters_exit_with_one_line(
     assert completed.returncode != 0
     assert text in completed.stderr, completed.stderr
     assert 'Traceback' not in completed.stderr
+
+
+class TrajectoryListener(JointListener):
+    """A JointListener that also publishes joint_trajectory."""
+
+    def _setup(self) -> None:
+        super()._setup()
+        self.trajectory_pub = self.node.create_publisher(
+            JointTrajectory, 'joint_trajectory', RELIABLE)
+
+    def matched(self, samples: bool = True) -> bool:
+        return (super().matched(samples)
+                and self.trajectory_pub.get_subscription_count() > 0)
+
+    def trajectory(self, names: Sequence[str], points: Sequence[tuple[float, Sequence[float]]],
+                   velocities: bool = False) -> None:
+        msg = JointTrajectory(joint_names=list(names))
+        for at, positions in points:
+            point = JointTrajectoryPoint(positions=list(positions))
+            point.time_from_start.sec, nanosec = divmod(round(at * NS), NS)
+            point.time_from_start.nanosec = nanosec
+            if velocities:
+                point.velocities = [0.0] * len(positions)
+            msg.points.append(point)
+        self.trajectory_pub.publish(msg)
+
+
+def expected_samples(event: EventRecord, origin: int, points: Sequence[tuple[float, float]],
+                     until: float) -> list[tuple[float, float]]:
+    """The inputs a controller applies: every 1/command_rate on the grid from the start, the
+    linear interpolation from the start value through ``points`` (time [s], θi), then the last
+    point (computed here with numpy, independently of the node's code)."""
+    period = int(event.values['period_ns'])
+    active = int(event.values['active_ns']) - origin
+    start = int(event.values['start_ns']) - origin
+    times = [0.0] + [t for t, _ in points]
+    values = [event.number('input_angle')] + [v for _, v in points]
+    k = -(-active // period)
+    out = []
+    while k * period / NS <= until:
+        rel = (k * period - start) / NS
+        out.append((k * period / NS, float(np.interp(rel, times, values))))
+        if rel >= times[-1]:
+            break
+        k += 1
+    return out
+
+
+def test_a_trajectory_is_sampled_on_the_grid_and_bad_ones_change_nothing(
+        plant_node: StartNode, ros_domain_id: int, tmp_path: Path) -> None:
+    namespace = own_namespace()
+    with plant_node(*own_clock(namespace), '--params-file', str(params_file(tmp_path)),
+                    '-p', 'command_rate:=50.0') as process:
+        listener = TrajectoryListener(namespace, process)
+        try:
+            listener.wait_for(lambda: all(listener.joint_descriptions(j) for j in JOINTS)
+                              and listener.matched() and len(listener.samples) >= 3,
+                              'the plant to be discovered')
+            origin = listener.joint_descriptions(JOINTS[0])[0].time_origin_ns
+            listener.trajectory(['elbow', 'shoulder'], [(0.5, [1.0, 2.0]), (1.0, [0.0, 2.0])],
+                                velocities=True)
+            listener.wait_for(lambda: len(listener.joint_events('shoulder', 'trajectory')) == 1
+                              and len(listener.joint_events('elbow', 'trajectory')) == 1,
+                              'the trajectory events')
+            listener.trajectory(['elbow', 'hand'], [(0.5, [1.0, 2.0])])
+            listener.trajectory(['elbow'], [(0.5, [1.0]), (0.5, [2.0])])
+            listener.trajectory(['elbow'], [(0.5, [1.0, 2.0])])
+            listener.wait_for_diagnostics(
+                lambda d: d.get('inputs_rejected') == '3' and d.get('inputs_accepted') == '1',
+                'three rejected trajectories')
+            start = listener.joint_events('elbow', 'trajectory')[0].time
+            listener.wait_for(lambda: listener.samples[-1].stamp_ns > origin + round(
+                (start + 2.5) * NS), '1.5 s after the trajectory ended')
+        finally:
+            listener.close()
+    output = process.output()
+    assert "rejected a joint_trajectory whole: unknown joint 'hand'" in output
+    assert 'velocities are not used (linear interpolation of the positions only)' in output
+    assert output.count('are not used') == 1
+    assert not listener.events_of('input_change')  # the samples are in the trajectory event
+    assert not listener.joint_events('wrist')
+    samples: list[Sample] = list(listener.samples)
+    times = [(s.stamp_ns - origin) / NS for s in samples]
+    for index, joint, points in ((0, 'shoulder', [(0.5, 2.0), (1.0, 2.0)]),
+                                 (1, 'elbow', [(0.5, 1.0), (1.0, 0.0)])):
+        event = listener.joint_events(joint, 'trajectory')[0]
+        assert event.values['period_ns'] == str(NS // 50)
+        changes = expected_samples(event, origin, points, times[-1])
+        assert changes[-1][1] == points[-1][1] and len(changes) == 51  # 1 s at 50 Hz, + 1
+        reconstructed = applied_inputs(
+            [(e.kind, e.values) for e in listener.joint_events(joint)], origin)
+        assert len(reconstructed) == len(changes)
+        assert np.allclose(reconstructed, changes, atol=1e-12, rtol=0.0)
+        expected = replay_joint(joint, changes, times)
+        for sample, (motor, load) in zip(samples, expected, strict=True):
+            assert sample.position[index] == pytest.approx(load, abs=1e-9, rel=0.0)
+            assert sample.position[index + 3] == pytest.approx(motor, abs=1e-9, rel=0.0)
