@@ -209,6 +209,9 @@ def add_topic_flags(parser: argparse.ArgumentParser) -> Any:
                         'input_angle)')
     topics.add_argument('--events-topic', default='events',
                         help='the plant\'s exact events (default events)')
+    topics.add_argument('--joint', metavar='NAME',
+                        help='a joint of a plant with joints: its NAME_motor and NAME angles '
+                        '(unless --joint-names), its events and descriptions')
     return topics
 
 
@@ -219,13 +222,17 @@ def recording_options(args: argparse.Namespace) -> RecordingOptions:
 
     if args.start is not None and args.end is not None and not args.start < args.end:
         raise CliError(f'--start ({args.start:g} s) must be before --end ({args.end:g} s)')
-    motor, load = (None if name == '-' else name for name in args.joint_names)
+    joint = getattr(args, 'joint', None)
+    names = args.joint_names
+    if joint is not None and tuple(names) == ('motor', 'load'):
+        names = (f'{joint}_motor', joint)
+    motor, load = (None if name == '-' else name for name in names)
     if motor is None and load is None:
         raise CliError('--joint-names - -: name at least one of the motor and load joints')
     return RecordingOptions(
         joint_topic=args.joint_topic, joint_names=(motor, load), motor_topic=args.motor_topic,
         load_topic=args.load_topic, input_topic=args.input_topic,
-        events_topic=args.events_topic, start=args.start, end=args.end)
+        events_topic=args.events_topic, start=args.start, end=args.end, joint=joint)
 
 
 def warn_truncated(path: object, problems: Sequence[str], done: str) -> int:

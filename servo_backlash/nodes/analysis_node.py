@@ -70,7 +70,7 @@ from servo_backlash.nodes.raw_subscriptions import LATCHED, RawSubscriptions, RE
 from servo_backlash.nodes.runner import run_node
 from servo_backlash.nodes.throttle import Throttled
 from servo_backlash.nodes.topic_recorder import check_file_name, TopicRecorder
-from servo_backlash.recording.events import event_origin_ns
+from servo_backlash.recording.events import event_origin_ns, TRAJECTORY_KIND
 
 __all__ = ['ServoAnalysisNode', 'main', 'run', 'HALF_CYCLE_FIELDS']
 
@@ -274,6 +274,8 @@ class ServoAnalysisNode(Node):
             return
         if self._analyzer is None:
             self._early_events.append(msg)
+            return
+        if msg.name == TRAJECTORY_KIND:  # a plant's record of a trajectory, not a core event
             return
         try:
             event = messages.event_from_status(msg)

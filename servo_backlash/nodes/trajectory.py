@@ -19,10 +19,11 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 import math
 
+from servo_backlash.recording.events import TRAJECTORY_KIND
+
 __all__ = ['Trajectory', 'Running', 'check_trajectory', 'value_at', 'first_sample',
            'samples', 'points_text', 'points_from_text', 'TRAJECTORY_KIND', 'applied_inputs']
 
-TRAJECTORY_KIND = 'trajectory'
 
 
 @dataclass(frozen=True)

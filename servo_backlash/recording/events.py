@@ -23,9 +23,11 @@ if TYPE_CHECKING:
 
     from servo_backlash.recording.mcap_scan import ChannelInfo
 
+TRAJECTORY_KIND = 'trajectory'  # the plant's record of a started trajectory (not a core event)
+
 __all__ = [
     'event_from_values', 'description_from_values', 'PlantDescription', 'RecordedEvents',
-    'read_events', 'events_from_records', 'event_origin_ns',
+    'read_events', 'events_from_records', 'event_origin_ns', 'TRAJECTORY_KIND',
 ]
 
 
@@ -81,6 +83,8 @@ class RecordedEvents:
     ``origins``: each event's own time origin [ns] (``event_origin_ns``; None for a record
     without ``stamp_ns``), in the order of ``events``.
     ``joints``: each event's joint (None: the single servo's), in the order of ``events``.
+    ``trajectories``: the plant's ``trajectory`` records (log time, key/values), which are
+    not core events (``servo_backlash.nodes.trajectory.applied_inputs`` reads them).
     """
 
     events: tuple[tuple[int, Event], ...]
@@ -88,6 +92,7 @@ class RecordedEvents:
     truncated: bool
     origins: tuple[int | None, ...] = ()
     joints: tuple[str | None, ...] = ()
+    trajectories: tuple[tuple[int, dict[str, str]], ...] = ()
 
     def of_joint(self, joint: str | None) -> RecordedEvents:
         """The events and descriptions of one joint (None: the single servo's)."""
@@ -97,7 +102,8 @@ class RecordedEvents:
             tuple(self.events[i] for i in keep),
             tuple(item for item in self.descriptions if item[1].joint == joint),
             self.truncated, tuple(self.origins[i] for i in keep) if self.origins else (),
-            tuple(joints[i] for i in keep))
+            tuple(joints[i] for i in keep),
+            tuple(item for item in self.trajectories if item[1].get('joint') == joint))
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -127,7 +133,7 @@ def read_events(
                                    kept.get(description_topic or '', []))
     return RecordedEvents(recorded.events, recorded.descriptions,
                           recorded.truncated or not result.complete, recorded.origins,
-                          recorded.joints)
+                          recorded.joints, recorded.trajectories)
 
 
 def events_from_records(
@@ -143,12 +149,15 @@ def events_from_records(
     found: list[tuple[int, Event]] = []
     origins: list[int | None] = []
     joints: list[str | None] = []
+    trajectories: list[tuple[int, dict[str, str]]] = []
     described: list[tuple[int, PlantDescription]] = []
     for records, into_events in ((events, True), (descriptions, False)):
         for log_ns, data in records:
             try:
                 name, values = decode_status(data, 'DiagnosticStatus')
-                if into_events:
+                if into_events and name == TRAJECTORY_KIND:
+                    trajectories.append((log_ns, dict(values)))
+                elif into_events:
                     event = event_from_values(name, values)
                     origin = event_origin_ns(event, values)
                     found.append((log_ns, event))
@@ -159,4 +168,4 @@ def events_from_records(
             except (RecordingError, KeyError, ValueError):
                 truncated = True
     return RecordedEvents(tuple(found), tuple(described), truncated, tuple(origins),
-                          tuple(joints))
+                          tuple(joints), tuple(trajectories))

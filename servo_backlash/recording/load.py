@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event, EventKind
+from servo_backlash.recording.errors import RecordingError
 from servo_backlash.recording.events import (
     events_from_records,
     PlantDescription,
@@ -63,6 +64,8 @@ class RecordingOptions:
         events_topic: the plant's DiagnosticStatus events (None: do not read events).
         description_topic: the plant_description (model and time origin of the events).
         start, end: the window [start, end) [s on the time axis]; None: open.
+        joint: the joint of a plant with ``joints`` (its events and descriptions; its
+            angles are ``joint_names``); None: the single servo.
     """
 
     joint_topic: str | None = None
@@ -74,6 +77,7 @@ class RecordingOptions:
     start: float | None = None
     end: float | None = None
     description_topic: str | None = 'plant_description'
+    joint: str | None = None
 
 
 @dataclass(frozen=True)
@@ -224,6 +228,14 @@ def load_recording(path: str | os.PathLike[str], options: RecordingOptions | Non
     recorded = events_from_records(
         series.status_records.get(events_topic, ()) if events_topic else (),
         series.status_records.get(description_topic, ()) if description_topic else ())
+    if options.joint is not None or recorded.joint_names:
+        if options.joint not in recorded.joint_names:
+            names = ', '.join(recorded.joint_names) or 'none'
+            raise RecordingError(
+                f'{path}: the plant of this recording has the joints {names}: name one with '
+                f'--joint' if options.joint is None else
+                f'{path}: no joint {options.joint!r} in this recording (its joints: {names})')
+        recorded = recorded.of_joint(options.joint)
     descriptions = sorted(recorded.descriptions, key=lambda item: item[0])
     time, order, time_source, clock_ns = _sample_axis(series)
     order, duplicates = _without_duplicates(series, time, order)

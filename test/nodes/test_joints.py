@@ -9,6 +9,7 @@ instants.
 from __future__ import annotations
 
 from collections.abc import Sequence
+import functools
 import itertools
 import math
 import os
@@ -25,10 +26,14 @@ from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Plant, PlantState
 from servo_backlash.nodes.joints import JOINT_SPECS, PHYSICS_NAMES
 from servo_backlash.nodes.trajectory import applied_inputs
+from servo_backlash.recording.analyze import AnalysisError, analyze_recording, AnalyzeOptions
+from servo_backlash.recording.load import RecordingOptions
 
 if TYPE_CHECKING:
+    from analysis_helpers import StartAnalysis
     from conftest import Description, EventRecord, RunNode, Sample, StartNode
 
+from analysis_helpers import expected_half_cycles
 from conftest import Listener, RELIABLE
 
 pytestmark = pytest.mark.ros
@@ -70,6 +75,11 @@ def joint_value(joint: str, name: str) -> float:
 
 def joint_params(joint: str) -> PlantParams:
     return PlantParams(**{name: joint_value(joint, name) for name in PHYSICS_NAMES})
+
+
+def params_at(joint: str, time: float) -> PlantParams:
+    del time  # one model for the whole run
+    return joint_params(joint)
 
 
 class JointListener(Listener):
@@ -307,3 +317,59 @@ def test_a_trajectory_is_sampled_on_the_grid_and_bad_ones_change_nothing(
         for sample, (motor, load) in zip(samples, expected, strict=True):
             assert sample.position[index] == pytest.approx(load, abs=1e-9, rel=0.0)
             assert sample.position[index + 3] == pytest.approx(motor, abs=1e-9, rel=0.0)
+
+
+def test_analyze_joint_takes_that_joints_angles_events_and_model(
+        plant_node: StartNode, analysis_node: StartAnalysis, ros_domain_id: int,
+        tmp_path: Path) -> None:
+    """The recording of a two-joint run analysed per joint: the half cycles of each joint are
+    those of the offline core of that joint's model and input."""
+    namespace = own_namespace()
+    isolation = [*own_clock(namespace), '-r', f'/diagnostics:={namespace}/diagnostics']
+    directory = tmp_path / 'rec'
+    joints = ('shoulder', 'elbow')
+    with plant_node(*isolation, '--params-file', str(params_file(tmp_path, joints))) as plant, \
+            analysis_node(*isolation, '-p', 'use_sim_time:=true',
+                          '-p', f'output_dir:={directory}', '-p', 'file_name:=run.mcap'):
+        listener = JointListener(namespace, plant)
+        try:
+            listener.wait_for(lambda: all(listener.joint_descriptions(j) for j in joints)
+                              and listener.matched() and len(listener.samples) >= 3,
+                              'the plant to be discovered')
+            listener.wait_for(lambda: listener.node.count_subscribers(
+                listener.name('events')) >= 2, 'the recorder')
+            listener.command([2.0, 1.0])
+            listener.wait_for(lambda: len(listener.joint_events('shoulder', 'reversal')) >= 4
+                              and len(listener.joint_events('elbow', 'stick')) >= 1,
+                              'half cycles of both joints')
+        finally:
+            listener.close()
+    path = directory / 'run.mcap'
+    with pytest.raises(AnalysisError, match='has the joints shoulder, elbow: name one'):
+        analyze_recording(path, AnalyzeOptions(recording=RecordingOptions(
+            joint_names=('shoulder_motor', 'shoulder'))))
+    with pytest.raises(AnalysisError, match="no joint 'hand' in this recording"):
+        analyze_recording(path, AnalyzeOptions(recording=RecordingOptions(
+            joint='hand', joint_names=('shoulder_motor', 'shoulder'))))
+    for joint, value in zip(joints, (2.0, 1.0), strict=True):
+        analysis = analyze_recording(path, AnalyzeOptions(recording=RecordingOptions(
+            joint=joint, joint_names=(f'{joint}_motor', joint)), source='events'))
+        change = listener.joint_events(joint, 'input_change')[0].time
+        plant_ = Plant(joint_params(joint), PlantState(
+            motor_angle=joint_value(joint, 'initial_motor_angle'),
+            input_angle=joint_value(joint, 'initial_input_angle')))
+        plant_.run_until(change)
+        plant_.set_input(value)
+        end = listener.joint_events(joint)[-1].time
+        plant_.run_until(end)
+        expected = expected_half_cycles(plant_.events, joint_value(joint, 'backlash_half_width'),
+                                        functools.partial(params_at, joint))
+        found = analysis.half_cycles
+        assert analysis.params == joint_params(joint)
+        assert len(expected) - 1 <= len(found) <= len(expected), joint
+        assert joint != 'shoulder' or len(found) >= 3  # K = 10, C = 0: it rings
+        for got, want in zip(found, expected, strict=False):
+            doc = got.as_dict()
+            for name in ('amplitude', 'decrement', 'half_period'):
+                assert float(doc[name]) == pytest.approx(  # type: ignore[arg-type]
+                    want[name], abs=1e-9), (joint, name)
