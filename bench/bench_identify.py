@@ -110,11 +110,14 @@ def run_identify(case: Case) -> dict[str, Any]:
     cpu = time.process_time()
     result = identify(times, motor if case.observe == 'both' else None, load,
                       [t for t, _ in case.steps], [case.zero + v for _, v in case.steps],
-                      case.zero, options=IdentifyOptions(fit_time_shift=False))
+                      case.zero, options=IdentifyOptions(
+                          fit_time_shift=False, fixed={'input_offset': 0.0}))
     values = {item.name: item.value for item in result.estimates}
     errors = relative_errors(values, case.params)
     covered = {}
     for item in result.estimates:
+        if item.name not in NAMES:
+            continue  # θ_d: held at 0, the records' own (the paper's model, as δ)
         true = getattr(case.params, item.name)
         covered[item.name] = item.spread is not None and abs(item.value - true) <= item.spread
     return {'errors': errors, 'covered': covered, 'seconds': result.seconds,
