@@ -154,6 +154,7 @@ DECLARED_IMPORTS: dict[str, tuple[str | None, str | None]] = {
     'sensor_msgs': ('sensor_msgs', 'ros-jazzy-common-interfaces'),
     'std_srvs': ('std_srvs', 'ros-jazzy-common-interfaces'),
     'diagnostic_msgs': ('diagnostic_msgs', 'ros-jazzy-common-interfaces'),
+    'trajectory_msgs': ('trajectory_msgs', 'ros-jazzy-common-interfaces'),
     'rosgraph_msgs': ('rosgraph_msgs', None),
     'builtin_interfaces': ('builtin_interfaces', None),
     'rcl_interfaces': ('rcl_interfaces', None),

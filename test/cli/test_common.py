@@ -132,7 +132,8 @@ def test_model_flags_take_exactly_the_model_limits(name: str) -> None:
     low, high = LIMITS[name]
     parse = model_float(name)
     assert parse(repr(low)) == low and parse(repr(high)) == high
-    for outside in (high * 10.0, -1.0, low / 10.0 if low > 0.0 else -1e-300):
+    below = low * 10.0 if low < 0.0 else low / 10.0 if low > 0.0 else -1e-300
+    for outside in (high * 10.0, -1.0 if low >= 0.0 else low - 1.0, below):
         with pytest.raises(argparse.ArgumentTypeError, match=r'must be in \['):
             parse(repr(outside))
 
