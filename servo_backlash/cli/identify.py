@@ -237,6 +237,10 @@ def print_table(result: IdentificationResult) -> None:
         ('motor', result.residual_rms_motor), ('load', result.residual_rms_load))
         if value is not None)
     print(f'observed: {result.observed}; residual rms: {rms}; noise σ '
-          f'{result.noise_level:.3g} rad, count {result.quantum:.3g} rad')
+          f'{result.noise_level:.3g} rad (from the record), count {result.quantum:.3g} rad')
+    if result.fits:
+        print('fit (100·(1 - |y - ŷ|/|y - mean y|)): ' + ', '.join(
+            f'{fit.angle} {fit.fit_percent:.4g} %, residual {fit.ratio:.3g}x the noise floor '
+            f'{fit.noise_floor:.3g} rad' for fit in result.fits))
     print(f'{result.evaluations} simulations in {result.seconds:.2f} s; spread: 95 % of a '
           'linearised Monte Carlo over the encoder (noise, count zero)')

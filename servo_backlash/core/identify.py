@@ -22,7 +22,7 @@ The spread of each parameter is a Monte Carlo over the encoder (``identify_sprea
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 import time as clock
 from typing import Any
@@ -32,6 +32,15 @@ import numpy.typing as npt
 from scipy.optimize import least_squares
 
 from servo_backlash.core.identify_likelihood import DevianceTable, MIN_NOISE_FRACTION
+from servo_backlash.core.identify_misfit import (
+    angle_fit,
+    AngleFit,
+    misfit_warning,
+    phase_misfits,
+    PhaseMisfit,
+    phases,
+    record_noise,
+)
 from servo_backlash.core.identify_problem import (
     bounds,
     candidates,
@@ -87,6 +96,9 @@ _NOISE_CHANGE = 0.1
 # --seeds 3, with and without --random-zero, 25 and 40 gave the same counts within target and
 # the same coverage (docs/performance.md#identify).
 _STAGE_ITERATIONS = 25
+# Motion before the first step below this fraction of the angle's motion in the window, though
+# above the record's noise, is a rest that dithers; beyond it the window does not start at rest.
+_DITHER_FRACTION = 0.01
 
 
 class IdentificationError(ValueError):
@@ -126,7 +138,8 @@ class Estimate:
     """One fitted quantity: value, spread (95 % half-width of the linearised Monte Carlo over
     the encoder, ``identify_spread.py``; None: not identifiable from the record) and whether
     it was held fixed. Its coverage of the actual error on the bench records is in
-    docs/performance.md."""
+    docs/performance.md. ``at_bound``: fitted to its bound (C = 0, α = 0; value 0): its spread
+    is one-sided (the value lies in [0, spread]) and the others' are those with it held there."""
 
     name: str
     value: float
@@ -148,12 +161,20 @@ class IdentificationResult:
         window: (first, last) sample time of the fit [s].
         residual_rms_motor, residual_rms_load: rms of measured - fitted [rad] (None: not
             observed).
-        noise_level: σ of the encoder noise [rad]; quantum: q [rad per count] (0: none; the
-            coarser angle's when the angles count in different sizes).
+        noise_level: σ of the sensor noise [rad] found from the readings themselves
+            (``identify_misfit.record_noise``; the larger of the angles'), or as given;
+            quantum: q [rad per count] (0: none; the coarser angle's when the angles count
+            in different sizes).
         evaluations: simulations run; seconds: wall time of ``identify``.
         observed: 'both', 'motor' or 'load'.
         correlations: pairs of fitted names with |correlation| > 0.99 (Monte Carlo).
         warnings: lines for the user.
+        fits: per observed angle (motor first) the residual rms against the record's noise
+            floor and the fit % (``identify_misfit.AngleFit``).
+        misfit: the residual over the phases of the fitted motion (contacts, reversals,
+            rests, motion; ``identify_misfit.PhaseMisfit``).
+        fit_noise_level: σ [rad] the likelihood fit and the spread used (from the fit's
+            residuals where the encoder model reproduces them, or as given).
     """
 
     params: PlantParams
@@ -172,6 +193,9 @@ class IdentificationResult:
     observed: str
     correlations: tuple[tuple[str, str, float], ...]
     warnings: tuple[str, ...]
+    fits: tuple[AngleFit, ...] = ()
+    misfit: tuple[PhaseMisfit, ...] = ()
+    fit_noise_level: float = math.nan
 
     def estimate(self, name: str) -> Estimate:
         """The estimate of ``name`` (a ``PHYSICAL`` name or 'time_shift')."""
@@ -204,6 +228,10 @@ class IdentificationResult:
                         'load_angle': self.initial.load_angle,
                         'input_angle': self.initial.input_angle},
             'warnings': list(self.warnings),
+            'fit': {fit.angle: fit.as_dict() for fit in self.fits},
+            'misfit': {item.phase: {'samples': item.samples, 'residual_rms': item.residual_rms,
+                                    'noise_floors': item.ratio} for item in self.misfit},
+            'fit_noise_level': self.fit_noise_level,
         }
 
 
@@ -331,24 +359,39 @@ def _rest_guess(data: Data, first: float, quantum: float) -> tuple[float | None,
     return guesses[0], guesses[1], span
 
 
-def _check_rest(data: Data, first: float, quantum: float) -> None:
+def _check_rest(data: Data, first: float, quantum: float,
+                sigmas: list[float]) -> list[str]:
     """IdentificationError unless the angles stand still before the first input step (the
-    fit starts from rest at the window start): within 4 counts plus 12 σ of the sample-to-sample
-    scatter (σ from the median |difference|, robust to a few moving samples)."""
+    fit starts from rest at the window start). Still is within the record's noise: 4 counts
+    plus 12 σ, σ the larger of the angle's noise found from the whole record (``sigmas``,
+    one per observed angle, motor first) and the sample-to-sample scatter before the step
+    (from the median |difference|, robust to a few moving samples). An angle that moves by
+    more, but by less than ``_DITHER_FRACTION`` of its motion in the window, is taken for a
+    rest that dithers (a position-controlled axis holding still): a warning, not an error."""
     before = data.times < first
+    notes: list[str] = []
     if np.count_nonzero(before) < 3:
-        return
-    for name, angle in (('motor', data.motor), ('load', data.load)):
-        if angle is None:
-            continue
+        return notes
+    seen = [(name, angle) for name, angle in (('motor', data.motor), ('load', data.load))
+            if angle is not None]
+    for (name, angle), sigma in zip(seen, sigmas, strict=True):
         still = angle[before]
         scatter = 1.4826 * float(np.median(np.abs(np.diff(still)))) / math.sqrt(2.0)
         moved = float(np.ptp(still))
-        if moved > 4.0 * quantum + 12.0 * scatter + 1e-12 * max(1.0, float(np.abs(still).max())):
-            raise IdentificationError(
-                f'the window must begin at rest: the {name} angle moves by {moved:.4g} rad '
-                f'before the first input step at t = {first:.6g} s (start the window where '
-                'the servo stands still)')
+        noise = max(scatter, sigma)
+        if moved <= 4.0 * quantum + 12.0 * noise + 1e-12 * max(1.0, float(np.abs(still).max())):
+            continue
+        if moved <= _DITHER_FRACTION * float(np.ptp(angle)):
+            notes.append(f'the {name} angle is not still before the first input step: it moves '
+                         f'by {moved:.4g} rad (noise σ {noise:.3g} rad), below '
+                         f'{100.0 * _DITHER_FRACTION:g} % of its motion; the fit starts from '
+                         'rest at its median')
+            continue
+        raise IdentificationError(
+            f'the window must begin at rest: the {name} angle moves by {moved:.4g} rad '
+            f'before the first input step at t = {first:.6g} s (start the window where '
+            'the servo stands still)')
+    return notes
 
 
 def _observed(data: Data, motor: FloatArray, load: FloatArray) -> list[FloatArray]:
@@ -428,7 +471,13 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     if span <= max(4.0 * quantum, 1e-9 * max(1.0, abs(load0 or motor0 or 0.0))):
         raise IdentificationError('no motion: the recorded angles do not change beyond the '
                                   'encoder resolution')
-    _check_rest(data, first, quantum)
+    seen = [(name, angle) for name, angle in (('motor', data.motor), ('load', data.load))
+            if angle is not None]
+    noises = [record_noise(data.times, angle, q) for (_, angle), q in zip(seen, quanta,
+                                                                           strict=True)]
+    if options.noise_level is not None:
+        noises = [replace(noise, sigma=float(options.noise_level)) for noise in noises]
+    warnings: list[str] = _check_rest(data, first, quantum, [n.sigma for n in noises])
     start = data_start(data.times, data.motor, data.load, data.input_times,
                        data.input_values, data.initial_input)
     values: dict[str, float] = {
@@ -471,7 +520,6 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     low, high = bounds(free, scale)
     margin = np.where(np.isfinite(high - low), 1e-9 * (high - low), 0.0)
     z = np.clip(z, low + margin, high - margin)
-    warnings: list[str] = []
     fit: Any = None
     fit_likely = False  # the last fit that ran was a likelihood run
     # The least-squares stages, then (quantised readings) the likelihood fit on the full
@@ -487,7 +535,7 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     sigma = math.nan
     previous = math.inf  # the deviance of the likelihood run before
     resample = options.noise_level is None  # σ once more, after the first likelihood run
-    checked: tuple[FloatArray, list[FloatArray]] | None = None  # (z, its trajectory)
+    checked: tuple[FloatArray, tuple[FloatArray, FloatArray]] | None = None  # (z, θm, θo)
     for stage, (count, likely) in enumerate(stages):
         if likely and tables is not None:
             fresh = False
@@ -497,9 +545,8 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
                 # likelihood fit's trajectory, and the runs left with it if it moved by more
                 # than _NOISE_CHANGE.
                 resample = False
-                checked = (z.copy(), _observed(data, *problem.simulate(problem.values(z),
-                                                                       data.times.size)))
-                again = _noise(checked[1], readings, zeros, quanta, options)
+                checked = (z.copy(), problem.simulate(problem.values(z), data.times.size))
+                again = _noise(_observed(data, *checked[1]), readings, zeros, quanta, options)
                 if abs(again - sigma) > _NOISE_CHANGE * sigma:
                     sigma, tables, fresh, previous = again, _tables(quanta, again), True, \
                         math.inf
@@ -550,8 +597,9 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
                      f'evaluations, {what}')
     assert fit is not None
     final = problem.values(z)
-    fitted = checked[1] if checked is not None and np.array_equal(checked[0], z) else \
-        _observed(data, *problem.simulate(final, data.times.size))
+    model_motor, model_load = checked[1] if checked is not None and np.array_equal(
+        checked[0], z) else problem.simulate(final, data.times.size)
+    fitted = _observed(data, model_motor, model_load)
     misfits = [f - a for f, a in zip(fitted, readings, strict=True)]
     if tables is None:
         sigma = _noise(fitted, readings, zeros, quanta, options)
@@ -580,13 +628,25 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     rms_values = [float(np.sqrt(np.mean(part ** 2))) for part in misfits]
     rms_motor = rms_values[0] if data.motor is not None else None
     rms_load = rms_values[-1] if data.load is not None else None
+    # How well the model explains the record: against the noise the readings show.
+    fits = [angle_fit(name, reading, model, noise) for (name, _), reading, model, noise in
+            zip(seen, readings, fitted, noises, strict=True)]
+    misfit = phase_misfits(
+        [-m for m in misfits], fits,
+        phases(data.times, model_motor, model_load,
+               period(final['velocity_constant'], final['motor_time_constant'])))
+    note = misfit_warning(fits, misfit)
+    if note is not None:
+        warnings.append(note)
     return IdentificationResult(
         params=params, estimates=estimates,
         time_shift=Estimate('time_shift', final['time_shift'], spreads.get('time_shift'),
                             'time_shift' in fixed),
         initial=state, input_times=tuple(input_t), input_values=tuple(input_v),
         window=(float(data.times[0]), float(data.times[-1])),
-        residual_rms_motor=rms_motor, residual_rms_load=rms_load, noise_level=float(sigma),
+        residual_rms_motor=rms_motor, residual_rms_load=rms_load,
+        noise_level=max(noise.sigma for noise in noises),
         quantum=quantum, evaluations=problem.evaluations,
         seconds=clock.perf_counter() - began, observed=observed,
-        correlations=tuple(correlations), warnings=tuple(warnings))
+        correlations=tuple(correlations), warnings=tuple(warnings), fits=tuple(fits),
+        misfit=misfit, fit_noise_level=float(sigma))

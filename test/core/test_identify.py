@@ -277,7 +277,11 @@ def test_angles_on_counts_of_different_sizes(motor_counts: float, load_counts: f
         assert result.quantum == pytest.approx(load_counts * TWELVE_BIT, rel=1e-9)
         error = errors(result, truth)
         assert max(error.values()) < 1e-3, error
-        assert result.noise_level == pytest.approx(3e-4, rel=0.1)
+        assert result.fit_noise_level == pytest.approx(3e-4, rel=0.1)  # σ of the fit
+        for fit, counts in zip(result.fits, (motor_counts, load_counts), strict=True):
+            # the record's own: the floor √(σ² + q²/12) a perfect fit leaves
+            assert fit.noise_floor == pytest.approx(math.sqrt(
+                9e-8 + (counts * TWELVE_BIT) ** 2 / 12.0), rel=0.2)
         for name in NAMES:
             item = result.estimate(name)
             assert item.spread is not None and item.spread < widest * getattr(truth, name)

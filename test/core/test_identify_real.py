@@ -62,3 +62,25 @@ def test_the_fit_goes_on_when_the_likelihood_residuals_are_not_finite(
     assert any('likelihood fit of the counts could not run' in w for w in result.warnings)
     assert all(item.spread is not None and np.isfinite(item.spread)
                for item in result.estimates)
+
+
+@pytest.mark.parametrize('amplitude', [1e-6, 1e-4])
+def test_a_rest_that_dithers_before_the_step_is_a_rest(amplitude: float) -> None:
+    """A position-controlled axis holding still dithers (here a slow wobble of the given
+    amplitude on both angles before the step, beside 1e-6 rad of white noise): the fit runs
+    from rest at the median, with a warning when the wobble is above the record's noise."""
+    times, motor, load = _record(0.0, encoder=False)
+    rng = np.random.default_rng(8)
+    before = times < 0.5
+    wobble = amplitude * np.sin(2.0 * np.pi * 3.0 * times[before] + 0.4)
+    motor = motor + rng.normal(0.0, 1e-6, motor.size)
+    load = load + rng.normal(0.0, 1e-6, load.size)
+    motor[before] += wobble
+    load[before] += 0.7 * wobble
+    result = identify(times, motor, load, [0.5], [STEP], 0.0,
+                      IdentifyOptions(fit_time_shift=False))
+    for name, true in (('velocity_constant', 4.0), ('motor_time_constant', 1.0),
+                       ('coulomb_friction', 1.0), ('backlash_half_width', 1.0)):
+        assert result.estimate(name).value == pytest.approx(true, rel=1e-3), name
+    noted = [line for line in result.warnings if 'not still before the first input step' in line]
+    assert len(noted) == (2 if amplitude > 1e-5 else 0), result.warnings
