@@ -17,8 +17,15 @@ of eq. (1) with the friction smoothed, C*tanh(θm'/0.01), and the backlash smoot
 θm' * logistic((s*(θm - θo) - α)/1e-3) with s = tanh(θm'/0.01), fitted by ``least_squares``
 (at most 20 iterations) from the same data-derived start (``identify_start.data_start``).
 
+``--mismatch``: records of a servo that is not the model (``test/core/identify_mismatch.py``:
+the load through a spring, λ ∈ {50, 300, 1000} 1/s; breakaway B ∈ {C, 1.2 C}; a loop delay d ∈
+{0, 1 ms}), K ∈ {2, 4, 10}, α ∈ {1, 0.05}, C ∈ {α, 1 rad/s}, T_m = 1 s, 8 s (odd seeds: a step
+back at 4.5 s), both encoders, 12 bit, σ = 0.3 mrad; reported: how
+often identify's residual rms (both angles) is at most that of the true parameters (the exact
+model with them, from the same rest), and whether it warned of the misfit.
+
 Run: ``.venv/bin/python bench/bench_identify.py [--seeds 3] [--baseline-cases 6]
-[--random-zero] [--motor-bits 12] [--load-bits 12]``.
+[--random-zero] [--motor-bits 12] [--load-bits 12] [--mismatch]``.
 """
 
 from __future__ import annotations
@@ -193,6 +200,76 @@ def _row(case: Case, outcome: dict[str, Any]) -> str:
             f'{outcome.get("cpu", math.nan):6.2f} s cpu {outcome["evaluations"]:5d} ev')
 
 
+def run_mismatch(gain: float, alpha: float, friction: float, stiffness: float,
+                 breakaway: float, delay: float, seed: int) -> dict[str, Any]:
+    """identify on one record of ``identify_mismatch``; the residual rms of its fit and of the
+    true parameters [rad]."""
+    from identify_mismatch import Mismatch, mismatch_run  # type: ignore[import-not-found]
+
+    truth = PlantParams(gain, 1.0, friction, alpha)
+    size = max(1.0, 4.0 * alpha)
+    steps = [(0.5, size)] if seed % 2 == 0 else [(0.5, size), (4.5, -0.5 * size)]
+    rng = np.random.default_rng(2000 + seed)
+    count = 8000
+    times = np.sort(np.clip(np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count),
+                            0.0, None))
+    motor, load = mismatch_run(truth, Mismatch(stiffness, breakaway, delay), steps, times,
+                               encoder=Encoder(TWELVE_BIT, 3e-4, seed))
+    cpu = time.process_time()
+    result = identify(times, motor, load, [t for t, _ in steps], [v for _, v in steps],
+                      options=IdentifyOptions(fit_time_shift=False))
+    cpu = time.process_time() - cpu
+    exact = simulate_at(truth, [t for t, _ in steps], [v for _, v in steps], times)
+
+    def rms(model_motor: Any, model_load: Any) -> float:
+        return float(np.sqrt(np.mean(np.concatenate([model_motor - motor,
+                                                     model_load - load]) ** 2)))
+
+    return {'fit': rms(*result.simulate(times)), 'truth': rms(exact.motor_angle,
+                                                               exact.load_angle),
+            'warned': any('does not explain' in line for line in result.warnings),
+            'cpu': cpu, 'evaluations': result.evaluations,
+            'errors': relative_errors({i.name: i.value for i in result.estimates}, truth)}
+
+
+def mismatch_main(seeds: int) -> int:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test' / 'core'))
+    rows = []
+    for stiffness in (50.0, 300.0, 1000.0):
+        for delay in (0.0, 1e-3):
+            for breakaway in (1.0, 1.2):
+                for gain in (2.0, 4.0, 10.0):
+                    for alpha, friction in ((1.0, 1.0), (0.05, 0.05), (0.05, 1.0)):
+                        for seed in range(seeds):
+                            out = run_mismatch(gain, alpha, friction, stiffness, breakaway,
+                                               delay, seed)
+                            rows.append(((stiffness, delay, breakaway, gain, alpha, seed), out))
+                            print(f'lambda={stiffness:<5g} d={delay:<6g} B/C={breakaway:<4g} '
+                                  f'K={gain:<3g} a={alpha:<5g} C={friction:<4g} seed={seed} '
+                                  'rms fit '
+                                  f'{out["fit"]:.3e} truth {out["truth"]:.3e} ratio '
+                                  f'{out["fit"] / out["truth"]:6.3f} warned {out["warned"]} '
+                                  f'{out["cpu"]:6.2f} s cpu {out["evaluations"]:4d} ev',
+                                  flush=True)
+    print()
+    print('mismatch: records where identify\'s rms <= the true parameters\' rms')
+    for label, index, values in (('lambda', 0, (50.0, 300.0, 1000.0)), ('delay', 1, (0.0, 1e-3)),
+                                 ('B/C', 2, (1.0, 1.2)), ('K', 3, (2.0, 4.0, 10.0)),
+                                 ('alpha', 4, (1.0, 0.05))):
+        parts = []
+        for value in values:
+            mine = [o for key, o in rows if key[index] == value]
+            parts.append(f'{value:g}: {sum(o["fit"] <= o["truth"] for o in mine)}/{len(mine)}')
+        print(f'  {label}: ' + ', '.join(parts))
+    ratios = sorted(o['fit'] / o['truth'] for _, o in rows)
+    cpu = sorted(o['cpu'] for _, o in rows)
+    print(f'  all: {sum(r <= 1.0 for r in ratios)}/{len(ratios)} (within 1 %: '
+          f'{sum(r <= 1.01 for r in ratios)}); ratio median {ratios[len(ratios) // 2]:.3f}, '
+          f'worst {ratios[-1]:.3f}; misfit warned on {sum(o["warned"] for _, o in rows)}; cpu '
+          f'median {cpu[len(cpu) // 2]:.2f} s, max {cpu[-1]:.2f} s')
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seeds', type=int, default=3)
@@ -203,7 +280,12 @@ def main() -> int:
                         help='counts per turn of the motor encoder, 2^bits (default 12)')
     parser.add_argument('--load-bits', type=int, default=12,
                         help='counts per turn of the load encoder, 2^bits (default 12)')
+    parser.add_argument('--mismatch', action='store_true',
+                        help='records of a servo that is not the model (compliance, '
+                        'breakaway, delay): identify\'s residual against the truth\'s')
     args = parser.parse_args()
+    if args.mismatch:
+        return mismatch_main(args.seeds)
     rng = np.random.default_rng(77)
     counts = [2.0 * math.pi / 2.0 ** bits for bits in (args.motor_bits, args.load_bits)]
     cases = [Case(k, r, a, seed, observe,
