@@ -161,12 +161,14 @@ def subscribers_status(topic: str, plant: str, counts: Mapping[str, int]) -> Dia
         values=[KeyValue(key=name, value=str(counts[name])) for name in names])
 
 
-def record_cdr(ns: int, names: Sequence[str], values: Sequence[float]) -> bytes:
-    """A ``sensor_msgs/JointState`` (stamp ``ns``, empty frame_id, ``names`` with ``values`` as
+def record_cdr(ns: int, names: Sequence[str], values: Sequence[float],
+               frame_id: str = '') -> bytes:
+    """A ``sensor_msgs/JointState`` (stamp ``ns``, ``frame_id``, ``names`` with ``values`` as
     positions, no velocity or effort) serialised as CDR (little endian), byte for byte what
     the middleware sends (rclpy's serialize_message appends stray bytes to this type)."""
     sec, nanosec = divmod(ns, _NS)
-    out = bytearray(struct.pack('<iII', sec, nanosec, 1) + b'\x00')  # stamp, frame_id ''
+    frame = frame_id.encode()
+    out = bytearray(struct.pack('<iII', sec, nanosec, len(frame) + 1) + frame + b'\x00')
 
     def align(size: int) -> None:
         out.extend(b'\x00' * (-len(out) % size))
