@@ -206,6 +206,10 @@ def print_table(doc: dict[str, Any]) -> None:
               f"{c['predicted_half_period']:10.5f} {c['input_angle']:12.6g}")
     s = doc['summary']
     print(f"{s['half_cycle_count']} half cycles (from {s['source']})")
+    left = s.get('left_out') or {}
+    if left.get('reason'):
+        count = left['input_moved']
+        print(f"{'some' if count is None else count} half cycles left out: {left['reason']}")
     lc = s['limit_cycle']
     if lc:
         print(f"sustained oscillation: amplitude {lc['amplitude']:.5f} rad, T/2 "

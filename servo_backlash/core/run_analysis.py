@@ -10,6 +10,7 @@ stiction dead band |θe| <= C/K of eq. (4).
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 import math
@@ -19,11 +20,11 @@ import numpy.typing as npt
 
 from servo_backlash.core.online import AnalyzedHalfCycle, HalfCycleAnalyzer
 from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Event
+from servo_backlash.core.plant import Event, EventKind, EXTREMUM_KINDS, RESTART_KINDS
 
 __all__ = [
     'RunAnalysis', 'LimitCycleSummary', 'RestSummary', 'rest_summary', 'analyze_samples',
-    'analyze_events',
+    'analyze_events', 'moved_half_cycles',
     'summarize', 'sample_analysis', 'SampleAnalysis',
 ]
 
@@ -117,19 +118,49 @@ class RunAnalysis:
 
 def analyze_events(
         params: PlantParams, events: Sequence[tuple[float, Event]],
-        models: Sequence[PlantParams] | None = None) -> list[AnalyzedHalfCycle]:
+        models: Sequence[PlantParams] | None = None,
+        moves: Sequence[tuple[float, float]] = ()) -> list[AnalyzedHalfCycle]:
     """Half cycles from exact events, each given with the offset [s] that moves its (core)
     time onto the reported time axis; ``models``: the model each event ran under (None:
-    ``params`` for all), so each half cycle is judged with the model in force."""
+    ``params`` for all), so each half cycle is judged with the model in force; ``moves``:
+    (instant [s on the axis], θi) of input changes that have no event of their own (a
+    trajectory's samples), in order: the chain restarts at each, as at an input_change, so
+    no half cycle spans one (``moved_half_cycles`` counts those left out)."""
     analyzer = HalfCycleAnalyzer(params)
     found = []
+    pending = iter(moves)
+    move = next(pending, None)
     for k, (offset, event) in enumerate(events):
+        while move is not None and move[0] < offset + event.time:
+            # The event the plant left out (an input_change), at its core time.
+            at = move[0] - offset
+            analyzer.on_event(Event(at, EventKind.INPUT_CHANGE, replace(
+                event.state, time=at, input_angle=move[1])))
+            move = next(pending, None)
         if models is not None and models[k] != analyzer.params:
             analyzer.set_params(models[k])
         analyzed = analyzer.on_event(event)
         if analyzed is not None:
             found.append(_shift(analyzed, offset))
     return found
+
+
+def moved_half_cycles(events: Sequence[tuple[float, Event]], moves: Sequence[float]) -> int:
+    """How many half cycles the input moves at ``moves`` [s on the axis, sorted] left out:
+    successive extrema of one chain (no restart event between them, the first not a stick)
+    with a move at or after the first and before the second (as ``analyze_events`` applies
+    a move before the events after its instant)."""
+    count, last = 0, None
+    for offset, event in events:
+        at = offset + event.time
+        if event.kind in RESTART_KINDS:
+            last = None
+        elif event.kind in EXTREMUM_KINDS:
+            if last is not None and bisect.bisect_left(moves, at) > bisect.bisect_left(
+                    moves, last):
+                count += 1
+            last = None if event.kind is EventKind.STICK else at
+    return count
 
 
 def _shift(analyzed: AnalyzedHalfCycle, offset: float) -> AnalyzedHalfCycle:

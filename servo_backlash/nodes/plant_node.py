@@ -89,7 +89,13 @@ from servo_backlash.nodes.node_parameters import NodeParameters, physics_reason
 from servo_backlash.nodes.parameters import ParamSpec, PLANT_PARAMETERS, PLANT_PHYSICS
 from servo_backlash.nodes.runner import run_node, StartupError
 from servo_backlash.nodes.time_source import time_source
-from servo_backlash.nodes.trajectory import points_text, Running, Trajectory, TRAJECTORY_KIND
+from servo_backlash.nodes.trajectory import (
+    event_values,
+    points_text,
+    Running,
+    Trajectory,
+    TRAJECTORY_KIND,
+)
 
 __all__ = ['ServoPlantNode', 'StartupError', 'main', 'run']
 
@@ -331,11 +337,8 @@ class ServoPlantNode(Node):
         t = self._seconds(ns)
         self._events.append_cdr(encode_diagnostic_status(
             0, TRAJECTORY_KIND, f'{name}: trajectory at t = {t:.9f} s from {start!r} rad',
-            'servo_plant', [
-                ('time', repr(t)), ('stamp_ns', str(ns)), ('joint', name),
-                ('input_angle', repr(start)), ('start_ns', str(trajectory.start_ns)),
-                ('active_ns', str(ns)), ('period_ns', str(self._command_period_ns)),
-                ('points', points)]))
+            'servo_plant', event_values(t, ns, name, start, trajectory.start_ns,
+                                        self._command_period_ns, points)))
 
     def _queue_events(self) -> None:
         """The core's events into the queue, each joint's oldest first."""

@@ -22,7 +22,8 @@ import math
 from servo_backlash.recording.events import TRAJECTORY_KIND
 
 __all__ = ['Trajectory', 'Running', 'check_trajectory', 'value_at', 'first_sample',
-           'samples', 'points_text', 'points_from_text', 'TRAJECTORY_KIND', 'applied_inputs']
+           'samples', 'points_text', 'points_from_text', 'TRAJECTORY_KIND', 'applied_inputs',
+           'event_values']
 
 
 
@@ -132,6 +133,15 @@ def points_text(offsets_ns: Sequence[int], values: Sequence[float]) -> str:
     """A joint's points as the trajectory event states them: ``ns:value`` (repr) pairs."""
     return ' '.join(f'{offset}:{value!r}' for offset, value in zip(offsets_ns, values,
                                                                      strict=True))
+
+
+def event_values(time: float, stamp_ns: int, joint: str, start_value: float, start_ns: int,
+                 period_ns: int, points: str) -> list[tuple[str, str]]:
+    """The key/values of a joint's trajectory event, active at ``stamp_ns`` (core time
+    ``time`` [s]) from θi = ``start_value``: what ``applied_inputs`` reads."""
+    return [('time', repr(time)), ('stamp_ns', str(stamp_ns)), ('joint', joint),
+            ('input_angle', repr(start_value)), ('start_ns', str(start_ns)),
+            ('active_ns', str(stamp_ns)), ('period_ns', str(period_ns)), ('points', points)]
 
 
 def points_from_text(text: str) -> tuple[tuple[int, ...], tuple[float, ...]]:

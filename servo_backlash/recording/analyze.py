@@ -24,6 +24,7 @@ from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event, MotorMode
 from servo_backlash.core.run_analysis import (
     analyze_events,
+    moved_half_cycles,
     rest_summary,
     RestSummary,
     RunAnalysis,
@@ -104,6 +105,9 @@ class RecordingAnalysis:
         reason: why there is no half cycle (None when there is one).
         noise_sigma, noise_quantum: σ [rad] and count q [rad] the sample detector used
             (given or found; NaN when the half cycles come from the exact events).
+        input_moved: half cycles left out because θi moved during them (a trajectory's
+            samples; counted from the exact events, None from samples, where the detector
+            restarts at each sample without counting).
     """
 
     recording: Recording
@@ -114,6 +118,7 @@ class RecordingAnalysis:
     noise_sigma: float = math.nan
     noise_quantum: float = math.nan
     sample_warnings: tuple[str, ...] = ()
+    input_moved: int | None = 0
 
     @property
     def warnings(self) -> tuple[str, ...]:
@@ -136,6 +141,17 @@ class RecordingAnalysis:
             rows.append({key: doc[key] for key in ROW_KEYS})
         return rows
 
+    def left_out(self) -> dict[str, object]:
+        """The half cycles left out because the input moved (a trajectory), and why."""
+        moves = int(self.recording.trajectory_time.size)
+        return {'input_moved': self.input_moved, 'trajectory_samples': moves,
+                'reason': None if not moves else (
+                    'eq. (28) is for a constant input: a half cycle during which a '
+                    'trajectory moved the input is not reported' + (
+                        '' if self.input_moved is not None else
+                        ' (from samples the chain restarts at each trajectory sample; the '
+                        'half cycles so left out are not counted)'))}
+
     def document(self) -> dict[str, object]:
         """The JSON document: ``half_cycles`` (rows) and ``summary``."""
         rec = self.recording
@@ -146,6 +162,7 @@ class RecordingAnalysis:
             'time_source': rec.time_source, 'sample_count': rec.sample_count,
             'first_sample_time': rec.first_sample_time,
             'parameter_sets': [item.as_dict() for item in rec.parameter_sets],
+            'left_out': self.left_out(),
             'warnings': list(self.warnings),
             'noise': None if math.isnan(self.noise_sigma) else {
                 'sigma': self.noise_sigma, 'quantum': self.noise_quantum}}}
@@ -216,9 +233,12 @@ def analyze_recording(path: str | os.PathLike[str], options: AnalyzeOptions | No
     observe = 'motor' if rec.motor_angle is not None else 'load'
     sigma = quantum = math.nan
     detector_warnings: tuple[str, ...] = ()
+    moved: int | None = None
     if source == 'events':
+        moves = [(float(t), rec.input_at(float(t))) for t in rec.trajectory_time]
         found = analyze_events(params, rec.events, [
-            sets[k][1] if sets and k >= 0 else params for k in _set_indices(rec, sets)])
+            sets[k][1] if sets and k >= 0 else params for k in _set_indices(rec, sets)], moves)
+        moved = moved_half_cycles(rec.events, [t for t, _ in moves])
     else:
         samples = _from_samples(options, rec, sets[0][1] if sets else params, observe, sets)
         found = list(samples.half_cycles)
@@ -229,7 +249,7 @@ def analyze_recording(path: str | os.PathLike[str], options: AnalyzeOptions | No
     run = _ending(rec, params, source, found, observe, level, sets)
     return RecordingAnalysis(rec, params, run, observe,
                              None if found or run.rests else _reason(options, rec), sigma,
-                             quantum, detector_warnings)
+                             quantum, detector_warnings, moved)
 
 
 def _model_sets(options: AnalyzeOptions, rec: Recording) -> list[tuple[float, PlantParams]]:
@@ -346,9 +366,12 @@ def _exact_rest(rec: Recording, events: Sequence[tuple[float, Event]] | None = N
 
 
 def _steps(rec: Recording) -> list[tuple[float, float]]:
-    """(start, end) [s] of each step but the last: from an input change to the next."""
+    """(start, end) [s] of each step but the last: from an input change to the next; the
+    pieces between two samples of a trajectory are not steps."""
     times = [float(t) for t in rec.input_time]
-    return list(zip(times[:-1], times[1:], strict=True))
+    moved = set(rec.trajectory_time.tolist())
+    return [(start, end) for start, end in zip(times[:-1], times[1:], strict=True)
+            if not (start in moved and end in moved)]
 
 
 def _exact_step_rests(rec: Recording, model_at: Callable[[float], PlantParams]

@@ -15,8 +15,10 @@ The input schedule is the one the plant accepted: from its exact ``input_change`
 ``reset`` events when the file has them (the plant's own account; every event states the θi
 in force, so the first event fixes it from then on), else from the input topic without the
 values the plant rejects (NaN, ±inf, beyond ``input_limit`` when the plant_description or the
-metadata states it). ``start``/``end`` select [start, end) on the time axis;
-``initial_input`` is θi in force at ``start``.
+metadata states it). A joint's trajectories add their applied samples (rebuilt exactly
+from its ``trajectory`` events, ``nodes.trajectory.applied_inputs``: they have no event of
+their own) where they change θi; ``trajectory_time`` lists those instants. ``start``/``end``
+select [start, end) on the time axis; ``initial_input`` is θi in force at ``start``.
 
 The model in force: each parameter set of the plant's descriptions (``ParameterSet``, from
 its time on), so that every half cycle is judged with the model it ran under.
@@ -40,6 +42,7 @@ from servo_backlash.recording.events import (
     events_from_records,
     PlantDescription,
     RecordedEvents,
+    TRAJECTORY_KIND,
 )
 from servo_backlash.recording.mcap_scan import Progress
 from servo_backlash.recording.reader import read_series, RecordedSeries, resolve_topic, STATUS
@@ -127,6 +130,9 @@ class Recording:
             on).
         first_sample_time: [s] the first sample of the file (NaN: none), whatever the
             window: the recorder's samples begin there.
+        trajectory_time: [s] the instants in the window at which a trajectory's sample
+            changed θi (also in ``input_time``): the plant states them by its trajectory
+            events only, not by an input_change event each.
         stored_model: the model the file states: its 'servo_backlash' metadata, else the
             first plant_description's parameters (repr strings); empty if neither.
         truncated: the file is damaged or unfinished (what was readable is here).
@@ -176,6 +182,7 @@ class Recording:
     parameter_sets: tuple[ParameterSet, ...] = ()
     input_known: bool = True
     first_sample_time: float = math.nan
+    trajectory_time: FloatArray = field(default_factory=lambda: _frozen(np.empty(0)))
 
     @property
     def sample_count(self) -> int:
@@ -251,6 +258,10 @@ def load_recording(path: str | os.PathLike[str], options: RecordingOptions | Non
     stated = _initial_input(np.empty(0), descriptions, series.time_origin_ns, -math.inf)
     schedule_time, schedule_value, source, rejected = _schedule(
         series, timed, limit, stated[0] if stated[1] else None)
+    schedule_time, schedule_value, moved = _with_trajectories(
+        schedule_time, schedule_value, _trajectory_inputs(recorded, axis_zero_ns))
+    if moved.size:
+        source = 'events'
     low = -math.inf if options.start is None else options.start
     high = math.inf if options.end is None else options.end
     keep = order[(time[order] >= low) & (time[order] < high)]
@@ -283,6 +294,7 @@ def load_recording(path: str | os.PathLike[str], options: RecordingOptions | Non
         events=tuple(timed[k] for k in in_window),
         event_models=tuple(models[k] for k in in_window), parameter_sets=parameter_sets,
         input_known=initial[1] or bool(np.any(schedule_time <= low)),
+        trajectory_time=_frozen(moved[(moved >= low) & (moved < high)]),
         first_sample_time=float(time[order[0]]) if order.size else math.nan,
         stored_model=stored, truncated=series.truncated or recorded.truncated,
         problems=series.problems + (
@@ -421,6 +433,56 @@ def _event_models(timed: list[tuple[float, Event]], origins: list[int],
                 best = k
         models.append(best)
     return models
+
+
+def _trajectory_inputs(recorded: RecordedEvents, axis_zero_ns: int
+                       ) -> list[tuple[float, float]]:
+    """(instant on the axis [s], θi) of every sample the recorded trajectories applied, in
+    time order: per time origin (a clock restart drops the trajectory), each trajectory
+    sampled until the next one of the joint starts or a reset (which drops it)."""
+    from servo_backlash.nodes.trajectory import applied_inputs
+
+    groups: dict[int, list[tuple[str, dict[str, str]]]] = {}
+    for _, values in sorted(recorded.trajectories, key=lambda item: int(item[1]['active_ns'])):
+        origin = int(values['stamp_ns']) - round(float(values['time']) * 1_000_000_000)
+        groups.setdefault(origin, []).append((TRAJECTORY_KIND, values))
+    resets: dict[int, list[float]] = {}
+    for (_, event), own in zip(recorded.events, recorded.origins or (
+            (None,) * len(recorded.events)), strict=True):
+        if event.kind is EventKind.RESET and own is not None:
+            resets.setdefault(own, []).append(event.time)
+    out: list[tuple[float, float]] = []
+    for origin, items in groups.items():
+        offset = (origin - axis_zero_ns) * 1e-9
+        cuts = sorted(resets.get(origin, []))
+        for low, high in zip([-math.inf, *cuts], [*cuts, math.inf], strict=True):
+            inside = [item for item in items if low <= float(item[1]['time']) < high]
+            out.extend((t + offset, value) for t, value in applied_inputs(inside, origin)
+                       if t < high)
+    out.sort(key=lambda item: item[0])
+    return out
+
+
+def _with_trajectories(times: FloatArray, values: FloatArray,
+                       samples: list[tuple[float, float]]
+                       ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The schedule with the trajectory ``samples`` that change θi (as the plant sets an
+    input only when it differs), and those samples' instants."""
+    if not samples:
+        return times, values, np.empty(0)
+    merged = sorted([(float(t), 0, float(v)) for t, v in zip(times, values, strict=True)]
+                    + [(t, 1, v) for t, v in samples], key=lambda item: item[0])
+    out_t: list[float] = []
+    out_v: list[float] = []
+    moved: list[float] = []
+    for t, from_trajectory, value in merged:
+        if from_trajectory and out_v and out_v[-1] == value:
+            continue
+        out_t.append(t)
+        out_v.append(value)
+        if from_trajectory:
+            moved.append(t)
+    return np.array(out_t), np.array(out_v), np.array(moved)
 
 
 def _schedule(series: RecordedSeries, timed: list[tuple[float, Event]], limit: float | None,

@@ -59,7 +59,7 @@ ROW_KEYS = {'t_start', 't_end', 'amplitude', 'decrement', 'half_period', 'predic
 SUMMARY_KEYS = {'source', 'params', 'half_cycle_count', 'sustained_oscillation', 'limit_cycle',
                 'rest', 'file', 'truncated', 'reason', 'observe', 'input_source',
                 'final_input', 'rejected_inputs', 'time_source', 'sample_count', 'noise',
-                'warnings', 'rests', 'parameter_sets', 'first_sample_time'}
+                'warnings', 'rests', 'parameter_sets', 'first_sample_time', 'left_out'}
 
 RING = PlantParams(4.0, 1.0, 0.0, 1.0)  # Fig. 12a, C/α = 0
 FRICTION = PlantParams(4.0, 1.0, 2.5, 1.0)  # Fig. 12a, C/α = 2.5
