@@ -93,22 +93,26 @@ def parse_fixed(items: list[str]) -> dict[str, float]:
     return fixed
 
 
+def params_values(result: IdentificationResult) -> list[tuple[str, float]]:
+    """The plant's parameters of the identified model and the fitted starting state."""
+    p, state = result.params, result.initial
+    return [('velocity_constant', p.velocity_constant),
+            ('motor_time_constant', p.motor_time_constant),
+            ('coulomb_friction', p.coulomb_friction),
+            ('backlash_half_width', p.backlash_half_width),
+            ('input_offset', p.input_offset),
+            ('initial_motor_angle', state.motor_angle),
+            ('initial_load_angle', state.load_angle),
+            ('initial_input_angle', state.input_angle)]
+
+
 def params_yaml(result: IdentificationResult) -> str:
     """A ROS 2 params file for the plant node ``servo_plant`` with the identified model and
     the fitted starting state."""
-    p, state = result.params, result.initial
-    values = (('velocity_constant', p.velocity_constant),
-              ('motor_time_constant', p.motor_time_constant),
-              ('coulomb_friction', p.coulomb_friction),
-              ('backlash_half_width', p.backlash_half_width),
-              ('input_offset', p.input_offset),
-              ('initial_motor_angle', state.motor_angle),
-              ('initial_load_angle', state.load_angle),
-              ('initial_input_angle', state.input_angle))
     lines = ['# servo-backlash identify: the identified servo, for',
              '#   servo-backlash plant --ros-args --params-file THIS_FILE',
              '/**/servo_plant:', '  ros__parameters:']
-    lines += [f'    {name}: {float(value)!r}' for name, value in values]
+    lines += [f'    {name}: {float(value)!r}' for name, value in params_values(result)]
     return '\n'.join(lines) + '\n'
 
 
@@ -135,7 +139,12 @@ def _load(args: argparse.Namespace) -> Recording:
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
-    refuse_existing(args.params_out, args.plot)
+    joint = getattr(args, 'joint', None)
+    refuse_existing(None if joint is not None else args.params_out, args.plot)
+    if joint is not None and args.params_out is not None:
+        from servo_backlash.cli.params_file import check_target
+
+        check_target(args.params_out, joint)  # a joint's block is merged into a params file
     if args.params_out is not None and args.plot is not None and (
             args.params_out.resolve() == args.plot.resolve()):
         raise CliError(f'--params-out and --plot name the same file {args.plot}')
@@ -193,7 +202,12 @@ def command(args: argparse.Namespace) -> int:
         printed(args.unit, lambda: validation.print_scores(validated))
     for line in warnings:
         print(f'servo-backlash: warning: {line}', file=sys.stderr)
-    if args.params_out is not None:
+    if args.params_out is not None and getattr(args, 'joint', None) is not None:
+        from servo_backlash.cli.params_file import write_joint
+
+        write_joint(args.params_out, args.joint, params_values(result),
+                    lambda text: params_comment(text, args.unit))
+    elif args.params_out is not None:
         text = params_comment(params_yaml(result), args.unit)
         write_file(args.params_out, lambda target: target.write_text(text))
     if args.plot is not None:
