@@ -28,6 +28,13 @@ Phase 2, publish_clock (``--clock-duration`` s of wall time, default 10, samples
 (simulated seconds covered / wall seconds), the share of grid samples received, the node's CPU.
 Target: >= 20x real time.
 
+Phase 3, joints (``--joints-duration`` s each, default 20, at ``--rate``): the CPU of three
+processes run one after the other in the same run, each publishing on /joint_states to this
+process: a bare rclpy timer + JointState publisher (``BASELINE``: 14 names, positions,
+velocities, efforts), the plant with one joint and with seven joints (all at rest: no
+command). Target: seven joints <= 1.5x one joint. Not measured here yet: a trajectory on
+seven joints (late ticks, command -> first reacting sample).
+
 Every figure is printed as measured vs target with PASS/FAIL; the exit status is 0 either way
 (a report, not a test). The node runs in a private ROS_DOMAIN_ID on localhost discovery.
 
@@ -365,6 +372,83 @@ def clock_phase(duration: float, time_scale: float, env: dict[str, str],
     ]
 
 
+BASELINE = """
+import sys
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+rate = float(sys.argv[1])
+rclpy.init()
+node = rclpy.create_node('bench_baseline')
+pub = node.create_publisher(JointState, '/joint_states',
+                            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+names = [f'j{k}' for k in range(7)] + [f'j{k}_motor' for k in range(7)]
+def tick():
+    msg = JointState(name=names, position=[0.0] * 14, velocity=[0.0] * 14, effort=[0.0] * 14)
+    msg.header.stamp = node.get_clock().now().to_msg()
+    pub.publish(msg)
+node.create_timer(1.0 / rate, tick)
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+    pass
+"""
+JOINTS_TARGET = 1.5  # seven joints' CPU / one joint's
+
+
+def joints_phase(duration: float, rate: float, env: dict[str, str], log: Path) -> list[Row]:
+    """CPU [% of a core] of the baseline, one joint and seven joints, one after the other."""
+    import signal
+    import subprocess
+
+    recorder = Recorder()
+    recorder.start()
+    cpu: dict[str, float] = {}
+    loads: list[float] = []
+    try:
+        for label, joints in (('baseline', 0), ('one joint', 1), ('seven joints', 7)):
+            names = ','.join(f'j{k}' for k in range(joints))
+            process: NodeProcess | subprocess.Popen[bytes]
+            if joints:
+                process = start_node(['-p', f'publish_rate:={rate!r}',
+                                      '-p', f'joints:=[{names}]'], env, log)
+            else:
+                process = subprocess.Popen([sys.executable, '-c', BASELINE, repr(rate)],
+                                           env=env, stdout=subprocess.DEVNULL,
+                                           stderr=subprocess.DEVNULL)
+            try:
+                count = len(recorder.samples)
+
+                def publishing(first: int = count) -> bool:
+                    return len(recorder.samples) >= first + 10
+
+                recorder.wait(label, publishing)
+                time.sleep(1.0)  # start-up done
+                start, cpu0 = time.monotonic(), cpu_seconds(process.pid)
+                time.sleep(duration)
+                cpu[label] = 100.0 * (cpu_seconds(process.pid) - cpu0) / (
+                    time.monotonic() - start)
+                loads.append(os.getloadavg()[0])
+            finally:
+                if isinstance(process, NodeProcess):
+                    process.stop(timeout=15.0)
+                else:
+                    process.send_signal(signal.SIGINT)
+                    process.wait(15.0)
+    finally:
+        recorder.stop()
+    ratio = cpu['seven joints'] / cpu['one joint']
+    return [
+        ('machine load', ', '.join(f'{load:.2f}' for load in loads), 'info', None),
+        ('bare timer + JointState', f'{cpu["baseline"]:.1f} % of one core', 'info', None),
+        ('one joint', f'{cpu["one joint"]:.1f} % ({cpu["one joint"] / cpu["baseline"]:.2f}x '
+         'the baseline)', 'info', None),
+        ('seven joints', f'{cpu["seven joints"]:.1f} % '
+         f'({cpu["seven joints"] / cpu["baseline"]:.2f}x the baseline)', 'info', None),
+        ('seven / one joint', f'{ratio:.2f}x', f'<= {JOINTS_TARGET:g}x', ratio <= JOINTS_TARGET),
+    ]
+
+
 def print_rows(title: str, rows: Sequence[Row]) -> None:
     print(title)
     for name, measured, target, ok in rows:
@@ -379,6 +463,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--clock-duration', type=float, default=10.0,
                         help='publish_clock phase, wall time [s] (0: skip)')
     parser.add_argument('--time-scale', type=float, default=20.0, help='publish_clock phase')
+    parser.add_argument('--joints-duration', type=float, default=20.0,
+                        help='joints phase: seconds per process (0: skip)')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID (default: one leased machine-wide, see '
                         'servo_backlash.cli.domains)')
@@ -404,13 +490,19 @@ def run(args: argparse.Namespace, domain: int) -> int:
         env['ROS_LOG_DIR'] = folder
         print(f'plant_node bench: ROS_DOMAIN_ID {domain}, {os.cpu_count()} CPUs, load '
               f'{os.getloadavg()[0]:.2f}')
-        rows = realtime_phase(args.duration, args.rate, env, Path(folder) / 'realtime.log')
-        print_rows(f'real time, {args.rate:g} Hz, {args.duration:g} s:', rows)
+        if args.duration > 0.0:
+            rows = realtime_phase(args.duration, args.rate, env,
+                                  Path(folder) / 'realtime.log')
+            print_rows(f'real time, {args.rate:g} Hz, {args.duration:g} s:', rows)
         if args.clock_duration > 0.0:
             rows = clock_phase(args.clock_duration, args.time_scale, env,
                                Path(folder) / 'clock.log')
             print_rows(f'publish_clock, {CLOCK_RATE:g} Hz samples, time_scale '
                        f'{args.time_scale:g}, {args.clock_duration:g} s:', rows)
+        if args.joints_duration > 0.0:
+            rows = joints_phase(args.joints_duration, args.rate, env,
+                                Path(folder) / 'joints.log')
+            print_rows(f'joints, {args.rate:g} Hz, {args.joints_duration:g} s each:', rows)
     return 0
 
 
