@@ -39,6 +39,7 @@ is finished.
 
 from __future__ import annotations
 
+import bisect
 from collections import deque
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -59,7 +60,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from servo_backlash import __version__
 from servo_backlash.core.online import AnalyzedHalfCycle, HalfCycleAnalyzer
 from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Event, EventKind
+from servo_backlash.core.plant import Event, EventKind, EXTREMUM_KINDS, RESTART_KINDS
 from servo_backlash.core.roots import refine_root
 from servo_backlash.nodes import messages
 from servo_backlash.nodes.analysis_source import Source, SourceChoice
@@ -73,7 +74,7 @@ from servo_backlash.nodes.raw_subscriptions import LATCHED, RawSubscriptions, RE
 from servo_backlash.nodes.runner import run_node
 from servo_backlash.nodes.throttle import Throttled
 from servo_backlash.nodes.topic_recorder import check_file_name, TopicRecorder
-from servo_backlash.nodes.trajectory import first_sample, points_from_text
+from servo_backlash.nodes.trajectory import points_from_text, samples
 from servo_backlash.recording.events import event_origin_ns, TRAJECTORY_KIND
 
 __all__ = ['ServoAnalysisNode', 'main', 'run', 'HALF_CYCLE_FIELDS']
@@ -105,12 +106,13 @@ def _check_values(values: dict[str, Any]) -> str | None:
 
 @dataclass
 class _Trajectory:
-    """A joint's input under a trajectory: not constant from ``active`` to ``end`` [s, core
-    time of the timeline ``origin_ns``], then ``final`` [rad] held. ``settled``: the chain
-    restarted with ``final`` after ``end`` (or a later trajectory took over)."""
+    """A joint's input under a trajectory (times [s] on the core timeline ``origin_ns``):
+    ``changes`` the instants of the samples that change θi, in order, the last at ``end``;
+    then ``final`` [rad] held. ``settled``: the chain restarted with ``final`` after ``end``
+    (or a later trajectory took over)."""
 
     origin_ns: int
-    active: float
+    changes: list[float]
     end: float
     final: float
     settled: bool = False
@@ -135,6 +137,8 @@ class _JointAnalysis:
         self.early_events: deque[DiagnosticStatus] = deque(maxlen=EVENTS_HISTORY)
         self.trajectories: deque[_Trajectory] = deque(maxlen=_TRAJECTORIES_KEPT)
         self.commanded: float | None = None  # θi of the last commands message (samples)
+        # (time [s], θi) of the last extremum event since the chain restarted
+        self.extremum: tuple[float, float] | None = None
 
     def model_at(self, origin_ns: int | None, time: float) -> PlantParams | None:
         """The model described as in force at ``time`` [s] of the timeline ``origin_ns``
@@ -146,9 +150,13 @@ class _JointAnalysis:
         return current
 
     def under_trajectory(self, origin_ns: int | None, t_start: float, t_end: float) -> bool:
-        """Whether the joint's input changed within (t_start, t_end) by a trajectory."""
-        return any(item.origin_ns == origin_ns and t_start < item.end and t_end > item.active
-                   for item in self.trajectories)
+        """Whether a trajectory changed the joint's input within (t_start, t_end]."""
+        for item in self.trajectories:
+            if item.origin_ns == origin_ns:
+                at = bisect.bisect_right(item.changes, t_start)
+                if at < len(item.changes) and item.changes[at] <= t_end:
+                    return True
+        return False
 
     def after_trajectory(self, origin_ns: int | None, time: float) -> float | None:
         """θi left by a trajectory that ended at or before ``time`` and has not been settled
@@ -380,7 +388,24 @@ class ServoAnalysisNode(Node):
         if final is not None:  # the input is constant again: a new chain from here
             analyzer.on_event(Event(event.time, EventKind.INPUT_CHANGE,
                                     replace(event.state, input_angle=final)))
+            joint.extremum = None
+        if event.kind in RESTART_KINDS:
+            joint.extremum = None
+        elif event.kind in EXTREMUM_KINDS:
+            # Two extrema with a different θi and no restart between them: a trajectory
+            # moved the input (the core pairs no such extrema).
+            if joint.extremum is not None and joint.extremum[1] != event.state.input_angle:
+                self._not_step_response(joint, joint.extremum[0], event.time)
+            joint.extremum = (event.time, event.state.input_angle)
         self._publish(joint, analyzer.on_event(event))
+
+    def _not_step_response(self, joint: _JointAnalysis, t_start: float, t_end: float) -> None:
+        """Say that the motion from ``t_start`` to ``t_end`` [s] is no half cycle of a step
+        response: a trajectory moved the joint's input within it."""
+        self._stats['not_step_responses'] += 1
+        self._warn_trajectory.warning(
+            f'{joint.joint}: the half cycle {t_start:.3f} -> {t_end:.3f} s is not reported: '
+            'a trajectory moved the input within it (not a step response)')
 
     def _on_trajectory(self, values: dict[str, str]) -> None:
         """A trajectory started for a joint: its input is not constant until the last point
@@ -400,13 +425,17 @@ class ServoAnalysisNode(Node):
         active = active_ns / _NS
         for item in joint.trajectories:  # replaced from this one's start
             if item.origin_ns == origin_ns and not item.settled:
-                item.end, item.settled = min(item.end, max(item.active, active)), True
+                item.changes = [at for at in item.changes if at < active]
+                item.end, item.settled = min(item.end, active), True
+        changes = []
+        final = held
         if offsets and period_ns > 0:
-            end = first_sample(max(start_ns + offsets[-1], active_ns), period_ns) / _NS
-            final = points[-1]
-        else:
-            end, final = active, held
-        joint.trajectories.append(_Trajectory(origin_ns, active, end, final))
+            for at, value in samples(start_ns, active_ns, period_ns, offsets, points, held):
+                if value != final:
+                    changes.append(at / _NS)
+                final = value
+        joint.trajectories.append(_Trajectory(
+            origin_ns, changes, changes[-1] if changes else active, final))
 
     def _on_joint_state(self, msg: JointState) -> None:
         names = list(msg.name)
@@ -479,11 +508,7 @@ class ServoAnalysisNode(Node):
             return
         measured = analyzed.measured
         if joint.under_trajectory(self._origin_ns, measured.t_start, measured.t_end):
-            self._stats['not_step_responses'] += 1
-            self._warn_trajectory.warning(
-                f'{joint.joint}: the half cycle {measured.t_start:.3f} -> '
-                f'{measured.t_end:.3f} s is not reported: a trajectory moved the input '
-                'within it (not a step response)')
+            self._not_step_response(joint, measured.t_start, measured.t_end)
             return
         self._stats['half_cycles'] += 1
         doc = analyzed.as_dict()

@@ -137,6 +137,7 @@ def test_events_half_cycles_equal_the_core(
     assert len(expected) >= 2 and all(row['t_start'] > change_time for row in expected)
     assert_half_cycles(watcher.half_cycles, expected, exact_tolerances())
     for msg in watcher.half_cycles:  # measured against predicted on the exact path
+        assert msg.header.frame_id == ''  # the single servo: no joint named
         record = record_of(msg)
         assert abs(record['decrement'] - record['predicted_decrement']) <= EXACT
         assert abs(record['half_period'] - record['predicted_half_period']) <= EXACT
