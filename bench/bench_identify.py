@@ -24,8 +24,18 @@ back at 4.5 s), both encoders, 12 bit, σ = 0.3 mrad; reported: how
 often identify's residual rms (both angles) is at most that of the true parameters (the exact
 model with them, from the same rest), and whether it warned of the misfit.
 
+``--trajectory``: trajectory-commanded records (``trajectory_record``): 25 s at 1 kHz stamps
+jittered by ±0.2 ms, the input a trapezoidal-velocity trajectory held for each 1 ms sample
+(ramps and holds in both directions: a new input value at every tick it moves), K ∈ {2, 10,
+150}, K·T_m ∈ {0.5, 1.5, 4}, (α, C) ∈ {(0.05, 0), (0.05, 0.05), (0.05, 0.125), (0, 0.05)},
+both encoders and the motor encoder alone (12 bit, σ = 0.3 mrad); ``--quick``: 6 of them (one
+(α, C) and one observation per (K, K·T_m) of K·T_m ∈ {0.5, 4}). Targets: those of the step
+records (α with α = 0: within 0.1 % of C), < 3 s CPU (median < 1.5 s), < 300 evaluations.
+The baseline runs ``solve_ivp`` once over the record with the held input as a function of time
+(``max_step`` 1 ms: it steps onto each hold) on the first ``--baseline-cases`` records.
+
 Run: ``.venv/bin/python bench/bench_identify.py [--seeds 3] [--baseline-cases 6]
-[--random-zero] [--motor-bits 12] [--load-bits 12] [--mismatch]``.
+[--random-zero] [--motor-bits 12] [--load-bits 12] [--mismatch] [--trajectory [--quick]]``.
 """
 
 from __future__ import annotations
@@ -107,7 +117,8 @@ def relative_errors(values: dict[str, float], truth: PlantParams) -> dict[str, f
     for name in NAMES:
         true = getattr(truth, name)
         scale = max(truth.coulomb_friction, truth.backlash_half_width) if (
-            name == 'coulomb_friction') else true
+            name in ('coulomb_friction', 'backlash_half_width') and true == 0.0
+            or name == 'coulomb_friction') else true
         out[name] = abs(values[name] - true) / scale
     return out
 
@@ -188,6 +199,193 @@ def run_baseline(case: Case) -> dict[str, Any]:
     values = dict(zip(NAMES, fit.x.tolist(), strict=True))
     return {'errors': relative_errors(values, case.params), 'seconds': seconds,
             'evaluations': evaluations[0]}
+
+
+TRAJECTORY_DURATION = 25.0
+# The moves of the trajectory [rad], in turn, each followed by a hold of _HOLD s.
+_MOVES = (1.0, -2.0, 1.5, -0.5)
+_SPEED, _ACCELERATION, _HOLD = 1.0, 4.0, 1.5  # [rad/s], [rad/s²], [s]
+
+
+@dataclass(frozen=True)
+class TrajectoryCase:
+    gain: float
+    product: float  # K·T_m
+    alpha: float
+    friction: float
+    observe: str  # 'both' or 'motor'
+    seed: int = 0
+
+    @property
+    def params(self) -> PlantParams:
+        return PlantParams(self.gain, self.product / self.gain, self.friction, self.alpha)
+
+    @property
+    def ratio(self) -> float:
+        return self.friction / self.alpha if self.alpha > 0.0 else math.inf
+
+
+def trajectory_input() -> tuple[Any, Any]:
+    """The held input: (tick times [s], values [rad]) at each 1 ms tick where it changes."""
+    ramp = _SPEED / _ACCELERATION
+    ticks = np.arange(int(TRAJECTORY_DURATION * 1000.0)) / 1000.0
+    values = np.zeros(ticks.size)
+    begin, position = 0.5, 0.0
+    index = 0
+    while begin < TRAJECTORY_DURATION:
+        distance = _MOVES[index % len(_MOVES)]
+        cruise = abs(distance) / _SPEED - ramp
+        tau = np.clip(ticks - begin, 0.0, None)
+        moved = np.where(tau < ramp, 0.5 * _ACCELERATION * tau ** 2,
+                         np.where(tau < ramp + cruise, 0.5 * _SPEED * ramp
+                                  + _SPEED * (tau - ramp),
+                                  abs(distance) - 0.5 * _ACCELERATION * np.clip(
+                                      2.0 * ramp + cruise - tau, 0.0, None) ** 2))
+        inside = ticks >= begin
+        values[inside] = position + math.copysign(1.0, distance) * moved[inside]
+        position += distance
+        begin += 2.0 * ramp + cruise + _HOLD
+        index += 1
+    changes = np.flatnonzero(np.diff(values, prepend=0.0) != 0.0)
+    return ticks[changes], values[changes]
+
+
+def trajectory_record(case: TrajectoryCase) -> tuple[Any, Any, Any, Any, Any]:
+    """(stamps, θm, θo readings, input times, input values) of a trajectory record."""
+    rng = np.random.default_rng(3000 + case.seed)
+    count = int(TRAJECTORY_DURATION * 1000.0)
+    times = np.sort(np.clip(np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count),
+                            0.0, None))
+    input_times, input_values = trajectory_input()
+    run = simulate_at(case.params, input_times, input_values, times,
+                      encoder=Encoder(TWELVE_BIT, 3e-4, case.seed))
+    return times, run.motor_angle, run.load_angle, input_times, input_values
+
+
+def trajectory_cases(quick: bool) -> list[TrajectoryCase]:
+    pairs = ((0.05, 0.0), (0.05, 0.05), (0.05, 0.125), (0.0, 0.05))
+    if quick:
+        grid = [(k, kt) for k in (2.0, 10.0, 150.0) for kt in (0.5, 4.0)]
+        return [TrajectoryCase(k, kt, *pairs[i % len(pairs)], ('both', 'motor')[i % 2])
+                for i, (k, kt) in enumerate(grid)]
+    return [TrajectoryCase(k, kt, a, c, observe) for observe in ('both', 'motor')
+            for k in (2.0, 10.0, 150.0) for kt in (0.5, 1.5, 4.0) for a, c in pairs]
+
+
+def run_trajectory(case: TrajectoryCase) -> dict[str, Any]:
+    times, motor, load, input_times, input_values = trajectory_record(case)
+    cpu = time.process_time()
+    result = identify(times, motor, load if case.observe == 'both' else None, input_times,
+                      input_values, options=IdentifyOptions(
+                          fit_time_shift=False, fixed={'input_offset': 0.0}))
+    values = {item.name: item.value for item in result.estimates}
+    covered = {item.name: item.spread is not None and abs(
+        item.value - getattr(case.params, item.name)) <= item.spread
+        for item in result.estimates if item.name in NAMES}
+    return {'errors': relative_errors(values, case.params), 'covered': covered,
+            'seconds': result.seconds, 'cpu': time.process_time() - cpu,
+            'evaluations': result.evaluations, 'warnings': len(result.warnings)}
+
+
+def _held_model(params: Any, times: Any, input_times: Any, input_values: Any,
+                initial: tuple[float, float]) -> tuple[Any, Any]:
+    """The smoothed model of ``_smooth_model`` in one ``solve_ivp`` run, the input held."""
+    gain, time_constant, friction, alpha = (float(v) for v in params)
+    velocity_scale, gap_scale = 0.01, 1e-3
+
+    def rhs(t: float, y: Any) -> list[float]:
+        theta, omega, load = y
+        index = int(np.searchsorted(input_times, t, side='right')) - 1
+        value = float(input_values[index]) if index >= 0 else 0.0
+        sign = math.tanh(omega / velocity_scale)
+        accel = (gain * (value - load) - omega - friction * sign) / time_constant
+        push = 0.5 * (1.0 + math.tanh(0.5 * (sign * (theta - load) - alpha) / gap_scale))
+        return [omega, accel, omega * push]
+
+    solution = solve_ivp(rhs, (float(times[0]), float(times[-1])),
+                         [initial[0], 0.0, initial[1]], method='RK45', rtol=1e-8,
+                         atol=1e-10, t_eval=times, max_step=1e-3)
+    if solution.y.shape[1] != len(times):
+        return np.full(len(times), 1e3), np.full(len(times), 1e3)
+    return solution.y[0], solution.y[2]
+
+
+def run_trajectory_baseline(case: TrajectoryCase) -> dict[str, Any]:
+    times, motor, load, input_times, input_values = trajectory_record(case)
+    start = data_start(times, motor, load if case.observe == 'both' else None, input_times,
+                       input_values, 0.0)
+    x0 = np.array([start.velocity_constant, start.motor_time_constant,
+                   max(start.coulomb_friction, 1e-6), max(start.backlash_half_width or 0.0,
+                                                         1e-6)])
+    before = times < input_times[0]
+    initial = (float(np.median(motor[before])), float(np.median(load[before])))
+    evaluations = [0]
+
+    def residuals(x: Any) -> Any:
+        evaluations[0] += 1
+        fitted_motor, fitted_load = _held_model(x, times, input_times, input_values, initial)
+        if case.observe == 'both':
+            return np.concatenate([fitted_motor - motor, fitted_load - load])
+        return fitted_motor - motor
+
+    began, cpu = time.perf_counter(), time.process_time()
+    fit = least_squares(residuals, x0, bounds=([1e-6, 1e-6, 0.0, 0.0], np.inf), max_nfev=20,
+                        x_scale=np.maximum(x0, 1e-3))
+    values = dict(zip(NAMES, fit.x.tolist(), strict=True))
+    return {'errors': relative_errors(values, case.params),
+            'seconds': time.perf_counter() - began, 'cpu': time.process_time() - cpu,
+            'evaluations': evaluations[0]}
+
+
+def _trajectory_row(case: TrajectoryCase, outcome: dict[str, Any]) -> str:
+    covered = outcome.get('covered')
+    errors = ' '.join(f'{SHORT[n]} {outcome["errors"][n]:8.1e}'
+                      + ('' if covered is None else ' +' if covered[n] else ' -')
+                      for n in NAMES)
+    return (f'K={case.gain:<4g} KT={case.product:<4g} a={case.alpha:<5g} C={case.friction:<6g}'
+            f'{case.observe:<6} {errors}  {outcome["seconds"]:6.2f} s '
+            f'{outcome["cpu"]:6.2f} s cpu {outcome["evaluations"]:5d} ev')
+
+
+def trajectory_main(quick: bool, baseline_cases: int) -> int:
+    cases = trajectory_cases(quick)
+    outcomes = []
+    for case in cases:
+        outcome = run_trajectory(case)
+        outcomes.append((case, outcome))
+        print(_trajectory_row(case, outcome), flush=True)
+    print()
+    print('identify on trajectory records, per observation: cases within the target / cases')
+    for observe in ('both', 'motor'):
+        mine = [o for c, o in outcomes if c.observe == observe]
+        if not mine:
+            continue
+        within = {n: sum(o['errors'][n] <= TARGET[n] for o in mine) for n in NAMES}
+        cover = {n: sum(o['covered'][n] for o in mine) for n in NAMES}
+        worst = {n: max(o['errors'][n] for o in mine) for n in NAMES}
+        cpu = sorted(o['cpu'] for o in mine)
+        print(f'  {observe}: ' + ', '.join(
+            f'{SHORT[n]} {within[n]}/{len(mine)} (worst {worst[n]:.1e}, covered '
+            f'{cover[n]}/{len(mine)})' for n in NAMES))
+        print(f'  {observe}: cpu seconds median {cpu[len(cpu) // 2]:.2f}, max {cpu[-1]:.2f}, '
+              f'< 3 s: {sum(s < 3.0 for s in cpu)}/{len(cpu)}; evaluations max '
+              f'{max(o["evaluations"] for o in mine)}, < 300: '
+              f'{sum(o["evaluations"] < 300 for o in mine)}/{len(mine)}')
+    if baseline_cases <= 0:
+        return 0
+    print()
+    print('baseline: one solve_ivp run a simulation (tanh friction, smoothed backlash, the '
+          'input held), least_squares')
+    mine_total, theirs_total = 0.0, 0.0
+    for case, ours in outcomes[:baseline_cases]:
+        theirs = run_trajectory_baseline(case)
+        mine_total += ours['cpu']
+        theirs_total += theirs['cpu']
+        print('  ours     ' + _trajectory_row(case, ours))
+        print('  baseline ' + _trajectory_row(case, theirs))
+    print(f'  cpu: ours {mine_total:.2f} s, baseline {theirs_total:.2f} s, ratio '
+          f'{theirs_total / mine_total:.1f}x')
+    return 0
 
 
 def _row(case: Case, outcome: dict[str, Any]) -> str:
@@ -283,7 +481,14 @@ def main() -> int:
     parser.add_argument('--mismatch', action='store_true',
                         help='records of a servo that is not the model (compliance, '
                         'breakaway, delay): identify\'s residual against the truth\'s')
+    parser.add_argument('--trajectory', action='store_true',
+                        help='trajectory-commanded records (25 s, the input held per 1 ms '
+                        'sample)')
+    parser.add_argument('--quick', action='store_true',
+                        help='with --trajectory: 6 of its records')
     args = parser.parse_args()
+    if args.trajectory:
+        return trajectory_main(args.quick, args.baseline_cases)
     if args.mismatch:
         return mismatch_main(args.seeds)
     rng = np.random.default_rng(77)

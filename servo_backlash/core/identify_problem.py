@@ -18,13 +18,14 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from servo_backlash.core import compiled_at
 from servo_backlash.core.identify_likelihood import DevianceTable
 from servo_backlash.core.params import LIMITS, PlantParams
 from servo_backlash.core.plant import PlantState
 from servo_backlash.core.simulate import simulate_at
 
 __all__ = ['Data', 'Problem', 'bounds', 'candidates', 'period', 'PHYSICAL', 'FIXABLE',
-           'TIME_SHIFT_LIMIT', 'EVENT_BUDGET']
+           'TIME_SHIFT_LIMIT', 'EVENT_BUDGET', 'COMPILED_INPUTS']
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -36,6 +37,11 @@ TIME_SHIFT_LIMIT = 0.1
 # The event budget of one simulation (a misfit far from the data may oscillate fast).
 EVENT_BUDGET = 200_000
 _LOG = ('velocity_constant', 'motor_time_constant')
+# Input changes in the schedule beyond which a simulation runs compiled (``compiled_at``: the
+# same state machine; a trajectory's input changes at every sample and the plain-Python run
+# loop costs ~7 us per change). Below it, step records keep the plain-Python engine, which
+# needs no numba and no kernel load (~1 s the first time in a process).
+COMPILED_INPUTS = 64
 
 
 @dataclass(frozen=True)
@@ -92,6 +98,9 @@ class Problem:
                                                                         FloatArray]:
         params, state, times, inputs = self.model(values)
         self.evaluations += 1
+        if len(times) > COMPILED_INPUTS and compiled_at.available():
+            return compiled_at.angles_at(params, times, inputs, self.data.times[:count],
+                                         initial=state, max_events=EVENT_BUDGET)
         run = simulate_at(params, times, inputs, self.data.times[:count], initial=state,
                           max_events=EVENT_BUDGET)
         return run.motor_angle, run.load_angle
