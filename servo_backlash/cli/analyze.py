@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 from pathlib import Path
 import sys
 from typing import Any, TYPE_CHECKING
@@ -206,6 +207,9 @@ def print_table(doc: dict[str, Any]) -> None:
               f"{c['predicted_half_period']:10.5f} {c['input_angle']:12.6g}")
     s = doc['summary']
     print(f"{s['half_cycle_count']} half cycles (from {s['source']})")
+    final = s['final_input']
+    if s['half_cycle_count'] and (final is None or math.isnan(final)):
+        print('θi not known (not in the recording): φ and Δ are taken about θi = 0 rad')
     left = s.get('left_out') or {}
     if left.get('reason'):
         count = left['input_moved']
@@ -219,16 +223,19 @@ def print_table(doc: dict[str, Any]) -> None:
     else:
         print('no sustained oscillation')
     for rest in s['rests']:
-        print(rest_line(rest, s['params'].get('input_offset', 0.0)))
+        print(rest_line(rest))
 
 
-def rest_line(rest: dict[str, Any], input_offset: float = 0.0) -> str:
-    """One rest of the summary as a line: where, under which θi, and the dead-band check
-    (none when θi is not known); with a drive offset θ_d [rad] the error is about θi + θ_d."""
+def rest_line(rest: dict[str, Any]) -> str:
+    """One rest of the summary (``RestSummary`` as a dict; θi None or NaN: not known) as a
+    line: where, under which θi, and the dead-band check (none when θi is not known); with a
+    drive offset θ_d [rad] the error is about θi + θ_d."""
     where = (f"at rest from t = {rest['time']:.4f} s: motor {rest['motor_angle']:.6f} rad, "
              f"load {rest['load_angle']:.6f} rad")
-    if rest['input_angle'] is None:
+    angle = rest['input_angle']
+    if angle is None or math.isnan(angle) or rest['within_dead_band'] is None:
         return f'{where}; θi not known (not in the recording): no dead-band check'
+    input_offset = rest.get('input_offset') or 0.0
     inside = 'inside' if rest['within_dead_band'] else 'outside'
     about = f' (about θi + θ_d, θ_d = {input_offset:.6g} rad)' if input_offset else ''
     return (f"{where}; θi {rest['input_angle']:.6g} rad, steady-state error{about} "

@@ -65,7 +65,8 @@ class RestSummary:
         θi + θ_d - θo [rad], the error about the equilibrium θi + θ_d of the model's
         input_offset θ_d (θe = θi - θo of eq. 2 when θ_d = 0; NaN when θi is not known);
         dead_band: C/K [rad] of the model in force; within_dead_band:
-        |θi + θ_d - θo| <= C/K (eq. 4 holds it still); None when θi is not known.
+        |θi + θ_d - θo| <= C/K (eq. 4 holds it still); None when θi is not known;
+        input_offset: θ_d [rad] of that model.
     """
 
     time: float
@@ -75,6 +76,7 @@ class RestSummary:
     steady_state_error: float
     dead_band: float
     within_dead_band: bool | None
+    input_offset: float = 0.0  # θ_d [rad] of the model the error is taken with
 
 
 def rest_summary(params: PlantParams, time: float, motor_angle: float, load_angle: float,
@@ -86,7 +88,8 @@ def rest_summary(params: PlantParams, time: float, motor_angle: float, load_angl
     dead_band = params.dead_band
     within = None if math.isnan(error) else bool(
         abs(error) <= dead_band * (1.0 + 1e-9) + 1e-12)
-    return RestSummary(time, motor_angle, load_angle, input_angle, error, dead_band, within)
+    return RestSummary(time, motor_angle, load_angle, input_angle, error, dead_band, within,
+                       params.input_offset)
 
 
 @dataclass(frozen=True)
@@ -264,7 +267,8 @@ def sample_analysis(
 def summarize(
         params: PlantParams, source: str, half_cycles: Sequence[AnalyzedHalfCycle],
         final_time: float, final_motor: float, final_load: float, final_input: float,
-        at_rest: bool, earlier_rests: Sequence[RestSummary] = ()) -> RunAnalysis:
+        at_rest: bool, earlier_rests: Sequence[RestSummary] = (), *,
+        rest_params: PlantParams | None = None, moving: bool = False) -> RunAnalysis:
     """The run's ending: a sustained oscillation, a rest position, or neither.
 
     ``final_time`` [s]: when the motor came to rest if ``at_rest`` (e.g. the first sample of
@@ -272,16 +276,22 @@ def summarize(
     final half cycle instead when that half cycle ended in this stop (same θm and θi).
     ``final_input`` NaN: θi is not known (no dead-band claim). ``earlier_rests``: the rests
     of the steps before the last, listed before the final rest in ``rests``.
+    ``rest_params``: the model in force at the rest (its dead band; default ``params``).
+    Without ``at_rest``, a final half cycle that ended in a stick under the final θi still
+    makes a rest, unless ``moving`` (the exact events say the motor moves at the end).
     """
     cycles = tuple(half_cycles)
     limit = _sustained(params, cycles) if not at_rest else None
     rest = None
-    if at_rest or (cycles and cycles[-1].measured.final):
-        last = cycles[-1].measured if cycles else None
+    last = cycles[-1].measured if cycles else None
+    settled = (last is not None and last.final and not moving
+               and last.input_angle == final_input)
+    if at_rest or settled:
         stopped = last.t_end if (
             last is not None and last.final and last.motor_end == final_motor
             and last.input_angle == final_input) else final_time
-        rest = rest_summary(params, stopped, final_motor, final_load, final_input)
+        rest = rest_summary(rest_params or params, stopped, final_motor, final_load,
+                            final_input)
     rests = (*earlier_rests, *(() if rest is None else (rest,)))
     return RunAnalysis(params, source, cycles, limit, rest, rests)
 

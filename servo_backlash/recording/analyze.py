@@ -228,7 +228,7 @@ def analyze_recording(path: str | os.PathLike[str], options: AnalyzeOptions | No
     params = model(options, dict(rec.stored_model), rec.path)
     sets = _model_sets(options, rec)
     if sets:
-        params = sets[-1][1]  # the model in force at the end
+        params = model_at(sets, params, _last_time(rec))  # the model in force at the end
     source = _source(options, rec)
     observe = 'motor' if rec.motor_angle is not None else 'load'
     sigma = quantum = math.nan
@@ -246,7 +246,7 @@ def analyze_recording(path: str | os.PathLike[str], options: AnalyzeOptions | No
         detector_warnings = samples.warnings()
     level = options.noise_level if options.noise_level is not None else (
         None if math.isnan(sigma) else sigma)
-    run = _ending(rec, params, source, found, observe, level, sets)
+    run = _ending(rec, params, source, found, observe, level, sets, options.recording.start)
     return RecordingAnalysis(rec, params, run, observe,
                              None if found or run.rests else _reason(options, rec), sigma,
                              quantum, detector_warnings, moved)
@@ -266,6 +266,24 @@ def _model_sets(options: AnalyzeOptions, rec: Recording) -> list[tuple[float, Pl
                 for item in rec.parameter_sets]
     except ValueError as error:
         raise AnalysisError(f'{rec.path}: {error}') from None
+
+
+def model_at(sets: Sequence[tuple[float, PlantParams]], default: PlantParams,
+             time: float) -> PlantParams:
+    """The model of ``sets`` ((time [s], model), in order) in force at ``time``: the first
+    one before it, ``default`` without sets."""
+    current = sets[0][1] if sets else default
+    for since, item in sets:
+        if since <= time:
+            current = item
+    return current
+
+
+def _last_time(rec: Recording) -> float:
+    """[s] the window's last sample or event, whichever is later (-inf: neither)."""
+    times = [float(rec.time[-1])] if rec.sample_count else []
+    times += [offset + event.time for offset, event in rec.events[-1:]]
+    return max(times, default=-math.inf)
 
 
 def _set_indices(rec: Recording, sets: list[tuple[float, PlantParams]]) -> tuple[int, ...]:
@@ -311,42 +329,47 @@ def _from_samples(options: AnalyzeOptions, rec: Recording, params: PlantParams,
 
 def _ending(rec: Recording, params: PlantParams, source: str,
             found: list[AnalyzedHalfCycle], observe: str,
-            noise_level: float | None, sets: list[tuple[float, PlantParams]]) -> RunAnalysis:
+            noise_level: float | None, sets: list[tuple[float, PlantParams]],
+            window_start: float | None = None) -> RunAnalysis:
     """The ending: by the exact events in the window when they are the source, else (no
-    event in the window) by the samples; and the rests of the steps before the last."""
+    event in the window) by the samples; and the rests of the steps before the last (with a
+    window that starts after a step, that step's from the window's start)."""
     final_input = rec.final_input()
     exact = source == 'events' and bool(rec.events)
 
-    def model_at(time: float) -> PlantParams:
-        current = params if not sets else sets[0][1]
-        for since, item in sets:
-            if since <= time:
-                current = item
-        return current
+    def in_force(time: float) -> PlantParams:
+        return model_at(sets, params, time)
 
-    earlier = (_exact_step_rests(rec, model_at) if exact else
-               _sample_step_rests(rec, observe, noise_level, model_at))
+    steps = _steps(rec, window_start)
+    earlier = (_exact_step_rests(rec, steps, in_force) if exact else
+               _sample_step_rests(rec, steps, observe, noise_level, in_force))
+    last_change = float(rec.input_time[-1]) if rec.input_time.size else -math.inf
     if exact:
-        stopped = _exact_rest(rec)
+        # The final rest is one of the last step: the events from its input change on.
+        tail = [(offset, e) for offset, e in rec.events if offset + e.time >= last_change]
+        stopped = _exact_rest(rec, tail) if tail else None
         if stopped is not None:
             state = rec.events[-1][1].state
             return summarize(params, source, found, stopped, state.motor_angle,
-                             state.load_angle, final_input, True, earlier)
+                             state.load_angle, final_input, True, earlier,
+                             rest_params=in_force(stopped))
     if not rec.sample_count:
         return summarize(params, source, found, math.nan, math.nan, math.nan, final_input,
-                         False, earlier)
+                         False, earlier, moving=exact)
     angle = rec.motor_angle if observe == 'motor' else rec.load_angle
     assert angle is not None
-    # The exact events say the motor still moves at the end; else the samples decide.
-    first = 0  # the final rest follows the last half cycle's start: the tail from there
+    # The exact events say the motor still moves at the end; else the samples decide, from
+    # the last half cycle's start or the last input change, whichever is later.
+    first = max(int(np.searchsorted(rec.time, last_change)), 0)
     if found:
-        first = max(int(np.searchsorted(rec.time, found[-1].measured.t_start)) - 1, 0)
+        first = max(first, int(np.searchsorted(rec.time, found[-1].measured.t_start)) - 1)
     onset = None if exact else _rest_onset(rec, angle, noise_level, params, first)
     motor = math.nan if rec.motor_angle is None else float(rec.motor_angle[-1])
     load = math.nan if rec.load_angle is None else float(rec.load_angle[-1])
     stopped = float(rec.time[onset]) if onset is not None else float(rec.time[-1])
     return summarize(params, source, found, stopped, motor, load, final_input,
-                     onset is not None, earlier)
+                     onset is not None, earlier, rest_params=in_force(stopped),
+                     moving=exact)
 
 
 def _exact_rest(rec: Recording, events: Sequence[tuple[float, Event]] | None = None
@@ -365,21 +388,25 @@ def _exact_rest(rec: Recording, events: Sequence[tuple[float, Event]] | None = N
     return stopped
 
 
-def _steps(rec: Recording) -> list[tuple[float, float]]:
-    """(start, end) [s] of each step but the last: from an input change to the next; the
-    pieces between two samples of a trajectory are not steps."""
+def _steps(rec: Recording, window_start: float | None = None) -> list[tuple[float, float]]:
+    """(start, end) [s] of each step but the last: from an input change to the next (and,
+    in a window that starts after a step, from ``window_start`` to the first change in it);
+    the pieces between two samples of a trajectory are not steps."""
     times = [float(t) for t in rec.input_time]
+    if window_start is not None and times and window_start < times[0] and rec.input_known:
+        times.insert(0, window_start)
     moved = set(rec.trajectory_time.tolist())
     return [(start, end) for start, end in zip(times[:-1], times[1:], strict=True)
             if not (start in moved and end in moved)]
 
 
-def _exact_step_rests(rec: Recording, model_at: Callable[[float], PlantParams]
+def _exact_step_rests(rec: Recording, steps: list[tuple[float, float]],
+                      model_at: Callable[[float], PlantParams]
                       ) -> list[RestSummary]:
     """By the exact events, the rest each step but the last came to (its last events show a
     stuck motor at one angle before the next input change)."""
     rests = []
-    for start, end in _steps(rec):
+    for start, end in steps:
         inside = [(offset, e) for offset, e in rec.events if start <= offset + e.time < end]
         stopped = _exact_rest(rec, inside) if inside else None
         if stopped is None:
@@ -390,7 +417,8 @@ def _exact_step_rests(rec: Recording, model_at: Callable[[float], PlantParams]
     return rests
 
 
-def _sample_step_rests(rec: Recording, observe: str, noise_level: float | None,
+def _sample_step_rests(rec: Recording, steps: list[tuple[float, float]], observe: str,
+                       noise_level: float | None,
                        model_at: Callable[[float], PlantParams]) -> list[RestSummary]:
     """By the samples, the rest each step but the last came to (``core.extrema.rest_onset``
     on its samples)."""
@@ -400,7 +428,7 @@ def _sample_step_rests(rec: Recording, observe: str, noise_level: float | None,
     if angle is None:
         return []
     rests = []
-    for start, end in _steps(rec):
+    for start, end in steps:
         first, stop = (int(np.searchsorted(rec.time, t)) for t in (start, end))
         if stop - first < 3:
             continue

@@ -420,16 +420,18 @@ def _parameter_sets(descriptions: list[tuple[int, PlantDescription]], axis_zero_
 def _event_models(timed: list[tuple[float, Event]], origins: list[int],
                   sets: tuple[ParameterSet, ...]) -> list[int]:
     """For each event, the index in ``sets`` of the model it ran under: of its own time
-    origin, the latest set in force at its time (the plant's parameter_time); -1 if none."""
+    origin, the latest set in force at its time (by the plant's parameter_time; for a
+    description that does not state it, by the set's time on the axis, its log time); -1 if
+    none."""
     models = []
-    for (_, event), origin in zip(timed, origins, strict=True):
+    for (offset, event), origin in zip(timed, origins, strict=True):
         best = -1
         for k, item in enumerate(sets):
             if item.time_origin_ns != origin:
                 continue
-            since = item.parameter_time if item.parameter_time is not None else -math.inf
-            if since <= event.time and (best < 0 or item.parameter_set
-                                        >= sets[best].parameter_set):
+            in_force = (item.parameter_time <= event.time if item.parameter_time is not None
+                        else item.time <= event.time + offset)
+            if in_force and (best < 0 or item.parameter_set >= sets[best].parameter_set):
                 best = k
         models.append(best)
     return models

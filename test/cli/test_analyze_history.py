@@ -69,10 +69,11 @@ def run_plant(schedule: Sequence[tuple[float, str, Any]], duration: float) -> Ru
     return Run(tuple(events), tuple(samples), tuple(models), tuple(finals))
 
 
-def write(path: Path, run: Run, join_s: float | None = None) -> Path:
+def write(path: Path, run: Run, join_s: float | None = None, old_format: bool = False) -> Path:
     """The recording of ``run``: every message logged 0.3 ms after its stamp; with
     ``join_s``, as a recorder that matched the plant at core time ``join_s`` gets it: the
-    plant's history (descriptions, events) all logged then, samples only from then on."""
+    plant's history (descriptions, events) all logged then, samples only from then on; with
+    ``old_format``, descriptions as plants before ``parameter_time`` wrote them."""
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
@@ -85,8 +86,9 @@ def write(path: Path, run: Run, join_s: float | None = None) -> Path:
     join = -math.inf if join_s is None else join_s
     records: list[tuple[int, str, bytes]] = []
     for k, (since, params) in enumerate(run.models):
-        status = messages.description_status(params, T0_NS, k, parameter_time=since,
-                                             input_limit=1000.0, input_angle=0.0)
+        status = messages.description_status(
+            params, T0_NS, k, parameter_time=None if old_format else since,
+            input_limit=1000.0, input_angle=0.0)
         records.append((ns(max(since, join)), 'plant_description',
                         bytes(serialize_message(status))))
     for event in run.events:
@@ -125,14 +127,17 @@ def model_in_force(run: Run, t: float) -> PlantParams:
 CHANGE = ((0.0, 'input', 10.0), (8.0, 'params', NO_FRICTION), (9.0, 'input', 0.0))
 
 
-@pytest.mark.parametrize('join_s', [None, 12.0])
+@pytest.mark.parametrize(('join_s', 'old_format'), [(None, False), (12.0, False),
+                                                    (None, True)])
 def test_each_half_cycle_is_judged_with_the_model_in_force(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str], join_s: float | None) -> None:
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], join_s: float | None,
+        old_format: bool) -> None:
     """A run-time change of C: the half cycles before it match eq. (28) with C = 2.5, those
     after with C = 0; the summary lists both sets with their times. Also when the recorder
-    joined after the change (join_s: the history logged at once, after both steps)."""
+    joined after the change (join_s: the history logged at once, after both steps), and for a
+    file whose descriptions do not state parameter_time (their log times tell)."""
     run = run_plant(CHANGE, 16.0)
-    doc = analyze_json(capsys, write(tmp_path / 'run.mcap', run, join_s))
+    doc = analyze_json(capsys, write(tmp_path / 'run.mcap', run, join_s, old_format))
     summary, rows = doc['summary'], doc['half_cycles']
     # The axis counts from the first message logged, 0.3 ms after its stamp (at the join).
     first = -LATENCY_S - (join_s or 0.0)
@@ -151,9 +156,10 @@ def test_each_half_cycle_is_judged_with_the_model_in_force(
     assert abs(other.decrement - before[0]['decrement']) > 0.2
     assert abs(other.half_period - before[0]['half_period']) > 0.03
     sets = summary['parameter_sets']
+    late = LATENCY_S if old_format else 0.0  # a description's log time, without its own
     assert [(s['time'] - first, s['params']) for s in sets] == [
-        (pytest.approx(0.0, abs=1e-9), FRICTION.as_dict()),
-        (pytest.approx(8.0, abs=1e-9), NO_FRICTION.as_dict())]
+        (pytest.approx(late, abs=1e-9), FRICTION.as_dict()),
+        (pytest.approx(8.0 + late, abs=1e-9), NO_FRICTION.as_dict())]
     assert summary['params'] == NO_FRICTION.as_dict()
     assert summary['input_source'] == 'events' and summary['final_input'] == 0.0
 
@@ -256,3 +262,80 @@ def test_the_plot_draws_the_input_only_where_it_is_known(
     assert drawn == [None, 0.0]
     steps = plotting._input_steps(np.array([0.0, 1.0]), np.empty(0), np.empty(0), None)
     assert steps[0].size == 0
+
+
+def test_a_window_is_judged_with_the_model_in_force_in_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The window ends before C is set to 0: its rest (at 5.7 s, under C = 2.5) is judged by
+    C/K = 0.625 and the summary's model is the one in force at the window's end."""
+    run = run_plant(CHANGE, 16.0)
+    summary = analyze_json(capsys, write(tmp_path / 'run.mcap', run), '--end', '7.5')['summary']
+    assert summary['params'] == FRICTION.as_dict()
+    rest = summary['rest']
+    assert rest['dead_band'] == FRICTION.dead_band and rest['within_dead_band'] is True
+
+
+def test_a_rest_is_judged_with_the_model_at_the_rest(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The motor sticks at 5.7 s under C = 2.5; C is raised to 5 at 8 s (it stays stuck): the
+    rest's dead band is that of C = 2.5, the summary's model the final one."""
+    stronger = PlantParams(4.0, 1.0, 5.0, 1.0)
+    run = run_plant(((0.0, 'input', 10.0), (8.0, 'params', stronger)), 10.0)
+    summary = analyze_json(capsys, write(tmp_path / 'run.mcap', run))['summary']
+    assert summary['params'] == stronger.as_dict()
+    assert summary['rest']['dead_band'] == FRICTION.dead_band
+
+
+@pytest.mark.parametrize('source', ['events', 'samples'])
+def test_a_run_that_ends_in_motion_makes_no_final_rest(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], source: str) -> None:
+    """Two steps; the window ends while the second still moves: one rest, the first step's;
+    no final rest (the first step's last half cycle ended in a stick, under another θi)."""
+    run = run_plant(((0.0, 'input', 10.0), (8.0, 'input', 0.0)), 14.0)
+    summary = analyze_json(capsys, write(tmp_path / 'run.mcap', run), '--source', source,
+                           '--end', '10.0')['summary']
+    assert summary['rest'] is None
+    assert [rest['input_angle'] for rest in summary['rests']] == [10.0]
+
+
+def test_a_window_after_a_step_keeps_that_steps_rest(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--start 10`` after the step at 8 s (which rests at 14.3 s) and before the step at
+    16 s: that rest is still reported, under θi 0."""
+    run = run_plant(((0.0, 'input', 10.0), (8.0, 'input', 0.0), (16.0, 'input', 5.0)), 24.0)
+    path = write(tmp_path / 'run.mcap', run)
+    rests = analyze_json(capsys, path, '--start', '10')['summary']['rests']
+    assert [rest['input_angle'] for rest in rests] == [0.0, 5.0]
+    assert rests[0]['motor_angle'] == pytest.approx(run.finals[1].motor_angle, abs=1e-9)
+
+
+@pytest.mark.parametrize('source', ['events', 'samples'])
+def test_each_rest_inside_the_dead_band_starts_at_its_step(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], source: str) -> None:
+    """Steps that never move the motor: each step's rest begins at (or, from samples, just
+    after) its own step, not at the first one."""
+    steps = (0.5, 2.0, 4.0)
+    run = run_plant(tuple((t, 'input', v) for t, v in zip(steps, (0.3, -0.4, 0.5),
+                                                            strict=True)), 6.0)
+    rests = analyze_json(capsys, write(tmp_path / 'run.mcap', run), '--source',
+                         source)['summary']['rests']
+    assert len(rests) == 3
+    for rest, at in zip(rests, steps, strict=True):
+        assert at - LATENCY_S - 1e-9 <= rest['time'] <= at + 0.1, (rest, at)
+
+
+def test_the_text_makes_no_dead_band_claim_without_the_input(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Samples alone: the printed rest line says θi is not known, and the count line says
+    what φ and Δ were taken about."""
+    run = run_plant(((0.0, 'input', 10.0),), 8.0)
+    path = write(tmp_path / 'bare.mcap', Run((), run.samples, (), run.finals))
+    capsys.readouterr()
+    assert main(['analyze', str(path), '--gain', '4', '--time-constant', '1', '--friction',
+                 '2.5', '--backlash', '1']) == 0
+    out = capsys.readouterr().out
+    rest = [line for line in out.splitlines() if line.startswith('at rest')]
+    assert len(rest) == 1 and rest[0].endswith('θi not known (not in the recording): '
+                                               'no dead-band check'), out
+    assert 'outside' not in out and 'inside' not in out
+    assert 'θi not known (not in the recording): φ and Δ are taken about θi = 0 rad' in out
