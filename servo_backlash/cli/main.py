@@ -26,6 +26,7 @@ SUBCOMMANDS = (
     'figures',
     'nodes',
     'step',
+    'trajectory',
     'watch',
     'reset',
     'param',

@@ -1,5 +1,6 @@
 """``servo-backlash step`` and ``servo-backlash steps``: command θi on ``input_angle``
-(what ``ros2 topic pub --once`` would do on a full ROS install)."""
+(what ``ros2 topic pub --once`` would do on a full ROS install); with ``--joint NAME`` one
+joint of a plant with joints on ``commands``, the other joints held where they stand."""
 
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ from servo_backlash.cli.main import CliError
 
 PLANT_NODE = 'servo_plant'  # (servo_backlash.nodes.commander.PLANT_NODE, without rclpy)
 
-__all__ = ['register', 'command_step', 'command_steps', 'open_commander', 'parse_schedule']
+__all__ = ['register', 'command_step', 'command_steps', 'open_commander', 'parse_schedule',
+           'plant_joints', 'wait_for_plant', 'note']
 
 # Arguments that argparse must take as values, not options: '-1e3', '-.5', '-1:5, 2:0'.
 # (argparse's own test is for plain '-1' and '-1.5' only.)
@@ -56,6 +58,9 @@ def register(subparsers: Any) -> None:
     common.add_argument('--wait-for', action='append', default=[], metavar='NODE',
                         help='a node (name in the namespace, or /full/name) whose input_angle '
                         'subscription must match too, e.g. servo_analysis; repeatable')
+    common.add_argument('--joint', default=None, metavar='NAME',
+                        help='a plant with joints: step this joint (on commands, the other '
+                        'joints held where they stand)')
     common.add_argument('--verbose', '-v', action='store_true',
                         help='say which subscribers were waited for and how long each phase '
                         'took (on stderr)')
@@ -66,7 +71,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument('value', type=step_float, help='θi [rad]')
     parser._negative_number_matcher = NUMBER_LIKE
     parser.set_defaults(handler=lambda a: command_step(
-        a.value, a.ns, a.timeout, a.ros_args, a.plant_node, a.verbose, a.wait_for))
+        a.value, a.ns, a.timeout, a.ros_args, a.plant_node, a.verbose, a.wait_for, a.joint))
     parser = subparsers.add_parser(
         'steps', parents=[common], help='publish a schedule of input angles',
         description='Publish θi at the given times [s] after discovery, against the node '
@@ -77,11 +82,11 @@ def register(subparsers: Any) -> None:
     parser._negative_number_matcher = NUMBER_LIKE
     parser.set_defaults(handler=lambda a: command_steps(
         parse_schedule(a.schedule), a.ns, a.timeout, a.use_sim_time, a.ros_args,
-        a.plant_node, a.verbose, a.wait_for))
+        a.plant_node, a.verbose, a.wait_for, a.joint))
 
 
 def open_commander(namespace: str, ros_args: Sequence[str], use_sim_time: bool = False,
-                   plant_node: str = PLANT_NODE) -> Any:
+                   plant_node: str = PLANT_NODE, topic: str = 'input_angle') -> Any:
     """A Commander; CliError for a namespace or node name that is not a ROS name or bad
     --ros-args."""
     from rclpy.exceptions import NameValidationException
@@ -95,7 +100,7 @@ def open_commander(namespace: str, ros_args: Sequence[str], use_sim_time: bool =
         raise CliError(f'--plant-node {plant_node!r}: {str(error).splitlines()[0]}') from None
     try:
         return Commander(namespace, use_sim_time=use_sim_time, args=ros_args,
-                         plant_node=plant_node)
+                         plant_node=plant_node, topic=topic)
     except NameValidationException as error:
         raise CliError(f'--ns {namespace!r}: {str(error).splitlines()[0]}') from None
     except RuntimeError as error:  # rclpy's RCLError, UnknownROSArgsError: the --ros-args
@@ -105,18 +110,37 @@ def open_commander(namespace: str, ros_args: Sequence[str], use_sim_time: bool =
         raise CliError(f'{where}: {unknown}{first}') from None
 
 
-def _note(verbose: bool, text: str) -> None:
+def note(verbose: bool, text: str) -> None:
     if verbose:
         print(text, file=sys.stderr, flush=True)
 
 
-def _wait_for_plant(commander: Any, timeout: float, verbose: bool,
+def plant_joints(commander: Any, timeout: float, wanted: Sequence[str]) -> tuple[str, ...]:
+    """The plant's joints, once each joint's θi is known (``Commander.plant_joints``);
+    CliError for a plant without joints or without one of ``wanted``."""
+    from servo_backlash.nodes.commander import NoSubscriber
+
+    try:
+        joints: tuple[str, ...] = commander.plant_joints(timeout)
+    except NoSubscriber as error:
+        raise CliError(str(error)) from None
+    if not joints:
+        raise CliError(f'the plant in {commander.namespace} has no joints (its joint_states '
+                       'name motor and load): command it without --joint')
+    unknown = [name for name in wanted if name not in joints]
+    if unknown:
+        raise CliError(f'no joint {unknown[0]!r} in the plant in {commander.namespace} (its '
+                       f'joints: {", ".join(joints)})')
+    return joints
+
+
+def wait_for_plant(commander: Any, timeout: float, verbose: bool,
                     wait_for: Sequence[str]) -> None:
     """The plant, the ``wait_for`` nodes, every node the plant lists on input_subscribers and
     every subscriber discovered so far matched (CliError if not)."""
     from servo_backlash.nodes.commander import NoSubscriber
 
-    _note(verbose, f'waiting up to {timeout:g} s for the plant {commander.plant} on '
+    note(verbose, f'waiting up to {timeout:g} s for the plant {commander.plant} on '
           f'{commander.topic}')
     started = time.monotonic()
     try:
@@ -131,15 +155,16 @@ def _wait_for_plant(commander: Any, timeout: float, verbose: bool,
               if listed is not None else
               f'the plant publishes no {commander.listeners_topic}: the subscribers '
               'discovered here and --wait-for')
-    _note(verbose, f'matched after {time.monotonic() - started:.2f} s; waited for {len(names)} '
+    note(verbose, f'matched after {time.monotonic() - started:.2f} s; waited for {len(names)} '
           f'subscriber(s): {waited}; confirming by {how}; {source}')
 
 
-def _report(commander: Any, deliveries: Sequence[Any], started: float, verbose: bool) -> int:
+def _report(commander: Any, deliveries: Sequence[Any], started: float, verbose: bool,
+            what: str = 'input_angle') -> int:
     """One error line per command the plant did not apply; the exit status (0: all applied,
     or acknowledged where the plant publishes no events)."""
     applied = sum(delivery.applied for delivery in deliveries)
-    _note(verbose, f'{applied} of {len(deliveries)} applied by the plant after '
+    note(verbose, f'{applied} of {len(deliveries)} applied by the plant after '
           f'{time.monotonic() - started:.2f} s')
     failed = 0
     for delivery in deliveries:
@@ -152,7 +177,7 @@ def _report(commander: Any, deliveries: Sequence[Any], started: float, verbose: 
                       '/clock); see inputs_rejected in its /diagnostics and its log')
         else:
             reason = f'was not delivered to {commander.plant}'
-        print(f'servo-backlash: error: input_angle = {delivery.value!r} rad {reason}',
+        print(f'servo-backlash: error: {what} = {delivery.value!r} rad {reason}',
               file=sys.stderr)
     return 1 if failed else 0
 
@@ -162,18 +187,34 @@ def _confirmation(commander: Any) -> str:
             'acknowledged (the plant publishes no events to confirm it applied it)')
 
 
+def _send(commander: Any, joint: str | None, value: float) -> None:
+    if joint is None:
+        commander.send(value)
+    else:
+        commander.send_joint(joint, value)
+
+
+def _what(joint: str | None) -> str:
+    return 'input_angle' if joint is None else f'{joint} theta_i'
+
+
 def command_step(value: float, namespace: str = '', timeout: float = 15.0,
                  ros_args: Sequence[str] = (), plant_node: str = PLANT_NODE,
-                 verbose: bool = False, wait_for: Sequence[str] = ()) -> int:
-    """Publish θi = ``value`` [rad] once the plant has matched; 0 once it applied it."""
-    with open_commander(namespace, ros_args, plant_node=plant_node) as commander:
-        _wait_for_plant(commander, timeout, verbose, wait_for)
+                 verbose: bool = False, wait_for: Sequence[str] = (),
+                 joint: str | None = None) -> int:
+    """Publish θi = ``value`` [rad] (of ``joint``: on commands, the others held) once the
+    plant has matched; 0 once it applied it."""
+    topic = 'input_angle' if joint is None else 'commands'
+    with open_commander(namespace, ros_args, plant_node=plant_node, topic=topic) as commander:
+        if joint is not None:
+            plant_joints(commander, timeout, [joint])
+        wait_for_plant(commander, timeout, verbose, wait_for)
         started = time.monotonic()
-        commander.send(value)
+        _send(commander, joint, value)
         deliveries = commander.confirm(timeout)
-        status = _report(commander, deliveries, started, verbose)
+        status = _report(commander, deliveries, started, verbose, _what(joint))
         if status == 0:
-            print(f'sent input_angle = {value!r} rad on {commander.topic}: '
+            print(f'sent {_what(joint)} = {value!r} rad on {commander.topic}: '
                   f'{_confirmation(commander)}')
     return status
 
@@ -181,11 +222,15 @@ def command_step(value: float, namespace: str = '', timeout: float = 15.0,
 def command_steps(schedule: Sequence[tuple[float, float]], namespace: str = '',
                   timeout: float = 15.0, use_sim_time: bool = False,
                   ros_args: Sequence[str] = (), plant_node: str = PLANT_NODE,
-                  verbose: bool = False, wait_for: Sequence[str] = ()) -> int:
-    """Publish each (time [s], θi [rad]) at its time after discovery (the node clock); 0 once
-    the plant applied every command."""
-    with open_commander(namespace, ros_args, use_sim_time, plant_node) as commander:
-        _wait_for_plant(commander, timeout, verbose, wait_for)
+                  verbose: bool = False, wait_for: Sequence[str] = (),
+                  joint: str | None = None) -> int:
+    """Publish each (time [s], θi [rad]) at its time after discovery (the node clock), of
+    ``joint`` as ``command_step`` does; 0 once the plant applied every command."""
+    topic = 'input_angle' if joint is None else 'commands'
+    with open_commander(namespace, ros_args, use_sim_time, plant_node, topic) as commander:
+        if joint is not None:
+            plant_joints(commander, timeout, [joint])
+        wait_for_plant(commander, timeout, verbose, wait_for)
         if use_sim_time:
             try:
                 commander.wait_until(1e-9, timeout)  # the first /clock message
@@ -199,12 +244,12 @@ def command_steps(schedule: Sequence[tuple[float, float]], namespace: str = '',
                 commander.wait_until(start + at, timeout + at)
             except TimeoutError as error:
                 raise CliError(str(error)) from None
-            commander.send(value)
-            print(f't = {commander.now() - start:.3f} s: sent input_angle = {value!r} rad',
+            _send(commander, joint, value)
+            print(f't = {commander.now() - start:.3f} s: sent {_what(joint)} = {value!r} rad',
                   flush=True)
         started = time.monotonic()
         deliveries = commander.confirm(timeout)
-        status = _report(commander, deliveries, started, verbose)
+        status = _report(commander, deliveries, started, verbose, _what(joint))
         if status == 0:
             print(f'{len(deliveries)} command(s) on {commander.topic}: '
                   f'{_confirmation(commander)}')

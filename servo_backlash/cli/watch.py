@@ -7,6 +7,10 @@ plant_description: state lines wait for it up to ``DESCRIPTION_WAIT_S`` of wall 
 first sample, then go on without it (``time`` null in ``--json``, the header stamp in the
 text). A reader that closes stdout (``watch --json | head -3``) ends the watch quietly with exit
 status 141 (128 + SIGPIPE, as ``yes | head`` gives).
+
+A plant with joints: each line names its joint (``elbow: t = ...``; ``"joint"`` in
+``--json``), every joint's or only that of ``--joint NAME`` (refused, with the plant's joints
+named, once a joint_states message shows the plant has no such joint).
 """
 
 from __future__ import annotations
@@ -39,11 +43,14 @@ def register(subparsers: Any) -> None:
                         help='stop after S seconds of wall time (default: until Ctrl-C)')
     parser.add_argument('--rate', type=positive_float, default=4.0, metavar='HZ',
                         help='state lines per second at most (default 4)')
+    parser.add_argument('--joint', default=None, metavar='NAME',
+                        help='a plant with joints: only this joint (default: every joint, '
+                        'each line naming it)')
     parser.add_argument('--json', action='store_true',
                         help='one JSON object per line (JSON Lines), "kind": "state" or '
                         '"half_cycle"')
     parser.set_defaults(handler=lambda a: command_watch(
-        a.ns, a.duration, a.rate, a.json, a.ros_args))
+        a.ns, a.duration, a.rate, a.json, a.ros_args, a.joint))
 
 
 def state_line(state: Any) -> str:
@@ -53,8 +60,9 @@ def state_line(state: Any) -> str:
             else f'stamp {state.stamp:.3f} s')
     velocity = ('' if math.isnan(state.motor_velocity)
                 else f', motor velocity {state.motor_velocity:.6f} rad/s')
-    return (f'{when}: motor {state.motor_angle:.6f} rad, load {state.load_angle:.6f} rad'
-            f'{velocity}')
+    joint = '' if getattr(state, 'joint', None) is None else f'{state.joint}: '
+    return (f'{joint}{when}: motor {state.motor_angle:.6f} rad, load '
+            f'{state.load_angle:.6f} rad{velocity}')
 
 
 def half_cycle_line(record: Any) -> str:
@@ -64,7 +72,8 @@ def half_cycle_line(record: Any) -> str:
     def number(name: str, form: str) -> str:
         return format(v[name], form) if name in v else '?'
 
-    return (f'half cycle {number("t_start", ".6f")} -> {number("t_end", ".6f")} s: '
+    joint = '' if getattr(record, 'joint', None) is None else f'{record.joint}: '
+    return (f'{joint}half cycle {number("t_start", ".6f")} -> {number("t_end", ".6f")} s: '
             f'phi {number("amplitude", ".6g")}, decrement {number("decrement", ".6g")} '
             f'(eq. 28: {number("predicted_decrement", ".6g")}), T/2 '
             f'{number("half_period", ".6f")} s (predicted '
@@ -78,7 +87,7 @@ class _Printer:
     def __init__(self, rate: float, as_json: bool) -> None:
         self._period = 1.0 / rate
         self._json = as_json
-        self._last = -float('inf')
+        self._last: dict[str | None, float] = {}  # per joint
         self._first: float | None = None  # wall time of the first state
 
     def state(self, state: Any) -> None:
@@ -87,11 +96,13 @@ class _Printer:
             self._first = now
         if state.time is None and now - self._first < DESCRIPTION_WAIT_S:
             return  # the plant_description (the time origin) has not come yet
-        if now - self._last < self._period:
+        name = getattr(state, 'joint', None)
+        if now - self._last.get(name, -math.inf) < self._period:
             return
-        self._last = now
+        self._last[name] = now
+        joint = {} if name is None else {'joint': name}
         if self._json:
-            print_json({'kind': 'state', 'stamp': state.stamp, 'time': state.time,
+            print_json({'kind': 'state', **joint, 'stamp': state.stamp, 'time': state.time,
                         'motor_angle': state.motor_angle, 'load_angle': state.load_angle,
                         'motor_velocity': state.motor_velocity,
                         'load_velocity': state.load_velocity})
@@ -101,16 +112,19 @@ class _Printer:
 
     def half_cycle(self, record: Any) -> None:
         if self._json:
-            print_json({'kind': 'half_cycle', 'stamp': record.stamp, **record.values})
+            joint = {} if getattr(record, 'joint', None) is None else {'joint': record.joint}
+            print_json({'kind': 'half_cycle', **joint, 'stamp': record.stamp, **record.values})
         else:
             print(half_cycle_line(record))
         sys.stdout.flush()
 
 
 def command_watch(namespace: str = '', duration: float | None = None, rate: float = 4.0,
-                  as_json: bool = False, ros_args: Sequence[str] = ()) -> int:
+                  as_json: bool = False, ros_args: Sequence[str] = (),
+                  joint: str | None = None) -> int:
     """Print until ``duration`` [s] of wall time has passed, or Ctrl-C or SIGTERM (0 either
-    way), or until stdout is closed (``CLOSED_STDOUT_STATUS``)."""
+    way), or until stdout is closed (``CLOSED_STDOUT_STATUS``); ``joint``: that joint only
+    (CliError once the plant shows it has no such joint)."""
     from rclpy.exceptions import NameValidationException
 
     from servo_backlash.nodes.runner import stop_on_signals
@@ -118,7 +132,8 @@ def command_watch(namespace: str = '', duration: float | None = None, rate: floa
 
     printer = _Printer(rate, as_json)
     try:
-        watcher = Watcher(namespace, printer.state, printer.half_cycle, args=ros_args)
+        watcher = Watcher(namespace, printer.state, printer.half_cycle, args=ros_args,
+                          joint=joint)
     except NameValidationException as error:
         raise CliError(f'--ns {namespace!r}: {str(error).splitlines()[0]}') from None
     except RuntimeError as error:  # rclpy's RCLError, UnknownROSArgsError: the --ros-args
@@ -136,6 +151,13 @@ def command_watch(namespace: str = '', duration: float | None = None, rate: floa
             while not stop.is_set() and (end is None or time.monotonic() < end):
                 watcher.spin_once(0.05 if end is None else
                                   max(0.0, min(0.05, end - time.monotonic())))
+                known = watcher.plant_joints
+                if joint is not None and known is not None and joint not in known:
+                    raise CliError(
+                        f'no joint {joint!r} in the plant in {watcher.node.get_namespace()} '
+                        f'(its joints: {", ".join(known)})' if known else
+                        f'--joint {joint}: the plant in {watcher.node.get_namespace()} has no '
+                        'joints (its joint_states name motor and load)')
                 counts = watcher.publishers()
                 if counts != announced:
                     announced = counts

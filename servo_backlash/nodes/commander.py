@@ -12,28 +12,49 @@ recorder that must not miss the command is named in ``also``. After it publishes
 waits for the plant's account of each command: its ``input_change`` event with that θi. A
 command the plant received but did not apply (beyond its ``input_limit``, or before its clock
 is valid) shows as acknowledged but not applied.
+
+A plant with joints takes ``commands`` (one θi per joint, in its joints order) and
+``joint_trajectory`` instead (``Commander(topic=...)``). ``send_joint`` steps one joint with
+the others held where they stand (``JointInputs``: each joint's θi from the plant's latest
+event of it, a trajectory's last point, else its latest description, read from the latched
+histories of ``events`` and ``plant_description``; the joints order from ``joint_states``) and
+is confirmed by that joint's input_change; ``send_trajectory`` is confirmed by the plant's
+``trajectory`` event of each named joint with those points.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.duration import Duration
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from rclpy.validate_full_topic_name import validate_full_topic_name
-from std_msgs.msg import Float64
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from servo_backlash.nodes.client import ClientNode, topic_in
+from servo_backlash.nodes.interface_qos import DESCRIPTION_QOS
+from servo_backlash.nodes.interface_qos import EVENTS_QOS as HISTORY_EVENTS_QOS
+from servo_backlash.nodes.joints import MOTOR_SUFFIX
+from servo_backlash.nodes.trajectory import points_from_text, points_text, TRAJECTORY_KIND
 
-__all__ = ['Commander', 'Delivery', 'NoSubscriber', 'PLANT_NODE', 'topic_in']
+__all__ = ['Commander', 'Delivery', 'JointInputs', 'NoSubscriber', 'PLANT_NODE', 'topic_in',
+           'COMMAND_TOPICS']
 
 COMMAND_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 EVENTS_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# The command topics and their types: the single servo's, a plant with joints' two.
+COMMAND_TOPICS = {'input_angle': Float64, 'commands': Float64MultiArray,
+                  'joint_trajectory': JointTrajectory}
+# How long [s] the histories must stay quiet after they matched before they count as read.
+HISTORY_QUIET_S = 0.3
+_NS = 1_000_000_000
 PLANT_NODE = 'servo_plant'
 # How long [s] the set of subscribers must stay the same before publishing: the participants
 # that answer this node's discovery do so within milliseconds of each other, or a stall later.
@@ -73,11 +94,74 @@ def _full_name(namespace: str, name: str) -> str:
     return f'{namespace.rstrip("/")}/{name}'
 
 
+class JointInputs:
+    """Where each joint's θi stands, from the plant's descriptions and events (their key/value
+    records, in any order): on the latest description's timeline, the joint's latest event
+    (a trajectory: its last point, where it holds; one with no points: its θi), else its
+    latest description's ``input_angle``. ``order``: the plant's joints in its order (from
+    joint_states; empty for the single servo), None before a joint_states message came."""
+
+    def __init__(self) -> None:
+        self._origin_ns: int | None = None
+        # (time origin [ns], joint) -> (plant stamp [ns] of the record, θi [rad])
+        self._inputs: dict[tuple[int, str], tuple[int, float]] = {}
+        self.order: tuple[str, ...] | None = None
+        self._commanded: dict[str, float] = {}  # θi sent by this node since
+
+    def commanded(self, joint: str, value: float) -> None:
+        """This node sent θi = ``value`` for ``joint``: it stands there from now on."""
+        self._commanded[joint] = value
+
+    def _take(self, origin_ns: int, joint: str, stamp_ns: int, value: float) -> None:
+        known = self._inputs.get((origin_ns, joint))
+        if known is None or stamp_ns >= known[0]:
+            self._inputs[origin_ns, joint] = (stamp_ns, value)
+
+    def description(self, values: Mapping[str, str]) -> None:
+        joint, angle = values.get('joint'), values.get('input_angle')
+        try:
+            origin = int(values['time_origin_ns'])
+            since = round(float(values.get('parameter_time', '0')) * _NS)
+            self._origin_ns = origin
+            if joint is not None and angle is not None:
+                self._take(origin, joint, origin + since, float(angle))
+        except (KeyError, ValueError):
+            pass
+
+    def event(self, kind: str, values: Mapping[str, str]) -> None:
+        joint = values.get('joint')
+        if joint is None:
+            return
+        try:
+            stamp = int(values['stamp_ns'])
+            origin = stamp - round(float(values['time']) * _NS)
+            value = float(values['input_angle'])
+            if kind == TRAJECTORY_KIND:
+                _, points = points_from_text(values['points'])
+                value = points[-1] if points else value
+        except (KeyError, ValueError):
+            return
+        self._take(origin, joint, stamp, value)
+
+    def joint_states(self, names: Sequence[str]) -> None:
+        self.order = tuple(name for name in names if name + MOTOR_SUFFIX in names)
+
+    def value(self, joint: str) -> float | None:
+        """θi [rad] of ``joint`` now (None: not known)."""
+        if joint in self._commanded:
+            return self._commanded[joint]
+        if self._origin_ns is None:
+            return None
+        found = self._inputs.get((self._origin_ns, joint))
+        return None if found is None else found[1]
+
+
 class Commander(ClientNode):
     """Publisher of θi in its own rclpy context (``with Commander(...) as c: c.send(1.0)``).
 
     The node lives in ``namespace`` (a ``__ns:=`` remap in ``args`` overrides it, as for any
-    ROS node) and publishes the relative topic ``input_angle``, so remaps apply.
+    ROS node) and publishes the relative topic ``topic`` (``input_angle``; ``commands`` or
+    ``joint_trajectory`` for a plant with joints), so remaps apply.
 
     Args:
         namespace: the plant's namespace ('' for the root).
@@ -85,16 +169,27 @@ class Commander(ClientNode):
         args: ROS arguments for the context (``--ros-args ...``).
         domain_id: ROS_DOMAIN_ID (None: the environment's).
         plant_node: the plant's node name (in the node's namespace).
+        topic: a key of ``COMMAND_TOPICS``.
     """
 
     def __init__(self, namespace: str = '', *, use_sim_time: bool = False,
                  args: Sequence[str] | None = None, domain_id: int | None = None,
-                 plant_node: str = PLANT_NODE) -> None:
+                 plant_node: str = PLANT_NODE, topic: str = 'input_angle') -> None:
         validate_full_topic_name(topic_in(namespace, 'input_angle'))  # NameValidationException
         self._plant_node = plant_node
-        self._changes: list[float] = []  # θi of each input_change event received, in order
-        # (θi, len(_changes) when sent) of each command not yet confirmed
-        self._sent: list[tuple[float, int]] = []
+        self._msg_class = COMMAND_TOPICS[topic]
+        self._topic_name = topic
+        # (joint, θi) of each input_change event received, in order (joint None: the single
+        # servo's), and (joint, points) of each trajectory event
+        self._changes: list[tuple[str | None, float]] = []
+        self._trajectories: list[tuple[str | None, str]] = []
+        # (joint, θi, len(_changes) when sent, whether an input_change is due) of each
+        # command not yet confirmed
+        self._sent: list[tuple[str | None, float, int, bool]] = []
+        self.inputs = JointInputs()
+        # (len(_trajectories) when sent, points text per joint) of the trajectory sent last
+        self._trajectory_due: tuple[int, dict[str, str]] = (0, {})
+        self._history_at = 0.0  # time.monotonic of the last history message
         self.follows_events = False  # the plant's events matched: confirm by input_change
         self._listed: dict[str, int] | None = None  # the plant's latest input_subscribers
         # After wait_for_plant: the nodes the plant listed (None: it publishes no list).
@@ -104,13 +199,24 @@ class Commander(ClientNode):
 
     def _setup(self) -> None:
         self.namespace = self.node.get_namespace()
-        self.topic = self.node.resolve_topic_name('input_angle')
         self.events_topic = self.node.resolve_topic_name('events')
         self.plant = _full_name(self.namespace, self._plant_node)
         validate_full_topic_name(self.plant)
-        self.publisher = self.node.create_publisher(Float64, 'input_angle', COMMAND_QOS)
+        self.topic = self.node.resolve_topic_name(self._topic_name)
+        self.publisher = self.node.create_publisher(
+            self._msg_class, self._topic_name, COMMAND_QOS)
         self._events = self.node.create_subscription(
             DiagnosticStatus, 'events', self._on_event, EVENTS_QOS)
+        self._histories = []
+        if self._topic_name != 'input_angle':  # where the joints stand
+            self._histories = [
+                self.node.create_subscription(
+                    DiagnosticStatus, 'events', self._on_history_event, HISTORY_EVENTS_QOS),
+                self.node.create_subscription(
+                    DiagnosticStatus, 'plant_description', self._on_description,
+                    DESCRIPTION_QOS)]
+            self.node.create_subscription(
+                JointState, 'joint_states', self._on_joint_states, qos_profile_sensor_data)
         self.listeners_topic = self.node.resolve_topic_name('input_subscribers')
         self.node.create_subscription(
             DiagnosticStatus, 'input_subscribers', self._on_listeners, LATCHED)
@@ -122,15 +228,49 @@ class Commander(ClientNode):
             self.executor.spin_once(timeout_sec=min(0.05, max(end - time.monotonic(), 0.0)))
 
     def _on_event(self, msg: DiagnosticStatus) -> None:
+        values = {item.key: item.value for item in msg.values}
+        if msg.name == TRAJECTORY_KIND:
+            self._trajectories.append((values.get('joint'), values.get('points', '')))
         if msg.name != 'input_change':
             return
-        for item in msg.values:
-            if item.key == 'input_angle':
-                try:
-                    self._changes.append(float(item.value))
-                except ValueError:
-                    pass
-                return
+        try:
+            self._changes.append((values.get('joint'), float(values['input_angle'])))
+        except (KeyError, ValueError):
+            pass
+
+    def _on_history_event(self, msg: DiagnosticStatus) -> None:
+        self._history_at = time.monotonic()
+        self.inputs.event(msg.name, {item.key: item.value for item in msg.values})
+
+    def _on_description(self, msg: DiagnosticStatus) -> None:
+        self._history_at = time.monotonic()
+        self.inputs.description({item.key: item.value for item in msg.values})
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        self.inputs.joint_states(list(msg.name))
+
+    def plant_joints(self, timeout: float) -> tuple[str, ...]:
+        """The plant's joints (empty: the single servo), once joint_states named them and,
+        for a plant with joints, each joint's θi is known and the histories of events and
+        descriptions stayed quiet ``HISTORY_QUIET_S`` after they matched; NoSubscriber after
+        ``timeout`` [s]."""
+        end = time.monotonic() + timeout
+        while True:
+            order = self.inputs.order
+            now = time.monotonic()
+            if order == ():
+                return ()
+            if (order is not None and all(self.inputs.value(j) is not None for j in order)
+                    and all(s.get_publisher_count() > 0 for s in self._histories)
+                    and now - self._history_at >= HISTORY_QUIET_S):
+                return order
+            if now >= end:
+                what = ('joint_states' if order is None else
+                        'the plant_description of every joint')
+                raise NoSubscriber(
+                    f'no {what} from {self.namespace} within {timeout:g} s: is the plant '
+                    'running in this ROS_DOMAIN_ID and namespace?')
+            self.spin_for(0.02)
 
     def _on_listeners(self, msg: DiagnosticStatus) -> None:
         """The plant's input_subscribers (nodes/messages.py); only the plant's own, and only
@@ -244,18 +384,33 @@ class Commander(ClientNode):
     # --- publishing -------------------------------------------------------------------------
     def send(self, value: float) -> None:
         """Publish θi = ``value`` [rad] (reliable; see ``confirm``)."""
-        self._sent.append((float(value), len(self._changes)))
+        self._sent.append((None, float(value), len(self._changes), True))
         self.publisher.publish(Float64(data=float(value)))
 
-    def _applied(self) -> list[bool]:
-        """For each command sent and not yet confirmed: did its input_change come back? (In
-        order: each command takes the next input_change with its value received after it was
-        sent.)"""
-        result = []
+    def send_joint(self, joint: str, value: float) -> None:
+        """Publish ``commands`` with θi = ``value`` [rad] for ``joint`` and every other joint
+        held where it stands (after ``plant_joints``). A joint whose θi does not change has
+        no input_change: that command is confirmed by DDS acknowledgement."""
+        order = self.inputs.order or ()
+        data = [float(value) if name == joint else float(self.inputs.value(name) or 0.0)
+                for name in order]
+        changes = self.inputs.value(joint) != float(value)
+        self._sent.append((joint, float(value), len(self._changes), changes))
+        self.inputs.commanded(joint, float(value))
+        self.publisher.publish(Float64MultiArray(data=data))
+
+    def _applied(self) -> list[bool | None]:
+        """For each command sent and not yet confirmed: did its input_change come back (None:
+        none is due)? (In order: each command takes the next input_change of its joint with
+        its value received after it was sent.)"""
+        result: list[bool | None] = []
         position = 0
-        for value, first in self._sent:
+        for joint, value, first, due in self._sent:
+            if not due:
+                result.append(None)
+                continue
             index = next((i for i in range(max(position, first), len(self._changes))
-                          if self._changes[i] == value), None)
+                          if self._changes[i] == (joint, value)), None)
             result.append(index is not None)
             if index is not None:
                 position = index + 1
@@ -270,7 +425,7 @@ class Commander(ClientNode):
         while True:
             applied = self._applied()
             now = time.monotonic()
-            if all(applied):
+            if all(done or (done is None and acked_at is not None) for done in applied):
                 break
             if acked_at is None and self.publisher.wait_for_all_acked(
                     Duration(nanoseconds=1_000_000)):
@@ -281,12 +436,52 @@ class Commander(ClientNode):
             if now >= end:
                 break
             self.spin_for(0.02)
-        acknowledged = all(applied) or acked_at is not None
-        deliveries = [Delivery(value, done, done or acknowledged)
-                      for (value, _), done in zip(self._sent, applied, strict=True)]
+        acknowledged = all(done is not False for done in applied) or acked_at is not None
+        deliveries = [Delivery(value, bool(done or (done is None and acknowledged)),
+                               bool(done or acknowledged))
+                      for (_, value, _, _), done in zip(self._sent, applied, strict=True)]
         self._changes.clear()
         self._sent = []
         return deliveries
+
+    def send_trajectory(self, names: Sequence[str],
+                        points: Sequence[tuple[float, Sequence[float]]]) -> None:
+        """Publish a JointTrajectory: ``names`` and (time_from_start [s], θi per name) points,
+        header.stamp zero (the plant starts it on arrival); see ``confirm_trajectory``."""
+        msg = JointTrajectory(joint_names=list(names))
+        offsets = []
+        for at, positions in points:
+            point = JointTrajectoryPoint(positions=[float(v) for v in positions])
+            ns = round(at * _NS)
+            offsets.append(ns)
+            point.time_from_start.sec, point.time_from_start.nanosec = divmod(ns, _NS)
+            msg.points.append(point)
+        self._trajectory_due = (len(self._trajectories), {
+            name: points_text(offsets, [float(p[i]) for _, p in points])
+            for i, name in enumerate(names)})
+        self.publisher.publish(msg)
+
+    def confirm_trajectory(self, timeout: float) -> tuple[bool, bool]:
+        """(applied, acknowledged) of the trajectory sent last: applied once the plant's
+        ``trajectory`` event of every named joint with its points came back; acknowledged by
+        DDS (asked only while not applied). At most ``timeout`` [s]."""
+        first, due = self._trajectory_due
+        end = time.monotonic() + timeout
+        acked_at: float | None = None
+        while True:
+            came = set(self._trajectories[first:])
+            if all((name, text) in came for name, text in due.items()):
+                return True, True
+            now = time.monotonic()
+            if acked_at is None and self.publisher.wait_for_all_acked(
+                    Duration(nanoseconds=1_000_000)):
+                acked_at = now
+            if acked_at is not None and (
+                    not self.follows_events or now - acked_at >= APPLY_GRACE_S):
+                return False, True
+            if now >= end:
+                return False, acked_at is not None
+            self.spin_for(0.02)
 
     def wait_acknowledged(self, timeout: float = 5.0) -> bool:
         """True once every subscriber acknowledged everything sent (DDS heartbeats make this

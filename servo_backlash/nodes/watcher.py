@@ -3,7 +3,10 @@
 It subscribes, in its own context, to the namespace's ``joint_states`` (best effort, so that it
 matches a plant publishing reliably as well as one with ``joint_states_qos:=sensor_data``),
 ``half_cycle`` (the analysis node's records) and the latched ``plant_description`` (for the
-plant's time origin), and hands each message on as plain Python values.
+plant's time origin), and hands each message on as plain Python values. A plant with joints
+(``joint_states`` names ``<joint>`` and ``<joint>_motor``) gives one state per joint, each
+naming its joint, or only the one ``joint`` asks for; a half cycle names its joint as the
+analysis node's ``header.frame_id`` does.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from rclpy.validate_full_topic_name import validate_full_topic_name
 from sensor_msgs.msg import JointState
 
 from servo_backlash.nodes.client import ClientNode, topic_in
+from servo_backlash.nodes.joints import MOTOR_SUFFIX
 
 __all__ = ['HalfCycleRecord', 'PlantState', 'Watcher']
 
@@ -46,6 +50,7 @@ class PlantState:
     load_angle: float
     motor_velocity: float
     load_velocity: float
+    joint: str | None = None  # the joint (a plant with joints), None: the single servo
 
 
 @dataclass(frozen=True)
@@ -56,6 +61,7 @@ class HalfCycleRecord:
 
     stamp: float
     values: dict[str, float]
+    joint: str | None = None  # the joint it is of (a plant with joints)
 
 
 def _stamp(msg: JointState) -> int:
@@ -78,16 +84,21 @@ class Watcher(ClientNode):
         on_state: called with each joint_states sample.
         on_half_cycle: called with each half_cycle record.
         args: ROS arguments (``--ros-args ...``).
-        motor_joint, load_joint: the JointState names of θm and θo.
+        motor_joint, load_joint: the JointState names of θm and θo (the single servo).
+        joint: a plant with joints: only this joint's states and half cycles (None: every
+            joint's).
     """
 
     def __init__(self, namespace: str, on_state: Callable[[PlantState], None],
                  on_half_cycle: Callable[[HalfCycleRecord], None], *,
                  args: Sequence[str] | None = None, motor_joint: str = 'motor',
-                 load_joint: str = 'load') -> None:
+                 load_joint: str = 'load', joint: str | None = None) -> None:
         self._on_state = on_state
         self._on_half_cycle = on_half_cycle
         self._joints = (motor_joint, load_joint)
+        self._only = joint
+        # The plant's joints as its latest joint_states names them (None before one came).
+        self.plant_joints: tuple[str, ...] | None = None
         self._origin_ns: int | None = None
         validate_full_topic_name(topic_in(namespace, 'joint_states'))  # NameValidationException
         super().__init__('servo_watch', namespace, args=args)
@@ -119,17 +130,27 @@ class Watcher(ClientNode):
 
     def _joint_state(self, msg: JointState) -> None:
         stamp = _stamp(msg)
-        motor, load = self._joints
-        self._on_state(PlantState(
-            stamp=stamp / _NS,
-            time=None if self._origin_ns is None else (stamp - self._origin_ns) / _NS,
-            motor_angle=_joint(msg, motor, msg.position),
-            load_angle=_joint(msg, load, msg.position),
-            motor_velocity=_joint(msg, motor, msg.velocity),
-            load_velocity=_joint(msg, load, msg.velocity)))
+        names = list(msg.name)
+        self.plant_joints = tuple(name for name in names if name + MOTOR_SUFFIX in names)
+        pairs: list[tuple[str | None, str, str]] = [(None, *self._joints)]
+        if self.plant_joints:
+            pairs = [(joint, joint + MOTOR_SUFFIX, joint) for joint in self.plant_joints
+                     if self._only in (None, joint)]
+        for joint, motor, load in pairs:
+            self._on_state(PlantState(
+                stamp=stamp / _NS,
+                time=None if self._origin_ns is None else (stamp - self._origin_ns) / _NS,
+                motor_angle=_joint(msg, motor, msg.position),
+                load_angle=_joint(msg, load, msg.position),
+                motor_velocity=_joint(msg, motor, msg.velocity),
+                load_velocity=_joint(msg, load, msg.velocity), joint=joint))
 
     def _half_cycle(self, msg: JointState) -> None:
+        joint = str(msg.header.frame_id) or None
+        if self._only is not None and joint != self._only:
+            return
         self._on_half_cycle(HalfCycleRecord(
             stamp=_stamp(msg) / _NS,
             values={str(name): float(value)
-                    for name, value in zip(msg.name, msg.position, strict=False)}))
+                    for name, value in zip(msg.name, msg.position, strict=False)},
+            joint=joint))
