@@ -52,6 +52,7 @@ from servo_backlash.core.identify_problem import (
     Problem,
     TIME_SHIFT_LIMIT,
 )
+from servo_backlash.core.identify_restart import grid, poor, restart, screen, windows
 from servo_backlash.core.identify_spread import (
     at_bound,
     monte_carlo_spread,
@@ -516,6 +517,15 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     starts = candidates(values, observed, motor0, load0, span, fixed)
     best = min(starts, key=lambda c: float(np.sum(problem.residuals(
         problem.to_z(c), counts[0]) ** 2)))
+    # Starts over the record's time scale (``identify_restart``): for a fit that misses, and
+    # where the data's start explains little of the motion, the one of lowest initial cost
+    # begins (the continuation's windows from its oscillation period).
+    others = grid(best, data, first, fixed)
+    if poor(problem, best, counts[0], first):
+        chosen = dict(screen(problem, [best, *others], counts[0])[0])
+        if chosen != best:
+            best, counts = chosen, windows(data, first, chosen)
+    floors = [math.sqrt(n.sigma ** 2 + n.quantum ** 2 / 12.0) for n in noises]
     z = problem.to_z(best)
     low, high = bounds(free, scale)
     margin = np.where(np.isfinite(high - low), 1e-9 * (high - low), 0.0)
@@ -595,6 +605,17 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
             progress(f'identify: stage {number}/{planned}, samples to '
                      f't = {float(data.times[count - 1]):.4g} s, {problem.evaluations} '
                      f'evaluations, {what}')
+        if not likely and stage == len(counts) - 1:
+            # The least-squares fit of the full window leaves more than the record's noise:
+            # the best of it and fits from other starts goes on.
+            better = restart(problem, fit, others, (low, high), floors, first,
+                             (options.max_evaluations - problem.evaluations) // 2)
+            if better is not None:
+                fit, z = better, better.x
+                if progress is not None:
+                    progress(f'identify: restarted from other starts, {problem.evaluations} '
+                             f'evaluations, rms {math.sqrt(2.0 * fit.cost / fit.fun.size):.3g} '
+                             'rad')
     assert fit is not None
     final = problem.values(z)
     model_motor, model_load = checked[1] if checked is not None and np.array_equal(
