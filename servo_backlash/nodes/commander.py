@@ -190,6 +190,11 @@ class Commander(ClientNode):
         # (len(_trajectories) when sent, points text per joint) of the trajectory sent last
         self._trajectory_due: tuple[int, dict[str, str]] = (0, {})
         self._history_at = 0.0  # time.monotonic of the last history message
+        # (kind, stamp_ns, joint) of the events that came live and from the history, and
+        # whether the history has reached a live one
+        self._live: set[tuple[str, str | None, str | None]] = set()
+        self._history_keys: set[tuple[str, str | None, str | None]] = set()
+        self._caught_up = False
         self.follows_events = False  # the plant's events matched: confirm by input_change
         self._listed: dict[str, int] | None = None  # the plant's latest input_subscribers
         # After wait_for_plant: the nodes the plant listed (None: it publishes no list).
@@ -229,6 +234,10 @@ class Commander(ClientNode):
 
     def _on_event(self, msg: DiagnosticStatus) -> None:
         values = {item.key: item.value for item in msg.values}
+        if self._histories:
+            key = (msg.name, values.get('stamp_ns'), values.get('joint'))
+            self._live.add(key)
+            self._caught_up = self._caught_up or key in self._history_keys
         if msg.name == TRAJECTORY_KIND:
             self._trajectories.append((values.get('joint'), values.get('points', '')))
         if msg.name != 'input_change':
@@ -240,7 +249,11 @@ class Commander(ClientNode):
 
     def _on_history_event(self, msg: DiagnosticStatus) -> None:
         self._history_at = time.monotonic()
-        self.inputs.event(msg.name, {item.key: item.value for item in msg.values})
+        values = {item.key: item.value for item in msg.values}
+        key = (msg.name, values.get('stamp_ns'), values.get('joint'))
+        self._history_keys.add(key)
+        self._caught_up = self._caught_up or key in self._live
+        self.inputs.event(msg.name, values)
 
     def _on_description(self, msg: DiagnosticStatus) -> None:
         self._history_at = time.monotonic()
@@ -251,9 +264,10 @@ class Commander(ClientNode):
 
     def plant_joints(self, timeout: float) -> tuple[str, ...]:
         """The plant's joints (empty: the single servo), once joint_states named them and,
-        for a plant with joints, each joint's θi is known and the histories of events and
-        descriptions stayed quiet ``HISTORY_QUIET_S`` after they matched; NoSubscriber after
-        ``timeout`` [s]."""
+        for a plant with joints, each joint's θi is known and the histories have been read:
+        the events history has reached an event that also came live (DDS delivers a writer's
+        history before its live messages), or both histories stayed quiet
+        ``HISTORY_QUIET_S`` after they matched; NoSubscriber after ``timeout`` [s]."""
         end = time.monotonic() + timeout
         while True:
             order = self.inputs.order
@@ -262,13 +276,13 @@ class Commander(ClientNode):
                 return ()
             if (order is not None and all(self.inputs.value(j) is not None for j in order)
                     and all(s.get_publisher_count() > 0 for s in self._histories)
-                    and now - self._history_at >= HISTORY_QUIET_S):
+                    and (self._caught_up or now - self._history_at >= HISTORY_QUIET_S)):
                 return order
             if now >= end:
-                what = ('joint_states' if order is None else
-                        'the plant_description of every joint')
+                what = ('no joint_states' if order is None else
+                        'not where every joint stands (events, plant_description)')
                 raise NoSubscriber(
-                    f'no {what} from {self.namespace} within {timeout:g} s: is the plant '
+                    f'{what} from the plant in {self.namespace} within {timeout:g} s: is it '
                     'running in this ROS_DOMAIN_ID and namespace?')
             self.spin_for(0.02)
 
