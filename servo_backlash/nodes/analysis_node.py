@@ -13,7 +13,8 @@ Outputs:
   ``name`` lists the quantities and ``position`` holds their values — amplitude (φ),
   decrement, predicted_decrement, decrement_error, half_period [s], predicted_half_period [s],
   half_period_error [s], t_start [s], t_end [s], input_angle [rad]. A typed record whose
-  fields Foxglove and PlotJuggler plot by name.
+  fields Foxglove and PlotJuggler plot by name; header.frame_id = the joint of a plant with
+  joints (empty for the single servo).
 * ``decrement`` and ``half_period`` (std_msgs/Float64): the measured values alone.
 * ``predictions`` (diagnostic_msgs/DiagnosticStatus, latched, once per parameter set): the
   describing-function and exact limit cycles for the current model (computed by a worker
@@ -31,6 +32,12 @@ Start-up refuses with one line (and leaves no file): an empty or blank ``motor_j
 a ``file_name`` that is not a plain name inside ``output_dir``, a topic in ``record_topics``
 that is not a valid ROS name. The node logs one ``ready:`` line (name, ROS_DOMAIN_ID, topics)
 and one line while it waits for /clock.
+
+Joints: one analysis per joint (``_JointAnalysis``: analyzer, model timeline, early events,
+trajectories), keyed by the ``joint`` of events and descriptions (None: the single servo). A
+half cycle over which a trajectory changed the joint's input is no step response: counted
+(``not_step_responses``), logged, not published; after a trajectory the chain restarts with
+its last point.
 
 Shutdown (SIGINT/SIGTERM): the half cycles the sample analysis settles only at the end of the
 data (``HalfCycleAnalyzer.flush``) are published and written to the recording, then the file
