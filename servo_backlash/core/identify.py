@@ -97,6 +97,8 @@ _NOISE_CHANGE = 0.1
 # --seeds 3, with and without --random-zero, 25 and 40 gave the same counts within target and
 # the same coverage (docs/performance.md#identify).
 _STAGE_ITERATIONS = 25
+# The continuation windows before the full one on a long record (``_identify``).
+_GROWTH_STAGES = 3
 # Motion before the first step below this fraction of the angle's motion in the window, though
 # above the record's noise, is a rest that dithers; beyond it the window does not start at rest.
 _DITHER_FRACTION = 0.01
@@ -506,9 +508,14 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     oscillation = period(values['velocity_constant'], values['motor_time_constant'])
     ends = []
     horizon = oscillation
-    while first + horizon < float(data.times[-1]):
+    # The windows double, or on a record of many periods grow by the ratio that reaches its
+    # end in _GROWTH_STAGES windows: each stage of a fit from a close start costs three
+    # iterations or so, and after a few periods a longer window adds no phase to wrap.
+    length = float(data.times[-1]) - first
+    growth = max(2.0, (length / oscillation) ** (1.0 / _GROWTH_STAGES))
+    while horizon < (1.0 - 1e-6) * length:
         ends.append(first + horizon)
-        horizon *= 2.0
+        horizon *= growth
     ends.append(float(data.times[-1]))
     counts = [max(int(np.searchsorted(data.times, end, side='right')),
                   int(np.searchsorted(data.times, first)) + MIN_SAMPLES) for end in ends]

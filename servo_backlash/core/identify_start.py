@@ -159,17 +159,23 @@ def _stuck(speed: FloatArray, threshold: float, run: int) -> npt.NDArray[np.bool
 
 def _fit_windows(angle: FloatArray, velocity: FloatArray, error: FloatArray,
                  use: npt.NDArray[np.bool_], dt: float) -> FloatArray:
-    """The regression over the widest windows that give at least 8 of them."""
+    """The regression over the widest windows that give at least 8 of them and a K and T_m
+    > 0 (windows of seconds over a stiff servo's small following error can give K < 0: the
+    next, shorter ones are tried)."""
     moving = int(np.count_nonzero(use))
     solution = np.full(3, np.nan)
+    first = solution
     for parts in (6, 12, 24, 48, 96):
         length = max(moving // parts, 16)
         solution, rms = _regress(angle, velocity, error, use, length, dt)
         windows = np.count_nonzero(np.convolve(
             use.astype(float), np.ones(length), mode='valid') >= length - 0.5)
         if math.isfinite(rms) and windows >= 8 * max(length // 4, 1):
-            break
-    return solution
+            if solution[0] > 0.0 and solution[1] > 0.0:
+                return solution
+            if np.isnan(first[0]):
+                first = solution
+    return first if not np.isnan(first[0]) else solution
 
 
 def data_start(times: FloatArray, motor: FloatArray | None, load: FloatArray | None,
