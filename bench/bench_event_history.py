@@ -15,7 +15,7 @@ import os
 import subprocess
 import sys
 
-from servo_backlash.cli.domains import cycle_from, DOMAIN_COUNT, lease_domain_id
+from servo_backlash.launching.domains import cycle_from, DOMAIN_COUNT, lease_domain_id
 
 _CHILD = """
 import json, os, sys

@@ -68,14 +68,14 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from servo_backlash.cli.domains import (  # noqa: E402
+from servo_backlash.core.params import PlantParams  # noqa: E402
+from servo_backlash.core.plant import Plant  # noqa: E402
+from servo_backlash.launching.domains import (  # noqa: E402
     cycle_from,
     DOMAIN_COUNT,
     lease_domain_id,
 )
-from servo_backlash.cli.processes import NodeProcess  # noqa: E402
-from servo_backlash.core.params import PlantParams  # noqa: E402
-from servo_backlash.core.plant import Plant  # noqa: E402
+from servo_backlash.launching.processes import NodeProcess  # noqa: E402
 
 NS = 1_000_000_000
 PROBE_INTERVAL = 0.25  # [s] between input_angle commands
@@ -467,7 +467,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='joints phase: seconds per process (0: skip)')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID (default: one leased machine-wide, see '
-                        'servo_backlash.cli.domains)')
+                        'servo_backlash.launching.domains)')
     args = parser.parse_args(argv)
     if args.domain_id is not None:
         return run(args, args.domain_id)

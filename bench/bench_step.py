@@ -10,7 +10,7 @@ how many of the commanded values its ``input_angle`` topic holds, in order.
 
 Prints the median, min and max wall time and "the recording held N of M"; the exit status is
 0 either way (a report, not a test). The nodes run in a private ROS_DOMAIN_ID (leased
-machine-wide, see ``servo_backlash.cli.domains``) on localhost discovery.
+machine-wide, see ``servo_backlash.launching.domains``) on localhost discovery.
 
 Run: ``.venv/bin/python -m bench.bench_step [--steps 10]``.
 """
@@ -31,12 +31,12 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from servo_backlash.cli.domains import (  # noqa: E402
+from servo_backlash.launching.domains import (  # noqa: E402
     cycle_from,
     DOMAIN_COUNT,
     lease_domain_id,
 )
-from servo_backlash.cli.processes import NodeProcess, ros_environment  # noqa: E402
+from servo_backlash.launching.processes import NodeProcess, ros_environment  # noqa: E402
 from servo_backlash.recording import read_series  # noqa: E402
 
 PARAMS_FILE = REPO / 'config' / 'servo.yaml'
@@ -80,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='longest wait for one step process [s]')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID (default: one leased machine-wide, see '
-                        'servo_backlash.cli.domains)')
+                        'servo_backlash.launching.domains)')
     args = parser.parse_args(argv)
     if args.steps < 1:
         parser.error('--steps must be at least 1')

@@ -1,7 +1,7 @@
 """Test-wide ROS 2 isolation: localhost-only discovery and a private ROS_DOMAIN_ID per test.
 
 At import (before any test can start rclpy or a node process) discovery is confined to this
-machine and the run leases a domain id of its own (servo_backlash.cli.domains: held
+machine and the run leases a domain id of its own (servo_backlash.launching.domains: held
 machine-wide, so another test run, demo or benchmark at the same time never gets it), so a
 developer's ROS_DOMAIN_ID (a real robot's) is never joined. Tests that start ROS participants
 take ``ros_domain_id`` (``module_ros_domain_id`` for a module-scoped run; ``ros_env`` for
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from servo_backlash.cli.domains import DOMAIN_COUNT, DOMAIN_ID_MIN, lease_domain_id
+from servo_backlash.launching.domains import DOMAIN_COUNT, DOMAIN_ID_MIN, lease_domain_id
 
 __all__ = ['leased_ros_domain_id', 'module_ros_domain_id', 'ros_domain_id', 'ros_env']
 

@@ -39,15 +39,15 @@ from servo_backlash.cli.common import (
     step_float,
     time_constant_float,
 )
-from servo_backlash.cli.domains import (
+from servo_backlash.cli.main import CliError
+from servo_backlash.core.params import LIMITS, PlantParams
+from servo_backlash.launching.domains import (
     cycle_from,
     DOMAIN_COUNT,
     DOMAIN_ID_MAX,
     DOMAIN_ID_MIN,
     lease_domain_id,
 )
-from servo_backlash.cli.main import CliError
-from servo_backlash.core.params import LIMITS, PlantParams
 from servo_backlash.nodes.parameters import PLANT_PARAMETERS
 
 if TYPE_CHECKING:
@@ -188,7 +188,7 @@ def starting_line(args: argparse.Namespace, ratio: float, domain_id: int) -> str
 
 def run_case(args: argparse.Namespace, ratio: float, run_dir: Path, domain_id: int) -> DemoCase:
     from servo_backlash.cli.analyze import analyze_or_fail, plot_analysis
-    from servo_backlash.cli.processes import NodeProcess, ros_environment
+    from servo_backlash.launching.processes import NodeProcess, ros_environment
     from servo_backlash.nodes.commander import Commander, NoSubscriber
 
     params = case_params(args, ratio)

@@ -285,7 +285,7 @@ def _record_live(directory: Path, name: str, model_args: list[str], domain_id: i
     """Plant + recording analysis node, ``servo-backlash step`` once the analysis records,
     ``LIVE_RUN`` sim seconds, then SIGINT to the analysis (it closes its MCAP file)."""
     from servo_backlash.cli.demo import _AnalysisWatch
-    from servo_backlash.cli.processes import NodeProcess, ros_environment
+    from servo_backlash.launching.processes import NodeProcess, ros_environment
     from servo_backlash.nodes.commander import Commander
 
     env = ros_environment(domain_id)

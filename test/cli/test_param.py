@@ -17,7 +17,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from servo_backlash.cli.main import build_parser, CliError, main
 from servo_backlash.cli.param import format_value, parse_value
-from servo_backlash.cli.processes import ros_environment
+from servo_backlash.launching.processes import ros_environment
 from servo_backlash.nodes.messages import description_from_status
 from servo_backlash.nodes.parameters import PLANT_PARAMETERS
 

@@ -17,7 +17,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from servo_backlash.cli.main import build_parser, main
-from servo_backlash.cli.processes import ros_environment
+from servo_backlash.launching.processes import ros_environment
 
 pytestmark = pytest.mark.ros
 

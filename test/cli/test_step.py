@@ -23,8 +23,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
 
 from servo_backlash.cli.main import build_parser, CliError, main
-from servo_backlash.cli.processes import ros_environment
 from servo_backlash.cli.step import parse_schedule
+from servo_backlash.launching.processes import ros_environment
 from servo_backlash.nodes.commander import Delivery
 
 pytestmark = pytest.mark.ros

@@ -39,7 +39,7 @@ from rclpy.subscription import Subscription
 from rclpy.task import Future
 from std_msgs.msg import String
 
-from servo_backlash.cli.processes import NodeProcess
+from servo_backlash.launching.processes import NodeProcess
 from servo_backlash.nodes.client import ClientNode, topic_in
 from servo_backlash.nodes.messages import stamp_ns
 

@@ -1,4 +1,4 @@
-"""Machine-wide ROS_DOMAIN_ID leases (servo_backlash.cli.domains), in a private lock folder."""
+"""Machine-wide ROS_DOMAIN_ID leases (servo_backlash.launching.domains), in a private folder."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from typing import Any
 
 import pytest
 
-from servo_backlash.cli import domains
-from servo_backlash.cli.domains import (
+from servo_backlash.launching import domains
+from servo_backlash.launching.domains import (
     cycle_from,
     DOMAIN_COUNT,
     DOMAIN_ID_MAX,
@@ -28,7 +28,7 @@ from servo_backlash.cli.domains import (
 HOLDER = """
 import sys
 from pathlib import Path
-from servo_backlash.cli.domains import cycle_from, lease_domain_id
+from servo_backlash.launching.domains import cycle_from, lease_domain_id
 leases = [lease_domain_id(cycle_from(int(sys.argv[2])), Path(sys.argv[1]))
           for _ in range(int(sys.argv[3]))]
 print(' '.join(str(lease.domain_id) for lease in leases), flush=True)

@@ -10,8 +10,8 @@ Child nodes inherit the descriptors (``held_fds``, passed by ``processes.NodePro
 stays leased while a node of a killed run still lives. Only our tools take leases: another
 ROS 2 program that uses the same id is not seen.
 
-Linux and macOS only (``fcntl``), like the rest of the package's process handling. It lives
-in ``cli`` because its users are the demo, the benchmarks and the tests; no node imports it.
+Linux and macOS only (``fcntl``), like the rest of the package's process handling. Its users
+are the demo, the benchmarks and the tests; no node imports it.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Start the package's nodes as child processes (what ``ros2 launch`` would do elsewhere).
 
-It lives in ``cli`` because its users are the demo (``cli/demo.py``), the benchmarks and the
-tests; the nodes never start each other. Putting a source tree on the children's PYTHONPATH is
+Its users are the demo (``cli/demo.py``), the benchmarks and the tests; the nodes never
+start each other. Putting a source tree on the children's PYTHONPATH is
 a test and development concern: the test harness (test/nodes/harness.py) does it.
 """
 
@@ -15,7 +15,7 @@ import subprocess
 import sys
 from types import TracebackType
 
-from servo_backlash.cli.domains import held_fds
+from servo_backlash.launching.domains import held_fds
 
 __all__ = ['NodeProcess', 'ros_environment', 'STOP_TIMEOUT_S']
 
