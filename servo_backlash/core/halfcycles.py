@@ -25,7 +25,7 @@ import math
 
 from servo_backlash.core.plant import Event, EventKind, EXTREMUM_KINDS, RESTART_KINDS
 
-__all__ = ['Extremum', 'HalfCycle', 'HalfCycleTracker', 'half_cycles_from_events']
+__all__ = ['Extremum', 'HalfCycle', 'HalfCycleTracker', 'half_cycles_from_events', 'Restart']
 
 
 
@@ -38,6 +38,14 @@ class Extremum:
     load_angle: float
     input_angle: float
     final: bool = False
+
+
+@dataclass(frozen=True)
+class Restart:
+    """A restart of the chain (an input change to θi = ``input_angle`` [rad]), kept at its
+    place in a stream of readings or turns."""
+
+    input_angle: float
 
 
 @dataclass(frozen=True)

@@ -40,13 +40,14 @@ from servo_backlash.core.halfcycles import (
     extremum_from_event,
     HalfCycle,
     HalfCycleTracker,
+    Restart,
 )
 from servo_backlash.core.noise import NoiseEstimate
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event, EXTREMUM_KINDS, RESTART_KINDS
-from servo_backlash.core.sample_guard import Gap, Marker, Passed, SampleGuard
+from servo_backlash.core.sample_guard import Gap, Item, Passed, SampleGuard
 from servo_backlash.core.transient import half_cycle
-from servo_backlash.core.turning import Found, Mark, TurningDetector
+from servo_backlash.core.turning import Found, TurningDetector
 
 __all__ = ['AnalyzedHalfCycle', 'EXACT_SIGMA', 'HalfCycleAnalyzer', 'OBSERVED', 'predict',
            'RESOLVED_READINGS']
@@ -166,7 +167,7 @@ class HalfCycleAnalyzer:
         self._detector = TurningDetector(
             self.params, self.noise_level, self.observe == 'load', self.input_angle)
         self._emit_input = self.input_angle  # θi of the turns the detector is settling
-        self._held: list[tuple[float, float, float, float | None] | float] | None = []
+        self._held: list[tuple[float, float, float, float | None] | Restart] | None = []
         self._with_velocity = False
 
     @property
@@ -206,7 +207,7 @@ class HalfCycleAnalyzer:
         """A gap in the data (e.g. the plant restarted): the chain restarts."""
         self._take(self._guard.mark(self._latest_input))
 
-    def _take(self, items: list[Passed[Reading] | Gap | Marker]) -> None:
+    def _take(self, items: list[Item[Reading]]) -> None:
         """What the guard lets through: samples, gaps and restarts, in order."""
         for item in items:
             if isinstance(item, Passed):
@@ -222,7 +223,7 @@ class HalfCycleAnalyzer:
 
     def _restart(self) -> None:
         if self._held is not None:
-            self._held.append(self.input_angle)
+            self._held.append(Restart(self.input_angle))
         if self._with_velocity:
             self._finder.restart()
             self._tracker.restart(self.params.backlash_half_width)
@@ -305,7 +306,7 @@ class HalfCycleAnalyzer:
         held, self._held = self._held, None
         noise = self._detector.noise
         assert held is not None and noise is not None
-        samples = [item for item in held if not isinstance(item, float)]
+        samples = [item for item in held if not isinstance(item, Restart)]
         if not (self.observe == 'motor' and noise.quantum == 0.0
                 and noise.sigma <= EXACT_SIGMA and samples
                 and all(v is not None and math.isfinite(v) for *_, v in samples)):
@@ -315,8 +316,8 @@ class HalfCycleAnalyzer:
         self._queue.clear()
         input_angle = self._emit_input
         for item in held:
-            if isinstance(item, float):
-                input_angle = item
+            if isinstance(item, Restart):
+                input_angle = item.input_angle
                 self._finder.restart()
                 self._tracker.restart(self.params.backlash_half_width)
                 continue
@@ -329,7 +330,7 @@ class HalfCycleAnalyzer:
         out: list[AnalyzedHalfCycle] = []
         alpha = self.params.backlash_half_width
         for item in found:
-            if isinstance(item, Mark):
+            if isinstance(item, Restart):
                 self._emit_input = item.input_angle
                 self._tracker.restart(alpha)
                 continue

@@ -39,9 +39,10 @@ from typing import cast, Generic, NamedTuple, TypeVar
 
 import numpy as np
 
+from servo_backlash.core.halfcycles import Restart
 from servo_backlash.core.noise import NoiseEstimate, NoiseTracker
 
-__all__ = ['Gap', 'Marker', 'Passed', 'SampleGuard']
+__all__ = ['Gap', 'Item', 'Passed', 'SampleGuard']
 
 P = TypeVar('P')
 
@@ -80,15 +81,7 @@ class Gap:
         return self.end - self.start
 
 
-@dataclass(frozen=True)
-class Marker:
-    """A restart of the chain at θi = ``input_angle`` [rad], kept at its place among the
-    readings."""
-
-    input_angle: float
-
-
-Item = Passed[P] | Gap | Marker
+Item = Passed[P] | Gap | Restart
 
 
 @dataclass(slots=True)
@@ -123,7 +116,7 @@ class SampleGuard(Generic[P]):
         self._next_estimate: float = WARM_UP
         self._fast_limit = 0.0  # accepted at once within this of the last two's line [rad]
         self._estimating = True  # the noise from the guard's own tracker (no use_noise yet)
-        self._queue: deque[_Held[P] | Gap | Marker] = deque()  # readings not yet screened
+        self._queue: deque[_Held[P] | Gap | Restart] = deque()  # readings not yet screened
         self._others = 0  # gaps and markers in the queue
         self._segment = 0
         self._last_time = -math.inf
@@ -242,7 +235,7 @@ class SampleGuard(Generic[P]):
     def mark(self, input_angle: float) -> list[Item[P]]:
         """A restart of the chain (an input change to θi [rad]) after the readings fed so far;
         returns what it lets through."""
-        self._queue.append(Marker(input_angle))
+        self._queue.append(Restart(input_angle))
         self._others += 1
         return self._drain(final=False) if self._noise is not None else []
 

@@ -38,12 +38,13 @@ import math
 
 import numpy as np
 
+from servo_backlash.core.halfcycles import Restart
 from servo_backlash.core.noise import NoiseEstimate, NoiseTracker, rest_level
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.peakfit import CONTACT, fit_peak, GAP, STUCK, TIME_TOLERANCE
 from servo_backlash.core.transient import half_cycle
 
-__all__ = ['Mark', 'Turn', 'TurningDetector', 'WARM_UP']
+__all__ = ['Found', 'Turn', 'TurningDetector']
 
 WARM_UP = 256  # readings held back for the first noise estimate
 WARM_UP_STEPS = 8  # ... and until this many readings differed from the one before
@@ -77,15 +78,7 @@ class Turn:
     rms: float = math.nan
 
 
-@dataclass(frozen=True)
-class Mark:
-    """A restart (an input change) in the stream of results, at its place among the turns;
-    ``input_angle`` is the new θi [rad]."""
-
-    input_angle: float
-
-
-Found = list[Turn | Mark]
+Found = list[Turn | Restart]
 
 
 @dataclass
@@ -122,7 +115,7 @@ class TurningDetector:
         self._tracker = NoiseTracker()
         self._noise: NoiseEstimate | None = None
         self._next_estimate = WARM_UP
-        self._held: list[tuple[float, float, float] | Mark] = []
+        self._held: list[tuple[float, float, float] | Restart] = []
         self._t: list[float] = []
         self._x: list[float] = []
         self._a: list[float] = []
@@ -154,19 +147,19 @@ class TurningDetector:
 
     def restart(self, input_angle: float) -> Found:
         """Forget the motion (an input change to θi [rad]): returns the reversal waiting for
-        its fit, then the ``Mark`` (both later, among the results of ``feed``, while the first
+        its fit, then the ``Restart`` (both later, among the results of ``feed``, while the first
         readings are held back)."""
         if self._noise is None:
-            self._held.append(Mark(input_angle))
+            self._held.append(Restart(input_angle))
             return []
-        return self._restart(Mark(input_angle))
+        return self._restart(Restart(input_angle))
 
     def resume(self, time: float) -> None:
         """The readings resume at ``time`` [s] after a gap: a rest counts from then on (a gap
         is never taken for a stop; readings before ``time`` are judged as before)."""
         self._resume = max(self._resume, time)
 
-    def _restart(self, mark: Mark) -> Found:
+    def _restart(self, mark: Restart) -> Found:
         found: Found = []
         found += self._finish_pending()
         self._restart_state()
@@ -194,7 +187,7 @@ class TurningDetector:
 
     def _held_after(self, time: float) -> bool:
         for item in reversed(self._held):
-            if not isinstance(item, Mark):
+            if not isinstance(item, Restart):
                 return time <= item[0]
         return False
 
@@ -221,7 +214,7 @@ class TurningDetector:
         found: Found = []
         held, self._held = self._held, []
         for item in held:
-            if isinstance(item, Mark):
+            if isinstance(item, Restart):
                 found += self._restart(item)
             else:
                 found += self._step(*item)

@@ -12,8 +12,9 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
+from servo_backlash.core.halfcycles import Restart
 from servo_backlash.core.params import PlantParams
-from servo_backlash.core.sample_guard import Gap, Marker, Passed, SampleGuard
+from servo_backlash.core.sample_guard import Gap, Passed, SampleGuard
 from servo_backlash.core.sensor import Encoder, TWELVE_BIT
 from servo_backlash.core.simulate import simulate_at
 
@@ -41,16 +42,16 @@ def plant(gain: float, ratio: float, alpha: float, seed: int,
 
 
 def screen(times: FloatArray, angles: FloatArray,
-           guard: SampleGuard[int] | None = None) -> tuple[list[Passed[int] | Gap | Marker],
+           guard: SampleGuard[int] | None = None) -> tuple[list[Passed[int] | Gap | Restart],
                                                            SampleGuard[int]]:
     guard = SampleGuard() if guard is None else guard
-    out: list[Passed[int] | Gap | Marker] = []
+    out: list[Passed[int] | Gap | Restart] = []
     for k in range(times.size):
         out += guard.feed(float(times[k]), float(angles[k]), k)
     return out + guard.flush(), guard
 
 
-def passed(items: list[Passed[int] | Gap | Marker]) -> list[int]:
+def passed(items: list[Passed[int] | Gap | Restart]) -> list[int]:
     return [item.payload for item in items if isinstance(item, Passed)]
 
 
@@ -180,13 +181,13 @@ def test_markers_keep_their_place() -> None:
     times = stamps(1.0, 8)
     angles = peak(times, 8)
     guard: SampleGuard[int] = SampleGuard()
-    out: list[Passed[int] | Gap | Marker] = []
+    out: list[Passed[int] | Gap | Restart] = []
     for k in range(times.size):
         if k in (10, 600):
             out += guard.mark(float(k))
         out += guard.feed(float(times[k]), float(angles[k]), k)
     out += guard.flush()
-    order = [item.input_angle if isinstance(item, Marker) else item.payload
+    order = [item.input_angle if isinstance(item, Restart) else item.payload
              for item in out if not isinstance(item, Gap)]
     assert order == [*range(10), 10.0, *range(10, 600), 600.0, *range(600, times.size)]
 
@@ -197,7 +198,7 @@ def test_readings_not_finite_or_out_of_order_are_dropped(time: float, angle: flo
     times = stamps(1.0, 9)
     angles = peak(times, 9)
     guard: SampleGuard[int] = SampleGuard()
-    out: list[Passed[int] | Gap | Marker] = []
+    out: list[Passed[int] | Gap | Restart] = []
     for k in range(times.size):
         out += guard.feed(float(times[k]), float(angles[k]), k)
         if k == 400:
