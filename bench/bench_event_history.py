@@ -22,7 +22,7 @@ import json, os, sys
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from servo_backlash.nodes.interface_qos import EVENTS_QOS
+from servo_backlash.nodes.interface import EVENTS_QOS
 
 def resident_mb():
     with open('/proc/self/statm') as handle:

@@ -71,13 +71,14 @@ from servo_backlash.core.plant import Event, EventKind, EXTREMUM_KINDS, RESTART_
 from servo_backlash.core.roots import refine_root
 from servo_backlash.nodes import messages
 from servo_backlash.nodes.analysis_source import Source, SourceChoice
+from servo_backlash.nodes.cdr_encode import JointStateEncoder
 from servo_backlash.nodes.clock_watch import ClockWatch, ready_line
-from servo_backlash.nodes.interface_qos import EVENTS_HISTORY
+from servo_backlash.nodes.interface import EVENTS_HISTORY, LATCHED, NS, RELIABLE_DEEP
 from servo_backlash.nodes.joints import MOTOR_SUFFIX
 from servo_backlash.nodes.node_parameters import NodeParameters, physics_from, physics_reason
 from servo_backlash.nodes.parameters import ANALYSIS_PARAMETERS
 from servo_backlash.nodes.predictions import predictions_status
-from servo_backlash.nodes.raw_subscriptions import LATCHED, RawSubscriptions, RELIABLE, type_name
+from servo_backlash.nodes.raw_subscriptions import RawSubscriptions, type_name
 from servo_backlash.nodes.runner import run_node
 from servo_backlash.nodes.throttle import Throttled
 from servo_backlash.nodes.topic_recorder import check_file_name, TopicRecorder
@@ -86,7 +87,6 @@ from servo_backlash.recording.events import event_origin_ns, TRAJECTORY_KIND
 
 __all__ = ['ServoAnalysisNode', 'main', 'run', 'HALF_CYCLE_FIELDS']
 
-_NS = 1_000_000_000
 _TRAJECTORIES_KEPT = 100  # per joint: the half cycles judged against them end after them
 HALF_CYCLE_FIELDS = (
     'amplitude', 'decrement', 'predicted_decrement', 'decrement_error', 'half_period',
@@ -213,11 +213,14 @@ class ServoAnalysisNode(Node):
         # queues at 1000 messages/s: samples would be lost, to the analysis and the recording).
         self._predictor = ThreadPoolExecutor(max_workers=1, thread_name_prefix='predictions')
         self._predictor.submit(refine_root, lambda x: x, -1.0, 1.0)  # that import, now
-        self._half_cycle_pub = self.create_publisher(JointState, 'half_cycle', RELIABLE)
-        self._decrement_pub = self.create_publisher(Float64, 'decrement', RELIABLE)
-        self._half_period_pub = self.create_publisher(Float64, 'half_period', RELIABLE)
+        self._half_cycle_pub = self.create_publisher(JointState, 'half_cycle', RELIABLE_DEEP)
+        # By frame_id (the joint): half_cycle serialised for the recording by hand, as the
+        # middleware sends it (rclpy's serialize_message appends stray bytes to JointState).
+        self._half_cycle_encoders: dict[str, JointStateEncoder] = {}
+        self._decrement_pub = self.create_publisher(Float64, 'decrement', RELIABLE_DEEP)
+        self._half_period_pub = self.create_publisher(Float64, 'half_period', RELIABLE_DEEP)
         self._predictions_pub = self.create_publisher(DiagnosticStatus, 'predictions', LATCHED)
-        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE_DEEP)
         # Decoded only where the analysis needs them (joint_states and commands only from
         # samples).
         self._handlers = {
@@ -419,7 +422,7 @@ class ServoAnalysisNode(Node):
         is applied (on the plant's command grid), and constant again after it."""
         try:
             time = float(values['time'])
-            origin_ns = int(values['stamp_ns']) - round(time * _NS)
+            origin_ns = int(values['stamp_ns']) - round(time * NS)
             active_ns = int(values['active_ns']) - origin_ns
             start_ns = int(values['start_ns']) - origin_ns
             period_ns = int(values['period_ns'])
@@ -429,7 +432,7 @@ class ServoAnalysisNode(Node):
             self._warn_event.warning(f'ignored a malformed trajectory event: {error}')
             return
         joint = self._joint(values.get('joint'))
-        active = active_ns / _NS
+        active = active_ns / NS
         for item in joint.trajectories:  # replaced from this one's start
             if item.origin_ns == origin_ns and not item.settled:
                 item.changes = [at for at in item.changes if at < active]
@@ -439,7 +442,7 @@ class ServoAnalysisNode(Node):
         if offsets and period_ns > 0:
             for at, value in samples(start_ns, active_ns, period_ns, offsets, points, held):
                 if value != final:
-                    changes.append(at / _NS)
+                    changes.append(at / NS)
                 final = value
         joint.trajectories.append(_Trajectory(
             origin_ns, changes, changes[-1] if changes else active, final))
@@ -478,7 +481,7 @@ class ServoAnalysisNode(Node):
         ns = messages.stamp_ns(msg.header.stamp)
         if self._origin_ns is None:
             self._origin_ns = ns
-        time = (ns - self._origin_ns) / _NS
+        time = (ns - self._origin_ns) / NS
         final = joint.after_trajectory(self._origin_ns, time)
         if final is not None:  # the input is constant again: a new chain from here
             analyzer.set_input(final)
@@ -520,7 +523,7 @@ class ServoAnalysisNode(Node):
         self._stats['half_cycles'] += 1
         doc = analyzed.as_dict()
         record = JointState()
-        end_ns = (self._origin_ns or 0) + round(measured.t_end * _NS)
+        end_ns = (self._origin_ns or 0) + round(measured.t_end * NS)
         record.header.stamp = messages.stamp(end_ns)
         record.header.frame_id = joint.joint or ''
         record.name = list(HALF_CYCLE_FIELDS)
@@ -531,8 +534,13 @@ class ServoAnalysisNode(Node):
         self._half_period_pub.publish(scalars[1])
         if not record_now or not self._recording.active:
             return
-        self._recording.write(self._half_cycle_pub.topic_name, messages.record_cdr(
-            end_ns, HALF_CYCLE_FIELDS, record.position, frame_id=record.header.frame_id))
+        frame = record.header.frame_id
+        encoder = self._half_cycle_encoders.get(frame)
+        if encoder is None:
+            encoder = self._half_cycle_encoders[frame] = JointStateEncoder(
+                HALF_CYCLE_FIELDS, frame, positions_only=True)
+        self._recording.write(self._half_cycle_pub.topic_name, encoder.encode(
+            *divmod(end_ns, NS), record.position, (), ()))
         self._recording.write(self._decrement_pub.topic_name, serialize_message(scalars[0]))
         self._recording.write(self._half_period_pub.topic_name, serialize_message(scalars[1]))
 

@@ -30,31 +30,25 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.duration import Duration
-from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data
 from rclpy.validate_full_topic_name import validate_full_topic_name
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from servo_backlash.nodes.client import ClientNode, topic_in
-from servo_backlash.nodes.interface_qos import DESCRIPTION_QOS
-from servo_backlash.nodes.interface_qos import EVENTS_QOS as HISTORY_EVENTS_QOS
+from servo_backlash.nodes.interface import DESCRIPTION_QOS, EVENTS_QOS, LATCHED, NS, RELIABLE_DEEP
 from servo_backlash.nodes.joints import MOTOR_SUFFIX
 from servo_backlash.nodes.trajectory import points_from_text, points_text, TRAJECTORY_KIND
 
 __all__ = ['Commander', 'Delivery', 'JointInputs', 'NoSubscriber', 'PLANT_NODE', 'topic_in',
            'COMMAND_TOPICS']
 
-COMMAND_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-EVENTS_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # The command topics and their types: the single servo's, a plant with joints' two.
 COMMAND_TOPICS = {'input_angle': Float64, 'commands': Float64MultiArray,
                   'joint_trajectory': JointTrajectory}
 # How long [s] the histories must stay quiet after they matched before they count as read.
 HISTORY_QUIET_S = 0.3
-_NS = 1_000_000_000
 PLANT_NODE = 'servo_plant'
 # How long [s] the set of subscribers must stay the same before publishing: the participants
 # that answer this node's discovery do so within milliseconds of each other, or a stall later.
@@ -121,7 +115,7 @@ class JointInputs:
         joint, angle = values.get('joint'), values.get('input_angle')
         try:
             origin = int(values['time_origin_ns'])
-            since = round(float(values.get('parameter_time', '0')) * _NS)
+            since = round(float(values.get('parameter_time', '0')) * NS)
             self._origin_ns = origin
             if joint is not None and angle is not None:
                 self._take(origin, joint, origin + since, float(angle))
@@ -134,7 +128,7 @@ class JointInputs:
             return
         try:
             stamp = int(values['stamp_ns'])
-            origin = stamp - round(float(values['time']) * _NS)
+            origin = stamp - round(float(values['time']) * NS)
             value = float(values['input_angle'])
             if kind == TRAJECTORY_KIND:
                 _, points = points_from_text(values['points'])
@@ -209,14 +203,14 @@ class Commander(ClientNode):
         validate_full_topic_name(self.plant)
         self.topic = self.node.resolve_topic_name(self._topic_name)
         self.publisher = self.node.create_publisher(
-            self._msg_class, self._topic_name, COMMAND_QOS)
+            self._msg_class, self._topic_name, RELIABLE_DEEP)
         self._events = self.node.create_subscription(
-            DiagnosticStatus, 'events', self._on_event, EVENTS_QOS)
+            DiagnosticStatus, 'events', self._on_event, RELIABLE_DEEP)
         self._histories = []
         if self._topic_name != 'input_angle':  # where the joints stand
             self._histories = [
                 self.node.create_subscription(
-                    DiagnosticStatus, 'events', self._on_history_event, HISTORY_EVENTS_QOS),
+                    DiagnosticStatus, 'events', self._on_history_event, EVENTS_QOS),
                 self.node.create_subscription(
                     DiagnosticStatus, 'plant_description', self._on_description,
                     DESCRIPTION_QOS)]
@@ -466,9 +460,9 @@ class Commander(ClientNode):
         offsets = []
         for at, positions in points:
             point = JointTrajectoryPoint(positions=[float(v) for v in positions])
-            ns = round(at * _NS)
+            ns = round(at * NS)
             offsets.append(ns)
-            point.time_from_start.sec, point.time_from_start.nanosec = divmod(ns, _NS)
+            point.time_from_start.sec, point.time_from_start.nanosec = divmod(ns, NS)
             msg.points.append(point)
         self._trajectory_due = (len(self._trajectories), {
             name: points_text(offsets, [float(p[i]) for _, p in points])

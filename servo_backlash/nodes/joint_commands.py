@@ -15,6 +15,7 @@ import struct
 from typing import Any
 
 from servo_backlash.nodes.commands import CommandQueue, Intake
+from servo_backlash.nodes.messages import stamp_ns
 from servo_backlash.nodes.throttle import Throttled
 from servo_backlash.nodes.trajectory import check_trajectory, Trajectory
 
@@ -132,8 +133,7 @@ class TrajectoryQueue(CommandQueue):
                          'trajectory_msgs/msg/JointTrajectory')
             return
         names = [str(name) for name in msg.joint_names]
-        offsets = [int(p.time_from_start.sec) * 1_000_000_000 + int(p.time_from_start.nanosec)
-                   for p in msg.points]
+        offsets = [stamp_ns(p.time_from_start) for p in msg.points]
         positions = [[float(v) for v in p.positions] for p in msg.points]
         reason = check_trajectory(names, self._joints, offsets, positions, self.input_limit)
         if reason:
@@ -146,7 +146,7 @@ class TrajectoryQueue(CommandQueue):
             self._logger.warning(
                 f'joint_trajectory: {" and ".join(unused)} are not used (linear '
                 'interpolation of the positions only)')
-        stamp = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+        stamp = stamp_ns(msg.header.stamp)
         self._apply_trajectory(Trajectory(
             tuple(self._joints.index(name) for name in names), tuple(offsets),
             tuple(tuple(point) for point in positions), stamp or ns), ns)

@@ -7,7 +7,7 @@
   line, values = key/value strings (floats in ``repr`` form, so they parse back exactly):
   time (s since the time origin), stamp_ns, motor_angle, motor_velocity, load_angle,
   input_angle, motor_mode, coupling; with ``joints`` also joint (the joint's name).
-* plant_description (latched, with a history: ``interface_qos``):
+* plant_description (latched, with a history: ``interface``):
   ``diagnostic_msgs/DiagnosticStatus`` named 'servo_plant', values = the four model
   parameters (velocity_constant K [1/s], motor_time_constant T_m [s], coulomb_friction C
   [rad/s], backlash_half_width α [rad]), time_origin_ns (the stamp of t = 0
@@ -35,9 +35,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-import struct
+from collections.abc import Mapping
 
+from builtin_interfaces.msg import Duration as DurationMsg
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
@@ -45,6 +45,7 @@ from servo_backlash import __version__
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.plant import Event
 from servo_backlash.nodes.cdr_encode import encode_diagnostic_status
+from servo_backlash.nodes.interface import NS
 from servo_backlash.recording.events import (
     description_from_values,
     event_from_values,
@@ -56,19 +57,19 @@ __all__ = [
     'event_from_status',
     'description_status', 'description_from_status', 'plant_description', 'key_values',
     'JOINT_NAMES',
-    'subscribers_status', 'record_cdr',
+    'subscribers_status',
 ]
 
 JOINT_NAMES = ('motor', 'load')
-_NS = 1_000_000_000
 
 
 def stamp(ns: int) -> TimeMsg:
-    return TimeMsg(sec=ns // _NS, nanosec=ns % _NS)
+    return TimeMsg(sec=ns // NS, nanosec=ns % NS)
 
 
-def stamp_ns(msg: TimeMsg) -> int:
-    return int(msg.sec) * _NS + int(msg.nanosec)
+def stamp_ns(msg: TimeMsg | DurationMsg) -> int:
+    """The nanoseconds of a ``builtin_interfaces`` Time or Duration."""
+    return int(msg.sec) * NS + int(msg.nanosec)
 
 
 def key_values(pairs: Mapping[str, object]) -> list[KeyValue]:
@@ -85,7 +86,7 @@ def _event_fields(event: Event, origin_ns: int, joint: str | None = None,
     """The readable line and the key/value strings of an events message (``joint``: the
     joint's name, None for the single servo)."""
     s = event.state
-    ns = origin_ns + round(event.time * _NS)
+    ns = origin_ns + round(event.time * NS)
     pairs = [
         ('time', repr(event.time)), ('stamp_ns', str(ns)),
         ('motor_angle', repr(s.motor_angle)), ('motor_velocity', repr(s.motor_velocity)),
@@ -160,28 +161,3 @@ def subscribers_status(topic: str, plant: str, counts: Mapping[str, int]) -> Dia
         message=f'{len(names)} node(s) subscribe to {topic}: {", ".join(names)}',
         values=[KeyValue(key=name, value=str(counts[name])) for name in names])
 
-
-def record_cdr(ns: int, names: Sequence[str], values: Sequence[float],
-               frame_id: str = '') -> bytes:
-    """A ``sensor_msgs/JointState`` (stamp ``ns``, ``frame_id``, ``names`` with ``values`` as
-    positions, no velocity or effort) serialised as CDR (little endian), byte for byte what
-    the middleware sends (rclpy's serialize_message appends stray bytes to this type)."""
-    sec, nanosec = divmod(ns, _NS)
-    frame = frame_id.encode()
-    out = bytearray(struct.pack('<iII', sec, nanosec, len(frame) + 1) + frame + b'\x00')
-
-    def align(size: int) -> None:
-        out.extend(b'\x00' * (-len(out) % size))
-
-    align(4)
-    out += struct.pack('<I', len(names))
-    for name in names:
-        data = name.encode()
-        align(4)
-        out += struct.pack('<I', len(data) + 1) + data + b'\x00'
-    align(4)
-    out += struct.pack('<I', len(values))
-    align(8)
-    out += struct.pack(f'<{len(values)}d', *values)
-    out += struct.pack('<II', 0, 0)  # (8-aligned here) velocity, effort: empty
-    return b'\x00\x01\x00\x00' + bytes(out)

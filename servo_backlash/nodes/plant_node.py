@@ -59,7 +59,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
@@ -70,7 +70,14 @@ from servo_backlash.nodes.cdr_encode import encode_diagnostic_status, JointState
 from servo_backlash.nodes.clock_watch import ClockWatch, ready_line
 from servo_backlash.nodes.commands import CommandQueue, EventQueue
 from servo_backlash.nodes.intake import CommandIntake
-from servo_backlash.nodes.interface_qos import DESCRIPTION_QOS, EVENTS_QOS
+from servo_backlash.nodes.interface import (
+    COMMANDS_QOS,
+    DESCRIPTION_QOS,
+    EVENTS_QOS,
+    LATCHED,
+    NS,
+    RELIABLE,
+)
 from servo_backlash.nodes.joint_commands import ArrayCommandQueue, CommandQueues, TrajectoryQueue
 from servo_backlash.nodes.joints import (
     build_joints,
@@ -99,15 +106,9 @@ from servo_backlash.nodes.trajectory import (
 
 __all__ = ['ServoPlantNode', 'StartupError', 'main', 'run']
 
-_NS = 1_000_000_000
 _POLL_S = 0.002  # longest wait [s of wall time] of a command for a tick, else it is polled
 _ACK_WAIT_S = 0.5  # longest wait [s of wall time] at shutdown for subscribers to acknowledge
 _PHYSICS = frozenset(spec.name for spec in PLANT_PHYSICS)
-RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-COMMANDS = QoSProfile(depth=100_000, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(
-    depth=1, reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def _joint_specs(values: dict[str, Any]) -> Sequence[ParamSpec]:
@@ -159,18 +160,18 @@ class ServoPlantNode(Node):
             DiagnosticStatus, 'plant_description', DESCRIPTION_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE)
         time = self._time = time_source(
-            self, max(1, round(_NS / float(values['publish_rate']))),
+            self, max(1, round(NS / float(values['publish_rate']))),
             bool(values['publish_clock']), float(values['time_scale']))
         limit = float(values['input_limit'])
         self._commands: CommandQueue | CommandQueues
         self._intakes: list[CommandIntake] = []
         rate = float(values['command_rate']) or float(values['publish_rate'])
-        self._command_period_ns = max(1, round(_NS / rate))
+        self._command_period_ns = max(1, round(NS / rate))
         self._pending: tuple[Trajectory, int] | None = None  # (trajectory, start [ns])
         self._running: Running | None = None
         if self._joint_names:  # a robot: ros2_control's commands and joint_trajectory
-            self._intake = CommandIntake(self, Float64MultiArray, 'commands', COMMANDS)
-            trajectories = CommandIntake(self, JointTrajectory, 'joint_trajectory', COMMANDS)
+            self._intake = CommandIntake(self, Float64MultiArray, 'commands', COMMANDS_QOS)
+            trajectories = CommandIntake(self, JointTrajectory, 'joint_trajectory', COMMANDS_QOS)
             self._intakes.append(trajectories)
             self._commands = CommandQueues([ArrayCommandQueue(
                 self._intake, self.get_logger(), self._now_ns, time.arrival_scale,
@@ -179,7 +180,7 @@ class ServoPlantNode(Node):
                 self._core_ns, self._accept_trajectory, limit, self._joint_names)])
             command_topics = ['commands', 'joint_trajectory']
         else:
-            self._intake = CommandIntake(self, Float64, 'input_angle', COMMANDS)
+            self._intake = CommandIntake(self, Float64, 'input_angle', COMMANDS_QOS)
             self._commands = CommandQueue(
                 self._intake, self.get_logger(), self._now_ns, time.arrival_scale,
                 self._core_ns, self._apply_input, limit)
@@ -253,12 +254,12 @@ class ServoPlantNode(Node):
 
     def _seconds(self, ns: int) -> float:
         assert self._origin_ns is not None
-        return (ns - self._origin_ns) / _NS
+        return (ns - self._origin_ns) / NS
 
     def _core_ns(self) -> int:
         """The instant [ns] up to which the core has run."""
         assert self._origin_ns is not None
-        return self._origin_ns + math.ceil(self._plant.time * _NS)
+        return self._origin_ns + math.ceil(self._plant.time * NS)
 
     def _run_to(self, ns: int) -> None:
         """The core up to ``ns`` (never backwards)."""
@@ -366,7 +367,7 @@ class ServoPlantNode(Node):
             return
         self._last_sample_ns = ns
         self._stats['samples'] += 1
-        sec, nanosec = divmod(ns, _NS)
+        sec, nanosec = divmod(ns, NS)
         motors: list[float] = []
         loads: list[float] = []
         velocities: tuple[list[float], list[float]] = ([], [])  # motors, loads
@@ -422,7 +423,7 @@ class ServoPlantNode(Node):
         complete = self._commands.take(now, commands_deadline)
         if complete < now:
             self._stats['lagging_samples'] += 1
-            self._max_lag = max(self._max_lag, (now - complete) / _NS)
+            self._max_lag = max(self._max_lag, (now - complete) / NS)
         self._events.after_commands(start, tick_s)
         if self._time.grid:
             self._catch_up_grid(complete)

@@ -18,24 +18,20 @@ from rclpy.event_handler import QoSRequestedIncompatibleQoSInfo, SubscriptionEve
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from servo_backlash.nodes.interface_qos import HISTORY_QOS
+from servo_backlash.nodes.interface import HISTORY_QOS, LATCHED, LATCHED_TOPICS, RELIABLE_DEEP
 
-__all__ = ['LATCHED', 'LATCHED_TOPICS', 'RELIABLE', 'RawSubscriptions', 'qos_for', 'type_name']
+__all__ = ['RawSubscriptions', 'qos_for', 'type_name']
 
-RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-LATCHED_TOPICS = frozenset({'plant_description', 'predictions'})
 RESUBSCRIBE_S = 0.1  # period [s of steady time] of the incompatible-QoS check
 
 
 def qos_for(topic: str) -> QoSProfile:
     """The QoS this package gives ``topic`` (by its last name): with the plant's history
-    (``interface_qos.HISTORY_QOS``: events, plant_description), latched, or reliable."""
+    (``interface.HISTORY_QOS``: events, plant_description), latched, or reliable."""
     name = topic.rsplit('/', 1)[-1]
     if name in HISTORY_QOS:
         return HISTORY_QOS[name]
-    return LATCHED if name in LATCHED_TOPICS else RELIABLE
+    return LATCHED if name in LATCHED_TOPICS else RELIABLE_DEEP
 
 
 def type_name(msg_class: Any) -> str:

@@ -18,15 +18,14 @@ import time as wall
 
 from rclpy.clock import Clock, ClockType, ROSClock
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from servo_backlash.nodes import messages
+from servo_backlash.nodes.interface import NS, RELIABLE
 from servo_backlash.nodes.throttle import Throttled
 
 __all__ = ['NodeTime', 'OwnedTime', 'TimeSource', 'time_source']
 
-_NS = 1_000_000_000
 MIN_TICK_S = 0.002  # shortest timer period [s of wall time]
 LATE = 1.5  # a tick interval over this many (expected) periods is late
 
@@ -79,7 +78,7 @@ class NodeTime(TimeSource):
     """The node clock: system time, or /clock with use_sim_time (ticks on that clock)."""
 
     def __init__(self, node: Node, period_ns: int) -> None:
-        super().__init__(node, period_ns, period_ns / _NS, period_ns / _NS)
+        super().__init__(node, period_ns, period_ns / NS, period_ns / NS)
 
     def now_ns(self) -> int | None:
         now = int(self._node.get_clock().now().nanoseconds)
@@ -100,15 +99,15 @@ class OwnedTime(TimeSource):
     grid = True
 
     def __init__(self, node: Node, period_ns: int, time_scale: float) -> None:
-        super().__init__(node, period_ns, max(period_ns / time_scale / _NS, MIN_TICK_S),
-                         period_ns / _NS / time_scale)
+        super().__init__(node, period_ns, max(period_ns / time_scale / NS, MIN_TICK_S),
+                         period_ns / NS / time_scale)
         self._scale = time_scale
         self._start = wall.monotonic_ns()
         self._next = 0  # index of the next grid sample
         self.timer_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.start_ns = 0
         self._publisher = node.create_publisher(
-            ClockMsg, '/clock', QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+            ClockMsg, '/clock', RELIABLE)
         self._warn_clocks = Throttled(node.get_logger(), 10.0)
 
     def now_ns(self) -> int | None:

@@ -166,5 +166,5 @@ def applied_inputs(events: Sequence[tuple[str, Mapping[str, str]]], origin_ns: i
         for at, value in samples(int(values['start_ns']) - origin_ns, active,
                                  int(values['period_ns']), offsets, points,
                                  float(values['input_angle']), until):
-            out.append((at / 1_000_000_000, value))
+            out.append((at / 1_000_000_000, value))  # not interface.NS: no rclpy here
     return out

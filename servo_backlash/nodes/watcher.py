@@ -16,26 +16,17 @@ from dataclasses import dataclass
 import math
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    qos_profile_sensor_data,
-    QoSProfile,
-    ReliabilityPolicy,
-)
+from rclpy.qos import qos_profile_sensor_data
 from rclpy.validate_full_topic_name import validate_full_topic_name
 from sensor_msgs.msg import JointState
 
+from servo_backlash.nodes import messages
 from servo_backlash.nodes.client import ClientNode, topic_in
+from servo_backlash.nodes.interface import LATCHED, NS, RELIABLE
 from servo_backlash.nodes.joints import MOTOR_SUFFIX
 
 __all__ = ['HalfCycleRecord', 'PlantState', 'Watcher']
 
-_NS = 1_000_000_000
-RECORDS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                         history=HistoryPolicy.KEEP_LAST)
 
 
 @dataclass(frozen=True)
@@ -62,10 +53,6 @@ class HalfCycleRecord:
     stamp: float
     values: dict[str, float]
     joint: str | None = None  # the joint it is of (a plant with joints)
-
-
-def _stamp(msg: JointState) -> int:
-    return int(msg.header.stamp.sec) * _NS + int(msg.header.stamp.nanosec)
 
 
 def _joint(msg: JointState, name: str, field: Sequence[float]) -> float:
@@ -107,9 +94,9 @@ class Watcher(ClientNode):
         self.joint_states = self.node.create_subscription(
             JointState, 'joint_states', self._joint_state, qos_profile_sensor_data)
         self.half_cycle = self.node.create_subscription(
-            JointState, 'half_cycle', self._half_cycle, RECORDS_QOS)
+            JointState, 'half_cycle', self._half_cycle, RELIABLE)
         self.node.create_subscription(
-            DiagnosticStatus, 'plant_description', self._description, LATCHED_QOS)
+            DiagnosticStatus, 'plant_description', self._description, LATCHED)
 
     def spin_once(self, timeout: float) -> None:
         """Handle the messages that arrive within ``timeout`` [s]."""
@@ -129,7 +116,7 @@ class Watcher(ClientNode):
                     pass
 
     def _joint_state(self, msg: JointState) -> None:
-        stamp = _stamp(msg)
+        stamp = messages.stamp_ns(msg.header.stamp)
         names = list(msg.name)
         self.plant_joints = tuple(name for name in names if name + MOTOR_SUFFIX in names)
         pairs: list[tuple[str | None, str, str]] = [(None, *self._joints)]
@@ -138,8 +125,8 @@ class Watcher(ClientNode):
                      if self._only in (None, joint)]
         for joint, motor, load in pairs:
             self._on_state(PlantState(
-                stamp=stamp / _NS,
-                time=None if self._origin_ns is None else (stamp - self._origin_ns) / _NS,
+                stamp=stamp / NS,
+                time=None if self._origin_ns is None else (stamp - self._origin_ns) / NS,
                 motor_angle=_joint(msg, motor, msg.position),
                 load_angle=_joint(msg, load, msg.position),
                 motor_velocity=_joint(msg, motor, msg.velocity),
@@ -150,7 +137,7 @@ class Watcher(ClientNode):
         if self._only is not None and joint != self._only:
             return
         self._on_half_cycle(HalfCycleRecord(
-            stamp=_stamp(msg) / _NS,
+            stamp=messages.stamp_ns(msg.header.stamp) / NS,
             values={str(name): float(value)
                     for name, value in zip(msg.name, msg.position, strict=False)},
             joint=joint))

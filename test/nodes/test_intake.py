@@ -15,7 +15,7 @@ from std_msgs.msg import Float64
 
 from servo_backlash.nodes import intake as intake_module
 from servo_backlash.nodes.intake import CommandIntake
-from servo_backlash.nodes.plant_node import COMMANDS
+from servo_backlash.nodes.interface import COMMANDS_QOS
 
 pytestmark = pytest.mark.ros  # starts ROS participants (make test-fast leaves it out)
 
@@ -57,14 +57,14 @@ def test_messages_come_in_order_with_their_arrival_instants(
             raise AttributeError("module 'rclpy' has no attribute 'Subscription'")
 
         monkeypatch.setattr(intake_module, '_bind_subscription', missing)
-    intake = CommandIntake(receiver, Float64, 'input_angle', COMMANDS)
+    intake = CommandIntake(receiver, Float64, 'input_angle', COMMANDS_QOS)
     assert intake.batched is batched
     assert intake.topic == '/servo/input_angle'
     executor = None
     if not batched:
         executor = SingleThreadedExecutor(context=receiver.context)
         executor.add_node(receiver)
-    publisher = sender.create_publisher(Float64, '/servo/input_angle', COMMANDS)
+    publisher = sender.create_publisher(Float64, '/servo/input_angle', COMMANDS_QOS)
     deadline = time.monotonic() + TIMEOUT_S
     while intake.publisher_count() == 0 or publisher.get_subscription_count() == 0:
         assert time.monotonic() < deadline, 'no match'

@@ -1,0 +1,53 @@
+"""The names and QoS of the nodes' interface: every node and client takes its profiles here.
+
+What the plant did since it started must reach a reader that joins late (a recorder that
+discovery showed only after the first command): ``events`` and ``plant_description`` are
+reliable and transient local with a history deep enough for a run, so a late-joining
+transient-local reader gets the last ``EVENTS_HISTORY`` events and the last
+``DESCRIPTION_HISTORY`` descriptions (every parameter set) the plant published, in order,
+before the live ones. A volatile reader (``watch``, ``step``) matches them as well and gets the
+live messages only. Samples (``joint_states``) have no such history: a recorder holds them
+from the moment it matched. ``input_subscribers`` (the plant) and ``predictions`` (the
+analysis node) are latched: their last message reaches a late reader. The other topics are
+reliable and volatile; a profile's depth is only how many messages its writer or reader
+queues (matching needs reliability and durability alone).
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = ['COMMANDS_QOS', 'DESCRIPTION_HISTORY', 'DESCRIPTION_QOS', 'EVENTS_HISTORY',
+           'EVENTS_QOS', 'HISTORY_QOS', 'LATCHED', 'LATCHED_TOPICS', 'NS', 'RELIABLE',
+           'RELIABLE_DEEP']
+
+NS = 1_000_000_000  # nanoseconds per second (header stamps, stamp_ns, time_origin_ns)
+
+EVENTS_HISTORY = 10_000  # events kept for late-joining readers
+DESCRIPTION_HISTORY = 100  # plant descriptions (parameter sets, restarts) kept likewise
+
+EVENTS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=EVENTS_HISTORY,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+DESCRIPTION_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=DESCRIPTION_HISTORY,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# By a topic's last name: the profile a reader takes to receive that topic's history.
+HISTORY_QOS = {'events': EVENTS_QOS, 'plant_description': DESCRIPTION_QOS}
+
+# The last message only, for a late reader: input_subscribers, predictions; watch's reader of
+# plant_description (which needs the latest only).
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# The topics a recorder reads latched (by last name; a topic of HISTORY_QOS takes that).
+# input_subscribers is not among them: a recorder has always read it volatile.
+LATCHED_TOPICS = frozenset({'predictions'})
+
+# The plant's reliable joint_states and /diagnostics, /clock, watch's reader of half_cycle.
+RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# The analysis node's outputs and recorder, step's commands and its reader of live events.
+RELIABLE_DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+# The plant's command subscriptions (input_angle, commands, joint_trajectory): a burst of
+# commands waits in the queue for the ticks that apply it.
+COMMANDS_QOS = QoSProfile(depth=100_000, reliability=ReliabilityPolicy.RELIABLE)
