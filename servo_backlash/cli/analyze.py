@@ -17,17 +17,14 @@ import sys
 from typing import Any, TYPE_CHECKING
 
 from servo_backlash.cli.common import (
+    add_model_flag,
+    add_noise_level_flag,
     add_topic_flags,
-    backlash_float,
-    finite_float,
-    friction_float,
-    gain_float,
-    model_float,
-    nonnegative_float,
+    add_window_flags,
+    MODEL_FLAGS,
     print_json,
     recording_options,
     refuse_existing,
-    time_constant_float,
     warn_truncated,
     write_file,
 )
@@ -38,10 +35,6 @@ if TYPE_CHECKING:
 
 __all__ = ['register', 'command', 'options_from_args', 'analyze_or_fail', 'plot_analysis',
            'print_table']
-
-MODEL_FLAGS = {'velocity_constant': '--gain', 'motor_time_constant': '--time-constant',
-               'coulomb_friction': '--friction', 'backlash_half_width': '--backlash',
-               'input_offset': '--input-offset'}
 
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
@@ -56,21 +49,14 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                         'events when the file has them)')
     model = parser.add_argument_group(
         'model (default: from the file\'s servo_backlash metadata)')
-    model.add_argument('--gain', type=gain_float, help='velocity constant K [1/s]')
-    model.add_argument('--time-constant', type=time_constant_float,
-                       help='motor time constant T_m [s]')
-    model.add_argument('--friction', type=friction_float, help='Coulomb friction C [rad/s]')
-    model.add_argument('--backlash', type=backlash_float,
-                       help='backlash half-width alpha [rad]')
-    model.add_argument('--input-offset', type=model_float('input_offset'), metavar='RAD',
-                       help='constant drive offset θ_d [rad]: the equilibrium is θi + θ_d '
-                       '(default: from the file, else 0)')
-    parser.add_argument('--noise-level', type=nonnegative_float, metavar='SIGMA',
-                        help='σ [rad] of the angle noise for the sample detector (default: '
-                        'estimated from the data)')
-    parser.add_argument('--start', type=finite_float,
-                        help='window start [s from the file\'s first log time]')
-    parser.add_argument('--end', type=finite_float, help='window end [s, same axis]')
+    for name in ('velocity_constant', 'motor_time_constant', 'coulomb_friction',
+                 'backlash_half_width'):
+        add_model_flag(model, name)
+    add_model_flag(model, 'input_offset', ': the equilibrium is θi + θ_d (default: from the '
+                   'file, else 0)', metavar='RAD')
+    add_noise_level_flag(parser, 'angle noise for the sample detector (default: estimated '
+                         'from the data)')
+    add_window_flags(parser)
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.add_argument('--csv', type=Path, metavar='FILE', help='write the half cycles as CSV')
     parser.add_argument('--plot', type=Path, metavar='FILE.png', help='write the analysis plot')
@@ -124,10 +110,10 @@ def analyze_or_fail(path: Path, options: AnalyzeOptions, progress: Any = None
         return analyze_recording(path, options, progress)
     except MissingModel as error:
         text = str(error).rsplit('; give ', 1)[0]
-        raise CliError(f'{text}; pass {", ".join(MODEL_FLAGS[n] for n in error.missing)}'
+        raise CliError(f'{text}; pass {", ".join(MODEL_FLAGS[n][0] for n in error.missing)}'
                        ) from None
     except BadStoredModel as error:
-        raise CliError(f'{error}; pass {MODEL_FLAGS[error.quantity]}') from None
+        raise CliError(f'{error}; pass {MODEL_FLAGS[error.quantity][0]}') from None
     except (RecordingError, ValueError) as error:
         text = str(error)
         raise CliError(text if text.startswith(str(path)) else f'{path}: {text}') from None

@@ -21,13 +21,11 @@ if TYPE_CHECKING:
 from servo_backlash.core.params import INPUT_LIMIT, LIMITS, PlantParams
 
 __all__ = [
-    'finite_float', 'bounded_float', 'positive_float', 'nonnegative_float', 'positive_int',
-    'ROS_DOMAIN_ID_MAX',
-    'range_float', 'model_float', 'step_float', 'gain_float', 'time_constant_float',
-    'friction_float', 'backlash_float',
-    'add_plant_arguments', 'add_topic_flags', 'plant_params_from_args', 'print_json',
-    'recording_options', 'refuse_existing',
-    'write_file',
+    'finite_float', 'bounded_float', 'positive_float', 'nonnegative_float', 'int_at_least',
+    'positive_int', 'ROS_DOMAIN_ID_MAX', 'range_float', 'model_float', 'step_float',
+    'MODEL_FLAGS', 'add_model_flag', 'add_plant_arguments', 'add_window_flags',
+    'add_noise_level_flag', 'add_topic_flags', 'plant_params_from_args', 'print_json',
+    'recording_options', 'refuse_existing', 'write_file',
 ]
 
 
@@ -72,21 +70,21 @@ def model_float(name: str) -> Callable[[str], float]:
     return range_float(*LIMITS[name])
 
 
-gain_float = model_float('velocity_constant')
-time_constant_float = model_float('motor_time_constant')
-friction_float = model_float('coulomb_friction')
-backlash_float = model_float('backlash_half_width')
+def int_at_least(low: int) -> Callable[[str], int]:
+    """argparse type: an integer >= ``low``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f'must be >= {low}, got {text!r}')
+        return value
+    parse.__name__ = f'integer >= {low}'
+    return parse
 
 
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'must be >= 1, got {text!r}')
-    return value
+positive_int = int_at_least(1)
 
 
 # The largest ROS_DOMAIN_ID the nodes take on Linux: rmw_fastrtps computes the DDS ports as
@@ -96,23 +94,45 @@ def positive_int(text: str) -> int:
 ROS_DOMAIN_ID_MAX = 232
 
 
-def add_plant_arguments(parser: argparse.ArgumentParser, *, required: bool = False) -> None:
+# The model flags: the PlantParams field each sets, its flag and its help (the paper's
+# quantity); each subcommand adds them with its own defaults (add_model_flag).
+MODEL_FLAGS = {
+    'velocity_constant': ('--gain', 'velocity constant K [1/s]'),
+    'motor_time_constant': ('--time-constant', 'motor time constant T_m [s]'),
+    'coulomb_friction': ('--friction', 'Coulomb friction C [rad/s, normalised torque]'),
+    'backlash_half_width': ('--backlash', 'backlash half-width alpha [rad]'),
+    'input_offset': ('--input-offset', 'constant drive offset θ_d [rad]'),
+}
+
+
+def add_model_flag(group: Any, name: str, more: str = '', **kwargs: Any) -> None:
+    """The flag of the PlantParams field ``name`` (``MODEL_FLAGS``), its help ended by
+    ``more``; typed within params.LIMITS unless ``kwargs`` give a type."""
+    flag, what = MODEL_FLAGS[name]
+    kwargs.setdefault('type', model_float(name))
+    group.add_argument(flag, help=what + more, **kwargs)
+
+
+def add_plant_arguments(parser: argparse.ArgumentParser) -> None:
     """The four model flags, named after the paper's quantities (defaults of PlantParams)."""
-    defaults = PlantParams()
     group = parser.add_argument_group('model (eqs. 1-4)')
-    group.add_argument(
-        '--gain', type=gain_float, required=required,
-        default=None if required else defaults.velocity_constant,
-        help='velocity constant K [1/s] (default %(default)s)')
-    group.add_argument(
-        '--time-constant', type=time_constant_float, default=defaults.motor_time_constant,
-        help='motor time constant T_m [s] (default %(default)s)')
-    group.add_argument(
-        '--friction', type=friction_float, default=defaults.coulomb_friction,
-        help='Coulomb friction C [rad/s, normalised torque] (default %(default)s)')
-    group.add_argument(
-        '--backlash', type=backlash_float, default=defaults.backlash_half_width,
-        help='backlash half-width alpha [rad] (default %(default)s)')
+    for name in ('velocity_constant', 'motor_time_constant', 'coulomb_friction',
+                 'backlash_half_width'):
+        add_model_flag(group, name, ' (default %(default)s)', default=getattr(PlantParams(), name))
+
+
+def add_window_flags(parser: argparse.ArgumentParser, more: str = '') -> None:
+    """``--start``/``--end`` of the window read (``recording_options``); ``more`` ends the
+    help of ``--start``."""
+    parser.add_argument('--start', type=finite_float,
+                        help=f'window start [s from the file\'s first log time]{more}')
+    parser.add_argument('--end', type=finite_float, help='window end [s, same axis]')
+
+
+def add_noise_level_flag(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--noise-level``: σ [rad] of the angle noise, ``what`` completing its help."""
+    parser.add_argument('--noise-level', type=nonnegative_float, metavar='SIGMA',
+                        help=f'σ [rad] of the {what}')
 
 
 def plant_params_from_args(args: argparse.Namespace) -> PlantParams:

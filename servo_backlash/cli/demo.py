@@ -30,14 +30,13 @@ import time
 from typing import Any, TYPE_CHECKING
 
 from servo_backlash.cli.common import (
+    add_model_flag,
     bounded_float,
-    gain_float,
     nonnegative_float,
     positive_float,
     range_float,
     ROS_DOMAIN_ID_MAX,
     step_float,
-    time_constant_float,
 )
 from servo_backlash.cli.main import CliError
 from servo_backlash.core.params import LIMITS, PlantParams
@@ -75,12 +74,9 @@ def register(subparsers: Any) -> None:
     parser = subparsers.add_parser(
         'demo', help='run plant + analysis, step, record, analyze, plot',
         description=__doc__.split('\n\n')[1] if __doc__ else None)
-    parser.add_argument('--gain', type=gain_float, default=4.0,
-                        help='velocity constant K [1/s] (default 4)')
-    parser.add_argument('--time-constant', type=time_constant_float, default=1.0,
-                        help='motor time constant T_m [s] (default 1)')
-    parser.add_argument('--backlash', type=_BACKLASH, default=1.0,
-                        help='backlash half-width alpha [rad] (default 1)')
+    add_model_flag(parser, 'velocity_constant', ' (default 4)', default=4.0)
+    add_model_flag(parser, 'motor_time_constant', ' (default 1)', default=1.0)
+    add_model_flag(parser, 'backlash_half_width', ' (default 1)', default=1.0, type=_BACKLASH)
     parser.add_argument('--friction-ratios', type=nonnegative_float, nargs='+',
                         default=[0.0, 2.5], metavar='C_OVER_ALPHA',
                         help='C/alpha of each case (default 0 2.5)')

@@ -16,9 +16,10 @@ from typing import Any, TYPE_CHECKING
 
 from servo_backlash.cli import identify_validate as validation
 from servo_backlash.cli.common import (
+    add_noise_level_flag,
     add_topic_flags,
+    add_window_flags,
     finite_float,
-    nonnegative_float,
     positive_int,
     print_json,
     recording_options,
@@ -28,6 +29,7 @@ from servo_backlash.cli.common import (
 )
 from servo_backlash.cli.main import CliError
 from servo_backlash.cli.units import add_unit_flag, params_comment, printed, relabel
+from servo_backlash.nodes.parameters import PLANT_PHYSICS
 
 if TYPE_CHECKING:
     from servo_backlash.core.identify import IdentificationResult, IdentifyOptions
@@ -35,9 +37,10 @@ if TYPE_CHECKING:
 
 __all__ = ['register', 'command', 'params_yaml', 'parse_fixed', 'print_table']
 
-SYMBOLS = {'velocity_constant': ('K', '1/s'), 'motor_time_constant': ('T_m', 's'),
-           'coulomb_friction': ('C', 'rad/s'), 'backlash_half_width': ('alpha', 'rad'),
-           'input_offset': ('theta_d', 'rad'), 'time_shift': ('delta', 's')}
+# Symbol and unit of each fitted parameter: the plant's from its ParamSpec; the time shift
+# of the input schedule is the fit's own, no plant parameter.
+SYMBOLS = {spec.name: (spec.symbol, spec.unit) for spec in PLANT_PHYSICS} | {
+    'time_shift': ('delta', 's')}
 
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
@@ -52,15 +55,11 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     add_topic_flags(parser)
     parser.add_argument('--observe', choices=('both', 'motor', 'load'),
                         help='the angles to fit (default: those recorded)')
-    parser.add_argument('--start', type=finite_float,
-                        help='window start [s from the file\'s first log time]; the servo '
-                        'must be at rest there')
-    parser.add_argument('--end', type=finite_float, help='window end [s, same axis]')
+    add_window_flags(parser, '; the servo must be at rest there')
     parser.add_argument('--fix', action='append', default=[], metavar='NAME=VALUE',
                         help='hold a parameter fixed (velocity_constant, motor_time_constant, '
                         'coulomb_friction, backlash_half_width, time_shift); repeatable')
-    parser.add_argument('--noise-level', type=nonnegative_float, metavar='SIGMA',
-                        help='σ [rad] of the encoder noise (default: from the residuals)')
+    add_noise_level_flag(parser, 'encoder noise (default: from the residuals)')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.add_argument('--params-out', type=Path, metavar='FILE.yaml',
                         help='write a params file for servo-backlash plant --ros-args '

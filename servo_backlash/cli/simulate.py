@@ -8,15 +8,15 @@ column, the extrema and the half cycles stay exact.
 
 from __future__ import annotations
 
-import argparse
 import csv
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from servo_backlash.cli.common import (
+    add_model_flag,
     add_plant_arguments,
-    model_float,
+    int_at_least,
     nonnegative_float,
     plant_params_from_args,
     positive_float,
@@ -42,10 +42,9 @@ def register(subparsers: Any) -> None:
         description='Step θi at t = 0 with motor and load at rest at 0; print the motor extrema '
         '(exact velocity zeros) and the half cycles (eq. 28 decrement, half period).')
     add_plant_arguments(parser)
-    parser.add_argument(
-        '--input-offset', type=offset_float, default=0.0, metavar='RAD',
-        help='constant drive offset θ_d [rad]: eq. (1) with K*(θi + θ_d - θo), a constant '
-        'torque K*θ_d on the motor; the motor settles about θi + θ_d (default %(default)s)')
+    add_model_flag(parser, 'input_offset', ': eq. (1) with K*(θi + θ_d - θo), a constant '
+                   'torque K*θ_d on the motor; the motor settles about θi + θ_d (default '
+                   '%(default)s)', default=0.0, metavar='RAD')
     parser.add_argument('--step', type=step_float, default=10.0,
                         help='input step θi [rad] (default %(default)s)')
     parser.add_argument('--duration', type=nonnegative_float, default=40.0,
@@ -63,7 +62,7 @@ def register(subparsers: Any) -> None:
     sensor.add_argument('--position-noise', type=nonnegative_float, default=0.0,
                         metavar='SIGMA', help='σ [rad] of white Gaussian noise, added before '
                         'the quantisation')
-    sensor.add_argument('--seed', type=seed_int, default=0,
+    sensor.add_argument('--seed', type=int_at_least(0), default=0,
                         help='noise seed (the same seed gives the same readings; default 0)')
     parser.add_argument(
         '--engine', choices=ENGINES, default='python',
@@ -78,20 +77,6 @@ def register(subparsers: Any) -> None:
         as_json=args.json, engine=args.engine,
         max_events=args.max_events, encoder=Encoder(
             args.encoder_resolution, args.position_noise, args.seed)))
-
-
-offset_float = model_float('input_offset')
-
-
-def seed_int(text: str) -> int:
-    """argparse type: an integer >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected an integer >= 0, got {text!r}') from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f'expected an integer >= 0, got {text!r}')
-    return value
 
 
 def summary(result: SimulationResult) -> dict[str, Any]:

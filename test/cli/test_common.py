@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from servo_backlash.cli import common
-from servo_backlash.cli.common import gain_float, model_float, write_file
+from servo_backlash.cli.common import model_float, write_file
 from servo_backlash.cli.main import CliError
 from servo_backlash.core.params import LIMITS
 
@@ -140,4 +140,4 @@ def test_model_flags_take_exactly_the_model_limits(name: str) -> None:
 
 def test_gain_zero_is_refused() -> None:
     with pytest.raises(argparse.ArgumentTypeError, match=r"must be in \[1e-06, 1e\+06\], got '0'"):
-        gain_float('0')
+        model_float('velocity_constant')('0')
