@@ -45,7 +45,13 @@ from servo_backlash.recording.events import (
     TRAJECTORY_KIND,
 )
 from servo_backlash.recording.mcap_scan import Progress
-from servo_backlash.recording.reader import read_series, RecordedSeries, resolve_topic, STATUS
+from servo_backlash.recording.reader import (
+    frozen,
+    read_series,
+    RecordedSeries,
+    resolve_topic,
+    STATUS,
+)
 
 __all__ = ['RecordingOptions', 'Recording', 'ParameterSet', 'load_recording', 'CLOCK_GAP']
 
@@ -182,7 +188,7 @@ class Recording:
     parameter_sets: tuple[ParameterSet, ...] = ()
     input_known: bool = True
     first_sample_time: float = math.nan
-    trajectory_time: FloatArray = field(default_factory=lambda: _frozen(np.empty(0)))
+    trajectory_time: FloatArray = field(default_factory=lambda: frozen(np.empty(0)))
 
     @property
     def sample_count(self) -> int:
@@ -209,12 +215,6 @@ class Recording:
             if item.time <= time:
                 current = item.params
         return current
-
-
-def _frozen(values: NDArray[np.float64]) -> FloatArray:
-    out = np.ascontiguousarray(values, dtype=np.float64)
-    out.flags.writeable = False
-    return out
 
 
 def load_recording(path: str | os.PathLike[str], options: RecordingOptions | None = None,
@@ -272,7 +272,7 @@ def load_recording(path: str | os.PathLike[str], options: RecordingOptions | Non
     load = floats or options.joint_names[1] is not None
 
     def pick(values: FloatArray | None, recorded: bool) -> FloatArray | None:
-        return None if values is None or not recorded else _frozen(values[keep])
+        return None if values is None or not recorded else frozen(values[keep])
 
     joint = series.motor_topic if series.motor_topic == series.load_topic else (
         f'{series.motor_topic},{series.load_topic}')
@@ -286,15 +286,15 @@ def load_recording(path: str | os.PathLike[str], options: RecordingOptions | Non
     if duplicates:
         warnings.append(f'{duplicates} duplicate samples (same stamp, same angles) left out')
     return Recording(
-        path=str(Path(path)), time=_frozen(time[keep]),
+        path=str(Path(path)), time=frozen(time[keep]),
         motor_angle=pick(series.motor_angle, motor), load_angle=pick(series.load_angle, load),
         motor_velocity=pick(series.motor_velocity, motor),
-        input_time=_frozen(schedule_time[used]), input_value=_frozen(schedule_value[used]),
+        input_time=frozen(schedule_time[used]), input_value=frozen(schedule_value[used]),
         initial_input=initial[0],
         events=tuple(timed[k] for k in in_window),
         event_models=tuple(models[k] for k in in_window), parameter_sets=parameter_sets,
         input_known=initial[1] or bool(np.any(schedule_time <= low)),
-        trajectory_time=_frozen(moved[(moved >= low) & (moved < high)]),
+        trajectory_time=frozen(moved[(moved >= low) & (moved < high)]),
         first_sample_time=float(time[order[0]]) if order.size else math.nan,
         stored_model=stored, truncated=series.truncated or recorded.truncated,
         problems=series.problems + (

@@ -43,7 +43,7 @@ from servo_backlash.recording.errors import condition_note, RecordingError
 from servo_backlash.recording.mcap_scan import ChannelInfo, Progress, scan, ScanResult
 from servo_backlash.recording.schemas import canonical_type
 
-__all__ = ['RecordedSeries', 'read_series', 'resolve_topic', 'JOINT_STATE', 'FLOAT64']
+__all__ = ['RecordedSeries', 'read_series', 'resolve_topic', 'frozen', 'JOINT_STATE', 'FLOAT64']
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 FLOAT64 = 'std_msgs/msg/Float64'
@@ -229,7 +229,8 @@ def _cat(chunks: list[NDArray[np.float64]], columns: int) -> FloatArray:
     return np.concatenate(chunks)
 
 
-def _frozen(array: NDArray[Any]) -> FloatArray:
+def frozen(array: NDArray[Any]) -> FloatArray:
+    """``array`` as contiguous float64 (itself when it is already), made read-only."""
     out = np.ascontiguousarray(array, dtype=np.float64)
     out.flags.writeable = False
     return out
@@ -287,8 +288,8 @@ def read_series(
         path=str(Path(path)), time_origin_ns=origin, stamp_origin_ns=angles.stamp_origin,
         log_time=angles.log_time, sample_time=angles.sample_time,
         motor_angle=angles.motor, load_angle=angles.load,
-        motor_velocity=None if angles.velocity is None else _frozen(angles.velocity[:, 0]),
-        load_velocity=None if angles.velocity is None else _frozen(angles.velocity[:, 1]),
+        motor_velocity=None if angles.velocity is None else frozen(angles.velocity[:, 0]),
+        load_velocity=None if angles.velocity is None else frozen(angles.velocity[:, 1]),
         input_time=input_time, input_value=input_value, motor_topic=motor_name,
         load_topic=load_name, input_topic=input_name,
         topics=tuple(sorted(present.items())), message_counts=counts,
@@ -315,7 +316,7 @@ class _Window:
         return order[keep]
 
     def seconds(self, log_ns: Int64Array) -> FloatArray:
-        return _frozen((log_ns - self.origin) / 1e9)
+        return frozen((log_ns - self.origin) / 1e9)
 
 
 @dataclass(frozen=True)
@@ -337,17 +338,17 @@ def _joint_angles(sink: _Sink, topic: str, window: _Window) -> _Angles:
               else np.empty(0, dtype=np.int64))[rows]
     stamp_origin = int(stamps[0]) if stamps.size else 0
     has_velocity = bool(velocity.size) and not np.all(np.isnan(velocity))
-    return _Angles(window.seconds(log_ns[rows]), _frozen((stamps - stamp_origin) / 1e9),
-                   stamp_origin, _frozen(position[:, 0]), _frozen(position[:, 1]),
+    return _Angles(window.seconds(log_ns[rows]), frozen((stamps - stamp_origin) / 1e9),
+                   stamp_origin, frozen(position[:, 0]), frozen(position[:, 1]),
                    velocity if has_velocity else None)
 
 
 def _scalar(sink: _Sink, topic: str | None, window: _Window) -> tuple[FloatArray, FloatArray]:
     if topic is None:
-        return _frozen(np.empty(0)), _frozen(np.empty(0))
+        return frozen(np.empty(0)), frozen(np.empty(0))
     log_ns, parts = _joined(sink.parts.get(topic))
     rows = window.select(log_ns)
-    return window.seconds(log_ns[rows]), _frozen(_cat(parts.values, 0)[rows])
+    return window.seconds(log_ns[rows]), frozen(_cat(parts.values, 0)[rows])
 
 
 def _separate_angles(sink: _Sink, motor_topic: str, load_topic: str,
@@ -355,5 +356,5 @@ def _separate_angles(sink: _Sink, motor_topic: str, load_topic: str,
     motor_time, motor = _scalar(sink, motor_topic, window)
     _, load = _scalar(sink, load_topic, window)
     count = min(motor.size, load.size)
-    return _Angles(motor_time[:count], _frozen(np.full(count, np.nan)), 0,
-                   _frozen(motor[:count]), _frozen(load[:count]), None)
+    return _Angles(motor_time[:count], frozen(np.full(count, np.nan)), 0,
+                   frozen(motor[:count]), frozen(load[:count]), None)
