@@ -44,7 +44,7 @@ from servo_backlash.nodes.client import ClientNode, topic_in
 from servo_backlash.nodes.messages import stamp_ns
 
 __all__ = ['all_matched', 'call_service', 'fresh_namespace', 'NS', 'NodeProcess', 'node_env',
-           'Observer', 'parameter_msgs', 'REPO', 'stamp_ns', 'started']
+           'own_clock', 'Observer', 'parameter_msgs', 'REPO', 'stamp_ns', 'started']
 
 REPO = Path(__file__).resolve().parents[2]
 NS = 1_000_000_000
@@ -55,6 +55,12 @@ T = TypeVar('T')
 def fresh_namespace() -> str:
     """A ROS namespace no other test (of this run or of a concurrent one) uses."""
     return f'/analysis_test_{os.getpid()}_{next(_namespaces)}'
+
+
+def own_clock(namespace: str) -> list[str]:
+    """A node's ROS arguments: in ``namespace``, its /clock remapped there (no other test's
+    clock reaches it)."""
+    return ['-r', f'__ns:={namespace}', '-r', f'/clock:={namespace}/clock']
 
 
 def node_env(ros_env: Mapping[str, str], log_dir: Path) -> dict[str, str]:

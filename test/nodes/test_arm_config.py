@@ -18,7 +18,8 @@ from servo_backlash.nodes.parameters import PLANT_PARAMETERS
 if TYPE_CHECKING:
     from conftest import StartNode
 
-from test_joints import JointListener, own_clock, own_namespace
+from harness import fresh_namespace, own_clock
+from test_joints import JointListener
 
 pytestmark = pytest.mark.ros
 
@@ -38,7 +39,7 @@ def stated(path: Path, joint: str, name: str) -> float:
 
 def described(plant_node: StartNode, path: Path) -> dict[str, dict[str, float]]:
     """Each joint's model as the plant started with ``path`` describes it."""
-    namespace = own_namespace()
+    namespace = fresh_namespace()
     with plant_node(*own_clock(namespace), '--params-file', str(path)) as process:
         listener = JointListener(namespace, process)
         try:

@@ -17,7 +17,8 @@ from servo_backlash.cli.main import main
 if TYPE_CHECKING:
     from conftest import StartNode
 
-from test_joints import JointListener, JOINTS, own_clock, own_namespace, params_file
+from harness import fresh_namespace, own_clock
+from test_joints import JointListener, JOINTS, params_file
 
 pytestmark = pytest.mark.ros
 
@@ -32,7 +33,7 @@ def test_two_arms_are_commanded_apart_joint_by_joint(
         plant_node: StartNode, ros_domain_id: int, tmp_path: Path,
         capsys: pytest.CaptureFixture[str]) -> None:
     del ros_domain_id  # requested for its environment (the private ROS_DOMAIN_ID)
-    names = own_namespace(), own_namespace()
+    names = fresh_namespace(), fresh_namespace()
     (tmp_path / 'a').mkdir()
     (tmp_path / 'b').mkdir()
     with plant_node(*own_clock(names[0]), '--params-file', str(params_file(tmp_path / 'a'))

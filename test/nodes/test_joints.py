@@ -10,9 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 import functools
-import itertools
 import math
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -35,6 +33,7 @@ if TYPE_CHECKING:
 
 from analysis_helpers import expected_half_cycles
 from conftest import Listener, RELIABLE
+from harness import fresh_namespace, own_clock
 
 pytestmark = pytest.mark.ros
 
@@ -48,15 +47,6 @@ OVERRIDES = {
               'initial_input_angle': 0.25},
     'wrist': {'coulomb_friction': 2.0, 'initial_motor_angle': 0.3},
 }
-_namespaces = itertools.count(1)
-
-
-def own_namespace() -> str:
-    return f'/joints_{os.getpid()}_{next(_namespaces)}'
-
-
-def own_clock(namespace: str) -> list[str]:
-    return ['-r', f'__ns:={namespace}', '-r', f'/clock:={namespace}/clock']
 
 
 def params_file(tmp_path: Path, joints: Sequence[str] = JOINTS) -> Path:
@@ -125,7 +115,7 @@ def replay_joint(joint: str, changes: Sequence[tuple[float, float]],
 
 def test_three_joints_follow_their_own_models_and_commands(
         plant_node: StartNode, ros_domain_id: int, tmp_path: Path) -> None:
-    namespace = own_namespace()
+    namespace = fresh_namespace()
     with plant_node(*own_clock(namespace), '--params-file', str(params_file(tmp_path))
                     ) as process:
         listener = JointListener(namespace, process)
@@ -270,7 +260,7 @@ def expected_samples(event: EventRecord, origin: int, points: Sequence[tuple[flo
 
 def test_a_trajectory_is_sampled_on_the_grid_and_bad_ones_change_nothing(
         plant_node: StartNode, ros_domain_id: int, tmp_path: Path) -> None:
-    namespace = own_namespace()
+    namespace = fresh_namespace()
     with plant_node(*own_clock(namespace), '--params-file', str(params_file(tmp_path)),
                     '-p', 'command_rate:=50.0') as process:
         listener = TrajectoryListener(namespace, process)
@@ -324,7 +314,7 @@ def test_analyze_joint_takes_that_joints_angles_events_and_model(
         tmp_path: Path) -> None:
     """The recording of a two-joint run analysed per joint: the half cycles of each joint are
     those of the offline core of that joint's model and input."""
-    namespace = own_namespace()
+    namespace = fresh_namespace()
     isolation = [*own_clock(namespace), '-r', f'/diagnostics:={namespace}/diagnostics']
     directory = tmp_path / 'rec'
     joints = ('shoulder', 'elbow')

@@ -12,9 +12,9 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 import itertools
-import os
 from typing import TYPE_CHECKING
 
+from harness import fresh_namespace, NS, own_clock
 import numpy as np
 import pytest
 import rclpy
@@ -32,22 +32,11 @@ if TYPE_CHECKING:
 
 pytestmark = pytest.mark.ros
 
-NS = 1_000_000_000
 DEFAULTS = PlantParams(4.0, 1.0, 2.5, 1.0)
 PHYSICS = ('velocity_constant', 'motor_time_constant', 'coulomb_friction', 'backlash_half_width')
 STEP = 10.0
 PERIOD_NS = 10_000_000  # publish_rate 100 Hz
 LOG_TIMEOUT_S = 20.0
-_namespaces = itertools.count(1)
-
-
-def own_namespace() -> str:
-    return f'/plant_conventions_{os.getpid()}_{next(_namespaces)}'
-
-
-def own_clock(namespace: str) -> list[str]:
-    """Remap the plant's /clock into ``namespace`` (no other test's clock reaches it)."""
-    return ['-r', f'__ns:={namespace}', '-r', f'/clock:={namespace}/clock']
 
 
 def wait_for_log(listener: Listener, process: NodeProcess, text: str) -> None:
@@ -66,7 +55,7 @@ def log_lines(process: NodeProcess, text: str) -> list[str]:
 def test_encoder_readings_equal_simulate_at_with_the_same_seed(
         plant_node: StartNode, make_listener: MakeListener, resolution: float, noise: float,
         seed: int, velocity: bool) -> None:
-    namespace = own_namespace()
+    namespace = fresh_namespace()
     with plant_node(*own_clock(namespace), '-p', 'publish_clock:=true',
                     '-p', 'time_scale:=10.0', '-p', 'publish_rate:=100.0',
                     '-p', f'encoder_resolution:={resolution!r}',
@@ -128,7 +117,7 @@ def test_bad_encoder_values_exit_with_one_line(run_plant_node: RunNode, argument
 # --- parameters -------------------------------------------------------------------------------
 def test_an_integer_for_a_double_is_taken_as_that_double(
         plant_node: StartNode, make_listener: MakeListener) -> None:
-    namespace = own_namespace()
+    namespace = fresh_namespace()
     with plant_node(*own_clock(namespace), '-p', 'velocity_constant:=4',
                     '-p', 'coulomb_friction:=2', '-p', 'publish_rate:=250') as process:
         listener = make_listener(namespace, process)
@@ -150,7 +139,7 @@ def test_set_parameters_takes_each_parameter_alone_atomically_none(
         plant_node: StartNode, make_listener: MakeListener) -> None:
     """What rclpy does with a batch holding one bad value: SetParameters sets each parameter
     on its own (the good ones change), SetParametersAtomically changes none."""
-    namespace = own_namespace()
+    namespace = fresh_namespace()
     batch = {'coulomb_friction': 1.5, 'velocity_constant': -1.0, 'motor_time_constant': 2.0}
     with plant_node(*own_clock(namespace)) as process:
         listener = make_listener(namespace, process)
@@ -194,7 +183,7 @@ def test_the_plant_lists_who_subscribes_to_its_commands(
     """input_subscribers (latched): the nodes subscribed to the plant's resolved command
     topic with their number of subscriptions, the plant's own included, again when a
     subscriber comes or goes; a subscriber of another topic is not listed."""
-    namespace = own_namespace()
+    namespace = fresh_namespace()
     relative = 'input_angle'
     topic, plant = f'{namespace}/{relative}', f'{namespace}/{plant_name}'
     with plant_node(*own_clock(namespace), *remap) as process:
@@ -225,7 +214,7 @@ def test_the_plant_lists_who_subscribes_to_its_commands(
 # --- names, log lines, clocks -----------------------------------------------------------------
 def test_two_plants_are_told_apart_by_their_diagnostics_and_ready_lines(
         plant_node: StartNode, make_listener: MakeListener, ros_domain_id: int) -> None:
-    first, second = own_namespace(), own_namespace()
+    first, second = fresh_namespace(), fresh_namespace()
     with plant_node(*own_clock(first)) as one, plant_node(*own_clock(second)) as two:
         listeners = [make_listener(first, one), make_listener(second, two)]
         for listener in listeners:
@@ -248,7 +237,7 @@ def test_two_plants_are_told_apart_by_their_diagnostics_and_ready_lines(
 
 def test_sim_time_without_clock_says_the_plant_waits(
         plant_node: StartNode, make_listener: MakeListener) -> None:
-    namespace = own_namespace()
+    namespace = fresh_namespace()
     with plant_node(*own_clock(namespace), '-p', 'use_sim_time:=true') as process:
         listener = make_listener(namespace, process)
         wait_for_log(listener, process, f'{namespace}/servo_plant waits for /clock')
@@ -267,7 +256,7 @@ def test_sim_time_without_clock_says_the_plant_waits(
 
 def test_use_sim_time_set_at_run_time_says_the_plant_waits(
         plant_node: StartNode, make_listener: MakeListener) -> None:
-    namespace = own_namespace()
+    namespace = fresh_namespace()
     with plant_node(*own_clock(namespace)) as process:
         listener = make_listener(namespace, process)
         listener.wait_ready()
@@ -277,9 +266,38 @@ def test_use_sim_time_set_at_run_time_says_the_plant_waits(
     assert len(log_lines(process, 'waits for /clock')) == 1
 
 
+@pytest.mark.parametrize('rate', [500.0, 100.0])  # ticks of 2 ms, and polled between ticks
+def test_use_sim_time_without_clock_keeps_the_state_and_never_restarts(
+        plant_node: StartNode, make_listener: MakeListener, rate: float) -> None:
+    namespace = fresh_namespace()
+    with plant_node(*own_clock(namespace), '-p', f'publish_rate:={rate!r}') as process:
+        listener = make_listener(namespace, process)
+        first = listener.wait_ready()
+        listener.publish_input(3.0)
+        listener.wait_for_event('input_change')
+        (result,) = listener.set_parameters({'use_sim_time': True})
+        assert result.successful, result.reason
+        listener.wait_for(lambda: bool(log_lines(process, 'waits for /clock')),
+                          'the wait line', LOG_TIMEOUT_S)
+        listener.publish_input(5.0)  # cannot be placed in time: rejected, state kept
+        listener.wait_for(lambda: bool(log_lines(process, 'the clock is not valid yet')
+                                       or log_lines(process, 'clock went back')),
+                          'the rejection', LOG_TIMEOUT_S)
+        assert log_lines(process, 'clock went back') == []
+        (result,) = listener.set_parameters({'use_sim_time': False})
+        assert result.successful, result.reason
+        listener.publish_input(7.0)
+        change = listener.wait_for_event('input_change', 2)
+    assert log_lines(process, 'clock went back') == []
+    assert listener.events_of('reset') == []
+    assert {d.time_origin_ns for d in listener.descriptions} == {first.time_origin_ns}
+    assert change.number('input_angle') == 7.0
+    assert change.time > 0.0  # the old timeline goes on
+
+
 def test_a_second_clock_publisher_is_warned_about(
         plant_node: StartNode, make_listener: MakeListener) -> None:
-    namespace = own_namespace()
+    namespace = fresh_namespace()
     with plant_node(*own_clock(namespace), '-p', 'publish_clock:=true') as process:
         listener = make_listener(namespace, process)
         listener.wait_ready()

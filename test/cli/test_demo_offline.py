@@ -1,4 +1,4 @@
-"""Issue 13 review fixes in the CLI: ``demo --domain-id`` takes every id the nodes take, and the
+"""``servo-backlash demo`` without ROS: ``--domain-id`` takes every id the nodes take, and the
 demo's closing line says only what the cases run show."""
 
 from __future__ import annotations
