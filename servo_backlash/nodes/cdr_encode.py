@@ -2,10 +2,10 @@
 the nodes use it).
 
 rclpy builds a Python message object and converts it field by field before it serialises; for a
-``diagnostic_msgs/DiagnosticStatus`` with eight key/values that costs ~50 us, which a burst of
-commands (one exact ``input_change`` event each, at 10 kHz) cannot afford. ``publish`` also
+``diagnostic_msgs/DiagnosticStatus`` with eight key/values that costs more than a burst of
+commands (one exact ``input_change`` event each, at 10 kHz) can afford. ``publish`` also
 takes the serialised bytes: these encoders produce exactly what rclpy's serialiser produces
-(little-endian plain CDR, XCDR1), ~10x faster. Tests hold them to the same length as
+(little-endian plain CDR, XCDR1), much faster. Tests hold them to the same length as
 ``rclpy.serialization.serialize_message``'s output (which differs only in its uninitialised
 padding bytes) and decode them to the same message with rclpy and with rosbags.
 """
@@ -55,7 +55,7 @@ class JointStateEncoder:
     and arrays as long as the names, to the bytes rclpy's serialiser gives (up to padding).
 
     The layout is then the same for every message: one ``struct.Struct`` packs the stamp and
-    the three arrays (~10x faster than filling a message object and serialising it).
+    the three arrays (far faster than filling a message object and serialising it).
     ``positions_only``: velocity and effort are empty (a position-only encoder); ``encode``
     then takes empty velocity and effort."""
 

@@ -1,14 +1,12 @@
 """Command intake: input_angle messages taken in batches by the plant's ticks.
 
-An executor wakes up, takes and dispatches every message on its own; measured here with rclpy's
-EventsExecutor that costs ~40 us of CPU per message, so a 10 kHz burst of commands would eat
-half a core before the plant does any physics, and the timer ticks queue behind the messages.
-``CommandIntake`` instead keeps its subscription out of the executor (a subscription of the
-node, so names, remapping and the graph are as usual) and the plant takes everything received
-so far at each tick: ~9 us per message in the node's thread, ~18 us of CPU with the
-middleware's own threads. Every message comes with the instant the middleware
-received it (``received_timestamp``, system clock), so an input still takes effect exactly when
-it arrived, not when it was taken.
+An executor wakes up, takes and dispatches every message on its own, so a 10 kHz burst of
+commands would eat much of a core before the plant does any physics, and the timer ticks queue
+behind the messages. ``CommandIntake`` instead keeps its subscription out of the executor (a
+subscription of the node, so names, remapping and the graph are as usual) and the plant takes
+everything received so far at each tick, at a fraction of that cost. Every message comes with
+the instant the middleware received it (``received_timestamp``, system clock), so an input
+still takes effect exactly when it arrived, not when it was taken.
 
 This uses rclpy's binding (``rclpy.impl.implementation_singleton.rclpy_implementation``), as
 rclpy's own ``Node.create_subscription`` and executors do. If that binding is missing or changed,

@@ -43,8 +43,8 @@ class Listeners:
         node.create_timer(LISTENERS_S, self.check, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def check(self) -> None:
-        """The names are read (~0.3 ms for a few subscribers, their QoS objects built in
-        Python) when the count (~15 us) changed, when an endpoint had no name yet, and every
+        """The names are read (costly: their QoS objects are built in Python) only when the
+        count (cheap) changed, when an endpoint had no name yet, and every
         ``LISTENERS_FULL``-th time (a node replaced by another within one period)."""
         self._checks += 1
         node, topic = self._node, self._topic

@@ -108,7 +108,7 @@ def event_status(event: Event, origin_ns: int, joint: str | None = None) -> Diag
 
 
 def event_cdr(event: Event, origin_ns: int, joint: str | None = None) -> bytes:
-    """``event_status`` serialised (what the plant publishes: ~4x cheaper than the message)."""
+    """``event_status`` serialised (what the plant publishes: cheaper than the message)."""
     message, pairs = _event_fields(event, origin_ns, joint)
     return encode_diagnostic_status(0, event.kind.value, message, 'servo_plant', pairs)
 

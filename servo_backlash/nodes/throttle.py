@@ -1,9 +1,8 @@
 """Throttled warnings that cost nothing while throttled.
 
 rclpy's ``logger.warning(..., throttle_duration_sec=...)`` inspects the caller's frame on every
-call, throttled or not: measured here at ~1.7 ms a call, so a burst of bad commands logged
-that way would stall the node. ``Throttled`` checks the clock first and says how many
-messages it held back.
+call, throttled or not, so a burst of bad commands logged that way would stall the node.
+``Throttled`` checks the clock first and says how many messages it held back.
 """
 
 from __future__ import annotations

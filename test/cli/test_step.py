@@ -372,7 +372,7 @@ def test_verbose_names_every_subscriber_waited_for(
         assert received.received(1) == [-1.5]
 
 
-# --- the race of issue 13: plant and a recording analysis node, step after step ---------------
+# --- the race of a step and a recording: plant and a recording analysis node, step after step -
 
 def recorded_inputs(path: Path, topic: str) -> list[float]:
     """The θi of every ``topic`` message in the MCAP file (read by mcap_ros2, the judge)."""

@@ -234,7 +234,7 @@ NOISY = ('-p', f'encoder_resolution:={TWELVE_BIT!r}', '-p', 'position_noise:=0.0
 
 @pytest.mark.skipif(
     'noise_level' not in inspect.signature(HalfCycleAnalyzer.__init__).parameters,
-    reason='the core HalfCycleAnalyzer has no noise_level yet (the sample detector of issue 14)')
+    reason='the core HalfCycleAnalyzer has no noise_level yet (the sample detector)')
 def test_a_noisy_position_only_plant_gives_the_exact_half_cycles_online(
         plant_node: StartNode, analysis_node: StartAnalysis, watcher: Watcher,
         tmp_path: Path) -> None:

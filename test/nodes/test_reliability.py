@@ -53,12 +53,10 @@ def test_garbage_inputs_are_rejected_and_counted(
         assert all_finite(list(listener.samples))
 
 
-# Ticks kept during a burst depend on the VM as much as on the plant: measured 97-99 % when
-# quiet, 83-93 % while the hypervisor stole 18 % of the CPU. The CI cases hold what no steal
-# breaks: every count exact, nothing non-finite, publishing never stalled (no tick interval and
-# no sample lag over 0.25 s; before the batched intake a 10 kHz burst stopped the ticks for
-# seconds), the queues drained afterwards, and >= 75 % of the ticks with a sample; the soak
-# case asks the 90 % of the issue.
+# Ticks kept during a burst depend on the VM as much as on the plant (fewer while the
+# hypervisor steals CPU). The CI cases hold what no steal breaks: every count exact, nothing
+# non-finite, publishing never stalled (no tick interval and no sample lag over 0.25 s), the
+# queues drained afterwards, and >= 75 % of the ticks with a sample; the soak case asks 90 %.
 @pytest.mark.parametrize(('burst_rate', 'seconds', 'least_ticks'), [
     (2000.0, BURST_SECONDS, 0.75),
     (10_000.0, BURST_SECONDS, 0.75),
