@@ -34,7 +34,9 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ['NoiseEstimate', 'NoiseTracker', 'estimate_noise', 'HYSTERESIS_SIGMAS', 'rest_level']
+__all__ = ['estimate_noise', 'HYSTERESIS_SIGMAS', 'mad_sigma', 'NoiseEstimate', 'NoiseRenewal',
+           'NoiseTracker', 'rest_level', 'rough_noise', 'second_difference', 'warmed_up',
+           'WARM_UP']
 
 HYSTERESIS_SIGMAS = 11.0
 HYSTERESIS_COUNTS = 2.5
@@ -46,6 +48,11 @@ _MOVING_COUNTS = 4.0
 _CHI2_1_MEDIAN = 0.454936423119572  # median of χ² with one degree of freedom
 _WHOLE = 1e-6  # a step is a whole number of counts within this fraction of a count
 _FINEST = 64  # a count found more than 64 times finer than the first step seen: not quantised
+_MAD_TO_SIGMA = 0.6744897501960817  # the median absolute deviation of a unit Gaussian
+WARM_UP = 256  # readings held back for the first noise estimate
+WARM_UP_STEPS = 8  # ... and until this many of them differed from the one before
+WARM_UP_LIMIT = 1 << 16  # ... but no more readings than this
+RENEWAL_LIMIT = 1 << 16  # readings between two renewals of the estimate, at most
 
 
 @dataclass(frozen=True)
@@ -185,7 +192,10 @@ class NoiseTracker:
         self._blocks.clear()
 
     def quantum(self) -> float:
-        """q found so far [rad] (0 until two readings differ, or if not quantised)."""
+        """q found so far [rad] (0 until two readings differ, or if not quantised).
+
+        Online and step by step; ``identify_start.quantum_of`` finds q of a whole record at
+        once, ``rough_noise`` a first guess that an outlier cannot spoil."""
         if self._steps:
             self._check_steps()
         return self._min_step if self._whole and math.isfinite(self._min_step) else 0.0
@@ -205,6 +215,77 @@ class NoiseTracker:
         else:
             variance = 0.0
         return NoiseEstimate(math.sqrt(max(variance, 0.0)), q)
+
+
+def warmed_up(held: int, steps: int) -> bool:
+    """Whether ``held`` readings (``steps`` of them differing from the one before) are enough
+    for the first estimate: ``WARM_UP``, more while fewer than ``WARM_UP_STEPS`` moved (a
+    signal resting at the start), at most ``WARM_UP_LIMIT``."""
+    return not (held < WARM_UP or (steps < WARM_UP_STEPS and held < WARM_UP_LIMIT))
+
+
+class NoiseRenewal:
+    """The noise of a stream, renewed as it grows: the estimate of ``tracker`` (σ replaced by
+    ``noise_level`` when given) is due again once the readings have doubled since the last one
+    (at least ``WARM_UP``, at most ``RENEWAL_LIMIT`` more); due first at ``WARM_UP``.
+
+    Attributes:
+        tracker: the readings the estimate is made from (fed by the user).
+        due_at: the tracker count at which the next estimate is due (inf: never).
+    """
+
+    def __init__(self, noise_level: float | None = None) -> None:
+        self.noise_level = noise_level
+        self.tracker = NoiseTracker()
+        self.due_at: float = WARM_UP
+
+    def due(self) -> bool:
+        """Whether the estimate is due (``renew``)."""
+        return self.tracker.count >= self.due_at
+
+    def renew(self) -> NoiseEstimate:
+        """The estimate from the readings so far; the next one is due after as many again."""
+        count = self.tracker.count
+        self.due_at = count + min(max(count, WARM_UP), RENEWAL_LIMIT)
+        return self.given(self.tracker.estimate())
+
+    def given(self, estimate: NoiseEstimate) -> NoiseEstimate:
+        """``estimate`` with σ = ``noise_level`` if that is given."""
+        return estimate if self.noise_level is None else NoiseEstimate(
+            self.noise_level, estimate.quantum)
+
+
+def second_difference(t0: float, x0: float, t1: float, x1: float, t2: float,
+                      x2: float) -> float:
+    """The second difference of three readings at their own times, scaled to their mean
+    interval [rad]: the change of slope times (t2 - t0)/2."""
+    left, right = t1 - t0, t2 - t1
+    return ((x2 - x1) / right - (x1 - x0) / left) * 0.5 * (left + right)
+
+
+def mad_sigma(values: npt.ArrayLike, gain: float = 1.0) -> float:
+    """σ of the white noise behind ``values`` whose own σ is ``gain``·σ, from their median
+    absolute deviation (robust to a few outliers)."""
+    v = np.asarray(values, dtype=float)
+    return float(np.median(np.abs(v - np.median(v)))) / (_MAD_TO_SIGMA * gain)
+
+
+def rough_noise(time: npt.ArrayLike, angle: npt.ArrayLike) -> NoiseEstimate:
+    """A first guess of the noise that a few outliers do not spoil (they inflate the σ of
+    ``NoiseTracker`` and can hide the count from its Euclid's algorithm): σ from the median
+    absolute deviation of the second differences (each √6·σ for white noise), the smallest
+    step between successive readings as the count."""
+    t = np.asarray(time, dtype=float)
+    x = np.asarray(angle, dtype=float)
+    sigma = 0.0
+    if t.size >= 3:
+        second = [second_difference(*p) for p in zip(
+            t[:-2].tolist(), x[:-2].tolist(), t[1:-1].tolist(), x[1:-1].tolist(),
+            t[2:].tolist(), x[2:].tolist(), strict=True)]
+        sigma = mad_sigma(second, math.sqrt(6.0))
+    steps = np.abs(np.diff(x))
+    steps = steps[steps > 0.0]
+    return NoiseEstimate(sigma, float(steps.min()) if steps.size else 0.0)
 
 
 def _common_count(a: float, b: float) -> float:

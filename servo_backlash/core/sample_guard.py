@@ -1,4 +1,4 @@
-"""Screening of position readings before the turning detector: gaps and outliers (issue 14).
+"""Screening of position readings before the turning detector: gaps and outliers.
 
 ``SampleGuard`` is fed one reading (time, angle, payload) at a time and gives them back in
 order, without the outliers and with each gap in between. A reading within
@@ -8,10 +8,8 @@ any other (and every reading while the noise is unknown, or after a gap) waits f
 
 * the noise: the hysteresis h of ``noise.NoiseEstimate`` (σ given or estimated, the count q
   found from the data, as the turning detector does) of the accepted readings, or the one
-  given by ``use_noise``; the first ``WARM_UP`` readings are held until it is known (longer
-  while fewer than ``WARM_UP_STEPS`` of them moved), and screened first with a robust σ and
-  the smallest step as the count (an outlier inflates σ and can hide the count from
-  Euclid's algorithm);
+  given by ``use_noise``; the first readings are held until it is known (``noise.warmed_up``),
+  and screened first with the noise of ``noise.rough_noise``, which an outlier cannot spoil;
 * an outlier (an encoder glitch): a reading more than ``OUTLIER_HYSTERESES``·h from the line
   through the last two accepted readings and more than that plus ``CURVATURE_ALLOWANCE``
   times the local mean second difference away from the local motion (the least-squares line
@@ -37,18 +35,21 @@ import math
 import statistics
 from typing import cast, Generic, NamedTuple, TypeVar
 
-import numpy as np
-
 from servo_backlash.core.halfcycles import Restart
-from servo_backlash.core.noise import NoiseEstimate, NoiseTracker
+from servo_backlash.core.noise import (
+    NoiseEstimate,
+    NoiseRenewal,
+    NoiseTracker,
+    rough_noise,
+    second_difference,
+    WARM_UP,
+    warmed_up,
+)
 
 __all__ = ['Gap', 'Item', 'Passed', 'SampleGuard']
 
 P = TypeVar('P')
 
-WARM_UP = 256
-WARM_UP_STEPS = 8
-WARM_UP_LIMIT = 1 << 16
 LOOKAHEAD = 3  # readings held after the one being screened
 LINE_POINTS = 4  # accepted readings the local line is fitted through
 OUTLIER_HYSTERESES = 1.5
@@ -57,7 +58,6 @@ GAP_INTERVALS = 5.0
 INTERVAL_WINDOW = 64
 MIN_INTERVALS = 8
 EXACT_HYSTERESIS = 1e-5  # rad: below this (finer than a 2^19-count encoder) readings are exact
-_MAD_TO_SIGMA = 0.6744897501960817  # the median absolute deviation of a unit Gaussian
 
 
 class Passed(NamedTuple, Generic[P]):
@@ -82,6 +82,32 @@ class Gap:
 
 
 Item = Passed[P] | Gap | Restart
+
+
+class _Intervals:
+    """The running median of the last ``INTERVAL_WINDOW`` intervals between readings (NaN
+    until ``MIN_INTERVALS``), renewed at every interval until the window is full, then at
+    every half window; an interval over ``gap_after`` (``GAP_INTERVALS`` medians) is a gap."""
+
+    def __init__(self) -> None:
+        self._window: deque[float] = deque(maxlen=INTERVAL_WINDOW)
+        self.median = math.nan
+        self.gap_after = math.inf  # [s]
+        self._since = 0
+        self._every = 1
+
+    def note(self, interval: float) -> None:
+        """Add an interval that is not a gap [s]."""
+        window = self._window
+        window.append(interval)
+        self._since += 1
+        if self._since >= self._every:
+            n = len(window)
+            if n >= MIN_INTERVALS:
+                self.median = statistics.median(window)
+                self.gap_after = GAP_INTERVALS * self.median
+            self._since = 0
+            self._every = INTERVAL_WINDOW // 2 if n == INTERVAL_WINDOW else 1
 
 
 @dataclass(slots=True)
@@ -111,20 +137,16 @@ class SampleGuard(Generic[P]):
         self.rejected = 0
         self.dropped = 0
         self._warm = NoiseTracker()  # every reading until the first estimate
-        self._tracker = NoiseTracker()  # the accepted readings
+        self._renewal = NoiseRenewal(noise_level)
+        self._tracker = self._renewal.tracker  # the accepted readings
         self._noise: NoiseEstimate | None = None
-        self._next_estimate: float = WARM_UP
         self._fast_limit = 0.0  # accepted at once within this of the last two's line [rad]
         self._estimating = True  # the noise from the guard's own tracker (no use_noise yet)
         self._queue: deque[_Held[P] | Gap | Restart] = deque()  # readings not yet screened
         self._others = 0  # gaps and markers in the queue
         self._segment = 0
         self._last_time = -math.inf
-        self._intervals: deque[float] = deque(maxlen=INTERVAL_WINDOW)
-        self._median = math.nan
-        self._gap_after = math.inf  # an interval longer than this is a gap [s]
-        self._since_median = 0
-        self._median_every = 1
+        self._intervals = _Intervals()
         self._left: deque[tuple[float, float]] = deque(maxlen=LINE_POINTS)  # last accepted
         self._left_segment = 0  # ... in this segment
 
@@ -136,7 +158,7 @@ class SampleGuard(Generic[P]):
     @property
     def median_interval(self) -> float:
         """The running median interval between readings [s] (NaN until ``MIN_INTERVALS``)."""
-        return self._median
+        return self._intervals.median
 
     @property
     def hysteresis(self) -> float:
@@ -148,7 +170,7 @@ class SampleGuard(Generic[P]):
         accepted readings): the guard's own estimate stops."""
         self._noise = estimate
         self._fast_limit = self._fast()
-        self._next_estimate = math.inf
+        self._renewal.due_at = math.inf
         self._estimating = False
 
     def feed(self, time: float, angle: float, payload: P) -> list[Item[P]]:
@@ -164,15 +186,15 @@ class SampleGuard(Generic[P]):
         changed and the reading goes to ``hold``."""
         left = self._left
         if self._queue or len(left) < 2 or self._segment != self._left_segment or not (
-                self._tracker.count < self._next_estimate and time > self._last_time):
+                self._tracker.count < self._renewal.due_at and time > self._last_time):
             return False
         interval = time - self._last_time
-        if not interval <= self._gap_after:
+        if not interval <= self._intervals.gap_after:
             return False  # a gap, or a time that is not finite
         (t0, x0), (t1, x1) = left[-2], left[-1]
         if not abs(angle - x1 - (x1 - x0) * (time - t1) / (t1 - t0)) <= self._fast_limit:
             return False  # also an angle that is not finite
-        self._note_interval(interval)
+        self._intervals.note(interval)
         self._last_time = time
         if self._estimating:
             self._tracker.feed(time, angle)
@@ -187,19 +209,19 @@ class SampleGuard(Generic[P]):
             return []
         if self._last_time > -math.inf:
             interval = time - self._last_time
-            if self._is_gap(interval):
+            if interval > self._intervals.gap_after:
                 self._segment += 1
                 self._queue.append(Gap(self._last_time, time))
                 self._others += 1
                 self.gaps += 1
                 self.longest_gap = max(self.longest_gap, interval)
             else:
-                self._note_interval(interval)
+                self._intervals.note(interval)
         self._last_time = time
         queue = self._queue
         queue.append(_Held(time, angle, payload, self._segment))
         if not self._others and len(queue) == LOOKAHEAD + 1 and self._noise is not None and (
-                self._tracker.count < self._next_estimate):
+                self._tracker.count < self._renewal.due_at):
             # the usual case: readings only, one to screen; those after it that lie near the
             # line through the last two accepted pass too, so the queue empties
             held = queue.popleft()
@@ -224,12 +246,12 @@ class SampleGuard(Generic[P]):
         if self._noise is None:
             warm = self._warm
             warm.feed(time, angle)
-            if warm.count < WARM_UP or (
-                    warm.steps < WARM_UP_STEPS and warm.count < WARM_UP_LIMIT):
+            if not warmed_up(warm.count, warm.steps):
                 return []
             self._first_noise()
-        elif self._tracker.count >= self._next_estimate:
-            self._update_noise()
+        elif self._renewal.due():
+            self._noise = self._renewal.renew()
+            self._fast_limit = self._fast()
         return self._drain(final=False)
 
     def mark(self, input_angle: float) -> list[Item[P]]:
@@ -249,65 +271,22 @@ class SampleGuard(Generic[P]):
 
     def _first_noise(self) -> None:
         """The noise of the held readings without their outliers (which inflate σ and may
-        hide the count): those found with a robust σ (the median absolute deviation of the
-        second differences, ÷ 0.6745·√6) and the smallest step as the count are left out of
-        the estimate."""
+        hide the count): those found with ``rough_noise`` are left out of the estimate."""
         held = [(item.time, item.angle) for item in self._queue if isinstance(item, _Held)]
-        t = np.array([time for time, _ in held])
-        x = np.array([angle for _, angle in held])
-        sigma = 0.0
-        if t.size >= 3:
-            left, right = np.diff(t[:-1]), np.diff(t[1:])
-            second = ((x[2:] - x[1:-1]) / right - (x[1:-1] - x[:-2]) / left) * 0.5 * (
-                left + right)
-            sigma = float(np.median(np.abs(second - np.median(second)))) / (
-                _MAD_TO_SIGMA * math.sqrt(6.0))
-        steps = np.abs(np.diff(x))
-        steps = steps[steps > 0.0]
-        quantum = float(steps.min()) if steps.size else 0.0  # a glitch may spoil Euclid's
         probe: SampleGuard[None] = SampleGuard(self.noise_level)
-        probe._noise = self._given(NoiseEstimate(sigma, quantum))
-        probe._next_estimate = math.inf
+        probe._noise = self._renewal.given(
+            rough_noise([time for time, _ in held], [angle for _, angle in held]))
+        probe._renewal.due_at = math.inf
         for time, angle in held:
             probe.feed(time, angle, None)
         probe.flush()
-        self._noise = self._given(probe._tracker.estimate())
+        self._noise = self._renewal.given(probe._tracker.estimate())
         self._fast_limit = self._fast()
-        self._next_estimate = WARM_UP
-
-    def _given(self, estimate: NoiseEstimate) -> NoiseEstimate:
-        return estimate if self.noise_level is None else NoiseEstimate(
-            self.noise_level, estimate.quantum)
+        self._renewal.due_at = WARM_UP
 
     def _fast(self) -> float:
         h = self.hysteresis
         return math.inf if h < EXACT_HYSTERESIS else OUTLIER_HYSTERESES * h
-
-    def _update_noise(self) -> None:
-        estimate = self._tracker.estimate()
-        if self.noise_level is not None:
-            estimate = NoiseEstimate(self.noise_level, estimate.quantum)
-        self._noise = estimate
-        self._fast_limit = self._fast()
-        count = self._tracker.count
-        self._next_estimate = count + min(max(count, WARM_UP), 1 << 16)
-
-    def _is_gap(self, interval: float) -> bool:
-        return interval > self._gap_after
-
-    def _note_interval(self, interval: float) -> None:
-        """The median is renewed at every interval until the window is full, then at every
-        half window."""
-        intervals = self._intervals
-        intervals.append(interval)
-        self._since_median += 1
-        if self._since_median >= self._median_every:
-            n = len(intervals)
-            if n >= MIN_INTERVALS:
-                self._median = statistics.median(intervals)
-                self._gap_after = GAP_INTERVALS * self._median
-            self._since_median = 0
-            self._median_every = INTERVAL_WINDOW // 2 if n == INTERVAL_WINDOW else 1
 
     def _drain(self, final: bool) -> list[Item[P]]:
         """Screen what can be screened, then let through everything up to the first reading
@@ -423,8 +402,7 @@ def _curvature(points: list[tuple[float, float]]) -> float:
     total = 0.0
     count = 0
     for (t0, x0), (t1, x1), (t2, x2) in zip(points, points[1:], points[2:], strict=False):
-        left, right = t1 - t0, t2 - t1
-        if left > 0.0 and right > 0.0:
-            total += ((x2 - x1) / right - (x1 - x0) / left) * 0.5 * (left + right)
+        if t1 > t0 and t2 > t1:
+            total += second_difference(t0, x0, t1, x1, t2, x2)
             count += 1
     return total / count if count else 0.0

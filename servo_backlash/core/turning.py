@@ -1,13 +1,12 @@
-"""Turning points and stops of a noisy, quantised position signal, online (issue 14 §2).
+"""Turning points and stops of a noisy, quantised position signal, online.
 
 ``TurningDetector`` is fed one reading (time, angle) at a time and reports each extremum and
 each stop of the signal, a bounded time late:
 
 * noise: the hysteresis h of ``NoiseEstimate`` (q + 11·σ, at least 2.5 counts; σ given or
-  estimated, the count q found from the data by ``noise.NoiseTracker``; the first ``WARM_UP``
-  readings are held back until then, longer while fewer than ``WARM_UP_STEPS`` of them
-  differ from the one before (a signal resting at the start), and the estimate is renewed
-  as the data grows). The
+  estimated, the count q found from the data by ``noise.NoiseTracker``; the first readings
+  are held back until then (``noise.warmed_up``), and the estimate is renewed as the data
+  grows, ``noise.NoiseRenewal``). The
   running maximum of a rising signal becomes a turning point only once the signal has fallen
   h below it (alike for a minimum), so a noise wiggle or a repeated count never turns it;
 * a stop: the readings stay within h of the running extreme for ``STOP_FACTOR`` times as long
@@ -39,16 +38,13 @@ import math
 import numpy as np
 
 from servo_backlash.core.halfcycles import Restart
-from servo_backlash.core.noise import NoiseEstimate, NoiseTracker, rest_level
+from servo_backlash.core.noise import NoiseEstimate, NoiseRenewal, rest_level, warmed_up
 from servo_backlash.core.params import PlantParams
 from servo_backlash.core.peakfit import CONTACT, fit_peak, GAP, STUCK, TIME_TOLERANCE
 from servo_backlash.core.transient import half_cycle
 
 __all__ = ['Found', 'Turn', 'TurningDetector']
 
-WARM_UP = 256  # readings held back for the first noise estimate
-WARM_UP_STEPS = 8  # ... and until this many readings differed from the one before
-WARM_UP_LIMIT = 1 << 16  # ... but no more readings than this
 STOP_FACTOR = 10.0
 STOP_MIN_SAMPLES = 3
 FIT_HYSTERESES = 24.0
@@ -112,9 +108,8 @@ class TurningDetector:
         self.input_angle = input_angle
         self.noise_level = noise_level
         self.frozen_after = frozen_after
-        self._tracker = NoiseTracker()
+        self._renewal = NoiseRenewal(noise_level)
         self._noise: NoiseEstimate | None = None
-        self._next_estimate = WARM_UP
         self._held: list[tuple[float, float, float] | Restart] = []
         self._t: list[float] = []
         self._x: list[float] = []
@@ -174,14 +169,14 @@ class TurningDetector:
         if not (math.isfinite(time) and math.isfinite(angle)) or (
                 self._t and time <= self._t[-1] or self._held_after(time)):
             return []  # a missing, duplicate or out-of-order reading
-        self._tracker.feed(time, angle)
+        self._renewal.tracker.feed(time, angle)
         if self._noise is None:
             self._held.append((time, angle, other))
-            if len(self._held) < WARM_UP or (
-                    self._tracker.steps < WARM_UP_STEPS and len(self._held) < WARM_UP_LIMIT):
+            # the restarts held count as readings held
+            if not warmed_up(len(self._held), self._renewal.tracker.steps):
                 return []
             return self._release()
-        if self._tracker.count >= self._next_estimate:
+        if self._renewal.due():
             self._update_noise()
         return self._step(time, angle, other)
 
@@ -221,13 +216,8 @@ class TurningDetector:
         return found
 
     def _update_noise(self) -> None:
-        estimate = self._tracker.estimate()
-        if self.noise_level is not None:
-            estimate = NoiseEstimate(self.noise_level, estimate.quantum)
-        self._noise = estimate
-        self._h = estimate.hysteresis
-        count = self._tracker.count
-        self._next_estimate = count + min(max(count, WARM_UP), 1 << 16)
+        self._noise = self._renewal.renew()
+        self._h = self._noise.hysteresis
 
     # -- the state machine -------------------------------------------------------------------
 
