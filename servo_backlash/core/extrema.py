@@ -17,7 +17,7 @@ A motor that stops (stiction) holds exactly the same angle from sample to sample
 repeated value (or a velocity of exactly 0 after motion) is reported as the final stop, at the
 angle held and at the time the velocity extrapolates to zero.
 
-Accuracy: the README gives the error measured against the exact event log at 500 Hz and 100 Hz.
+Accuracy: docs/verification.md gives the error against the exact event log.
 """
 
 from __future__ import annotations

@@ -126,7 +126,7 @@ def fit_peak(
         t_star = 0.5 * (lo + hi)
     else:
         # bounded Brent (parabolic steps): the residual is smooth in t*, since both sides
-        # meet at t* with the same angle and zero slope (scipy here, not at import: ~1 s)
+        # meet at t* with the same angle and zero slope (scipy imported here: slow to load)
         from scipy.optimize import minimize_scalar
 
         found = minimize_scalar(cost, bounds=(lo, hi), method='bounded',
