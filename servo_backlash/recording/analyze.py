@@ -2,15 +2,13 @@
 
 One call reads the file once (``load_recording``), takes the model from the options or the
 file, finds the half cycles from the plant's exact events or from the samples
-(``core.run_analysis``), and decides the ending: at rest (from the exact events when they are the
-source, else ``core.extrema.rest_onset`` on the samples where that exists, else the last two
-samples being equal), a sustained oscillation, or neither. The ``analyze`` command, the demo
-and notebooks call it alike; ``RecordingAnalysis.document()`` is the JSON the command prints.
+(``core.run_analysis``), and has ``core.run_ending`` decide the ending (at rest, a sustained
+oscillation, or neither) from the window read. The ``analyze`` command, the demo and notebooks
+call it alike; ``RecordingAnalysis.document()`` is the JSON the command prints.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 import math
 import os
@@ -21,17 +19,14 @@ import numpy as np
 
 from servo_backlash.core.online import AnalyzedHalfCycle
 from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Event, MotorMode
 from servo_backlash.core.run_analysis import (
     analyze_events,
     moved_half_cycles,
-    rest_summary,
-    RestSummary,
     RunAnalysis,
     sample_analysis,
     SampleAnalysis,
-    summarize,
 )
+from servo_backlash.core.run_ending import model_at, run_ending, RunWindow
 from servo_backlash.recording.errors import condition_note, empty_file, RecordingError
 from servo_backlash.recording.load import load_recording, Recording, RecordingOptions
 from servo_backlash.recording.mcap_scan import Progress
@@ -246,7 +241,10 @@ def analyze_recording(path: str | os.PathLike[str], options: AnalyzeOptions | No
         detector_warnings = samples.warnings()
     level = options.noise_level if options.noise_level is not None else (
         None if math.isnan(sigma) else sigma)
-    run = _ending(rec, params, source, found, observe, level, sets, options.recording.start)
+    window = RunWindow(rec.time, rec.motor_angle, rec.load_angle, rec.events, rec.input_time,
+                       rec.input_known, rec.trajectory_time, rec.final_input(), rec.input_at)
+    run = run_ending(window, params, source, found, observe, level, sets,
+                     options.recording.start)
     return RecordingAnalysis(rec, params, run, observe,
                              None if found or run.rests else _reason(options, rec), sigma,
                              quantum, detector_warnings, moved)
@@ -266,17 +264,6 @@ def _model_sets(options: AnalyzeOptions, rec: Recording) -> list[tuple[float, Pl
                 for item in rec.parameter_sets]
     except ValueError as error:
         raise AnalysisError(f'{rec.path}: {error}') from None
-
-
-def model_at(sets: Sequence[tuple[float, PlantParams]], default: PlantParams,
-             time: float) -> PlantParams:
-    """The model of ``sets`` ((time [s], model), in order) in force at ``time``: the first
-    one before it, ``default`` without sets."""
-    current = sets[0][1] if sets else default
-    for since, item in sets:
-        if since <= time:
-            current = item
-    return current
 
 
 def _last_time(rec: Recording) -> float:
@@ -325,135 +312,6 @@ def _from_samples(options: AnalyzeOptions, rec: Recording, params: PlantParams,
             observe=observe, model_changes=sets[1:])
     except ValueError as error:
         raise AnalysisError(f'{rec.path}: {error}') from None
-
-
-def _ending(rec: Recording, params: PlantParams, source: str,
-            found: list[AnalyzedHalfCycle], observe: str,
-            noise_level: float | None, sets: list[tuple[float, PlantParams]],
-            window_start: float | None = None) -> RunAnalysis:
-    """The ending: by the exact events in the window when they are the source, else (no
-    event in the window) by the samples; and the rests of the steps before the last (with a
-    window that starts after a step, that step's from the window's start)."""
-    final_input = rec.final_input()
-    exact = source == 'events' and bool(rec.events)
-
-    def in_force(time: float) -> PlantParams:
-        return model_at(sets, params, time)
-
-    steps = _steps(rec, window_start)
-    earlier = (_exact_step_rests(rec, steps, in_force) if exact else
-               _sample_step_rests(rec, steps, observe, noise_level, in_force))
-    last_change = float(rec.input_time[-1]) if rec.input_time.size else -math.inf
-    if exact:
-        # The final rest is one of the last step: the events from its input change on.
-        tail = [(offset, e) for offset, e in rec.events if offset + e.time >= last_change]
-        stopped = _exact_rest(rec, tail) if tail else None
-        if stopped is not None:
-            state = rec.events[-1][1].state
-            return summarize(params, source, found, stopped, state.motor_angle,
-                             state.load_angle, final_input, True, earlier,
-                             rest_params=in_force(stopped))
-    if not rec.sample_count:
-        return summarize(params, source, found, math.nan, math.nan, math.nan, final_input,
-                         False, earlier, moving=exact)
-    angle = rec.motor_angle if observe == 'motor' else rec.load_angle
-    assert angle is not None
-    # The exact events say the motor still moves at the end; else the samples decide, from
-    # the last half cycle's start or the last input change, whichever is later.
-    first = max(int(np.searchsorted(rec.time, last_change)), 0)
-    if found:
-        first = max(first, int(np.searchsorted(rec.time, found[-1].measured.t_start)) - 1)
-    onset = None if exact else _rest_onset(rec, angle, noise_level, params, first)
-    motor = math.nan if rec.motor_angle is None else float(rec.motor_angle[-1])
-    load = math.nan if rec.load_angle is None else float(rec.load_angle[-1])
-    stopped = float(rec.time[onset]) if onset is not None else float(rec.time[-1])
-    return summarize(params, source, found, stopped, motor, load, final_input,
-                     onset is not None, earlier, rest_params=in_force(stopped),
-                     moving=exact)
-
-
-def _exact_rest(rec: Recording, events: Sequence[tuple[float, Event]] | None = None
-                ) -> float | None:
-    """When [s] the motor stopped for good by the exact events (the first of the final
-    run of events with a stuck motor at one angle: a stick, or a reset to rest), None if it
-    moves at the end (``events``: these instead of the recording's)."""
-    stopped: float | None = None
-    angle = math.nan
-    for offset, event in rec.events if events is None else events:
-        state = event.state
-        if state.motor_mode is not MotorMode.STUCK:
-            stopped = None
-        elif stopped is None or state.motor_angle != angle:
-            stopped, angle = offset + event.time, state.motor_angle
-    return stopped
-
-
-def _steps(rec: Recording, window_start: float | None = None) -> list[tuple[float, float]]:
-    """(start, end) [s] of each step but the last: from an input change to the next (and,
-    in a window that starts after a step, from ``window_start`` to the first change in it);
-    the pieces between two samples of a trajectory are not steps."""
-    times = [float(t) for t in rec.input_time]
-    if window_start is not None and times and window_start < times[0] and rec.input_known:
-        times.insert(0, window_start)
-    moved = set(rec.trajectory_time.tolist())
-    return [(start, end) for start, end in zip(times[:-1], times[1:], strict=True)
-            if not (start in moved and end in moved)]
-
-
-def _exact_step_rests(rec: Recording, steps: list[tuple[float, float]],
-                      model_at: Callable[[float], PlantParams]
-                      ) -> list[RestSummary]:
-    """By the exact events, the rest each step but the last came to (its last events show a
-    stuck motor at one angle before the next input change)."""
-    rests = []
-    for start, end in steps:
-        inside = [(offset, e) for offset, e in rec.events if start <= offset + e.time < end]
-        stopped = _exact_rest(rec, inside) if inside else None
-        if stopped is None:
-            continue
-        state = inside[-1][1].state
-        rests.append(rest_summary(model_at(stopped), stopped, state.motor_angle,
-                                  state.load_angle, state.input_angle))
-    return rests
-
-
-def _sample_step_rests(rec: Recording, steps: list[tuple[float, float]], observe: str,
-                       noise_level: float | None,
-                       model_at: Callable[[float], PlantParams]) -> list[RestSummary]:
-    """By the samples, the rest each step but the last came to (``core.extrema.rest_onset``
-    on its samples)."""
-    from servo_backlash.core.extrema import rest_onset
-
-    angle = rec.motor_angle if observe == 'motor' else rec.load_angle
-    if angle is None:
-        return []
-    rests = []
-    for start, end in steps:
-        first, stop = (int(np.searchsorted(rec.time, t)) for t in (start, end))
-        if stop - first < 3:
-            continue
-        onset = rest_onset(rec.time[first:stop], angle[first:stop], noise_level,
-                           params=model_at(start))
-        if onset is None:
-            continue
-        last = stop - 1
-        motor = math.nan if rec.motor_angle is None else float(rec.motor_angle[last])
-        load = math.nan if rec.load_angle is None else float(rec.load_angle[last])
-        time = float(rec.time[first + int(onset)])
-        rests.append(rest_summary(model_at(time), time, motor, load, rec.input_at(time)))
-    return rests
-
-
-def _rest_onset(rec: Recording, angle: np.ndarray, noise_level: float | None,
-                params: PlantParams, first: int = 0) -> int | None:
-    """Index of the first sample of the final rest, None if the motion has not stopped
-    (the samples from ``first`` on are examined)."""
-    from servo_backlash.core.extrema import rest_onset
-
-    if rec.time.size - first < 2:
-        return None  # one sample shows no rest
-    onset = rest_onset(rec.time[first:], angle[first:], noise_level, params=params)
-    return None if onset is None else first + int(onset)
 
 
 def _reason(options: AnalyzeOptions, rec: Recording) -> str:
