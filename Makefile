@@ -24,7 +24,7 @@ PYTEST := $(BIN)/pytest -p no:cacheprovider
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
 .DEFAULT_GOAL := help
-.PHONY: help venv install demo test test-fast lint typecheck bench soak figures docs clean distclean
+.PHONY: help venv install demo test test-fast lint typecheck bench soak figures docs accuracy-tables clean distclean
 
 help:
 	@echo 'make venv       create .venv and install requirements-dev.txt + the package (editable)'
@@ -36,7 +36,9 @@ help:
 	@echo 'make bench      run every bench/bench_*.py in turn'
 	@echo 'make soak       pytest -m soak (the long tests left out of make test)'
 	@echo 'make figures    servo-backlash figures --out figures'
-	@echo 'make docs       regenerate the parameter tables of docs/ros-interface.md'
+	@echo 'make docs       regenerate the parameter tables of docs/ros-interface.md and the'
+	@echo '                accuracy tables of docs/verification.md (from bench/results/)'
+	@echo 'make accuracy-tables  rerun bench_samples into bench/results/, then make docs'
 	@echo 'make clean      remove build, cache and colcon output (keeps .venv and figures/)'
 	@echo 'make distclean  clean, and remove .venv too'
 
@@ -105,9 +107,15 @@ soak: $(STAMP)
 figures: $(STAMP)
 	$(BIN)/servo-backlash figures --out figures
 
-# Regenerate the parameter tables of docs/ros-interface.md from nodes/parameters.py.
+# Regenerate the parameter tables of docs/ros-interface.md from nodes/parameters.py, and the
+# accuracy tables of docs/verification.md from bench_samples' stored output (bench/results/).
 docs: $(STAMP)
 	$(BIN)/python -m servo_backlash.nodes.param_docs --update docs/ros-interface.md
+	$(BIN)/python -m bench.accuracy_tables --update docs/verification.md
+
+# Rerun bench_samples for each accuracy table (about 2 min) and store its output.
+accuracy-tables: $(STAMP)
+	$(BIN)/python -m bench.accuracy_tables --run --update docs/verification.md
 
 clean:
 	rm -rf build install log *.egg-info .pytest_cache .mypy_cache .ruff_cache .hypothesis

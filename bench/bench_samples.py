@@ -54,6 +54,29 @@ def _errors(found: list[HalfCycle], truth: list[HalfCycle]) -> tuple[float, floa
             max((abs(a.half_period - b.half_period) for a, b in pairs), default=0.0))
 
 
+def accuracy_row(observe: str, gain: float, ratio: float, alpha: float, seeds: int,
+                 rate: float = grid.RATE, rest: float = 0.0, level: bool = False) -> str:
+    """One row of the accuracy table: ``seeds`` runs of one case, worst case (target)."""
+    targets = grid.MOTOR_TARGET if observe == 'motor' else grid.LOAD_TARGET
+    worst = [0.0, 0.0, 0.0]
+    off = 0
+    counts = set()
+    for seed in range(seeds):
+        result = grid.recording(gain, ratio, alpha, seed, rate, rest, level)
+        truth = grid.exact(result)
+        counts.add(len(truth))
+        errors = _errors(grid.from_samples(result, observe), truth)
+        if errors is None:
+            off += 1
+            continue
+        worst = [max(w, e) for w, e in zip(worst, errors, strict=True)]
+    t_tol, d_tol, p_tol = targets[alpha]
+    return (f'| {observe} | {alpha:g} | {gain:g} | {ratio:g} | '
+            f'{"/".join(str(c) for c in sorted(counts))} | {off} | '
+            f'{worst[0] * 1e3:.2f} ({t_tol * 1e3:g}) | {worst[1]:.1e} ({d_tol:g}) | '
+            f'{worst[2] * 1e3:.2f} ({p_tol * 1e3:g}) |')
+
+
 def accuracy(seeds: int, rate: float = grid.RATE, rest: float = 0.0, level: bool = False,
              only: str | None = None) -> None:
     print(f'accuracy over {seeds} seeds at {rate:g} Hz, {rest:g} s of rest before the step'
@@ -62,27 +85,12 @@ def accuracy(seeds: int, rate: float = grid.RATE, rest: float = 0.0, level: bool
     print('| observed | α [rad] | K | C/α | half cycles | runs off | t_start [ms] | Δ | '
           'T/2 [ms] |')
     print('|---|---|---|---|---|---|---|---|---|')
-    for observe, targets in (('motor', grid.MOTOR_TARGET), ('load', grid.LOAD_TARGET)):
+    for observe in ('motor', 'load'):
         if only is not None and observe != only:
             continue
         for gain, ratio, alpha in grid.GRID:
-            worst = [0.0, 0.0, 0.0]
-            off = 0
-            counts = set()
-            for seed in range(seeds):
-                result = grid.recording(gain, ratio, alpha, seed, rate, rest, level)
-                truth = grid.exact(result)
-                counts.add(len(truth))
-                errors = _errors(grid.from_samples(result, observe), truth)
-                if errors is None:
-                    off += 1
-                    continue
-                worst = [max(w, e) for w, e in zip(worst, errors, strict=True)]
-            t_tol, d_tol, p_tol = targets[alpha]
-            print(f'| {observe} | {alpha:g} | {gain:g} | {ratio:g} | '
-                  f'{"/".join(str(c) for c in sorted(counts))} | {off} | '
-                  f'{worst[0] * 1e3:.2f} ({t_tol * 1e3:g}) | {worst[1]:.1e} ({d_tol:g}) | '
-                  f'{worst[2] * 1e3:.2f} ({p_tol * 1e3:g}) |', flush=True)
+            print(accuracy_row(observe, gain, ratio, alpha, seeds, rate, rest, level),
+                  flush=True)
 
 
 def throughput(hours: float) -> float:
