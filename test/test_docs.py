@@ -119,6 +119,11 @@ def test_the_checker_finds_broken_links(
     assert (reason is None) if expected is None else (reason is not None and expected in reason)
 
 
+def test_the_readme_is_a_front_page() -> None:
+    """At most 12 KB: the reference lives in docs/ (issue 24)."""
+    assert len((REPO / 'README.md').read_bytes()) <= 12 * 1024
+
+
 def test_the_first_screen_keeps_the_two_commands() -> None:
     first_screen = (REPO / 'README.md').read_text().splitlines()[:20]
     assert any(line.startswith('make demo ') for line in first_screen)

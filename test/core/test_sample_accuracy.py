@@ -28,7 +28,7 @@ SIGMA = 3e-4
 DURATION = {(2.0, 0.0): 20.0, (4.0, 0.0): 20.0, (10.0, 0.0): 20.0}
 # α -> (t_start [s], Δ, T/2 [s]): the targets for the motor
 MOTOR_TARGET = {1.0: (2e-3, 5e-4, 2e-3), 0.05: (10e-3, 5e-3, 10e-3)}
-# the load alone: its rest gives the motor's extremum; measured worst cases in the README
+# the load alone: its rest gives the motor's extremum; measured worst cases in docs/verification.md
 LOAD_TARGET = {1.0: (10e-3, 5e-4, 15e-3), 0.05: (25e-3, 1e-2, 40e-3)}
 GRID = [(gain, ratio, alpha) for alpha in (1.0, 0.05) for gain in (2.0, 4.0, 10.0)
         for ratio in (0.0, 2.5)]
@@ -143,5 +143,5 @@ def test_a_long_rest_of_the_load_starts_at_its_first_reading(
         seed: int) -> None:
     result = recording(gain, ratio, alpha, seed, rate, rest, level=True)
     t_start, _, _ = worst(from_samples(result, observe), exact(result))
-    # Δ and T/2 depend on the stop's level within a count (the README's table with --level)
+    # Δ and T/2 depend on the stop's level within a count (docs/verification.md, 500 Hz table)
     assert t_start <= LOAD_TARGET[alpha][0]
