@@ -207,15 +207,6 @@ class Recording:
             return float(self.input_value[k - 1])
         return self.initial_input if self.input_known else math.nan
 
-    def params_at(self, time: float, default: PlantParams) -> PlantParams:
-        """The model in force at ``time`` [s] by ``parameter_sets`` (``default`` before the
-        first or without any)."""
-        current = default
-        for item in self.parameter_sets:
-            if item.time <= time:
-                current = item.params
-        return current
-
 
 def load_recording(path: str | os.PathLike[str], options: RecordingOptions | None = None,
                    progress: Progress | None = None) -> Recording:
