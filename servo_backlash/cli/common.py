@@ -22,7 +22,7 @@ from servo_backlash.core.params import INPUT_LIMIT, LIMITS, PlantParams
 
 __all__ = [
     'finite_float', 'bounded_float', 'positive_float', 'nonnegative_float', 'int_at_least',
-    'positive_int', 'ROS_DOMAIN_ID_MAX', 'range_float', 'model_float', 'step_float',
+    'positive_int', 'range_float', 'model_float', 'step_float',
     'MODEL_FLAGS', 'add_model_flag', 'add_plant_arguments', 'add_window_flags',
     'add_noise_level_flag', 'add_topic_flags', 'plant_params_from_args', 'print_json',
     'recording_options', 'refuse_existing', 'write_file',
@@ -85,13 +85,6 @@ def int_at_least(low: int) -> Callable[[str], int]:
 
 
 positive_int = int_at_least(1)
-
-
-# The largest ROS_DOMAIN_ID the nodes take on Linux: rmw_fastrtps computes the DDS ports as
-# 7400 + 250 * id + offsets and refuses an id above 232 ("port number is too high"); ids in
-# 102..232 work but their ports may meet the kernel's ephemeral range (ROS 2 docs, "The
-# ROS_DOMAIN_ID").
-ROS_DOMAIN_ID_MAX = 232
 
 
 # The model flags: the PlantParams field each sets, its flag and its help (the paper's

@@ -35,7 +35,6 @@ from servo_backlash.cli.common import (
     nonnegative_float,
     positive_float,
     range_float,
-    ROS_DOMAIN_ID_MAX,
     step_float,
 )
 from servo_backlash.cli.main import CliError
@@ -46,6 +45,7 @@ from servo_backlash.launching.domains import (
     DOMAIN_ID_MAX,
     DOMAIN_ID_MIN,
     lease_domain_id,
+    ROS_DOMAIN_ID_MAX,
 )
 from servo_backlash.nodes.parameters import PLANT_PARAMETERS
 

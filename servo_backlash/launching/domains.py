@@ -24,13 +24,21 @@ import tempfile
 from types import TracebackType
 
 __all__ = ['DOMAIN_COUNT', 'DOMAIN_ID_MAX', 'DOMAIN_ID_MIN', 'DomainLease', 'cycle_from',
-           'held_fds', 'lease_domain_id', 'LOCK_DIR_VARIABLE', 'lock_path']
+           'held_fds', 'lease_domain_id', 'LOCK_DIR_VARIABLE', 'lock_path',
+           'ROS_DOMAIN_ID_MAX']
 
 # 0 is ROS's default (what other programs on the machine use); 101 is the largest id whose DDS
 # ports stay below Linux's ephemeral range.
 DOMAIN_ID_MIN = 1
 DOMAIN_ID_MAX = 101
 DOMAIN_COUNT = DOMAIN_ID_MAX - DOMAIN_ID_MIN + 1
+
+# The largest ROS_DOMAIN_ID the nodes take on Linux: rmw_fastrtps computes the DDS ports as
+# 7400 + 250 * id + offsets and refuses an id above 232 ("port number is too high"); ids in
+# 102..232 work but their ports may meet the kernel's ephemeral range (ROS 2 docs, "The
+# ROS_DOMAIN_ID").
+ROS_DOMAIN_ID_MAX = 232
+
 LOCK_DIR_VARIABLE = 'SERVO_BACKLASH_LOCK_DIR'
 
 _held: set[int] = set()  # the descriptors of this process's live leases
