@@ -191,15 +191,23 @@ class SampleGuard(Generic[P]):
         interval = time - self._last_time
         if not interval <= self._intervals.gap_after:
             return False  # a gap, or a time that is not finite
-        (t0, x0), (t1, x1) = left[-2], left[-1]
-        if not abs(angle - x1 - (x1 - x0) * (time - t1) / (t1 - t0)) <= self._fast_limit:
+        if not self._near_line(time, angle):
             return False  # also an angle that is not finite
         self._intervals.note(interval)
         self._last_time = time
+        self._keep(time, angle)
+        return True
+
+    def _near_line(self, time: float, angle: float) -> bool:
+        """Within the fast limit of the line through the last two accepted readings."""
+        (t0, x0), (t1, x1) = self._left[-2], self._left[-1]
+        return abs(angle - x1 - (x1 - x0) * (time - t1) / (t1 - t0)) <= self._fast_limit
+
+    def _keep(self, time: float, angle: float) -> None:
+        """An accepted reading of the current line's segment."""
         if self._estimating:
             self._tracker.feed(time, angle)
-        left.append((time, angle))
-        return True
+        self._left.append((time, angle))
 
     def hold(self, time: float, angle: float, payload: P) -> list[Item[P]]:
         """A reading that ``take`` did not pass: screened with the readings after it;
@@ -232,15 +240,11 @@ class SampleGuard(Generic[P]):
             left = self._left
             while queue and len(left) >= 2:
                 held = cast(_Held[P], queue[0])
-                (t0, x0), (t1, x1) = left[-2], left[-1]
-                if held.segment != self._left_segment or not abs(
-                        held.angle - x1 - (x1 - x0) * (held.time - t1) / (t1 - t0)) <= (
-                        self._fast_limit):
+                if held.segment != self._left_segment or not self._near_line(
+                        held.time, held.angle):
                     break
                 queue.popleft()
-                if self._estimating:
-                    self._tracker.feed(held.time, held.angle)
-                left.append((held.time, held.angle))
+                self._keep(held.time, held.angle)
                 out.append(Passed(held.time, held.angle, held.payload))
             return out
         if self._noise is None:
@@ -334,12 +338,10 @@ class SampleGuard(Generic[P]):
     def _accept(self, held: _Held[P], right: list[_Held[P]]) -> bool:
         """Screen a reading and note the verdict."""
         if self._screen(held, right):
-            if self._estimating:
-                self._tracker.feed(held.time, held.angle)
             if held.segment != self._left_segment:
                 self._left.clear()
                 self._left_segment = held.segment
-            self._left.append((held.time, held.angle))
+            self._keep(held.time, held.angle)
             return True
         self.rejected += 1
         return False
