@@ -59,7 +59,7 @@ pytestmark = pytest.mark.ros
 
 PERIOD_NS = 10_000_000  # 1/publish_rate
 DEFAULTS = PlantParams(4.0, 1.0, 2.5, 1.0)  # the plant's defaults: K = 4, C/α = 2.5
-PHYSICS = ('velocity_constant', 'motor_time_constant', 'coulomb_friction', 'backlash_half_width')
+PHYSICS = tuple(DEFAULTS.as_dict())  # every model parameter, by its name
 STEP = 10.0  # θi [rad]
 EXACT = 1e-9
 # The sample path at 100 Hz with velocities (test/core/test_extrema.py): Δ and T/2 [s].
