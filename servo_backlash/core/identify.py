@@ -51,6 +51,7 @@ from servo_backlash.core.identify_problem import (
     PHYSICAL,
     Problem,
     TIME_SHIFT_LIMIT,
+    window_ends,
 )
 from servo_backlash.core.identify_restart import grid, poor, restart, screen, windows
 from servo_backlash.core.identify_spread import (
@@ -59,7 +60,12 @@ from servo_backlash.core.identify_spread import (
     noise_sigma,
     same_grid,
 )
-from servo_backlash.core.identify_start import count_zero, data_start, quantum_of
+from servo_backlash.core.identify_start import (
+    count_zero,
+    data_start,
+    quantum_of,
+    tracking_start,
+)
 from servo_backlash.core.identify_threads import single_blas_thread
 from servo_backlash.core.params import LIMITS, PlantParams
 from servo_backlash.core.plant import PlantState
@@ -97,8 +103,6 @@ _NOISE_CHANGE = 0.1
 # --seeds 3, with and without --random-zero, 25 and 40 gave the same counts within target and
 # the same coverage (docs/performance.md#identify).
 _STAGE_ITERATIONS = 25
-# The continuation windows before the full one on a long record (``_identify``).
-_GROWTH_STAGES = 3
 # Motion before the first step below this fraction of the angle's motion in the window, though
 # above the record's noise, is a rest that dithers; beyond it the window does not start at rest.
 _DITHER_FRACTION = 0.01
@@ -506,17 +510,7 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
                  if name not in fixed)
     problem = Problem(data, free, fixed, scale)
     oscillation = period(values['velocity_constant'], values['motor_time_constant'])
-    ends = []
-    horizon = oscillation
-    # The windows double, or on a record of many periods grow by the ratio that reaches its
-    # end in _GROWTH_STAGES windows: each stage of a fit from a close start costs three
-    # iterations or so, and after a few periods a longer window adds no phase to wrap.
-    length = float(data.times[-1]) - first
-    growth = max(2.0, (length / oscillation) ** (1.0 / _GROWTH_STAGES))
-    while horizon < (1.0 - 1e-6) * length:
-        ends.append(first + horizon)
-        horizon *= growth
-    ends.append(float(data.times[-1]))
+    ends = window_ends(first, float(data.times[-1]), oscillation) + [float(data.times[-1])]
     counts = [max(int(np.searchsorted(data.times, end, side='right')),
                   int(np.searchsorted(data.times, first)) + MIN_SAMPLES) for end in ends]
     counts = [min(count, data.times.size) for count in counts]
@@ -528,6 +522,16 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     # where the data's start explains little of the motion, the one of lowest initial cost
     # begins (the continuation's windows from its oscillation period).
     others = grid(best, data, first, fixed)
+    # A stiff servo on a trajectory: the start from its following error (a candidate too).
+    tracked = tracking_start(data.times, data.motor, data.load, data.input_times,
+                             data.input_values, data.initial_input)
+    if tracked is not None:
+        others += candidates({**values, **{name: value for name, value in (
+            ('velocity_constant', tracked.velocity_constant),
+            ('motor_time_constant', tracked.motor_time_constant),
+            ('coulomb_friction', tracked.coulomb_friction),
+            ('backlash_half_width', tracked.backlash_half_width)) if value is not None},
+            **fixed}, observed, motor0, load0, span, fixed)
     if poor(problem, best, counts[0], first):
         chosen = dict(screen(problem, [best, *others], counts[0])[0])
         if chosen != best:

@@ -25,7 +25,8 @@ from servo_backlash.core.plant import PlantState
 from servo_backlash.core.simulate import simulate_at
 
 __all__ = ['Data', 'Problem', 'bounds', 'candidates', 'period', 'PHYSICAL', 'FIXABLE',
-           'TIME_SHIFT_LIMIT', 'EVENT_BUDGET', 'COMPILED_INPUTS']
+           'TIME_SHIFT_LIMIT', 'EVENT_BUDGET', 'COMPILED_INPUTS', 'window_ends',
+           'GROWTH_STAGES']
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -37,6 +38,8 @@ TIME_SHIFT_LIMIT = 0.1
 # The event budget of one simulation (a misfit far from the data may oscillate fast).
 EVENT_BUDGET = 200_000
 _LOG = ('velocity_constant', 'motor_time_constant')
+# The continuation windows before the full one on a long record (``window_ends``).
+GROWTH_STAGES = 3
 # Input changes in the schedule beyond which a simulation runs compiled (``compiled_at``: the
 # same state machine; a trajectory's input changes at every sample and the plain-Python run
 # loop costs ~7 us per change). Below it, step records keep the plain-Python engine, which
@@ -135,6 +138,22 @@ def period(gain: float, time_constant: float) -> float:
     if disc > 0.0:
         return 2.0 * math.pi / math.sqrt(disc)
     return 4.0 * max(time_constant, 1.0 / gain)
+
+
+def window_ends(first: float, last: float, oscillation: float) -> list[float]:
+    """Ends [s] of the continuation windows before the full one (``identify``): one period
+    ``oscillation`` after the first input step at ``first``, then doubling, or on a record of
+    many periods growing by the ratio that reaches ``last`` in ``GROWTH_STAGES`` windows: a
+    stage of a fit from a close start costs three iterations or so, and after a few periods
+    a longer window adds no phase to wrap."""
+    length = last - first
+    growth = max(2.0, (length / oscillation) ** (1.0 / GROWTH_STAGES))
+    ends = []
+    horizon = oscillation
+    while horizon < (1.0 - 1e-6) * length:
+        ends.append(first + horizon)
+        horizon *= growth
+    return ends
 
 
 def candidates(values: dict[str, float], observed: str, motor0: float | None,

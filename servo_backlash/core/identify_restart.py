@@ -28,7 +28,7 @@ import numpy.typing as npt
 from scipy.optimize import least_squares
 
 from servo_backlash.core.identify_misfit import MISFIT_RATIO
-from servo_backlash.core.identify_problem import Data, period, Problem
+from servo_backlash.core.identify_problem import Data, period, Problem, window_ends
 from servo_backlash.core.identify_start import input_at
 from servo_backlash.core.params import LIMITS
 
@@ -137,13 +137,10 @@ def screen(problem: Problem, starts: Sequence[Mapping[str, float]], count: int,
 
 
 def windows(data: Data, first: float, values: Mapping[str, float]) -> list[int]:
-    """Sample counts of the growing windows: one oscillation period after the first step,
-    doubling to the end (``identify``'s continuation)."""
-    horizon = period(values['velocity_constant'], values['motor_time_constant'])
-    ends: list[float] = []
-    while first + horizon < float(data.times[-1]) and len(ends) < 8:
-        ends.append(first + horizon)
-        horizon *= 2.0
+    """Sample counts of the growing windows of ``identify``'s continuation
+    (``identify_problem.window_ends``; at most 8 before the full one)."""
+    ends = window_ends(first, float(data.times[-1]), period(values['velocity_constant'],
+                                                             values['motor_time_constant']))[:8]
     counts = [int(np.searchsorted(data.times, end, side='right')) for end in ends]
     least = int(np.searchsorted(data.times, first)) + _MIN_SAMPLES
     return sorted({min(max(c, least), data.times.size) for c in counts} | {data.times.size})

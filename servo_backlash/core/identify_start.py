@@ -25,7 +25,8 @@ from scipy.signal import savgol_filter
 
 from servo_backlash.core.params import LIMITS
 
-__all__ = ['Start', 'quantum_of', 'count_zero', 'data_start', 'play', 'input_at']
+__all__ = ['Start', 'quantum_of', 'count_zero', 'data_start', 'play', 'input_at',
+           'tracking_start']
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -178,6 +179,55 @@ def _fit_windows(angle: FloatArray, velocity: FloatArray, error: FloatArray,
     return first if not np.isnan(first[0]) else solution
 
 
+def _tracking(grid: FloatArray, inputs: FloatArray, angle: FloatArray,
+              started: npt.NDArray[np.bool_]) -> tuple[float, float, float] | None:
+    """(K, T_m, b) of a servo that follows a moving input closely (a stiff servo on a
+    trajectory, where the modulating-function regression has too small a following error to
+    work with): eq. (1) with the motor's velocity and acceleration taken as the input's,
+    θi - θ = (T_m*θi'' + θi')/K + b*sgn(θi') (b = C/K, less α when θ is the motor angle), by
+    least squares over the samples where the input moves at a steady or falling speed (there
+    the motor keeps pushing on the side it moves to; speeding up after a reversal it first
+    crosses the gap). None where it moves so on fewer than a tenth of the samples (steps) or
+    K comes out <= 0; T_m = 1/K where the lag shows no T_m > 0 (too small to see)."""
+    dt = float(grid[1] - grid[0])
+    velocity = np.gradient(inputs, dt)
+    acceleration = np.gradient(velocity, dt)
+    moving = started & (np.abs(velocity) > 0.05 * float(np.max(np.abs(velocity)))) & (
+        velocity * acceleration <= 0.0)
+    if np.count_nonzero(moving) < 0.1 * grid.size:
+        return None
+    matrix = np.column_stack([acceleration[moving], velocity[moving],
+                              np.sign(velocity[moving])])
+    solution, *_ = np.linalg.lstsq(matrix, (inputs - angle)[moving], rcond=None)
+    lag_a, lag_v, offset = (float(value) for value in solution)
+    if not lag_v > 0.0:
+        return None
+    return 1.0 / lag_v, lag_a / lag_v if lag_a > 0.0 else lag_v, offset
+
+
+def tracking_start(times: FloatArray, motor: FloatArray | None, load: FloatArray | None,
+                   input_times: FloatArray, input_values: FloatArray,
+                   initial_input: float) -> Start | None:
+    """The start of a servo that follows a moving input closely (``_tracking``; None: the
+    input does not move on a tenth of the record, or no K > 0 comes out): with the load
+    angle, C = K*b; with the motor alone b = C/K - α is taken as C (b > 0) or α (b < 0)."""
+    observed = load if load is not None else motor
+    assert observed is not None
+    grid, angle = _uniform(times, observed)
+    started = grid >= (float(input_times[0]) if input_times.size else grid[0])
+    tracked = _tracking(grid, input_at(grid, input_times, input_values, initial_input),
+                        angle, started)
+    if tracked is None:
+        return None
+    gain, time_constant, offset = tracked
+    low, high = LIMITS['velocity_constant']
+    gain = min(max(gain, low), high)
+    low, high = LIMITS['motor_time_constant']
+    time_constant = min(max(time_constant, low), high)
+    alpha = None if load is not None else max(-offset, 0.0)
+    return Start(gain, time_constant, max(offset, 0.0) * gain, alpha)
+
+
 def data_start(times: FloatArray, motor: FloatArray | None, load: FloatArray | None,
                input_times: FloatArray, input_values: FloatArray,
                initial_input: float) -> Start:
@@ -219,6 +269,14 @@ def data_start(times: FloatArray, motor: FloatArray | None, load: FloatArray | N
         solution = _fit_windows(angle, velocity, inputs - angle,
                                 started & (speed > _FAST * float(speed.max())), dt)
     gain, time_constant, friction = (float(value) for value in solution)
+    if not (gain > 0.0 and time_constant > 0.0):  # (NaN too)
+        tracked = _tracking(grid, inputs, angle if load is None else np.interp(
+            grid, times, load), started)
+        if tracked is not None:
+            gain, time_constant, offset = tracked
+            friction = max(offset, 0.0) * gain
+            if load is None:  # the motor alone: the offset is C/K - α
+                alpha = max(-offset, 0.0)
     scale = float(times[-1] - times[0])
     if not (math.isfinite(gain) and gain > 0.0):
         gain = 10.0 / scale

@@ -1,0 +1,53 @@
+"""identify on trajectory-commanded records: a new input value at every 1 ms tick it moves."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from servo_backlash.core.identify import identify, IdentifyOptions
+from servo_backlash.core.identify_problem import window_ends
+from servo_backlash.core.identify_start import tracking_start
+from servo_backlash.core.params import PlantParams
+from servo_backlash.core.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.simulate import simulate_at
+
+
+def _record(params: PlantParams, seconds: float) -> tuple[np.ndarray, ...]:
+    """Jittered 1 kHz stamps, 12-bit readings; out and back by 1 rad at 1 rad/s, 4 rad/s²."""
+    rng = np.random.default_rng(9)
+    count = int(seconds * 1000.0)
+    times = np.sort(np.clip(np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count),
+                            0.0, None))
+    ticks = np.arange(count) / 1000.0
+    tau = ticks % 3.0  # moves at 0.5 s and 2.0 s of every 3 s
+    ramp = np.clip(tau - 0.5, 0.0, 1.25)
+    moved = np.minimum(np.minimum(2.0 * ramp ** 2, ramp - 0.125),
+                       1.0 - 2.0 * np.clip(1.25 - ramp, 0.0, None) ** 2)
+    moved = np.where(ramp < 0.25, 2.0 * ramp ** 2, np.where(ramp > 1.0, moved, ramp - 0.125))
+    values = np.where(tau < 2.0, moved, 1.0 - np.interp(tau, [2.0, 3.0], [0.0, 1.0]))
+    keep = np.flatnonzero(np.diff(values, prepend=0.0) != 0.0)
+    run = simulate_at(params, ticks[keep].tolist(), values[keep].tolist(), times,
+                      encoder=Encoder(TWELVE_BIT, 3e-4, 1))
+    return times, run.motor_angle, run.load_angle, ticks[keep], values[keep]
+
+
+@pytest.mark.parametrize('observe', ['motor', 'both'])
+def test_a_stiff_servo_on_a_trajectory_is_identified(observe: str) -> None:
+    truth = PlantParams(150.0, 0.01, 0.05, 0.05)
+    times, motor, load, input_times, input_values = _record(truth, 6.0)
+    seen = load if observe == 'both' else None
+    start = tracking_start(times, motor, seen, input_times, input_values, 0.0)
+    assert start is not None
+    assert abs(start.velocity_constant / truth.velocity_constant - 1.0) < 0.5
+    result = identify(times, motor, seen, input_times, input_values,
+                      options=IdentifyOptions(fit_time_shift=False, fixed={'input_offset': 0.0},
+                                              replicas=32))
+    assert abs(result.params.velocity_constant / truth.velocity_constant - 1.0) < 1e-2
+    assert abs(result.params.backlash_half_width - truth.backlash_half_width) < 2e-3
+
+
+def test_windows_of_a_long_record_grow_faster() -> None:
+    assert window_ends(1.0, 16.0, 2.0) == [3.0, 5.0, 9.0]  # doubling: 15 s, 2 s a period
+    ends = window_ends(0.5, 25.0, 0.05)  # 490 periods: three windows
+    assert len(ends) == 3 and ends[0] == 0.55 and ends[-1] < 25.0
