@@ -6,8 +6,8 @@ publishes input_angle and calls the plant's and the analysis's parameter service
 is a wait for a condition with a timeout. Each test puts its nodes and the watcher in a
 namespace of its own (``isolation_args``).
 
-Messages are parsed here from the message fields the analysis node's docstring documents,
-independently of servo_backlash.nodes.messages.
+Messages are parsed here (the plant's events and description in the harness) from the
+message fields the nodes' docstrings document, independently of servo_backlash.nodes.messages.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import time
 from typing import Any, TYPE_CHECKING
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from harness import NodeProcess, NS, Observer, stamp_ns
+from harness import NodeProcess, NS, Observer, stamp_ns, values
 import pytest
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import GetParameters, SetParameters
@@ -56,15 +56,11 @@ HALF_CYCLE_FIELDS = (
 RELIABLE = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(
     depth=10, reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    durability=DurabilityPolicy.TRANSIENT_LOCAL)  # predictions
 
 
 def _data(msg: Float64) -> float:
     return float(msg.data)
-
-
-def values(status: DiagnosticStatus) -> dict[str, str]:
-    return {item.key: item.value for item in status.values}
 
 
 def record_of(msg: JointState) -> dict[str, float]:
@@ -102,8 +98,6 @@ class Watcher(Observer):
     def __init__(self, namespace: str) -> None:
         self.joint_states: list[JointState] = []
         self.received_ns: list[int] = []  # time.monotonic_ns of each joint_states receipt
-        self.events: list[DiagnosticStatus] = []
-        self.descriptions: list[DiagnosticStatus] = []
         self.half_cycles: list[JointState] = []
         self.decrements: list[float] = []
         self.half_periods: list[float] = []
@@ -118,11 +112,10 @@ class Watcher(Observer):
         # readers' match counts are waited for; see conftest.Listener.matched).
         self._streams = [
             node.create_subscription(JointState, 'joint_states', self._on_joint, RELIABLE),
-            record(DiagnosticStatus, 'events', self.events, RELIABLE),
             record(JointState, 'half_cycle', self.half_cycles, RELIABLE),
             record(Float64, 'decrement', self.decrements, RELIABLE, _data),
             record(Float64, 'half_period', self.half_periods, RELIABLE, _data)]
-        record(DiagnosticStatus, 'plant_description', self.descriptions, LATCHED)
+        self.record_plant()  # events (another volatile stream) and plant_description
         record(DiagnosticStatus, 'predictions', self.predictions, LATCHED)
         record(DiagnosticArray, 'diagnostics', self.diagnostics, RELIABLE)
         self.input_pub = node.create_publisher(Float64, 'input_angle', RELIABLE)
@@ -137,9 +130,6 @@ class Watcher(Observer):
             self._condition.notify_all()
 
     # --- queries ----------------------------------------------------------------------------
-    def events_of(self, kind: str) -> list[DiagnosticStatus]:
-        return [event for event in list(self.events) if event.name == kind]
-
     def analysis_status(self) -> dict[str, str] | None:
         """The values of the latest analysis diagnostics status (None before the first)."""
         found = [s for array in list(self.diagnostics) for s in array.status
@@ -167,9 +157,10 @@ class Watcher(Observer):
         if any(count > 1 for count in crowd.values()):
             pytest.fail(f'publishers: {crowd}: another node in this namespace?')
 
-    def wait_for_event(self, kind: str, count: int = 1) -> DiagnosticStatus:
-        self.wait_for(lambda: len(self.events_of(kind)) >= count, f'{count} {kind} event(s)')
-        return self.events_of(kind)[count - 1]
+    def step(self, value: float) -> float:
+        """Publish θi = ``value``; the time [s] of the plant's input_change event."""
+        self.input_pub.publish(Float64(data=value))
+        return self.wait_for_event('input_change').time
 
     def joint_states_publisher(self) -> Publisher:
         """A publisher of joint_states in the namespace: a stand-in plant's samples, for a

@@ -7,8 +7,8 @@ with SIGINT when the ``with`` block ends and checks that it exited 0 without a t
 ``make_listener(namespace)`` (fixture) returns a ``Listener`` (a ``harness.Observer``), which
 records joint_states, events, plant_description, /diagnostics and /clock as they arrive (with
 the monotonic receipt time), publishes input_angle (and /clock), and calls the reset and
-parameter services. Messages are parsed here, independently of servo_backlash.nodes.messages
-(but for its ``stamp_ns``).
+parameter services. Messages are parsed here and in the harness (events and descriptions),
+independently of servo_backlash.nodes.messages (but for its ``stamp_ns``).
 
 Every wait is a wait for a condition, with a timeout; none is a fixed sleep.
 """
@@ -27,6 +27,7 @@ from typing import Any
 from analysis_helpers import StartAnalysis, Watcher
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from harness import (
+    Description,
     fresh_namespace,
     NodeProcess,
     NS,
@@ -34,6 +35,7 @@ from harness import (
     parameter_msgs,
     stamp_ns,
     started,
+    values,
 )
 import pytest
 from rcl_interfaces.msg import SetParametersResult
@@ -68,40 +70,6 @@ class Sample:
     effort: tuple[float, ...]
 
 
-@dataclass(frozen=True)
-class EventRecord:
-    """One events message: kind (status name) and its key/value pairs."""
-
-    kind: str
-    values: dict[str, str]
-
-    @property
-    def time(self) -> float:
-        return float(self.values['time'])
-
-    def number(self, key: str) -> float:
-        return float(self.values[key])
-
-
-@dataclass(frozen=True)
-class Description:
-    """One plant_description message: the key/value pairs and the readable message."""
-
-    values: dict[str, str]
-    message: str
-
-    @property
-    def time_origin_ns(self) -> int:
-        return int(self.values['time_origin_ns'])
-
-    @property
-    def parameter_set(self) -> int:
-        return int(self.values['parameter_set'])
-
-    def number(self, key: str) -> float:
-        return float(self.values[key])
-
-
 StartNode = Callable[..., AbstractContextManager[NodeProcess]]
 
 
@@ -120,10 +88,6 @@ def plant_node(ros_env: dict[str, str], tmp_path: Path) -> StartNode:
             yield process
 
     return start
-
-
-def _values(status: DiagnosticStatus) -> dict[str, str]:
-    return {item.key: item.value for item in status.values}
 
 
 def _sample(msg: JointState) -> Sample:
@@ -146,8 +110,6 @@ class Listener(Observer):
     def __init__(self, namespace: str = '', process: NodeProcess | None = None,
                  record_clock: bool = False, record_events: bool = True) -> None:
         self.samples: list[Sample] = []
-        self.events: list[EventRecord] = []
-        self.descriptions: list[Description] = []
         self.diagnostics: list[dict[str, str]] = []
         self.clock: list[tuple[int, int]] = []  # (/clock [ns], receipt [time.monotonic_ns])
         # (topic, hardware_id, {node name: count}) of each input_subscribers message
@@ -163,13 +125,9 @@ class Listener(Observer):
         node, record = self.node, self.record
         self.joint_sub = record(JointState, 'joint_states', self.samples, RELIABLE, _sample)
         self._streams = [self.joint_sub]  # volatile: what they publish before a match is lost
-        if self._record_events:
-            self._streams.append(record(DiagnosticStatus, 'events', self.events, RELIABLE,
-                                        lambda msg: EventRecord(msg.name, _values(msg))))
-        record(DiagnosticStatus, 'plant_description', self.descriptions, LATCHED,
-               lambda msg: Description(_values(msg), msg.message))
+        self.record_plant(self._record_events)
         record(DiagnosticStatus, 'input_subscribers', self.input_subscribers, LATCHED,
-               lambda msg: (msg.name, msg.hardware_id, _values(msg)))
+               lambda msg: (msg.name, msg.hardware_id, values(msg)))
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, RELIABLE)
         if self._record_clock:
             record(Clock, '/clock', self.clock, RELIABLE,
@@ -185,7 +143,7 @@ class Listener(Observer):
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
             if status.name == self.name(PLANT_DIAGNOSTIC):
-                self._record(self.diagnostics, _values(status))
+                self._record(self.diagnostics, values(status))
 
     # --- waiting ----------------------------------------------------------------------------
     def matched(self, samples: bool = True) -> bool:
@@ -210,14 +168,6 @@ class Listener(Observer):
             pytest.fail(f'{publishers} plant_description publishers in ROS_DOMAIN_ID '
                         f'{os.environ.get("ROS_DOMAIN_ID")}: the domain is not private')
         return self.descriptions[-1]
-
-    def wait_for_event(self, kind: str, count: int = 1) -> EventRecord:
-        """Wait for the ``count``-th event of ``kind``; that event."""
-        self.wait_for(lambda: len(self.events_of(kind)) >= count, f'{count} {kind} event(s)')
-        return self.events_of(kind)[count - 1]
-
-    def events_of(self, kind: str) -> list[EventRecord]:
-        return [event for event in list(self.events) if event.kind == kind]
 
     def wait_for_sample_after(self, stamp: int) -> Sample:
         """Wait for a joint_states sample stamped after ``stamp`` [ns]; the first such."""

@@ -7,8 +7,10 @@ the one base of the tests' observer nodes and their service calls.
 asserts afterwards that it exited 0 without a traceback. ``Observer`` is the package's
 ``ClientNode`` (a node in a private ``rclpy.Context``) spun by a background thread: it records
 what it subscribes under one lock, waits for a condition with a timeout (failing at once when
-a watched node process has exited), has a barrier and calls services with a timeout
-(conftest.Listener, analysis_helpers.Watcher and test_step's listeners add their topics).
+a watched node process has exited), has a barrier and calls services with a timeout;
+``record_plant`` subscribes the plant's events and plant_description, parsed here into
+``EventRecord`` and ``Description`` independently of servo_backlash.nodes.messages
+(conftest.Listener, analysis_helpers.Watcher and the CLI tests' listeners add their topics).
 Stamps are converted by the package's ``messages.stamp_ns``.
 """
 
@@ -17,6 +19,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator, Mapping, Sequence
 import contextlib
 from contextlib import contextmanager
+from dataclasses import dataclass
 import itertools
 import os
 from pathlib import Path
@@ -25,6 +28,7 @@ import threading
 import time
 from typing import Any, TypeVar
 
+from diagnostic_msgs.msg import DiagnosticStatus
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import SetParametersResult
@@ -41,15 +45,59 @@ from std_msgs.msg import String
 
 from servo_backlash.launching.processes import NodeProcess
 from servo_backlash.nodes.client import ClientNode, topic_in
+from servo_backlash.nodes.interface import DESCRIPTION_QOS, EVENTS_HISTORY
 from servo_backlash.nodes.messages import stamp_ns
 
-__all__ = ['all_matched', 'call_service', 'fresh_namespace', 'NS', 'NodeProcess', 'node_env',
-           'own_clock', 'Observer', 'parameter_msgs', 'REPO', 'stamp_ns', 'started']
+__all__ = ['all_matched', 'call_service', 'Description', 'EventRecord', 'EVENTS_LIVE',
+           'fresh_namespace', 'NS', 'NodeProcess', 'node_env', 'own_clock', 'Observer',
+           'parameter_msgs', 'REPO', 'stamp_ns', 'started', 'values']
 
 REPO = Path(__file__).resolve().parents[2]
 NS = 1_000_000_000
 _namespaces = itertools.count(1)
 T = TypeVar('T')
+# The observers' reader of events: reliable and volatile (the live events only; what the
+# plant published before the match is not replayed), as deep as the plant's history.
+EVENTS_LIVE = QoSProfile(depth=EVENTS_HISTORY, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def values(status: DiagnosticStatus) -> dict[str, str]:
+    """The key/value pairs of a DiagnosticStatus."""
+    return {item.key: item.value for item in status.values}
+
+
+@dataclass(frozen=True)
+class EventRecord:
+    """One events message: kind (status name) and its key/value pairs."""
+
+    kind: str
+    values: dict[str, str]
+
+    @property
+    def time(self) -> float:
+        return float(self.values['time'])
+
+    def number(self, key: str) -> float:
+        return float(self.values[key])
+
+
+@dataclass(frozen=True)
+class Description:
+    """One plant_description message: the key/value pairs and the readable message."""
+
+    values: dict[str, str]
+    message: str
+
+    @property
+    def time_origin_ns(self) -> int:
+        return int(self.values['time_origin_ns'])
+
+    @property
+    def parameter_set(self) -> int:
+        return int(self.values['parameter_set'])
+
+    def number(self, key: str) -> float:
+        return float(self.values[key])
 
 
 def fresh_namespace() -> str:
@@ -134,6 +182,8 @@ class Observer(ClientNode):
                  executor_class: Callable[..., Executor] = events_executor) -> None:
         self.namespace = namespace
         self.wait_timeout = wait_timeout
+        self.events: list[EventRecord] = []  # filled once ``record_plant`` subscribed them
+        self.descriptions: list[Description] = []
         self._condition = threading.Condition()
         self._processes: dict[str, NodeProcess] = {}
         self._tokens: list[str] = []
@@ -189,6 +239,21 @@ class Observer(ClientNode):
             self._record(target, msg if convert is None else convert(msg))
         return self.node.create_subscription(msg_class, topic, on_message, qos)
 
+    def record_plant(self, events: bool = True) -> None:
+        """Subscribe the plant's plant_description (the interface's profile: its history
+        since start reaches a late reader) into ``descriptions`` and, with ``events``, its
+        events (``EVENTS_LIVE``, a volatile stream appended to ``_streams``) into ``events``."""
+        if events:
+            self._streams.append(self.record(DiagnosticStatus, 'events', self.events,
+                                             EVENTS_LIVE,
+                                             lambda msg: EventRecord(msg.name, values(msg))))
+        self.record(DiagnosticStatus, 'plant_description', self.descriptions, DESCRIPTION_QOS,
+                    lambda msg: Description(values(msg), msg.message))
+
+    def events_of(self, kind: str) -> list[EventRecord]:
+        """The events of ``kind`` so far."""
+        return [event for event in list(self.events) if event.kind == kind]
+
     # --- waiting ----------------------------------------------------------------------------
     def streams_matched(self, samples: bool = True) -> bool:
         """Our readers of the volatile streams (``_streams``; the first, joint_states, only if
@@ -220,6 +285,11 @@ class Observer(ClientNode):
         timeout = self.wait_timeout if timeout is None else timeout
         if not self.wait_until(predicate, timeout, what):
             pytest.fail(f'timed out after {timeout:g} s waiting for {what}')
+
+    def wait_for_event(self, kind: str, count: int = 1) -> EventRecord:
+        """Wait for the ``count``-th event of ``kind``; that event."""
+        self.wait_for(lambda: len(self.events_of(kind)) >= count, f'{count} {kind} event(s)')
+        return self.events_of(kind)[count - 1]
 
     def barrier(self) -> None:
         """Return once this node has taken every message that arrived before the call (an

@@ -56,12 +56,6 @@ DEFAULTS = PlantParams(4.0, 1.0, 2.5, 1.0)
 STEP = 10.0
 
 
-def step(watcher: Watcher) -> float:
-    """Publish θi = STEP; the time [s] of the plant's input_change event."""
-    watcher.input_pub.publish(Float64(data=STEP))
-    return float(values(watcher.wait_for_event('input_change'))['time'])
-
-
 def recorded(path: Path) -> dict[str, int]:
     """rosbags' message count per topic of a recording."""
     counts: dict[str, int] = {}
@@ -106,7 +100,7 @@ def test_best_effort_joint_states_are_analysed_and_recorded(
                         for info in readers))
         watcher.wait_for(ready, 'a best-effort joint_states reader of the analysis',
                          READY_TIMEOUT_S)
-        step(watcher)
+        watcher.step(STEP)
         watcher.wait_for(lambda: len(watcher.half_cycles) >= 2, 'two half cycles')
     counts = recorded(directory / 'run.mcap')
     assert counts.get(topic, 0) > 100, counts
@@ -243,7 +237,7 @@ def test_a_noisy_position_only_plant_gives_the_exact_half_cycles_online(
     args = recording_args(tmp_path / 'rec', '-p', 'source:=samples')
     with running(plant_node, analysis_node, watcher, NOISY, args, 'samples'):
         assert all(len(m.velocity) == 0 for m in watcher.joint_states)
-        change_time = step(watcher)
+        change_time = watcher.step(STEP)
         events = simulate(DEFAULTS, [change_time], [STEP], change_time + 40.0, 1.0).events
         assert events[-1].kind is EventKind.STICK
         exact = half_cycles_from_events(events, 1.0)

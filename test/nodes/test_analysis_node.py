@@ -11,7 +11,7 @@ test's nodes live in a namespace of their own as well (analysis_helpers.isolatio
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
 import math
@@ -43,7 +43,6 @@ import pytest
 from recording_samples import mcap_ros2_messages, stream_messages
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
 
 from servo_backlash import __version__
 from servo_backlash.core.online import HalfCycleAnalyzer
@@ -66,15 +65,9 @@ EXACT = 1e-9
 SAMPLE_DECREMENT_TOL, SAMPLE_HALF_PERIOD_TOL = 1e-6, 1e-4
 
 # --- references -------------------------------------------------------------------------------
-def params_of(status: Any) -> PlantParams:
-    v = values(status)
+def params_of(v: Mapping[str, str]) -> PlantParams:
+    """The model of a description's or a predictions message's key/value pairs."""
     return PlantParams(*(float(v[name]) for name in PHYSICS))
-
-
-def step(watcher: Watcher) -> float:
-    """Publish θi = STEP; the time [s] of the plant's input_change event."""
-    watcher.input_pub.publish(Float64(data=STEP))
-    return float(values(watcher.wait_for_event('input_change'))['time'])
 
 
 def core_step(params: PlantParams, change_time: float) -> tuple[Event, ...]:
@@ -87,16 +80,16 @@ def core_step(params: PlantParams, change_time: float) -> tuple[Event, ...]:
 def step_and_predict(watcher: Watcher) -> tuple[float, tuple[Event, ...],
                                                  list[dict[str, float]]]:
     """``step``; its time [s], the core's events for it and the half cycles they give."""
-    change_time = step(watcher)
+    change_time = watcher.step(STEP)
     events = core_step(DEFAULTS, change_time)
     return change_time, events, expected_half_cycles(events, 1.0, lambda t: DEFAULTS)
 
 
 def wait_for_events(watcher: Watcher, events: Sequence[Event]) -> None:
     watcher.wait_for(lambda: len(watcher.events) >= len(events), f'{len(events)} events')
-    assert [e.name for e in watcher.events] == [e.kind.value for e in events]
+    assert [e.kind for e in watcher.events] == [e.kind.value for e in events]
     for got, want in zip(watcher.events, events, strict=True):
-        assert abs(float(values(got)['time']) - want.time) <= EXACT
+        assert abs(got.time - want.time) <= EXACT
 
 
 def assert_half_cycles(got: Sequence[JointState], expected: Sequence[dict[str, float]],
@@ -125,8 +118,8 @@ def test_events_half_cycles_equal_the_core(
         tmp_path: Path) -> None:
     with running(plant_node, analysis_node, watcher, [], recording_args(tmp_path / 'rec'),
                  'events'):
-        assert params_of(watcher.descriptions[-1]) == DEFAULTS
-        assert params_of(watcher.predictions[-1]) == DEFAULTS  # the model from the plant
+        assert params_of(watcher.descriptions[-1].values) == DEFAULTS
+        assert params_of(values(watcher.predictions[-1])) == DEFAULTS  # the model from the plant
         change_time, events, expected = step_and_predict(watcher)
         wait_for_events(watcher, events)
         watcher.wait_for(lambda: len(watcher.half_cycles) >= len(expected),
@@ -344,10 +337,10 @@ def test_what_the_test_and_the_analysis_published_is_recorded_once(
 def test_the_plant_description_and_events_are_all_recorded(recorded_run: RecordedRun) -> None:
     decoded, watcher = recorded_run.decoded, recorded_run.watcher
     assert [pairs(m) for m in decoded['plant_description']] == [
-        pairs(m) for m in watcher.descriptions]
+        d.values for d in watcher.descriptions]
     assert len(watcher.descriptions) == 1
     assert [(m.name, pairs(m)) for m in decoded['events']] == [
-        (m.name, pairs(m)) for m in watcher.events]
+        (e.kind, e.values) for e in watcher.events]
 
 
 def test_joint_states_are_recorded_without_a_gap_as_the_watcher_got_them(
@@ -426,7 +419,7 @@ def test_sigterm_mid_run_leaves_a_finished_file(
     path = directory / 'run.mcap'
     with running(plant_node, analysis_node, watcher, [], recording_args(directory),
                  'events') as (_, analysis):
-        step(watcher)
+        watcher.step(STEP)
         watcher.wait_for(lambda: bool(watcher.half_cycles), 'a half cycle')
         watcher.analysis_barrier()  # the node has taken its own half_cycle message too
         watcher.forget('analysis_node')
@@ -452,7 +445,7 @@ def test_sigkill_mid_run_leaves_a_prefix_that_recover_completes(
     with running(plant_node, analysis_node, watcher, [], args, 'events',
                  clean=False) as (_, analysis):
         size = path.stat().st_size
-        step(watcher)
+        watcher.step(STEP)
         watcher.wait_for(lambda: bool(watcher.half_cycles) and path.stat().st_size > size,
                          'a half cycle and a flush')
         watcher.forget('analysis_node')
@@ -531,9 +524,9 @@ def test_model_override_replaces_the_plant_description_until_switched_off(
     args = recording_args(directory, '-p', 'model_override:=true', *(
         item for name in PHYSICS for item in ('-p', f'{name}:={getattr(OVERRIDE, name)!r}')))
     with running(plant_node, analysis_node, watcher, [], args, 'events'):
-        assert params_of(watcher.predictions[-1]) == OVERRIDE
-        assert params_of(watcher.descriptions[-1]) == DEFAULTS
-        change_time = step(watcher)
+        assert params_of(values(watcher.predictions[-1])) == OVERRIDE
+        assert params_of(watcher.descriptions[-1].values) == DEFAULTS
+        change_time = watcher.step(STEP)
         events = core_step(DEFAULTS, change_time)
         # φ and Δ about the override's α, predictions from the override's model.
         expected = expected_half_cycles(events, OVERRIDE.backlash_half_width,
@@ -549,7 +542,7 @@ def test_model_override_replaces_the_plant_description_until_switched_off(
         watcher.wait_for(lambda: len(watcher.predictions) >= 2, 'the plant model\'s predictions')
         watcher.analysis_barrier()
     assert_half_cycles(watcher.half_cycles, expected, exact_tolerances())
-    assert params_of(watcher.predictions[1]) == DEFAULTS and len(watcher.predictions) == 2
+    assert params_of(values(watcher.predictions[1])) == DEFAULTS and len(watcher.predictions) == 2
     _, decoded, _ = read_with_rosbags(directory / 'run.mcap', watcher.namespace)
     assert len(decoded['plant_description']) == 1  # the node had the plant's all along
     models = metadata_of(directory / 'run.mcap')['servo_backlash']
@@ -569,12 +562,12 @@ def test_a_plant_parameter_change_gives_new_predictions_and_restarts_the_chain(
     args = recording_args(tmp_path / 'rec')
     with running(plant_node, analysis_node, watcher, ['-p', 'coulomb_friction:=0.0'], args,
                  'events'):
-        assert params_of(watcher.predictions[-1]) == LIMIT_CYCLE
-        change_time = step(watcher)
+        assert params_of(values(watcher.predictions[-1])) == LIMIT_CYCLE
+        change_time = watcher.step(STEP)
         watcher.wait_for(lambda: len(watcher.half_cycles) >= 2, 'two half cycles')
         (result,) = watcher.set_plant_parameters({'coulomb_friction': 1.0})
         assert result.successful, result.reason
-        switch_time = float(values(watcher.wait_for_event('parameter_change'))['time'])
+        switch_time = watcher.wait_for_event('parameter_change').time
         watcher.wait_for(lambda: len(watcher.predictions) >= 2, 'new predictions')
         plant = Plant(LIMIT_CYCLE)
         plant.advance(change_time)
@@ -590,8 +583,8 @@ def test_a_plant_parameter_change_gives_new_predictions_and_restarts_the_chain(
         watcher.wait_for(lambda: len(watcher.half_cycles) >= len(expected),
                          f'{len(expected)} half cycles')
         watcher.analysis_barrier()
-    assert params_of(watcher.predictions[-1]) == DAMPED
-    assert [values(d)['parameter_set'] for d in watcher.descriptions] == ['0', '1']
+    assert params_of(values(watcher.predictions[-1])) == DAMPED
+    assert [d.values['parameter_set'] for d in watcher.descriptions] == ['0', '1']
     assert_half_cycles(watcher.half_cycles, expected, exact_tolerances())
     records = [record_of(m) for m in watcher.half_cycles]
     before = [r for r in records if r['t_end'] <= switch_time]
@@ -626,9 +619,9 @@ def test_a_restarted_plant_brings_its_own_model(
                              'the new description and predictions', READY_TIMEOUT_S)
             watcher.wait_for(lambda: (watcher.analysis_status() or {}).get(
                 'plant_restarts') == '1', 'the restart in the diagnostics')
-    assert [values(d)['parameter_set'] for d in watcher.descriptions] == ['0', '0']
-    assert [params_of(p) for p in watcher.predictions] == [DEFAULTS, DAMPED]
+    assert [d.values['parameter_set'] for d in watcher.descriptions] == ['0', '0']
+    assert [params_of(values(p)) for p in watcher.predictions] == [DEFAULTS, DAMPED]
     models = metadata_of(directory / 'run.mcap')['servo_backlash']
     assert [m['time_origin_ns'] for m in models] == [
-        values(d)['time_origin_ns'] for d in watcher.descriptions]
+        d.values['time_origin_ns'] for d in watcher.descriptions]
     assert float(models[-1]['coulomb_friction']) == 1.0

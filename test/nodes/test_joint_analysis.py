@@ -12,7 +12,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from diagnostic_msgs.msg import DiagnosticStatus
 import pytest
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -24,6 +23,7 @@ from servo_backlash.nodes.trajectory import applied_inputs
 if TYPE_CHECKING:
     from analysis_helpers import StartAnalysis
     from conftest import StartNode
+    from harness import EventRecord
 
 from analysis_helpers import (
     expected_half_cycles,
@@ -32,7 +32,6 @@ from analysis_helpers import (
     record_of,
     recording_args,
     RELIABLE,
-    values,
     Watcher,
 )
 from test_joints import joint_params, joint_value, JOINTS, params_file
@@ -52,15 +51,15 @@ class JointWatcher(Watcher):
         self.trajectory_pub = self.node.create_publisher(
             JointTrajectory, 'joint_trajectory', RELIABLE)
 
-    def joint_events(self, joint: str, kind: str | None = None) -> list[DiagnosticStatus]:
-        return [e for e in list(self.events) if values(e).get('joint') == joint
-                and (kind is None or e.name == kind)]
+    def joint_events(self, joint: str, kind: str | None = None) -> list[EventRecord]:
+        return [e for e in list(self.events) if e.values.get('joint') == joint
+                and (kind is None or e.kind == kind)]
 
     def joint_half_cycles(self, joint: str) -> list[JointState]:
         return [m for m in list(self.half_cycles) if m.header.frame_id == joint]
 
     def described(self) -> set[str]:
-        return {values(d).get('joint', '') for d in list(self.descriptions)}
+        return {d.values.get('joint', '') for d in list(self.descriptions)}
 
 
 def core_run(joint: str, changes: Sequence[tuple[float, float]], until: float) -> Plant:
@@ -106,11 +105,11 @@ def test_each_joints_half_cycles_equal_the_core_and_none_over_a_trajectory(
                         and len(watcher.joint_states) >= 3 and status is not None
                         and status['source'] == 'events')
             watcher.wait_for(ready, 'plant and analysis ready')
-            origin = int(values(watcher.descriptions[0])['time_origin_ns'])
+            origin = watcher.descriptions[0].time_origin_ns
             watcher.commands_pub.publish(Float64MultiArray(data=list(COMMAND)))
             watcher.wait_for(lambda: all(watcher.joint_events(j, 'input_change')
                                          for j in JOINTS), 'an input_change of each joint')
-            change = {j: float(values(watcher.joint_events(j, 'input_change')[0])['time'])
+            change = {j: watcher.joint_events(j, 'input_change')[0].time
                       for j in JOINTS}
             horizon = max(change.values()) + 6.0
             # The shoulder (K = 10, C = 0) rings on: a trajectory over its half cycles.
@@ -125,7 +124,7 @@ def test_each_joints_half_cycles_equal_the_core_and_none_over_a_trajectory(
             watcher.trajectory_pub.publish(msg)
             watcher.wait_for(lambda: bool(watcher.joint_events('shoulder', 'trajectory')),
                              'the trajectory event')
-            trajectory = values(watcher.joint_events('shoulder', 'trajectory')[0])
+            trajectory = watcher.joint_events('shoulder', 'trajectory')[0].values
             ends = float(trajectory['time']) + 3.0 + 0.02  # its last point, on the grid
             later = ends + 6.0
             watcher.wait_for(lambda: watcher.stamps()[-1] > origin + round((later + 0.5) * NS),
@@ -143,7 +142,7 @@ def test_each_joints_half_cycles_equal_the_core_and_none_over_a_trajectory(
         events = watcher.joint_events(joint)
         changes = [(change[joint], COMMAND[index])]
         if joint == 'shoulder':
-            changes += applied_inputs([(e.name, values(e)) for e in events], origin)
+            changes += applied_inputs([(e.kind, e.values) for e in events], origin)
         plant_ = core_run(joint, changes, later + 0.5)
         expected = expected_half_cycles(
             plant_.events, joint_value(joint, 'backlash_half_width'),

@@ -29,7 +29,8 @@ from servo_backlash.recording.load import RecordingOptions
 
 if TYPE_CHECKING:
     from analysis_helpers import StartAnalysis
-    from conftest import Description, EventRecord, RunNode, Sample, StartNode
+    from conftest import RunNode, Sample, StartNode
+    from harness import Description, EventRecord
 
 from analysis_helpers import expected_half_cycles
 from conftest import Listener, RELIABLE

@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from analysis_helpers import recording_args, running, StartAnalysis, values, Watcher
+from analysis_helpers import recording_args, running, StartAnalysis, Watcher
 from harness import fresh_namespace, own_clock
 from mcap.reader import make_reader
 import pytest
@@ -83,7 +83,7 @@ def test_the_analysis_takes_a_new_input_limit_as_no_model_change(
         watcher.analysis_barrier()
         watcher.wait_for(lambda: watcher.analysis_status() is not None, 'diagnostics')
         status = watcher.analysis_status()
-    assert values(watcher.descriptions[1])['input_limit'] == '20.0'
+    assert watcher.descriptions[1].values['input_limit'] == '20.0'
     assert after_limit == predictions
     assert status is not None and status['plant_restarts'] == '0'
     assert metadata_count(directory / 'run.mcap', 'servo_backlash') == 2  # start + friction

@@ -25,8 +25,6 @@ from servo_backlash.core.simulate import simulate
 
 if TYPE_CHECKING:
     from conftest import (
-        Description,
-        EventRecord,
         Listener,
         MakeListener,
         NodeProcess,
@@ -34,6 +32,7 @@ if TYPE_CHECKING:
         Sample,
         StartNode,
     )
+    from harness import Description, EventRecord
 
 pytestmark = pytest.mark.ros
 
