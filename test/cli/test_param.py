@@ -13,17 +13,15 @@ import harness
 from harness import Observer
 import pytest
 from rcl_interfaces.msg import ParameterType, ParameterValue
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from servo_backlash.cli.main import build_parser, CliError, main
 from servo_backlash.cli.param import format_value, parse_value
 from servo_backlash.launching.processes import ros_environment
+from servo_backlash.nodes.interface import LATCHED
 from servo_backlash.nodes.messages import description_from_status
 from servo_backlash.nodes.parameters import PLANT_PARAMETERS
 
 TIMEOUT_S = 30.0
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 # --- VALUE ---------------------------------------------------------------------------------------
@@ -106,7 +104,8 @@ def test_bad_arguments_are_one_line(capsys: pytest.CaptureFixture[str], argv: li
 
 # --- against a running plant ---------------------------------------------------------------------
 class Descriptions(Observer):
-    """The plant's latched plant_description messages (params, origin, parameter_set)."""
+    """The plant's latched plant_description messages (params, origin, parameter_set): read
+    by the package's parser, not ``record_plant``'s, as this test judges the plant by it."""
 
     def __init__(self, namespace: str) -> None:
         self.descriptions: list[Any] = []

@@ -7,7 +7,6 @@ from pathlib import Path
 import time
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticStatus
 import harness
 from harness import Observer, stamp_ns
 import pytest
@@ -27,10 +26,10 @@ INITIAL = {'initial_motor_angle': 0.5, 'initial_load_angle': -0.25, 'initial_inp
 
 
 class PlantListener(Observer):
-    """The plant's events (kind, values) and joint_states (stamp [ns], positions, velocities)."""
+    """The plant's events (``record_plant``) and joint_states (stamp [ns], positions,
+    velocities)."""
 
     def __init__(self, namespace: str) -> None:
-        self.events: list[tuple[str, dict[str, str]]] = []
         self.samples: list[tuple[int, tuple[float, ...], tuple[float, ...]]] = []
         super().__init__('reset_test_listener', namespace, TIMEOUT_S)
 
@@ -39,12 +38,11 @@ class PlantListener(Observer):
         self._streams = [
             self.record(JointState, 'joint_states', self.samples, RELIABLE,
                         lambda msg: (stamp_ns(msg.header.stamp), tuple(msg.position),
-                                     tuple(msg.velocity))),
-            self.record(DiagnosticStatus, 'events', self.events, RELIABLE,
-                        lambda msg: (msg.name, {item.key: item.value for item in msg.values}))]
+                                     tuple(msg.velocity)))]
+        self.record_plant()  # events (volatile, after joint_states) and the description
 
     def kinds(self) -> list[str]:
-        return [kind for kind, _ in list(self.events)]
+        return [event.kind for event in list(self.events)]
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -73,7 +71,7 @@ def test_reset_returns_the_plant_to_its_initial_state(
         assert out.startswith('/servo/reset: reset at t = '), out
         assert out.endswith(': motor 0.5 rad, load -0.25 rad, input 0.25 rad\n'), out
         listener.wait_for(lambda: 'reset' in listener.kinds(), 'the reset event')
-        (values,) = [values for kind, values in list(listener.events) if kind == 'reset']
+        (values,) = [event.values for event in listener.events_of('reset')]
         assert (float(values['motor_angle']), float(values['load_angle']),
                 float(values['input_angle'])) == (0.5, -0.25, 0.25)
         reset_ns = int(values['stamp_ns'])

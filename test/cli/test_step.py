@@ -19,20 +19,19 @@ from diagnostic_msgs.msg import DiagnosticStatus
 import harness
 from harness import NodeProcess, Observer
 import pytest
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
 
 from servo_backlash.cli.main import build_parser, CliError, main
 from servo_backlash.cli.step import parse_schedule
 from servo_backlash.launching.processes import ros_environment
 from servo_backlash.nodes.commander import Delivery
+from servo_backlash.nodes.interface import LATCHED
 
 pytestmark = pytest.mark.ros
 
 DISCOVERY_TIMEOUT_S = 30.0
 RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 # --- parse_schedule ------------------------------------------------------------------------------
@@ -105,34 +104,28 @@ def test_malformed_schedule_is_one_line(capsys: pytest.CaptureFixture[str]) -> N
 # --- against a running plant -------------------------------------------------------------------
 
 class EventListener(Observer):
-    """Records the plant's events, its latched description and its latched list of command
-    subscribers (in ``namespace``)."""
+    """Records the plant's events and description (``record_plant``) and its latched list of
+    command subscribers (in ``namespace``)."""
 
     def __init__(self, namespace: str = '') -> None:
-        self.events: list[tuple[str, dict[str, str]]] = []
-        self.descriptions: list[DiagnosticStatus] = []
         self.listed: list[set[str]] = []  # the node names of each input_subscribers message
         super().__init__('step_test_listener', namespace, DISCOVERY_TIMEOUT_S)
 
     def _setup(self) -> None:
         super()._setup()
-        self.subscription = self.record(
-            DiagnosticStatus, 'events', self.events, RELIABLE,
-            lambda msg: (msg.name, {item.key: item.value for item in msg.values}))
-        self.record(DiagnosticStatus, 'plant_description', self.descriptions, LATCHED)
+        self.record_plant()
         self.record(DiagnosticStatus, 'input_subscribers', self.listed, LATCHED,
                     lambda msg: {item.key for item in msg.values})
 
     def wait_ready(self) -> None:
         """The plant is discovered: its description arrived and events are matched."""
-        self.wait_for(lambda: bool(self.descriptions)
-                      and self.subscription.get_publisher_count() > 0,
+        self.wait_for(lambda: bool(self.descriptions) and self.streams_matched(),
                       'the plant to be discovered')
 
     def input_changes(self) -> list[tuple[float, float]]:
         """(core time [s], θi [rad]) of every input_change event so far."""
-        return [(float(values['time']), float(values['input_angle']))
-                for kind, values in list(self.events) if kind == 'input_change']
+        return [(event.time, event.number('input_angle'))
+                for event in self.events_of('input_change')]
 
 
 @contextmanager
@@ -164,7 +157,7 @@ def test_step_reaches_the_plant(capsys: pytest.CaptureFixture[str], ros_domain_i
         (when, value), = listener.input_changes()
         assert value == 2.0 and when >= 0.0
         # K*θe = 4 * 2 > C = 0: the motor breaks away right at the input change.
-        listener.wait_for(lambda: any(kind == 'breakaway' for kind, _ in listener.events),
+        listener.wait_for(lambda: bool(listener.events_of('breakaway')),
                           'the breakaway', 15.0)
 
 
