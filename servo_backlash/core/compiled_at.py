@@ -15,6 +15,7 @@ evaluates the same formulas by numpy: equal to rounding (test_compiled_at.py hol
 from __future__ import annotations
 
 from collections.abc import Sequence
+import functools
 
 import numpy as np
 import numpy.typing as npt
@@ -35,9 +36,17 @@ _ROOM_PER_INPUT = 4
 _ROOM = 256
 
 
+@functools.cache
 def available() -> bool:
-    """Whether the compiled kernel can run here (numba imports)."""
-    return kernel.available()
+    """Whether the compiled kernel runs here (numba imports and the kernel compiles or loads
+    from its cache: the first call in a process pays for that)."""
+    if not kernel.available():
+        return False
+    try:
+        kernel.compiled_simulation()
+    except RuntimeError:  # numba installed but broken
+        return False
+    return True
 
 
 def angles_at(params: PlantParams, input_times: Sequence[float] | FloatArray,

@@ -51,3 +51,17 @@ def test_refusals_and_the_event_budget() -> None:
         angles_at(params, ticks, values, times, initial=PlantState(time=0.5))
     with pytest.raises(RuntimeError, match='more than 100 events'):
         angles_at(params, ticks, values, times, max_events=100)
+
+
+def test_a_broken_numba_leaves_the_plain_python_engine(monkeypatch: pytest.MonkeyPatch) -> None:
+    from servo_backlash.core import compiled_at, kernel
+
+    def broken() -> None:
+        raise RuntimeError('numba fails to import')
+
+    compiled_at.available.cache_clear()
+    monkeypatch.setattr(kernel, 'compiled_simulation', broken)
+    try:
+        assert not compiled_at.available()
+    finally:
+        compiled_at.available.cache_clear()
