@@ -22,7 +22,7 @@ import sys
 import time
 from typing import Any
 
-from servo_backlash.cli.common import positive_float, print_json
+from servo_backlash.cli.common import int_at_least, positive_float, print_json
 from servo_backlash.cli.main import CliError
 
 __all__ = ['register', 'command_watch', 'state_line', 'half_cycle_line', 'DESCRIPTION_WAIT_S',
@@ -41,6 +41,9 @@ def register(subparsers: Any) -> None:
                         help='the nodes\' namespace, e.g. /servo (default: root)')
     parser.add_argument('--duration', type=positive_float, default=None, metavar='S',
                         help='stop after S seconds of wall time (default: until Ctrl-C)')
+    parser.add_argument('--count', type=int_at_least(1), default=None, metavar='N',
+                        help='stop after N state lines (with --duration: whichever comes '
+                        'first)')
     parser.add_argument('--rate', type=positive_float, default=4.0, metavar='HZ',
                         help='state lines per second at most (default 4)')
     parser.add_argument('--joint', default=None, metavar='NAME',
@@ -50,7 +53,7 @@ def register(subparsers: Any) -> None:
                         help='one JSON object per line (JSON Lines), "kind": "state" or '
                         '"half_cycle"')
     parser.set_defaults(handler=lambda a: command_watch(
-        a.ns, a.duration, a.rate, a.json, a.ros_args, a.joint))
+        a.ns, a.duration, a.rate, a.json, a.ros_args, a.joint, a.count))
 
 
 def state_line(state: Any) -> str:
@@ -89,6 +92,7 @@ class _Printer:
         self._json = as_json
         self._last: dict[str | None, float] = {}  # per joint
         self._first: float | None = None  # wall time of the first state
+        self.states = 0  # state lines printed
 
     def state(self, state: Any) -> None:
         now = time.monotonic()
@@ -109,6 +113,7 @@ class _Printer:
         else:
             print(state_line(state))
         sys.stdout.flush()
+        self.states += 1
 
     def half_cycle(self, record: Any) -> None:
         if self._json:
@@ -121,10 +126,11 @@ class _Printer:
 
 def command_watch(namespace: str = '', duration: float | None = None, rate: float = 4.0,
                   as_json: bool = False, ros_args: Sequence[str] = (),
-                  joint: str | None = None) -> int:
-    """Print until ``duration`` [s] of wall time has passed, or Ctrl-C or SIGTERM (0 either
-    way), or until stdout is closed (``CLOSED_STDOUT_STATUS``); ``joint``: that joint only
-    (CliError once the plant shows it has no such joint)."""
+                  joint: str | None = None, count: int | None = None) -> int:
+    """Print until ``duration`` [s] of wall time has passed or ``count`` state lines are
+    printed, or Ctrl-C or SIGTERM (0 either way), or until stdout is closed
+    (``CLOSED_STDOUT_STATUS``); ``joint``: that joint only (CliError once the plant shows it
+    has no such joint)."""
     from rclpy.exceptions import NameValidationException
 
     from servo_backlash.nodes.runner import stop_on_signals
@@ -148,7 +154,8 @@ def command_watch(namespace: str = '', duration: float | None = None, rate: floa
         topics = ', '.join(watcher.publishers())
         print(f'watching {topics} (Ctrl-C to stop)', file=sys.stderr, flush=True)
         try:
-            while not stop.is_set() and (end is None or time.monotonic() < end):
+            while not stop.is_set() and (end is None or time.monotonic() < end) and (
+                    count is None or printer.states < count):
                 watcher.spin_once(0.05 if end is None else
                                   max(0.0, min(0.05, end - time.monotonic())))
                 known = watcher.plant_joints

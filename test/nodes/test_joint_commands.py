@@ -58,7 +58,7 @@ def test_two_arms_are_commanded_apart_joint_by_joint(
             assert main(['step', '1.0', '--ns', names[0], '--joint', 'wrist', *TIMEOUT]) == 0
             capsys.readouterr()
             assert main(['watch', '--ns', names[0], '--joint', 'elbow', '--json',
-                         '--duration', '1.5']) == 0
+                         '--count', '3', '--duration', '30']) == 0
             lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
             # Refused before anything is published: a joint the arm does not have, bad points.
             assert main(['step', '1', '--ns', names[0], '--joint', 'hand', *TIMEOUT]) == 2
@@ -78,5 +78,5 @@ def test_two_arms_are_commanded_apart_joint_by_joint(
     assert [len(a.joint_events(j, 'trajectory')) for j in JOINTS] == [1, 1, 0]
     assert a.joint_events('elbow', 'trajectory')[0].values['points'] == '300000000:0.9'
     assert not b.events_of('trajectory')
-    assert lines and all(line['joint'] == 'elbow' for line in lines)
+    assert len(lines) == 3 and all(line['joint'] == 'elbow' for line in lines)
     assert {line['kind'] for line in lines} == {'state'}
