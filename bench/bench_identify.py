@@ -15,7 +15,7 @@ within 0.1 % relative, C within 0.2 % of max(C, α); the spread covering the act
 Baseline (both encoders, the cases of seed 0 with C/α = 1): ``solve_ivp`` (RK45, rtol 1e-8)
 of eq. (1) with the friction smoothed, C*tanh(θm'/0.01), and the backlash smoothed, θo' =
 θm' * logistic((s*(θm - θo) - α)/1e-3) with s = tanh(θm'/0.01), fitted by ``least_squares``
-(at most 20 iterations) from the same data-derived start (``identify_start.data_start``).
+(at most 20 iterations) from the same data-derived start (``identify.start.data_start``).
 
 ``--mismatch``: records of a servo that is not the model (``test/core/identify_mismatch.py``:
 the load through a spring, λ ∈ {50, 300, 1000} 1/s; breakaway B ∈ {C, 1.2 C}; a loop delay d ∈
@@ -56,12 +56,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from scipy.integrate import solve_ivp  # noqa: E402
 from scipy.optimize import least_squares  # noqa: E402
 
-from servo_backlash.core.identify import identify, IdentifyOptions  # noqa: E402
-from servo_backlash.core.identify_start import data_start  # noqa: E402
-from servo_backlash.core.params import PlantParams  # noqa: E402
-from servo_backlash.core.plant import PlantState  # noqa: E402
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT  # noqa: E402
-from servo_backlash.core.simulate import simulate_at  # noqa: E402
+from servo_backlash.core.identify.identification import identify, IdentifyOptions  # noqa: E402
+from servo_backlash.core.identify.start import data_start  # noqa: E402
+from servo_backlash.core.model.params import PlantParams  # noqa: E402
+from servo_backlash.core.model.plant import PlantState  # noqa: E402
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT  # noqa: E402
+from servo_backlash.core.model.simulate import simulate_at  # noqa: E402
 
 NAMES = ('velocity_constant', 'motor_time_constant', 'coulomb_friction',
          'backlash_half_width')

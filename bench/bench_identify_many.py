@@ -28,9 +28,9 @@ sys.path.insert(0, str(ROOT / 'test' / 'cli'))
 
 from analyze_samples import jittered_times, write_recording  # noqa: E402
 
-from servo_backlash.core.params import PlantParams  # noqa: E402
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT  # noqa: E402
-from servo_backlash.core.simulate import simulate_at  # noqa: E402
+from servo_backlash.core.model.params import PlantParams  # noqa: E402
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT  # noqa: E402
+from servo_backlash.core.model.simulate import simulate_at  # noqa: E402
 
 GAINS = (2.0, 4.0, 10.0)
 RATIOS = (0.0, 1.0, 2.5)

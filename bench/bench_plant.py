@@ -3,8 +3,8 @@
 The six step responses of Fig. 12 (K in {4, 2} x C/α in {0, 2.5, 4}, T_m = 1 s, α = 1 rad,
 θi stepped by 10 rad at t = 0, 40 s sampled at 1 kHz) are run twice in this process:
 
-* ours: ``servo_backlash.core.simulate.step_response`` (closed-form pieces, exact events) with
-  engine='compiled' (kernel.py's state machine and run loop compiled by numba; compiled before
+* ours: ``servo_backlash.core.model.simulate.step_response`` (closed-form pieces, exact events)
+  with engine='compiled' (kernel.py's state machine and run loop compiled by numba; compiled before
   timing) -- and, for information, with the default engine='python' (the same functions run
   as plain Python, each piece sampled by numpy);
 * reference: an independent hybrid-mode driver written here on ``scipy.integrate.solve_ivp``
@@ -39,10 +39,10 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from servo_backlash.core.kernel import compiled_simulation  # noqa: E402
-from servo_backlash.core.params import PlantParams  # noqa: E402
-from servo_backlash.core.plant import EventKind  # noqa: E402
-from servo_backlash.core.simulate import step_response  # noqa: E402
+from servo_backlash.core.model.kernel import compiled_simulation  # noqa: E402
+from servo_backlash.core.model.params import PlantParams  # noqa: E402
+from servo_backlash.core.model.plant import EventKind  # noqa: E402
+from servo_backlash.core.model.simulate import step_response  # noqa: E402
 
 FloatArray = npt.NDArray[np.float64]
 

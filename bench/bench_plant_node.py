@@ -68,8 +68,8 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
-from servo_backlash.core.params import PlantParams  # noqa: E402
-from servo_backlash.core.plant import Plant  # noqa: E402
+from servo_backlash.core.model.params import PlantParams  # noqa: E402
+from servo_backlash.core.model.plant import Plant  # noqa: E402
 from servo_backlash.launching.domains import (  # noqa: E402
     cycle_from,
     DOMAIN_COUNT,

@@ -39,10 +39,10 @@ import numpy as np  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.typesys import get_typestore, Stores  # noqa: E402
 
-from servo_backlash.core.halfcycles import half_cycles_from_events, HalfCycle  # noqa: E402
-from servo_backlash.core.params import PlantParams  # noqa: E402
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT  # noqa: E402
-from servo_backlash.core.simulate import simulate  # noqa: E402
+from servo_backlash.core.halfcycles.halfcycle import half_cycles_from_events, HalfCycle  # noqa: E402
+from servo_backlash.core.model.params import PlantParams  # noqa: E402
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT  # noqa: E402
+from servo_backlash.core.model.simulate import simulate  # noqa: E402
 from servo_backlash.recording.analyze import analyze_recording, AnalyzeOptions  # noqa: E402
 from servo_backlash.recording.cdr import decode_joint_states  # noqa: E402
 from servo_backlash.recording.load import load_recording  # noqa: E402

@@ -34,11 +34,11 @@ from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.typesys import get_typestore, Stores  # noqa: E402
 import test_sample_accuracy as grid  # type: ignore[import-not-found]  # noqa: E402
 
-from servo_backlash.core.halfcycles import HalfCycle  # noqa: E402
-from servo_backlash.core.online import HalfCycleAnalyzer  # noqa: E402
-from servo_backlash.core.params import PlantParams  # noqa: E402
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT  # noqa: E402
-from servo_backlash.core.simulate import simulate_at  # noqa: E402
+from servo_backlash.core.halfcycles.analyzer import HalfCycleAnalyzer  # noqa: E402
+from servo_backlash.core.halfcycles.halfcycle import HalfCycle  # noqa: E402
+from servo_backlash.core.model.params import PlantParams  # noqa: E402
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT  # noqa: E402
+from servo_backlash.core.model.simulate import simulate_at  # noqa: E402
 from servo_backlash.recording.writer import McapRecorder  # noqa: E402
 
 TOPIC = '/servo/joint_states'

@@ -17,9 +17,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test' / 'cli'))
 
 from analyze_samples import jittered_times, write_recording  # noqa: E402
 
-from servo_backlash.core.params import PlantParams  # noqa: E402
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT  # noqa: E402
-from servo_backlash.core.simulate import simulate_at  # noqa: E402
+from servo_backlash.core.model.params import PlantParams  # noqa: E402
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT  # noqa: E402
+from servo_backlash.core.model.simulate import simulate_at  # noqa: E402
 
 
 def main() -> int:

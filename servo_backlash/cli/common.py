@@ -18,7 +18,7 @@ from servo_backlash.cli.main import CliError
 
 if TYPE_CHECKING:
     from servo_backlash.recording.load import RecordingOptions
-from servo_backlash.core.params import INPUT_LIMIT, LIMITS, PlantParams
+from servo_backlash.core.model.params import INPUT_LIMIT, LIMITS, PlantParams
 
 __all__ = [
     'finite_float', 'bounded_float', 'positive_float', 'nonnegative_float', 'int_at_least',

@@ -38,7 +38,7 @@ from servo_backlash.cli.common import (
     step_float,
 )
 from servo_backlash.cli.main import CliError
-from servo_backlash.core.params import LIMITS, PlantParams
+from servo_backlash.core.model.params import LIMITS, PlantParams
 from servo_backlash.launching.domains import (
     cycle_from,
     DOMAIN_COUNT,

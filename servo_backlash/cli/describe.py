@@ -12,9 +12,9 @@ from servo_backlash.cli.common import (
     print_json,
 )
 from servo_backlash.cli.main import CliError
-from servo_backlash.core.describing import describing_limit_cycles, resonance_peak
-from servo_backlash.core.limit_cycle import exact_limit_cycles
-from servo_backlash.core.params import PlantParams
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.theory.describing import describing_limit_cycles, resonance_peak
+from servo_backlash.core.theory.limit_cycle import exact_limit_cycles
 
 __all__ = ['register', 'command', 'describe', 'DEFAULT_N']
 

@@ -1,10 +1,10 @@
 """``servo-backlash identify FILE.mcap``: K, T_m, C and α of the recorded servo.
 
 Reads the recording (``recording.load.load_recording``), fits the exact model to its angles
-(``core.identify.identify``) and prints a table, or with ``--json`` exactly one JSON document
-(an error too: ``{"error": ...}``). ``--params-out`` writes a ROS 2 params file for
-``servo-backlash plant --ros-args --params-file FILE``; ``--plot`` the measured and fitted
-angles with the residuals. Exit status: 0 done, 2 a bad argument, file or record.
+(``core.identify.identification.identify``) and prints a table, or with ``--json`` exactly one JSON
+document (an error too: ``{"error": ...}``). ``--params-out`` writes a ROS 2 params file for
+``servo-backlash plant --ros-args --params-file FILE``; ``--plot`` the measured and fitted angles
+with the residuals. Exit status: 0 done, 2 a bad argument, file or record.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from servo_backlash.cli.units import add_unit_flag, params_comment, printed, rel
 from servo_backlash.nodes.parameters import PLANT_PHYSICS
 
 if TYPE_CHECKING:
-    from servo_backlash.core.identify import IdentificationResult, IdentifyOptions
+    from servo_backlash.core.identify.identification import IdentificationResult, IdentifyOptions
     from servo_backlash.recording.load import Recording
 
 __all__ = ['register', 'command', 'params_yaml', 'parse_fixed', 'print_table']
@@ -116,7 +116,7 @@ def params_yaml(result: IdentificationResult) -> str:
 
 
 def _options(args: argparse.Namespace, recording: Recording) -> IdentifyOptions:
-    from servo_backlash.core.identify import IdentifyOptions
+    from servo_backlash.core.identify.identification import IdentifyOptions
 
     return IdentifyOptions(
         observe=args.observe or 'auto', fixed=parse_fixed(args.fix),
@@ -157,7 +157,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
 
 
 def _identify(args: argparse.Namespace) -> tuple[Recording, IdentificationResult]:
-    from servo_backlash.core.identify import IdentificationError, identify
+    from servo_backlash.core.identify.identification import IdentificationError, identify
 
     recording = _load(args)
     options = _options(args, recording)

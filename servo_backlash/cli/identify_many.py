@@ -12,7 +12,7 @@ refused with several recordings.
 
 The workers are started by 'spawn' with OPENBLAS_NUM_THREADS=1 (and the other BLAS thread
 variables) in their environment: N fits on N cores, not N times the BLAS threads (each fit
-runs with one OpenBLAS thread anyway, ``core/identify_threads.py``; this also covers reading
+runs with one OpenBLAS thread anyway, ``core/identify/blas_threads.py``; this also covers reading
 and validation).
 """
 

@@ -1,6 +1,6 @@
 """``identify FILE --validate OTHER.mcap [...]``: the identified servo simulated on other
-records of it (``core.validation.validate``), their output-error rms and fit % per angle; with
-``--plot FIT.png`` one plot per record beside it (``FIT_validation_OTHER.png``).
+records of it (``core.identify.validation.validate``), their output-error rms and fit % per
+angle; with ``--plot FIT.png`` one plot per record beside it (``FIT_validation_OTHER.png``).
 
 Each record is read with the same topic flags as FILE but whole (``--start/--end`` select the
 estimation window only); it is compared on the angles the fit observed that it has. The
@@ -19,8 +19,8 @@ from servo_backlash.cli.common import recording_options, refuse_existing, write_
 from servo_backlash.cli.main import CliError
 
 if TYPE_CHECKING:
-    from servo_backlash.core.identify import IdentificationResult
-    from servo_backlash.core.validation import ValidationResult
+    from servo_backlash.core.identify.identification import IdentificationResult
+    from servo_backlash.core.identify.validation import ValidationResult
     from servo_backlash.recording.load import Recording
 
 __all__ = ['add_validate_flag', 'plot_paths', 'check_outputs', 'load_records', 'validate_all',
@@ -74,7 +74,7 @@ def load_records(args: argparse.Namespace) -> list[Recording]:
 def validate_all(args: argparse.Namespace, result: IdentificationResult,
                  records: list[Recording]) -> list[Validated]:
     """``validate`` on each record (CliError naming the record: one line)."""
-    from servo_backlash.core.validation import validate, ValidationError
+    from servo_backlash.core.identify.validation import validate, ValidationError
 
     done: list[Validated] = []
     for path, recording in zip(args.validate, records, strict=True):

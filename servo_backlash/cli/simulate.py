@@ -1,7 +1,7 @@
 """``servo-backlash simulate``: the exact step response, its extrema and half cycles.
 
 With ``--encoder-resolution`` / ``--position-noise`` / ``--seed`` the CSV's motor and load
-angle columns are encoder readings (``core.sensor.Encoder``: white Gaussian noise, then
+angle columns are encoder readings (``core.model.sensor.Encoder``: white Gaussian noise, then
 rounding to the nearest count of a fixed zero, motor and load independently); the velocity
 column, the extrema and the half cycles stay exact.
 """
@@ -27,11 +27,11 @@ from servo_backlash.cli.common import (
     write_file,
 )
 from servo_backlash.cli.main import CliError
-from servo_backlash.core.halfcycles import half_cycles_from_events
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import MotorMode
-from servo_backlash.core.sensor import Encoder
-from servo_backlash.core.simulate import ENGINES, MAX_EVENTS, SimulationResult, step_response
+from servo_backlash.core.halfcycles.halfcycle import half_cycles_from_events
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import MotorMode
+from servo_backlash.core.model.sensor import Encoder
+from servo_backlash.core.model.simulate import ENGINES, MAX_EVENTS, SimulationResult, step_response
 
 __all__ = ['register', 'command', 'summary']
 

@@ -12,8 +12,8 @@ from servo_backlash.cli.common import (
     print_json,
 )
 from servo_backlash.cli.main import CliError
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.transient import half_cycle
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.theory.transient import half_cycle
 
 __all__ = ['register', 'command', 'transient']
 

@@ -1,8 +1,8 @@
 """``analysis_node`` (node ``servo_analysis``): online half cycles, recorded to MCAP.
 
-Glue only: messages -> ``HalfCycleAnalyzer`` (servo_backlash/core/online.py, the same code the
-analyze command runs) -> result messages; raw CDR of the recorded topics -> ``TopicRecorder``
-(topic_recorder.py).
+Glue only: messages -> ``HalfCycleAnalyzer`` (servo_backlash/core/halfcycles/analyzer.py, the same
+code the analyze command runs) -> result messages; raw CDR of the recorded topics ->
+``TopicRecorder`` (topic_recorder.py).
 
 Model: from the plant's latched ``plant_description`` (so plant and analysis cannot silently
 disagree), unless ``model_override`` is true (a foreign plant: this node's own parameters).
@@ -65,10 +65,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 
 from servo_backlash import __version__
-from servo_backlash.core.online import AnalyzedHalfCycle, HalfCycleAnalyzer
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Event, EventKind, EXTREMUM_KINDS, RESTART_KINDS
-from servo_backlash.core.roots import refine_root
+from servo_backlash.core.halfcycles.analyzer import AnalyzedHalfCycle, HalfCycleAnalyzer
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import Event, EventKind, EXTREMUM_KINDS, RESTART_KINDS
+from servo_backlash.core.model.trajectory import points_from_text, samples, TRAJECTORY_KIND
+from servo_backlash.core.theory.roots import refine_root
 from servo_backlash.nodes import messages
 from servo_backlash.nodes.analysis_source import Source, SourceChoice
 from servo_backlash.nodes.cdr_encode import JointStateEncoder
@@ -82,8 +83,7 @@ from servo_backlash.nodes.raw_subscriptions import RawSubscriptions, type_name
 from servo_backlash.nodes.runner import run_node
 from servo_backlash.nodes.throttle import Throttled
 from servo_backlash.nodes.topic_recorder import check_file_name, TopicRecorder
-from servo_backlash.nodes.trajectory import points_from_text, samples
-from servo_backlash.recording.events import event_origin_ns, TRAJECTORY_KIND
+from servo_backlash.recording.events import event_origin_ns
 
 __all__ = ['ServoAnalysisNode', 'main', 'run', 'HALF_CYCLE_FIELDS']
 

@@ -36,10 +36,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from servo_backlash.core.model.trajectory import points_from_text, points_text, TRAJECTORY_KIND
 from servo_backlash.nodes.client import ClientNode, topic_in
 from servo_backlash.nodes.interface import DESCRIPTION_QOS, EVENTS_QOS, LATCHED, NS, RELIABLE_DEEP
 from servo_backlash.nodes.joints import MOTOR_SUFFIX
-from servo_backlash.nodes.trajectory import points_from_text, points_text, TRAJECTORY_KIND
 
 __all__ = ['Commander', 'Delivery', 'JointInputs', 'NoSubscriber', 'PLANT_NODE', 'topic_in',
            'COMMAND_TOPICS']

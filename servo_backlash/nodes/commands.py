@@ -22,7 +22,7 @@ import struct
 import time as wall
 from typing import Any, Protocol
 
-from servo_backlash.core.plant import Event
+from servo_backlash.core.model.plant import Event
 from servo_backlash.nodes import messages
 from servo_backlash.nodes.throttle import Throttled
 

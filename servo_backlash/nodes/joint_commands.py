@@ -14,10 +14,10 @@ import math
 import struct
 from typing import Any
 
+from servo_backlash.core.model.trajectory import check_trajectory, Trajectory
 from servo_backlash.nodes.commands import CommandQueue, Intake
 from servo_backlash.nodes.messages import stamp_ns
 from servo_backlash.nodes.throttle import Throttled
-from servo_backlash.nodes.trajectory import check_trajectory, Trajectory
 
 __all__ = ['ArrayCommandQueue', 'CommandQueues', 'float64_array_from_cdr', 'TrajectoryQueue']
 

@@ -16,9 +16,9 @@ from dataclasses import dataclass, replace
 import re
 from typing import Any
 
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Plant, PlantState
-from servo_backlash.core.sensor import Encoder, EncoderReader
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import Plant, PlantState
+from servo_backlash.core.model.sensor import Encoder, EncoderReader
 from servo_backlash.nodes.parameters import ParamSpec, PLANT_PARAMETERS, PLANT_PHYSICS
 
 __all__ = [

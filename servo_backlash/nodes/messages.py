@@ -42,8 +42,8 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
 from servo_backlash import __version__
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Event
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import Event
 from servo_backlash.nodes.cdr_encode import encode_diagnostic_status
 from servo_backlash.nodes.interface import NS
 from servo_backlash.recording.events import (

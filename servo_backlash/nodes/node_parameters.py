@@ -27,7 +27,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from servo_backlash.core.params import PlantParams
+from servo_backlash.core.model.params import PlantParams
 from servo_backlash.nodes.parameters import (
     coerce_integer_overrides,
     declare_all,

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import math
 from typing import Any
 
-from servo_backlash.core.params import INPUT_LIMIT, LIMITS
+from servo_backlash.core.model.params import INPUT_LIMIT, LIMITS
 
 __all__ = [
     'ParamSpec', 'PLANT_PHYSICS', 'PLANT_PARAMETERS', 'ANALYSIS_PARAMETERS', 'RECORDED_TOPICS',

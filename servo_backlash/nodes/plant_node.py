@@ -23,10 +23,10 @@ behind the last one restarts the plant as above, a later one continues it. With
 ``publish_clock`` the plant owns time: it publishes /clock, runs ``time_scale`` times faster
 than real time and publishes its samples on a fixed grid of 1/publish_rate simulated seconds.
 
-Sensor: ``joint_states`` positions go through ``core.sensor.Encoder`` (``encoder_resolution``,
-``position_noise``, ``noise_seed``; the noise stream of ``simulate(..., encoder=)`` for the same
-seed, two draws a sample); ``publish_velocity:=false`` leaves velocity and effort empty. The
-``events`` stay exact.
+Sensor: ``joint_states`` positions go through ``core.model.sensor.Encoder``
+(``encoder_resolution``, ``position_noise``, ``noise_seed``; the noise stream of
+``simulate(..., encoder=)`` for the same seed, two draws a sample); ``publish_velocity:=false``
+leaves velocity and effort empty. The ``events`` stay exact.
 
 Listeners (listeners.py): the latched ``input_subscribers`` lists the nodes subscribed to the
 resolved input_angle topic (checked every 0.2 s of steady time); a commander waits for each.
@@ -65,6 +65,13 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from servo_backlash.core.model.trajectory import (
+    event_values,
+    points_text,
+    Running,
+    Trajectory,
+    TRAJECTORY_KIND,
+)
 from servo_backlash.nodes import messages
 from servo_backlash.nodes.cdr_encode import encode_diagnostic_status, JointStateEncoder
 from servo_backlash.nodes.clock_watch import ClockWatch, ready_line
@@ -96,13 +103,6 @@ from servo_backlash.nodes.node_parameters import NodeParameters, physics_reason
 from servo_backlash.nodes.parameters import ParamSpec, PLANT_PARAMETERS, PLANT_PHYSICS
 from servo_backlash.nodes.runner import run_node, StartupError
 from servo_backlash.nodes.time_source import time_source
-from servo_backlash.nodes.trajectory import (
-    event_values,
-    points_text,
-    Running,
-    Trajectory,
-    TRAJECTORY_KIND,
-)
 
 __all__ = ['ServoPlantNode', 'StartupError', 'main', 'run']
 

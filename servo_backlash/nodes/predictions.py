@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticStatus
 
-from servo_backlash.core.describing import describing_limit_cycles
-from servo_backlash.core.limit_cycle import exact_limit_cycles
-from servo_backlash.core.params import PlantParams
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.theory.describing import describing_limit_cycles
+from servo_backlash.core.theory.limit_cycle import exact_limit_cycles
 from servo_backlash.nodes.messages import key_values
 
 __all__ = ['predictions_status']

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from servo_backlash.core.params import PlantParams
+from servo_backlash.core.model.params import PlantParams
 
 if TYPE_CHECKING:
     from servo_backlash.recording.analyze import RecordingAnalysis

@@ -16,18 +16,18 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from servo_backlash.core.describing import (
+from servo_backlash.core.halfcycles.halfcycle import half_cycles_from_events
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.simulate import step_response
+from servo_backlash.core.theory.describing import (
     backlash_describing_function,
     closed_loop_magnitude,
     describing_limit_cycles,
     inverse_motor_response,
     resonance_peak,
 )
-from servo_backlash.core.halfcycles import half_cycles_from_events
-from servo_backlash.core.limit_cycle import exact_limit_cycles
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.simulate import step_response
-from servo_backlash.core.transient import half_cycle, half_cycle_motor_angle
+from servo_backlash.core.theory.limit_cycle import exact_limit_cycles
+from servo_backlash.core.theory.transient import half_cycle, half_cycle_motor_angle
 
 __all__ = ['Line', 'Panel', 'write_csv', 'all_figures', 'FIGURE_NAMES']
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from servo_backlash.core.identify import IdentificationResult
+from servo_backlash.core.identify.identification import IdentificationResult
 
 __all__ = ['plot_identification']
 

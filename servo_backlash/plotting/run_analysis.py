@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from servo_backlash.core.online import AnalyzedHalfCycle
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.transient import half_cycle
+from servo_backlash.core.halfcycles.analyzer import AnalyzedHalfCycle
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.theory.transient import half_cycle
 
 __all__ = ['plot_run_analysis', 'eq28_curves', 'plot_formats']
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from servo_backlash.core.validation import ValidationResult
+from servo_backlash.core.identify.validation import ValidationResult
 
 __all__ = ['plot_validation']
 

@@ -1,10 +1,10 @@
 """``analyze_recording``: the half cycles of one recording and how its run ended, typed.
 
-One call reads the file once (``load_recording``), takes the model from the options or the
-file, finds the half cycles from the plant's exact events or from the samples
-(``core.run_analysis``), and has ``core.run_ending`` decide the ending (at rest, a sustained
-oscillation, or neither) from the window read. The ``analyze`` command, the demo and notebooks
-call it alike; ``RecordingAnalysis.document()`` is the JSON the command prints.
+One call reads the file once (``load_recording``), takes the model from the options or the file,
+finds the half cycles from the plant's exact events or from the samples
+(``core.halfcycles.run_analysis``), and has ``core.halfcycles.run_ending`` decide the ending (at
+rest, a sustained oscillation, or neither) from the window read. The ``analyze`` command, the demo
+and notebooks call it alike; ``RecordingAnalysis.document()`` is the JSON the command prints.
 """
 
 from __future__ import annotations
@@ -17,16 +17,16 @@ import stat
 
 import numpy as np
 
-from servo_backlash.core.online import AnalyzedHalfCycle
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.run_analysis import (
+from servo_backlash.core.halfcycles.analyzer import AnalyzedHalfCycle
+from servo_backlash.core.halfcycles.run_analysis import (
     analyze_events,
     moved_half_cycles,
     RunAnalysis,
     sample_analysis,
     SampleAnalysis,
 )
-from servo_backlash.core.run_ending import model_at, run_ending, RunWindow
+from servo_backlash.core.halfcycles.run_ending import model_at, run_ending, RunWindow
+from servo_backlash.core.model.params import PlantParams
 from servo_backlash.recording.errors import condition_note, empty_file, RecordingError
 from servo_backlash.recording.load import load_recording, Recording, RecordingOptions
 from servo_backlash.recording.mcap_scan import Progress
@@ -95,7 +95,7 @@ class RecordingAnalysis:
     Attributes:
         recording: the data read (``Recording``).
         params: the model used.
-        run: half cycles and ending (``core.run_analysis.RunAnalysis``).
+        run: half cycles and ending (``core.halfcycles.run_analysis.RunAnalysis``).
         observe: 'motor' or 'load': the angle the half cycles are of.
         reason: why there is no half cycle (None when there is one).
         noise_sigma, noise_quantum: σ [rad] and count q [rad] the sample detector used

@@ -14,8 +14,9 @@ from dataclasses import dataclass
 import os
 from typing import TYPE_CHECKING
 
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Coupling, Event, EventKind, MotorMode, PlantState
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import Coupling, Event, EventKind, MotorMode, PlantState
+from servo_backlash.core.model.trajectory import TRAJECTORY_KIND
 
 if TYPE_CHECKING:
     import numpy as np
@@ -23,11 +24,9 @@ if TYPE_CHECKING:
 
     from servo_backlash.recording.mcap_scan import ChannelInfo
 
-TRAJECTORY_KIND = 'trajectory'  # the plant's record of a started trajectory (not a core event)
-
 __all__ = [
     'event_from_values', 'description_from_values', 'PlantDescription', 'RecordedEvents',
-    'read_events', 'events_from_records', 'event_origin_ns', 'TRAJECTORY_KIND',
+    'read_events', 'events_from_records', 'event_origin_ns',
 ]
 
 
@@ -84,7 +83,7 @@ class RecordedEvents:
     without ``stamp_ns``), in the order of ``events``.
     ``joints``: each event's joint (None: the single servo's), in the order of ``events``.
     ``trajectories``: the plant's ``trajectory`` records (log time, key/values), which are
-    not core events (``servo_backlash.nodes.trajectory.applied_inputs`` reads them).
+    not core events (``servo_backlash.core.model.trajectory.applied_inputs`` reads them).
     """
 
     events: tuple[tuple[int, Event], ...]

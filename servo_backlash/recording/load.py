@@ -16,7 +16,7 @@ The input schedule is the one the plant accepted: from its exact ``input_change`
 in force, so the first event fixes it from then on), else from the input topic without the
 values the plant rejects (NaN, ±inf, beyond ``input_limit`` when the plant_description or the
 metadata states it). A joint's trajectories add their applied samples (rebuilt exactly
-from its ``trajectory`` events, ``nodes.trajectory.applied_inputs``: they have no event of
+from its ``trajectory`` events, ``core.model.trajectory.applied_inputs``: they have no event of
 their own) where they change θi; ``trajectory_time`` lists those instants. ``start``/``end``
 select [start, end) on the time axis; ``initial_input`` is θi in force at ``start``.
 
@@ -35,14 +35,14 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Event, EventKind
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import Event, EventKind
+from servo_backlash.core.model.trajectory import applied_inputs, TRAJECTORY_KIND
 from servo_backlash.recording.errors import RecordingError
 from servo_backlash.recording.events import (
     events_from_records,
     PlantDescription,
     RecordedEvents,
-    TRAJECTORY_KIND,
 )
 from servo_backlash.recording.mcap_scan import Progress
 from servo_backlash.recording.reader import (
@@ -433,8 +433,6 @@ def _trajectory_inputs(recorded: RecordedEvents, axis_zero_ns: int
     """(instant on the axis [s], θi) of every sample the recorded trajectories applied, in
     time order: per time origin (a clock restart drops the trajectory), each trajectory
     sampled until the next one of the joint starts or a reset (which drops it)."""
-    from servo_backlash.nodes.trajectory import applied_inputs
-
     groups: dict[int, list[tuple[str, dict[str, str]]]] = {}
     for _, values in sorted(recorded.trajectories, key=lambda item: int(item[1]['active_ns'])):
         origin = int(values['stamp_ns']) - round(float(values['time']) * 1_000_000_000)

@@ -1,7 +1,7 @@
 """Recordings of the exact plant for the ``analyze`` tests, written by three different writers.
 
-Every file holds the samples of a ``servo_backlash.core.simulate`` run (the reference the tests
-compare against is that run's exact event log, never a value read back from ``analyze``):
+Every file holds the samples of a ``servo_backlash.core.model.simulate`` run (the reference the
+tests compare against is that run's exact event log, never a value read back from ``analyze``):
 
 * ``write_rosbags``: a rosbag2 directory written by rosbags' ``Writer`` (storage mcap), a
   sensor_msgs/JointState topic with our own topic and joint names (the joints in another order
@@ -25,8 +25,8 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.simulate import SimulationResult
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.simulate import SimulationResult
 
 T0_NS = 1_700_000_000_000_000_000  # the first message of every file
 STEP = 10.0  # θi [rad] stepped at t = 0

@@ -1,7 +1,7 @@
 """``servo-backlash analyze``: half cycles of MCAP recordings against the exact core.
 
 The files are written here by other writers (rosbags, mcap_ros2) and by our McapRecorder from
-runs of ``servo_backlash.core.simulate``; the reference is the run's exact event log through
+runs of ``servo_backlash.core.model.simulate``; the reference is the run's exact event log through
 ``half_cycles_from_events`` (and, for the summary, the exact limit cycle, the describing
 function and eq. 4's dead band). Tolerances: exact events 1e-12; samples at 500 Hz with
 velocities Δ 1e-8, T/2 1e-6 s; positions only Δ 1e-6, T/2 one sample.
@@ -36,18 +36,18 @@ import numpy as np
 import pytest
 
 from servo_backlash.cli.main import main
-from servo_backlash.core.describing import describing_limit_cycles
-from servo_backlash.core.halfcycles import half_cycles_from_events, HalfCycle
-from servo_backlash.core.limit_cycle import exact_limit_cycles
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import (
+from servo_backlash.core.halfcycles.halfcycle import half_cycles_from_events, HalfCycle
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import (
     Coupling,
     Event,
     EventKind,
     MotorMode,
     PlantState,
 )
-from servo_backlash.core.simulate import simulate, simulate_at, SimulationResult
+from servo_backlash.core.model.simulate import simulate, simulate_at, SimulationResult
+from servo_backlash.core.theory.describing import describing_limit_cycles
+from servo_backlash.core.theory.limit_cycle import exact_limit_cycles
 
 REPO = Path(__file__).resolve().parents[2]
 EXACT = 1e-12
@@ -919,7 +919,7 @@ def test_noisy_encoder_recording_gives_the_exact_half_cycles(
     joints, positions only: the half cycles of the same run's exact events (issue 14's
     α = 1 targets: t_start 2 ms, Δ 5e-4, T/2 2 ms; the load alone: the count and Δ), and a
     rest inside the dead band."""
-    from servo_backlash.core.sensor import Encoder, TWELVE_BIT
+    from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
 
     result = simulate_at(FRICTION, [0.0], [STEP], jittered_times(12.0, 1000.0, seed=seed),
                          encoder=Encoder(TWELVE_BIT, 3e-4, seed))
@@ -951,7 +951,7 @@ def test_noise_level_is_passed_to_the_detector(
         capsys: pytest.CaptureFixture[str], tmp_path: Path,
         monkeypatch: pytest.MonkeyPatch) -> None:
     """``--noise-level S`` reaches HalfCycleAnalyzer(noise_level=S); absent, None."""
-    from servo_backlash.core import run_analysis
+    from servo_backlash.core.halfcycles import run_analysis
 
     result = simulate_at(FRICTION, [0.0], [STEP], jittered_times(8.0, 500.0))
     path = tmp_path / 'hw.mcap'
@@ -993,7 +993,7 @@ def test_gaps_and_glitches_are_reported_and_make_no_half_cycle(
     every half cycle reported is one of the exact events'."""
     from dataclasses import replace
 
-    from servo_backlash.core.sensor import Encoder, TWELVE_BIT
+    from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
 
     result = simulate_at(FRICTION, [0.0], [STEP], jittered_times(12.0, 1000.0, seed=4),
                          encoder=Encoder(TWELVE_BIT, 3e-4, 4))

@@ -16,8 +16,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
 from servo_backlash.cli.main import main
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.simulate import simulate
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.simulate import simulate
 from servo_backlash.recording.writer import McapRecorder
 
 PARAMS = PlantParams(4.0, 1.0, 2.5, 1.0)

@@ -20,9 +20,9 @@ import numpy as np
 import pytest
 
 from servo_backlash.cli.main import main
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Event, Plant, PlantState
-from servo_backlash.core.transient import half_cycle
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import Event, Plant, PlantState
+from servo_backlash.core.theory.transient import half_cycle
 
 T0_NS = 1_700_000_000_000_000_000  # the plant's time origin (core t = 0)
 FRICTION = PlantParams(4.0, 1.0, 2.5, 1.0)

@@ -22,9 +22,9 @@ import numpy as np
 import pytest
 
 from servo_backlash.cli.main import main
-from servo_backlash.core.online import HalfCycleAnalyzer
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Event, EventKind, EXTREMUM_KINDS, Plant, PlantState
+from servo_backlash.core.halfcycles.analyzer import HalfCycleAnalyzer
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import Event, EventKind, EXTREMUM_KINDS, Plant, PlantState
 
 T0_NS = 1_700_000_000_000_000_000  # the plant's time origin (core t = 0)
 JOINTS = {'shoulder': PlantParams(10.0, 1.0, 0.0, 0.1),  # K = 10, C = 0: it rings
@@ -71,9 +71,9 @@ def write(path: Path) -> dict[str, tuple[list[Event], set[int]]]:
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
+    from servo_backlash.core.model.trajectory import event_values, points_text, TRAJECTORY_KIND
     from servo_backlash.nodes import messages
     from servo_backlash.nodes.cdr_encode import encode_diagnostic_status
-    from servo_backlash.nodes.trajectory import event_values, points_text, TRAJECTORY_KIND
     from servo_backlash.recording.writer import McapRecorder
 
     records: list[tuple[int, str, bytes]] = []

@@ -14,7 +14,7 @@ import pytest
 from servo_backlash.cli import common
 from servo_backlash.cli.common import model_float, write_file
 from servo_backlash.cli.main import CliError
-from servo_backlash.core.params import LIMITS
+from servo_backlash.core.model.params import LIMITS
 
 
 def full_disk_after(text: str) -> Callable[[Path], None]:

@@ -21,9 +21,9 @@ import pytest
 
 from servo_backlash.cli import demo
 from servo_backlash.cli.main import build_parser, main
-from servo_backlash.core.halfcycles import half_cycles_from_events
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.simulate import step_response
+from servo_backlash.core.halfcycles.halfcycle import half_cycles_from_events
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.simulate import step_response
 from servo_backlash.launching.domains import cycle_from, DOMAIN_ID_MIN, lease_domain_id
 
 pytestmark = pytest.mark.ros

@@ -10,9 +10,9 @@ import pytest
 
 from servo_backlash.cli.describe import command, DEFAULT_N
 from servo_backlash.cli.main import CliError, main
-from servo_backlash.core.describing import describing_limit_cycles, resonance_peak
-from servo_backlash.core.limit_cycle import exact_limit_cycles
-from servo_backlash.core.params import PlantParams
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.theory.describing import describing_limit_cycles, resonance_peak
+from servo_backlash.core.theory.limit_cycle import exact_limit_cycles
 
 FLAGS = ['--gain', '10', '--time-constant', '1', '--friction', '0', '--backlash', '1']
 RUN_CLI = 'import sys; from servo_backlash.cli.main import main; sys.exit(main(sys.argv[1:]))'

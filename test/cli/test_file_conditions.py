@@ -16,8 +16,8 @@ from mcap.reader import make_reader
 import pytest
 
 from servo_backlash.cli.main import main
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.simulate import simulate_at
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.simulate import simulate_at
 
 COMMANDS = ('analyze', 'identify', 'recover')
 DONE = {'analyze': 'analyzed', 'identify': 'identified from'}

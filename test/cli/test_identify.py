@@ -15,9 +15,9 @@ import pytest
 import yaml
 
 from servo_backlash.cli.main import main
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT
-from servo_backlash.core.simulate import simulate_at
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.simulate import simulate_at
 
 NAMES = ('velocity_constant', 'motor_time_constant', 'coulomb_friction',
          'backlash_half_width')

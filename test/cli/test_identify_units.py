@@ -12,9 +12,9 @@ import pytest
 import yaml
 
 from servo_backlash.cli.main import main
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.sensor import Encoder
-from servo_backlash.core.simulate import simulate_at
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.sensor import Encoder
+from servo_backlash.core.model.simulate import simulate_at
 
 # A carriage: K = 20 1/s, T_m = 0.05 s, C = 2 mm/s, α = 0.5 mm, a 20 mm move; a 1 µm scale.
 TRUTH = PlantParams(20.0, 0.05, 0.002, 0.0005)

@@ -12,9 +12,9 @@ from analyze_samples import jittered_times, write_recording
 import pytest
 
 from servo_backlash.cli.main import main
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT
-from servo_backlash.core.simulate import simulate_at
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.simulate import simulate_at
 
 TRUTH = PlantParams(4.0, 1.0, 1.0, 1.0)
 OTHER = PlantParams(6.0, 0.7, 0.5, 0.6)

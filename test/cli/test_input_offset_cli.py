@@ -14,9 +14,9 @@ from analyze_samples import STEP, write_recording
 import pytest
 
 from servo_backlash.cli.main import main
-from servo_backlash.core.halfcycles import half_cycles_from_events
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.simulate import simulate
+from servo_backlash.core.halfcycles.halfcycle import half_cycles_from_events
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.simulate import simulate
 
 EXACT = 1e-12
 PAPER = PlantParams(4.0, 1.0, 2.5, 1.0)

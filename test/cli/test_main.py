@@ -39,7 +39,8 @@ def test_a_step_does_not_import_the_simulation_core() -> None:
 
     code = ('import sys; from servo_backlash.cli.main import build_parser; '
             'build_parser("step").parse_args(["step", "1"]); '
-            'print(sorted(m for m in ("numpy", "servo_backlash.core.plant") if m in sys.modules))')
+            'print(sorted(m for m in ("numpy", "servo_backlash.core.model.plant") '
+            'if m in sys.modules))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True).stdout
     assert out == '[]\n'

@@ -16,8 +16,8 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from servo_backlash.cli.main import main
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.simulate import simulate
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.simulate import simulate
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: object) -> tuple[int, str, str]:

@@ -18,10 +18,10 @@ import pytest
 
 from servo_backlash.cli.main import CliError, main
 from servo_backlash.cli.simulate import command
-from servo_backlash.core import kernel
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import EventKind, Plant
-from servo_backlash.core.simulate import step_response
+from servo_backlash.core.model import kernel
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import EventKind, Plant
+from servo_backlash.core.model.simulate import step_response
 
 STEP = 10.0
 DURATION = 40.0

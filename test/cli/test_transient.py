@@ -10,8 +10,8 @@ import pytest
 
 from servo_backlash.cli.main import CliError, main
 from servo_backlash.cli.transient import command
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.transient import half_cycle
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.theory.transient import half_cycle
 
 RUN_CLI = 'import sys; from servo_backlash.cli.main import main; sys.exit(main(sys.argv[1:]))'
 KEYS = {'phi', 'decrement', 't2', 't3', 'half_period', 'outcome'}

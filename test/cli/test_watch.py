@@ -23,9 +23,9 @@ import pytest
 
 from servo_backlash.cli.main import build_parser, main
 from servo_backlash.cli.watch import half_cycle_line, state_line
-from servo_backlash.core.halfcycles import half_cycles_from_events
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.simulate import simulate
+from servo_backlash.core.halfcycles.halfcycle import half_cycles_from_events
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.simulate import simulate
 from servo_backlash.launching.domains import held_fds
 from servo_backlash.launching.processes import NodeProcess, ros_environment
 

@@ -15,7 +15,7 @@ Three departures from eqs. (1)-(4), each with the paper's model as its limit:
 Integrated by ``scipy.integrate.solve_ivp`` (DOP853) piece by piece: a piece ends at an input
 change (delayed by d), at the motor's velocity zero (stick or reverse), at breakaway while
 stuck, and (rigid) where the motor reaches the far side of the gap. Readings go through the
-project's encoder (``core/sensor.py``) when one is given.
+project's encoder (``core/model/sensor.py``) when one is given.
 """
 
 from __future__ import annotations
@@ -28,8 +28,8 @@ import numpy as np
 import numpy.typing as npt
 from scipy.integrate import solve_ivp
 
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.sensor import Encoder
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.sensor import Encoder
 
 __all__ = ['Mismatch', 'mismatch_run']
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from hypothesis import strategies as st
 
-from servo_backlash.core.params import PlantParams
+from servo_backlash.core.model.params import PlantParams
 
 params_strategy = st.builds(
     PlantParams,

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from servo_backlash.core.compiled_at import angles_at
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import PlantState
-from servo_backlash.core.simulate import simulate_at
+from servo_backlash.core.model.compiled_at import angles_at
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import PlantState
+from servo_backlash.core.model.simulate import simulate_at
 
 
 def _trajectory(seconds: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -54,7 +54,7 @@ def test_refusals_and_the_event_budget() -> None:
 
 
 def test_a_broken_numba_leaves_the_plain_python_engine(monkeypatch: pytest.MonkeyPatch) -> None:
-    from servo_backlash.core import compiled_at, kernel
+    from servo_backlash.core.model import compiled_at, kernel
 
     def broken() -> None:
         raise RuntimeError('numba fails to import')

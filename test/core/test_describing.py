@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from scipy.optimize import fsolve, minimize_scalar
 
-from servo_backlash.core.describing import (
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.theory.describing import (
     backlash_describing_function,
     backlash_describing_function_slope,
     closed_loop_magnitude,
@@ -20,7 +21,6 @@ from servo_backlash.core.describing import (
     inverse_motor_response,
     resonance_peak,
 )
-from servo_backlash.core.params import PlantParams
 
 WORKED = PlantParams(10.0, 1.0, 0.0, 1.0)  # the paper's K = 10, T_m = 1, C = 0, α = 1
 

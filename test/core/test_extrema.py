@@ -8,13 +8,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from servo_backlash.core.extrema import estimate_noise, rest_onset, SampleExtremumFinder
-from servo_backlash.core.halfcycles import half_cycles_from_events, HalfCycleTracker
-from servo_backlash.core.online import HalfCycleAnalyzer
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT
-from servo_backlash.core.simulate import simulate, simulate_at, SimulationResult
-from servo_backlash.core.turning import Turn, TurningDetector
+from servo_backlash.core.halfcycles.analyzer import HalfCycleAnalyzer
+from servo_backlash.core.halfcycles.halfcycle import half_cycles_from_events, HalfCycleTracker
+from servo_backlash.core.halfcycles.samples.extrema import (
+    estimate_noise,
+    rest_onset,
+    SampleExtremumFinder,
+)
+from servo_backlash.core.halfcycles.samples.noisy_extrema import Turn, TurningDetector
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.simulate import simulate, simulate_at, SimulationResult
 
 CASES = [(4.0, 2.5), (4.0, 4.0), (2.0, 2.5), (4.0, 0.0), (10.0, 0.0), (10.0, 1.0)]
 # (rate, with velocity) -> (decrement tolerance, half-period tolerance [s])

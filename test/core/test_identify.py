@@ -13,17 +13,17 @@ from typing import Any
 import numpy as np
 import pytest
 
-from servo_backlash.core.identify import (
+from servo_backlash.core.identify.identification import (
     IdentificationError,
     IdentificationResult,
     identify,
     IdentifyOptions,
 )
-from servo_backlash.core.identify_start import data_start, quantum_of
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import PlantState
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT
-from servo_backlash.core.simulate import simulate_at
+from servo_backlash.core.identify.start import data_start, quantum_of
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import PlantState
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.simulate import simulate_at
 
 NAMES = ('velocity_constant', 'motor_time_constant', 'coulomb_friction',
          'backlash_half_width')
@@ -326,7 +326,7 @@ def test_a_step_back_to_the_initial_input_before_the_window_is_still_a_step() ->
     ([0.3e-3], False),
 ])
 def test_same_grid(zeros: list[float], shared: bool) -> None:
-    from servo_backlash.core.identify_spread import same_grid
+    from servo_backlash.core.identify.spread import same_grid
 
     assert same_grid([z % TWELVE_BIT for z in zeros], [TWELVE_BIT] * len(zeros)) is shared
 
@@ -334,7 +334,7 @@ def test_same_grid(zeros: list[float], shared: bool) -> None:
 @pytest.mark.parametrize('quanta', [[TWELVE_BIT, 4.0 * TWELVE_BIT], [0.0, TWELVE_BIT],
                                     [0.0, 0.0]])
 def test_counts_of_different_sizes_are_not_one_grid(quanta: list[float]) -> None:
-    from servo_backlash.core.identify_spread import same_grid
+    from servo_backlash.core.identify.spread import same_grid
 
     assert same_grid([0.0, 0.0], quanta) is False
 
@@ -344,8 +344,8 @@ def test_counts_of_different_sizes_are_not_one_grid(quanta: list[float]) -> None
 def test_noise_sigma_from_the_moving_samples(sigma: float, offset: float) -> None:
     """σ of the encoder that read a trajectory comes back from its residuals (the judge: the
     σ the readings were made with), also when the rest stretches sit off the count middle."""
-    from servo_backlash.core.identify_spread import noise_sigma
-    from servo_backlash.core.identify_start import count_zero
+    from servo_backlash.core.identify.spread import noise_sigma
+    from servo_backlash.core.identify.start import count_zero
 
     times = stamps(8.0, 4)
     run = simulate_at(PlantParams(4.0, 1.0, 1.0, 1.0), [0.5], [4.0 + offset], times,
@@ -365,7 +365,7 @@ def test_noise_sigma_from_the_moving_samples(sigma: float, offset: float) -> Non
 def test_noise_sigma_of_angles_on_counts_of_different_sizes(motor_counts: float) -> None:
     """σ comes back when the motor counts finer than the load (or is not quantised): each
     angle's readings are modelled on their own count."""
-    from servo_backlash.core.identify_spread import noise_sigma
+    from servo_backlash.core.identify.spread import noise_sigma
 
     times = stamps(8.0, 4)
     run = simulate_at(PlantParams(4.0, 1.0, 1.0, 1.0), [0.5], [4.0], times)

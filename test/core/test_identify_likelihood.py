@@ -1,5 +1,5 @@
-"""The likelihood of quantised readings (core/identify_likelihood.py), judged by the project's
-encoder model (core/sensor.py) and by scipy.stats' normal distribution."""
+"""The likelihood of quantised readings (core/identify/likelihood.py), judged by the project's
+encoder model (core/model/sensor.py) and by scipy.stats' normal distribution."""
 
 from __future__ import annotations
 
@@ -8,12 +8,12 @@ import pytest
 from scipy.integrate import quad
 from scipy.stats import norm
 
-from servo_backlash.core.identify_likelihood import (
+from servo_backlash.core.identify.likelihood import (
     DevianceTable,
     log_count_probability,
     MIN_NOISE_FRACTION,
 )
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
 
 
 @pytest.mark.parametrize('h', [0.2, 1.0, 5.0, 20.0])

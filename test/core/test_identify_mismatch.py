@@ -11,10 +11,10 @@ from identify_mismatch import Mismatch, mismatch_run
 import numpy as np
 import pytest
 
-from servo_backlash.core.identify import identify, IdentifyOptions
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT
-from servo_backlash.core.simulate import simulate_at
+from servo_backlash.core.identify.identification import identify, IdentifyOptions
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.simulate import simulate_at
 
 TRUTH = PlantParams(10.0, 0.5, 1.0, 0.05)
 STEPS = [(0.5, 1.0), (3.0, 0.4)]

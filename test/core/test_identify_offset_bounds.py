@@ -12,10 +12,14 @@ from typing import Any
 import numpy as np
 import pytest
 
-from servo_backlash.core.identify import IdentificationResult, identify, IdentifyOptions
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT
-from servo_backlash.core.simulate import simulate_at
+from servo_backlash.core.identify.identification import (
+    IdentificationResult,
+    identify,
+    IdentifyOptions,
+)
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.simulate import simulate_at
 
 STEPS = ((0.5, 4.0), (6.0, -1.0))
 NAMES = ('velocity_constant', 'motor_time_constant', 'coulomb_friction',

@@ -9,13 +9,13 @@ from typing import Any
 import numpy as np
 import pytest
 
-from servo_backlash.core import identify_problem
-from servo_backlash.core.identify import identify, IdentifyOptions
-from servo_backlash.core.identify_start import quantum_of
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import PlantState
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT
-from servo_backlash.core.simulate import simulate_at
+from servo_backlash.core.identify import problem
+from servo_backlash.core.identify.identification import identify, IdentifyOptions
+from servo_backlash.core.identify.start import quantum_of
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import PlantState
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.simulate import simulate_at
 
 TRUTH = PlantParams(4.0, 1.0, 1.0, 1.0)
 STEP = 4.0
@@ -54,7 +54,7 @@ def test_the_fit_goes_on_when_the_likelihood_residuals_are_not_finite(
     def impossible(self: Any, z: Any, count: int, tables: Any) -> Any:
         return np.full(count * 2, np.nan)
 
-    monkeypatch.setattr(identify_problem.Problem, 'likelihood_residuals', impossible)
+    monkeypatch.setattr(problem.Problem, 'likelihood_residuals', impossible)
     times, motor, load = _record(0.0)
     result = identify(times, motor, load, [0.5], [STEP], 0.0,
                       IdentifyOptions(fit_time_shift=False))

@@ -1,4 +1,4 @@
-"""identify's other starts (``identify_restart.py``): a record whose data-derived start misleads
+"""identify's other starts (``identify/restart.py``): a record whose data-derived start misleads
 the fit (one swing and a stop that holds, C/α = 20) fits at least as well as its true
 parameters do; the grid keeps what is fixed; a fit that explains its record is not
 restarted."""
@@ -11,12 +11,12 @@ from typing import Any
 from identify_mismatch import Mismatch, mismatch_run
 import numpy as np
 
-from servo_backlash.core.identify import identify, IdentifyOptions
-from servo_backlash.core.identify_problem import Data, Problem
-from servo_backlash.core.identify_restart import grid, response_time, restart
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT
-from servo_backlash.core.simulate import simulate_at
+from servo_backlash.core.identify.identification import identify, IdentifyOptions
+from servo_backlash.core.identify.problem import Data, Problem
+from servo_backlash.core.identify.restart import grid, response_time, restart
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.simulate import simulate_at
 
 TRUTH = PlantParams(2.0, 1.0, 1.0, 0.05)
 

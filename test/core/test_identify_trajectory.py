@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from servo_backlash.core.identify import identify, IdentifyOptions
-from servo_backlash.core.identify_problem import window_ends
-from servo_backlash.core.identify_start import tracking_start
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT
-from servo_backlash.core.simulate import simulate_at
+from servo_backlash.core.identify.identification import identify, IdentifyOptions
+from servo_backlash.core.identify.problem import window_ends
+from servo_backlash.core.identify.start import tracking_start
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.simulate import simulate_at
 
 
 def _record(params: PlantParams, seconds: float) -> tuple[np.ndarray, ...]:

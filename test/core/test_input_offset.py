@@ -14,13 +14,13 @@ import math
 import numpy as np
 import pytest
 
-from servo_backlash.core import kernel
-from servo_backlash.core.halfcycles import half_cycles_from_events
-from servo_backlash.core.online import HalfCycleAnalyzer
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Plant, PlantState
-from servo_backlash.core.run_analysis import analyze_events, rest_summary
-from servo_backlash.core.simulate import simulate, SimulationResult
+from servo_backlash.core.halfcycles.analyzer import HalfCycleAnalyzer
+from servo_backlash.core.halfcycles.halfcycle import half_cycles_from_events
+from servo_backlash.core.halfcycles.run_analysis import analyze_events, rest_summary
+from servo_backlash.core.model import kernel
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import Plant, PlantState
+from servo_backlash.core.model.simulate import simulate, SimulationResult
 
 EXACT = 1e-12
 OFFSET = 0.37

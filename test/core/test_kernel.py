@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 from strategies import params_strategy, schedule_strategy
 
-from servo_backlash.core import kernel
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Coupling, EventKind, MotorMode, Plant, PlantState
-from servo_backlash.core.simulate import (
+from servo_backlash.core.model import kernel
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import Coupling, EventKind, MotorMode, Plant, PlantState
+from servo_backlash.core.model.simulate import (
     _KERNEL_EVENT_ROOM,
     simulate,
     SimulationResult,

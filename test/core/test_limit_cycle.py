@@ -5,17 +5,17 @@ from __future__ import annotations
 
 import pytest
 
-from servo_backlash.core.describing import describing_limit_cycles
-from servo_backlash.core.halfcycles import half_cycles_from_events
-from servo_backlash.core.limit_cycle import (
+from servo_backlash.core.halfcycles.halfcycle import half_cycles_from_events
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import EventKind, Plant, PlantState
+from servo_backlash.core.model.simulate import step_response
+from servo_backlash.core.theory.describing import describing_limit_cycles
+from servo_backlash.core.theory.limit_cycle import (
     compare_limit_cycles,
     exact_limit_cycles,
     half_cycle_map,
 )
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import EventKind, Plant, PlantState
-from servo_backlash.core.simulate import step_response
-from servo_backlash.core.transient import half_cycle
+from servo_backlash.core.theory.transient import half_cycle
 
 WORKED = PlantParams(10.0, 1.0, 0.0, 1.0)
 

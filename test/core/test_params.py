@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from servo_backlash.core.params import LIMITS, PlantParams
+from servo_backlash.core.model.params import LIMITS, PlantParams
 
 
 @pytest.mark.parametrize(('name', 'value', 'match'), [

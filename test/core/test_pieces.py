@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from servo_backlash.core import closed_form as cf
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.pieces import contact_arrays, fill_contact, fill_gap
-from servo_backlash.core.plant import Plant, PlantState
+from servo_backlash.core.model import closed_form as cf
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.pieces import contact_arrays, fill_contact, fill_gap
+from servo_backlash.core.model.plant import Plant, PlantState
 
 Arrays = tuple[np.ndarray, np.ndarray]
 # contact: θ0, ω0, K, T_m, θ*; gap: θ0, ω0, T_m, w∞

@@ -6,8 +6,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Coupling, EventKind, MotorMode, Plant, PlantState
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import Coupling, EventKind, MotorMode, Plant, PlantState
 
 EXTREMA = (EventKind.REVERSAL, EventKind.STICK)
 

@@ -14,11 +14,11 @@ import math
 import numpy as np
 import pytest
 
-from servo_backlash.core.halfcycles import HalfCycle
-from servo_backlash.core.online import HalfCycleAnalyzer
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT
-from servo_backlash.core.simulate import simulate_at, SimulationResult
+from servo_backlash.core.halfcycles.analyzer import HalfCycleAnalyzer
+from servo_backlash.core.halfcycles.halfcycle import HalfCycle
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.simulate import simulate_at, SimulationResult
 
 RATE = 1000.0
 JITTER = 2e-4

@@ -1,4 +1,4 @@
-"""Gap and outlier screening of position readings (``core/sample_guard.py``, issue 14).
+"""Gap and outlier screening of position readings (``core/halfcycles/samples/guard.py``, issue 14).
 
 The judge is what the test itself did to the readings: the glitches it added (their indexes),
 the readings it removed (the gaps' ends), the motion it drew (rising, turning or resting across
@@ -12,11 +12,11 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-from servo_backlash.core.halfcycles import Restart
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.sample_guard import Gap, Passed, SampleGuard
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT
-from servo_backlash.core.simulate import simulate_at
+from servo_backlash.core.halfcycles.halfcycle import Restart
+from servo_backlash.core.halfcycles.samples.guard import Gap, Passed, SampleGuard
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.simulate import simulate_at
 
 RATE = 1000.0
 JITTER = 2e-4

@@ -1,5 +1,5 @@
-"""The encoder model (core/sensor.py): seeded, one stream per sample or per array, counts of a
-fixed zero, σ as asked."""
+"""The encoder model (core/model/sensor.py): seeded, one stream per sample or per array, counts
+of a fixed zero, σ as asked."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
 
 ANGLES = np.linspace(-3.0, 7.0, 20_001)
 

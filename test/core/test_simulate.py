@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from strategies import params_strategy, schedule_strategy
 
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import EventKind, MotorMode, Plant, PlantState
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT
-from servo_backlash.core.simulate import ENGINES, simulate, simulate_at, step_response
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import EventKind, MotorMode, Plant, PlantState
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.simulate import ENGINES, simulate, simulate_at, step_response
 
 
 def _contact_or_separation_between(events: tuple, t0: float, t1: float) -> bool:

@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import EventKind, Plant, PlantState
-from servo_backlash.core.transient import (
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import EventKind, Plant, PlantState
+from servo_backlash.core.theory.transient import (
     gap_crossing_time,
     half_cycle,
     half_cycle_motor_angle,

@@ -1,14 +1,14 @@
-"""``core.validation.validate``: the exact simulation of a model on a record's input."""
+"""``core.identify.validation.validate``: the exact simulation of a model on a record's input."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import PlantState
-from servo_backlash.core.simulate import simulate_at
-from servo_backlash.core.validation import fit_percent, validate, ValidationError
+from servo_backlash.core.identify.validation import fit_percent, validate, ValidationError
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import PlantState
+from servo_backlash.core.model.simulate import simulate_at
 
 PARAMS = PlantParams(4.0, 1.0, 1.0, 1.0)
 TIMES = np.linspace(0.0, 6.0, 3001)

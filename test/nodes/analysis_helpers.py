@@ -29,10 +29,10 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from servo_backlash.core.halfcycles import half_cycles_from_events
-from servo_backlash.core.online import predict
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Event
+from servo_backlash.core.halfcycles.analyzer import predict
+from servo_backlash.core.halfcycles.halfcycle import half_cycles_from_events
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import Event
 
 if TYPE_CHECKING:
     from conftest import StartNode

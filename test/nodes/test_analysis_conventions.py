@@ -39,12 +39,12 @@ from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
-from servo_backlash.core.halfcycles import half_cycles_from_events
-from servo_backlash.core.online import HalfCycleAnalyzer
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import EventKind
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT
-from servo_backlash.core.simulate import simulate, simulate_at
+from servo_backlash.core.halfcycles.analyzer import HalfCycleAnalyzer
+from servo_backlash.core.halfcycles.halfcycle import half_cycles_from_events
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import EventKind
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.simulate import simulate, simulate_at
 from servo_backlash.nodes.topic_recorder import check_file_name
 
 if TYPE_CHECKING:

@@ -4,7 +4,7 @@ ROS_DOMAIN_ID.
 The runs with a step are plant-owns-time: the plant publishes /clock, runs 10 times faster
 than real time and samples on its 100 Hz grid; the analysis follows /clock (use_sim_time). The
 reference for every half cycle is the offline core (``simulate`` / ``Plant``,
-``half_cycles_from_events``, ``online.predict``) given the input at the instant of the plant's
+``half_cycles_from_events``, ``analyzer.predict``) given the input at the instant of the plant's
 own ``input_change`` event (plant time = sim time: the time origin is 0 in this mode). Each
 test's nodes live in a namespace of their own as well (analysis_helpers.isolation_args).
 """
@@ -45,10 +45,10 @@ from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
 
 from servo_backlash import __version__
-from servo_backlash.core.online import HalfCycleAnalyzer
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Event, EventKind, Plant
-from servo_backlash.core.simulate import simulate
+from servo_backlash.core.halfcycles.analyzer import HalfCycleAnalyzer
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import Event, EventKind, Plant
+from servo_backlash.core.model.simulate import simulate
 from servo_backlash.recording import read_series, recover_file
 
 if TYPE_CHECKING:

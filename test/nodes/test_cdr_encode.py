@@ -13,8 +13,8 @@ from rosbags.typesys import get_typestore, Stores
 from rosbags.typesys.store import Typestore
 from sensor_msgs.msg import JointState
 
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Plant, PlantState
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import Plant, PlantState
 from servo_backlash.nodes import messages
 from servo_backlash.nodes.cdr_encode import encode_diagnostic_status, JointStateEncoder
 

@@ -6,7 +6,7 @@ import pytest
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64
 
-from servo_backlash.core.plant import Event, EventKind, PlantState
+from servo_backlash.core.model.plant import Event, EventKind, PlantState
 from servo_backlash.nodes import commands
 from servo_backlash.nodes.commands import CommandQueue, EventQueue, float64_from_cdr
 

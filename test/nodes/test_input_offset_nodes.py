@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-from servo_backlash.core.params import PlantParams
+from servo_backlash.core.model.params import PlantParams
 from servo_backlash.nodes import messages
 from servo_backlash.nodes.node_parameters import physics_from, physics_reason
 from servo_backlash.nodes.parameters import PLANT_PHYSICS

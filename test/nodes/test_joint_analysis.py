@@ -17,8 +17,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from servo_backlash.core.plant import Plant, PlantState
-from servo_backlash.nodes.trajectory import applied_inputs
+from servo_backlash.core.model.plant import Plant, PlantState
+from servo_backlash.core.model.trajectory import applied_inputs
 
 if TYPE_CHECKING:
     from analysis_helpers import StartAnalysis

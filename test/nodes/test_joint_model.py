@@ -112,8 +112,8 @@ def test_bad_commands_are_rejected_whole() -> None:
 
 
 def test_recorded_events_and_descriptions_name_their_joint() -> None:
-    from servo_backlash.core.params import PlantParams
-    from servo_backlash.core.plant import Plant
+    from servo_backlash.core.model.params import PlantParams
+    from servo_backlash.core.model.plant import Plant
     from servo_backlash.nodes.messages import description_status, event_cdr
     from servo_backlash.recording.events import events_from_records
 

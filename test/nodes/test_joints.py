@@ -20,10 +20,10 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 import yaml
 
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Plant, PlantState
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import Plant, PlantState
+from servo_backlash.core.model.trajectory import applied_inputs
 from servo_backlash.nodes.joints import JOINT_SPECS, PHYSICS_NAMES
-from servo_backlash.nodes.trajectory import applied_inputs
 from servo_backlash.recording.analyze import AnalysisError, analyze_recording, AnalyzeOptions
 from servo_backlash.recording.load import RecordingOptions
 

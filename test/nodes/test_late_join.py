@@ -33,10 +33,10 @@ from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64
 
 from servo_backlash.cli.main import main
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.run_analysis import analyze_events
-from servo_backlash.core.simulate import simulate
-from servo_backlash.core.transient import half_cycle
+from servo_backlash.core.halfcycles.run_analysis import analyze_events
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.simulate import simulate
+from servo_backlash.core.theory.transient import half_cycle
 
 if TYPE_CHECKING:
     from conftest import StartNode

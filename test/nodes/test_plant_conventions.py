@@ -2,8 +2,8 @@
 /diagnostics and its log, sim time without /clock, two /clock writers, the subscribers of its
 commands (input_subscribers).
 
-The encoder's reference is ``simulate_at`` with the same ``Encoder`` (core/sensor.py): the plant
-owns time here, so its samples lie on the grid k / publish_rate and the k-th sample takes the
+The encoder's reference is ``simulate_at`` with the same ``Encoder`` (core/model/sensor.py): the
+plant owns time here, so its samples lie on the grid k / publish_rate and the k-th sample takes the
 k-th draws of the noise stream whichever samples reach the listener.
 """
 
@@ -23,9 +23,9 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.sensor import Encoder, TWELVE_BIT
-from servo_backlash.core.simulate import simulate_at
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.simulate import simulate_at
 
 if TYPE_CHECKING:
     from conftest import Listener, MakeListener, NodeProcess, RunNode, StartNode

@@ -19,9 +19,9 @@ from typing import Any, TYPE_CHECKING
 import pytest
 import yaml
 
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import Event, EventKind, MotorMode, Plant, PlantState
-from servo_backlash.core.simulate import simulate
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import Event, EventKind, MotorMode, Plant, PlantState
+from servo_backlash.core.model.simulate import simulate
 
 if TYPE_CHECKING:
     from conftest import (

@@ -15,8 +15,8 @@ from typing import Any
 
 import pytest
 
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.run_analysis import analyze_events
+from servo_backlash.core.halfcycles.run_analysis import analyze_events
+from servo_backlash.core.model.params import PlantParams
 from servo_backlash.launching.processes import NodeProcess, ros_environment
 from servo_backlash.nodes.commander import Commander
 from servo_backlash.recording.events import read_events

@@ -20,9 +20,9 @@ from analyze_samples import (
 import numpy as np
 import pytest
 
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.plant import EventKind
-from servo_backlash.core.simulate import simulate, simulate_at, SimulationResult
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.plant import EventKind
+from servo_backlash.core.model.simulate import simulate, simulate_at, SimulationResult
 from servo_backlash.recording import reader
 from servo_backlash.recording.errors import RecordingError
 from servo_backlash.recording.load import load_recording, RecordingOptions

@@ -22,8 +22,8 @@ from numpy.typing import NDArray
 import pytest
 from recording_samples import joint_state_cdr, log_time_ns, mcap_ros2_messages, stream_messages
 
-from servo_backlash.core.params import PlantParams
-from servo_backlash.core.simulate import simulate, SimulationResult
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.simulate import simulate, SimulationResult
 from servo_backlash.recording.cdr import record_fields
 from servo_backlash.recording.errors import RecordingError
 from servo_backlash.recording.events import read_events

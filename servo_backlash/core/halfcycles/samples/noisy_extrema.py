@@ -1,0 +1,540 @@
+"""Turning points and stops of a noisy, quantised position signal, online.
+
+``TurningDetector`` is fed one reading (time, angle) at a time and reports each extremum and
+each stop of the signal, a bounded time late:
+
+* noise: the hysteresis h of ``NoiseEstimate`` (q + 11·σ, at least 2.5 counts; σ given or
+  estimated, the count q found from the data by ``noise.NoiseTracker``; the first readings
+  are held back until then (``noise.warmed_up``), and the estimate is renewed as the data
+  grows, ``noise.NoiseRenewal``). The
+  running maximum of a rising signal becomes a turning point only once the signal has fallen
+  h below it (alike for a minimum), so a noise wiggle or a repeated count never turns it;
+* a stop: the readings stay within h of the running extreme for ``STOP_FACTOR`` times as long
+  as the signal took to climb from 2h to h below it (from the last reading below 2h: never
+  less than one reading interval; at least ``STOP_MIN_SAMPLES`` readings),
+  and a fit that lets the signal turn back there (a_R free) does not explain the readings
+  better than a rest by more than 25 reading variances (that fit's own, at least σ² + q²/12;
+  else asked again after as long again): a slow reversal, with friction, lingers
+  sqrt(a_L/a_R) times longer than it came;
+* each one refined by ``peakfit.fit_peak`` over the readings within ``FIT_HYSTERESES``·h of it
+  (and within 0.9 of the contact travel before it, α after it), at their own times: the motor
+  before an extremum is in contact, after it in the gap (in contact without backlash); after
+  a stop nothing moves, its level taken from the rest readings without the rounding's bias
+  (``noise.rest_level``);
+* ``frozen_after`` (the load): the load rests from the instant the motor turns until the motor
+  has crossed the gap; the onset of each rest is fitted (the rest readings before the load
+  moves off), and a rest counts as a stop only after 1.5 gap-crossing times t2 (eq. 21).
+
+A reversal waits for its right-hand readings until the signal has left the fit band, at most
+``FIT_SECONDS``, or until the hysteresis turned it if that took longer; a stop is reported
+when it is declared. ``flush`` settles what the end of the data allows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from servo_backlash.core.halfcycles.halfcycle import Restart
+from servo_backlash.core.halfcycles.samples.noise import (
+    NoiseEstimate,
+    NoiseRenewal,
+    rest_level,
+    warmed_up,
+)
+from servo_backlash.core.halfcycles.samples.peakfit import (
+    CONTACT,
+    fit_peak,
+    GAP,
+    STUCK,
+    TIME_TOLERANCE,
+)
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.theory.transient import half_cycle
+
+__all__ = ['Found', 'Turn', 'TurningDetector']
+
+STOP_FACTOR = 10.0
+STOP_MIN_SAMPLES = 3
+FIT_HYSTERESES = 24.0
+FIT_SECONDS = 2.0
+FIT_MIN_SAMPLES = 3
+CONTACT_SHARE = 0.9  # of the contact travel before an extremum, at most, in its fit
+GAP_SHARE = 0.9  # of the gap travel 2α after a motor extremum, at most, in its fit
+FINE_HYSTERESIS = 1e-6  # rad: below this (finer than any encoder) the readings count as exact
+FINE_TIME_TOLERANCE = 1e-12  # s: how closely t* is located in exact readings
+_KEEP = 1 << 14
+
+
+@dataclass(frozen=True)
+class Turn:
+    """A turning point of the signal: time [s], angle [rad], ``sign`` +1 at a maximum and -1 at
+    a minimum, ``stop`` when the signal stayed there; ``other``, the companion value fed with
+    the reading nearest to the time; the fit's accelerations on the two sides [rad/s²] and rms
+    residual [rad] (NaN when too few readings were there to fit)."""
+
+    time: float
+    angle: float
+    sign: int
+    stop: bool
+    other: float = math.nan
+    left_acceleration: float = math.nan
+    right_acceleration: float = math.nan
+    rms: float = math.nan
+
+
+Found = list[Turn | Restart]
+
+
+@dataclass
+class _Pending:
+    index: int  # absolute index of the running extreme
+    angle: float
+    sign: int
+    previous_angle: float | None
+    first: int  # absolute index of the turning point before it (or of the restart)
+
+
+class TurningDetector:
+    """Online turning points and stops of one signal (see the module docstring).
+
+    Args:
+        params: the model: T_m and K give the shapes of the fit, α where the gap ends.
+        noise_level: σ of the white noise [rad] (None: estimated from the data); the count q is
+            always found from the data.
+        frozen_after: True for the load, which does not move after the motor turns.
+        input_angle: θi [rad] (with params.input_offset it sets how long the load may rest
+            in the gap).
+        fit_hystereses: the fit band in hystereses h (``FIT_HYSTERESES``; narrower when the
+            shapes are only approximate).
+    """
+
+    def __init__(self, params: PlantParams, noise_level: float | None = None,
+                 frozen_after: bool = False, input_angle: float = 0.0,
+                 fit_hystereses: float = FIT_HYSTERESES) -> None:
+        self.params = params
+        self.fit_hystereses = fit_hystereses
+        self.input_angle = input_angle
+        self.noise_level = noise_level
+        self.frozen_after = frozen_after
+        self._renewal = NoiseRenewal(noise_level)
+        self._noise: NoiseEstimate | None = None
+        self._held: list[tuple[float, float, float] | Restart] = []
+        self._t: list[float] = []
+        self._x: list[float] = []
+        self._a: list[float] = []
+        self._base = 0
+        self._resume = -math.inf  # the first reading after the latest gap [s]
+        self._restart_state()
+
+    @property
+    def moving(self) -> bool:
+        """True while the signal moves (a direction is set: no stop since the last motion)."""
+        return self._direction != 0
+
+    @property
+    def noise(self) -> NoiseEstimate | None:
+        """The noise in use (None while the first readings are held back)."""
+        return self._noise
+
+    def _restart_state(self) -> None:
+        self._direction = 0
+        self._start = self._base + len(self._t)  # the last turning point, or the restart
+        self._lo_i = self._hi_i = -1
+        self._ext_i = -1
+        self._ext_x = 0.0
+        self._pending: _Pending | None = None
+        self._previous_angle: float | None = None
+        self._rest: tuple[int, int, float] | None = None  # (ext index, onset index, wait)
+        self._gap = 0.0  # the longest rest of the load while the motor crosses the gap [s]
+        self._recheck = -math.inf  # no stop test before this time [s]
+
+    def restart(self, input_angle: float) -> Found:
+        """Forget the motion (an input change to θi [rad]): returns the reversal waiting for
+        its fit, then the ``Restart`` (both later, among the results of ``feed``, while the first
+        readings are held back)."""
+        if self._noise is None:
+            self._held.append(Restart(input_angle))
+            return []
+        return self._restart(Restart(input_angle))
+
+    def resume(self, time: float) -> None:
+        """The readings resume at ``time`` [s] after a gap: a rest counts from then on (a gap
+        is never taken for a stop; readings before ``time`` are judged as before)."""
+        self._resume = max(self._resume, time)
+
+    def _restart(self, mark: Restart) -> Found:
+        found: Found = []
+        found += self._finish_pending()
+        self._restart_state()
+        self.input_angle = mark.input_angle
+        found.append(mark)
+        return found
+
+    def feed(self, time: float, angle: float, other: float = math.nan) -> Found:
+        """Add a reading [s], [rad] and its companion value (returned with the turn nearest to
+        it); returns the turning points it settles (usually none). A reading that is not
+        finite, or not later than the one before, is ignored."""
+        if not (math.isfinite(time) and math.isfinite(angle)) or (
+                self._t and time <= self._t[-1] or self._held_after(time)):
+            return []  # a missing, duplicate or out-of-order reading
+        self._renewal.tracker.feed(time, angle)
+        if self._noise is None:
+            self._held.append((time, angle, other))
+            # the restarts held count as readings held
+            if not warmed_up(len(self._held), self._renewal.tracker.steps):
+                return []
+            return self._release()
+        if self._renewal.due():
+            self._update_noise()
+        return self._step(time, angle, other)
+
+    def _held_after(self, time: float) -> bool:
+        for item in reversed(self._held):
+            if not isinstance(item, Restart):
+                return time <= item[0]
+        return False
+
+    def flush(self) -> Found:
+        """End of data: the reversal waiting for its fit, and a stop if the signal rests."""
+        found = self._release() if self._noise is None else []
+        found += self._finish_pending()
+        if self._direction != 0 and self._ext_i >= 0:
+            k = self._base + len(self._t) - 1
+            if self._resting(k, self._t[-1]):
+                found.append(self._fit_stop(k))
+                self._direction = 0
+            elif self.frozen_after and self._resting(k, self._t[-1], gap=False):
+                # the load rests, not yet for as long as the motor may take to cross the gap:
+                # the motor turned there, whether it stays is not known
+                left, centre, end = self._stop_window(k)
+                found.append(self._fit(left, centre, end, (CONTACT, STUCK), self._direction,
+                                       stop=False, angle=self._ext_x))
+                self._direction = 0
+        return found
+
+    def _release(self) -> Found:
+        self._update_noise()
+        found: Found = []
+        held, self._held = self._held, []
+        for item in held:
+            if isinstance(item, Restart):
+                found += self._restart(item)
+            else:
+                found += self._step(*item)
+        return found
+
+    def _update_noise(self) -> None:
+        self._noise = self._renewal.renew()
+        self._h = self._noise.hysteresis
+
+    # -- the state machine -------------------------------------------------------------------
+
+    def _step(self, time: float, angle: float, other: float) -> Found:
+        t, x = self._t, self._x
+        t.append(time)
+        x.append(angle)
+        self._a.append(other)
+        k = self._base + len(t) - 1
+        found: Found = []
+        pending = self._pending
+        if pending is not None and self._pending_ready(pending, k, time, angle):
+            found += self._finish_pending(before=k)
+        h = self._h
+        d = self._direction
+        if d == 0:
+            self._track_start(k, angle, h)
+        elif (angle - self._ext_x) * d > 0.0:
+            self._ext_i, self._ext_x = k, angle
+        elif (self._ext_x - angle) * d > h:
+            if self._pending is not None:
+                found += self._finish_pending(before=k)
+            if self.frozen_after:
+                found.append(self._fit_frozen(self._ext_i, k, d))
+            else:
+                self._pending = _Pending(
+                    self._ext_i, self._ext_x, d, self._previous_angle, self._start)
+            self._previous_angle = self._ext_x
+            self._start = self._ext_i
+            self._direction = -d
+            self._ext_i, self._ext_x = k, angle
+            self._recheck = -math.inf
+        elif self._resting(k, time) and self._still(k):
+            if self._pending is not None:
+                found += self._finish_pending(before=self._ext_i + 1)
+            found.append(self._fit_stop(k))
+            self._direction = 0
+            self._start = self._ext_i
+            self._lo_i = self._hi_i = -1
+            self._previous_angle = None
+        if len(t) > 2 * _KEEP:
+            self._trim()
+        return found
+
+    def _track_start(self, k: int, angle: float, h: float) -> None:
+        """No direction yet: the first excursion beyond h from the lowest or highest reading
+        sets it (the start itself is no turning point)."""
+        if self._lo_i < 0:
+            self._lo_i = self._hi_i = k
+            return
+        x = self._x
+        if angle < self._at(self._lo_i):
+            self._lo_i = k
+        if angle > self._at(self._hi_i):
+            self._hi_i = k
+        if angle - self._at(self._lo_i) > h:
+            self._direction = 1
+            self._ext_i = max(range(self._lo_i, k + 1), key=lambda i: x[i - self._base])
+        elif self._at(self._hi_i) - angle > h:
+            self._direction = -1
+            self._ext_i = min(range(self._hi_i, k + 1), key=lambda i: x[i - self._base])
+        else:
+            return
+        self._ext_x = self._at(self._ext_i)
+
+    def _at(self, index: int) -> float:
+        return self._x[index - self._base]
+
+    def _ext_t(self) -> float:
+        return self._t[self._ext_i - self._base]
+
+    def _resting(self, k: int, time: float, gap: bool = True) -> bool:
+        """Whether the signal has stayed within h of its running extreme long enough to be
+        tested for a stop: ``STOP_FACTOR`` times the time it took to climb from 2h to h below
+        the extreme (from the last reading more than 2h below to the first within h, so never
+        less than one reading interval), counted from that first reading within h, or from
+        the first reading after a gap (``resume``) if later (and at least STOP_MIN_SAMPLES
+        readings)."""
+        if self._rest is None or self._rest[0] != self._ext_i:
+            t, x, base, d = self._t, self._x, self._base, self._direction
+            first = max(self._start - base, 0)
+            i = self._ext_i - base
+            while i > first and (x[i - 1] - self._ext_x) * d >= -self._h:
+                i -= 1
+            onset = i
+            while i > first and (x[i - 1] - self._ext_x) * d >= -2.0 * self._h:
+                i -= 1
+            # the climb from the last reading more than 2h below: at least one reading
+            # interval, also when no reading fell between 2h and h below (a fast approach);
+            # not seen climbing from 2h below since the last turning point: no rest yet
+            climb = STOP_FACTOR * (t[onset] - t[i - 1]) if i > first else math.inf
+            self._rest = (self._ext_i, onset + base, climb)
+            self._gap = self._gap_wait() if self.frozen_after else 0.0
+        _, onset, wait = self._rest
+        if gap:
+            wait += self._gap
+        since = self._t[onset - self._base]
+        if self._resume <= time:
+            since = max(since, self._resume)  # no reading in a gap: the rest counts after it
+        return (k - onset >= STOP_MIN_SAMPLES and time - since >= wait
+                and time >= self._recheck)
+
+    def _gap_wait(self) -> float:
+        """How long the load may rest while the motor crosses the gap [s]: 1.5·t2 of eq. (21)
+        for the motor's extremum θm = θo ± α (0 if the closed form says the motor sticks)."""
+        alpha = self.params.backlash_half_width
+        motor = self._ext_x + self._direction * alpha
+        if alpha <= 0.0:
+            return 0.0
+        equilibrium = self.input_angle + self.params.input_offset
+        phi = (motor - equilibrium) * self._direction / alpha
+        if not phi > 1.0:
+            return 0.0  # the drive pushes on: the motor sticks there
+        solution = half_cycle(self.params, phi)
+        return 0.0 if solution.gap_time is None else 1.5 * solution.gap_time
+
+    def _still(self, k: int) -> bool:
+        """Whether the readings since the running extreme show no motion beyond the noise:
+        a fit that lets the signal turn back (a_R free) must not beat the stop fit by more
+        than 25 reading variances (the residual variance of that fit, at least σ² + q²/12);
+        if it does, the question is put again after as long again.
+        """
+        if self._h == 0.0 or self.frozen_after:
+            return True
+        base = self._base
+        left, j, end = self._stop_window(k)
+        latest = self._latest_onset()
+        moving = self._fit(left, j, end, (CONTACT, self._after_piece()), self._direction,
+                           stop=False, angle=self._ext_x, latest=latest)
+        resting = self._fit(left, j, end, (CONTACT, STUCK), self._direction, stop=True,
+                            angle=self._ext_x, latest=latest, debias=False)
+        noise = self.noise
+        variance = 0.0 if noise is None else noise.sigma ** 2 + noise.quantum ** 2 / 12.0
+        # the readings' variance about the better fit, and at least that of the noise: exact
+        # readings (σ found ~1e-13 rad) leave the shapes' own misfit as the variance
+        variance = max(variance, moving.rms ** 2)
+        gain = (resting.rms ** 2 - moving.rms ** 2) * (end - left)
+        turns_back = moving.right_acceleration * self._direction < 0.0
+        if turns_back and gain > 25.0 * variance:
+            assert self._rest is not None
+            self._recheck = 2.0 * self._t[-1] - self._t[self._rest[1] - base]
+            return False
+        return True
+
+    def _after_piece(self) -> str:
+        return GAP if self.params.backlash_half_width > 0.0 else CONTACT
+
+    def _trim(self) -> None:
+        """Drop readings no window needs any more (keeping _KEEP/2 before the oldest that
+        may). At rest (no direction), the lowest and highest readings are looked for among the
+        last _KEEP/2 once they are older than _KEEP, so a long rest keeps the lists bounded."""
+        k = self._base + len(self._t) - 1
+        if self._direction != 0:
+            anchor = min(self._ext_i, self._start)
+        elif self._lo_i < 0:
+            anchor = k
+        else:
+            if k - min(self._lo_i, self._hi_i) > _KEEP:
+                recent = range(k - _KEEP // 2, k + 1)
+                self._lo_i = min(recent, key=self._at)
+                self._hi_i = max(recent, key=self._at)
+                self._start = max(self._start, min(self._lo_i, self._hi_i))
+            anchor = min(self._lo_i, self._hi_i)
+        keep_from = anchor - self._base
+        if self._pending is not None:
+            keep_from = min(keep_from, self._pending.index - self._base)
+        keep_from = max(0, min(keep_from - _KEEP // 2, len(self._t) - _KEEP))
+        if keep_from > 0:
+            del self._t[:keep_from]
+            del self._x[:keep_from]
+            del self._a[:keep_from]
+            self._base += keep_from
+
+    # -- the fits ----------------------------------------------------------------------------
+
+    def _band(self) -> float:
+        return max(self.fit_hystereses * self._h, 0.0)
+
+    def _pending_ready(self, pending: _Pending, k: int, time: float, angle: float) -> bool:
+        if k - pending.index <= FIT_MIN_SAMPLES:
+            return False
+        limit = self._right_limit(pending)
+        return (abs(angle - pending.angle) > limit
+                or time - self._t[pending.index - self._base] > FIT_SECONDS)
+
+    def _right_limit(self, pending: _Pending) -> float:
+        alpha = self.params.backlash_half_width
+        return min(self._band(), GAP_SHARE * 2.0 * alpha) if alpha > 0.0 else self._band()
+
+    def _left_limit(self, angle: float, previous: float | None) -> float:
+        band = self._band()
+        if previous is None:
+            return band
+        contact = abs(angle - previous) - 2.0 * self.params.backlash_half_width
+        return min(band, max(CONTACT_SHARE * contact, 2.0 * self._h))
+
+    def _left_start(self, index: int, angle: float, limit: float,
+                    first_index: int | None = None) -> int:
+        """List position where the fit window of an extreme at ``index`` begins: readings within
+        ``limit`` of its angle, back to the turning point before (``first_index``, default the
+        last one) and at most FIT_SECONDS."""
+        t, x, base = self._t, self._x, self._base
+        i = index - base
+        first = max((self._start if first_index is None else first_index) - base, 0)
+        t_first = t[i] - FIT_SECONDS
+        while i > first and abs(x[i - 1] - angle) <= limit and t[i - 1] >= t_first:
+            i -= 1
+        return min(i, max(index - base - FIT_MIN_SAMPLES, first))
+
+    def _finish_pending(self, before: int | None = None) -> Found:
+        pending = self._pending
+        if pending is None:
+            return []
+        self._pending = None
+        end = self._base + len(self._t) if before is None else before
+        x, base = self._x, self._base
+        limit = self._right_limit(pending)
+        j = pending.index - base
+        stop = end - base
+        right = j + 1
+        while right < stop and abs(x[right] - pending.angle) <= limit:
+            right += 1
+        right = max(right, min(j + 1 + FIT_MIN_SAMPLES, stop))
+        left = self._left_start(
+            pending.index, pending.angle,
+            self._left_limit(pending.angle, pending.previous_angle), pending.first)
+        pieces = (CONTACT, self._after_piece())
+        return [self._fit(left, j, right, pieces, pending.sign, stop=False)]
+
+    def _stop_window(self, k: int) -> tuple[int, int, int]:
+        """List positions (left, centre, end) of the readings fitted for a stop at reading k:
+        from the approach (``_left_start`` from the rest onset) to k."""
+        assert self._rest is not None
+        base = self._base
+        onset = self._rest[1]
+        left = self._left_start(
+            onset, self._ext_x, self._left_limit(self._ext_x, self._previous_angle))
+        return left, onset - base, k - base + 1
+
+    def _fit_stop(self, k: int) -> Turn:
+        """The signal rests since the rest onset: fit its onset."""
+        left, centre, end = self._stop_window(k)
+        return self._fit(left, centre, end, (CONTACT, STUCK), self._direction, stop=True,
+                         angle=self._ext_x, latest=self._latest_onset())
+
+    def _latest_onset(self) -> float:
+        """The latest time a stop's onset is sought at [s]: three climb times (from 2h to h
+        below the extreme) after the first reading within h."""
+        assert self._rest is not None
+        _, onset, wait = self._rest
+        i = onset - self._base
+        return self._t[min(i + FIT_MIN_SAMPLES, len(self._t) - 1)] + 3.0 * wait / STOP_FACTOR
+
+    def _fit_frozen(self, index: int, k: int, sign: int) -> Turn:
+        """The load: still from the rest onset (its first reading within h of the running
+        extreme) until it left the band h. In a long rest the running extreme is a late
+        reading (noise, a flicker of the count): the fit window reaches back from the onset."""
+        x, base = self._x, self._base
+        j = index - base
+        right = j + 1
+        while right < k - base and abs(x[right] - x[j]) <= self._h:
+            right += 1
+        right = max(j + 1, right - 2)
+        onset = j
+        first = max(self._start - base, 0)
+        while onset > first and abs(x[onset - 1] - x[j]) <= self._h:
+            onset -= 1
+        i = onset
+        while i > first and abs(x[i - 1] - x[j]) <= 2.0 * self._h:
+            i -= 1
+        # t* no later than three climb times (2h to h below) after the onset, as for a stop
+        t = self._t
+        latest = math.inf if i <= first else (
+            t[min(onset + FIT_MIN_SAMPLES, right - 1)] + 3.0 * (t[onset] - t[i - 1]))
+        left = self._left_start(
+            onset + base, x[j], self._left_limit(x[j], self._previous_angle))
+        return self._fit(left, onset, right, (CONTACT, STUCK), sign, stop=False, angle=x[j],
+                         latest=latest)
+
+    def _fit(self, left: int, centre: int, right: int, pieces: tuple[str, str], sign: int,
+             stop: bool, angle: float | None = None, latest: float = math.inf,
+             debias: bool = True) -> Turn:
+        """Fit readings [left, right) (list positions) around ``centre``; t* is sought among
+        the readings within 2h of the extreme (and one beyond on each side)."""
+        t = np.array(self._t[left:right])
+        x = np.array(self._x[left:right])
+        angle = self._x[centre] if angle is None else angle
+        if t.size < 3:
+            return Turn(self._t[centre], angle, sign, stop, self._a[centre])
+        inside = np.flatnonzero(np.abs(x - angle) <= 2.0 * self._h)
+        if not inside.size:
+            inside = np.array([centre - left])
+        lo_i = max(int(inside[0]) - 1, 0)
+        hi_i = min(int(inside[-1]) + 1, t.size - 1)
+        bracket = (float(t[lo_i]), max(min(float(t[hi_i]), latest), float(t[lo_i])))
+        # readings without noise or counts locate t* far closer than noisy ones can
+        tolerance = TIME_TOLERANCE if self._h > FINE_HYSTERESIS else FINE_TIME_TOLERANCE
+        fitted = fit_peak(self.params, pieces, t, x, bracket, time_tolerance=tolerance)
+        noise = self.noise
+        if debias and pieces[1] == STUCK and noise is not None and noise.quantum > 0.0:
+            after = x[t > fitted.time]  # at rest: the level without the rounding's bias
+            if after.size > FIT_MIN_SAMPLES:
+                fitted = fit_peak(self.params, pieces, t, x, bracket,
+                                  rest_level(after, noise), tolerance)
+        if not (math.isfinite(fitted.time) and math.isfinite(fitted.angle)):
+            return Turn(self._t[centre], angle, sign, stop, self._a[centre])
+        nearest = left + int(np.argmin(np.abs(t - fitted.time)))
+        return Turn(fitted.time, fitted.angle, sign, stop, self._a[nearest],
+                    fitted.left_acceleration, fitted.right_acceleration, fitted.rms)
