@@ -149,7 +149,7 @@ def command_watch(namespace: str = '', duration: float | None = None, rate: floa
     announced: dict[str, int] = {}
     # Ctrl-C (or SIGTERM) only asks the loop to stop, as in the nodes (nodes/runner.py): a
     # KeyboardInterrupt raised anywhere inside the executor's spin may leave it in a state its
-    # shutdown waits on (a watcher once did not exit within 15 s of Ctrl-C).
+    # shutdown waits on.
     with watcher, stop_on_signals() as stop:
         topics = ', '.join(watcher.publishers())
         print(f'watching {topics} (Ctrl-C to stop)', file=sys.stderr, flush=True)

@@ -66,8 +66,8 @@ _MOVING_SAMPLES = 500
 _MOVING_SPEEDS = (1.0, 0.5, 0.25)
 # Times a replica's truth is drawn around the trajectory of the draw before (see the docstring).
 _TRUTH_DRAWS = 1
-# Gauss-Newton steps of the likelihood response from the least-squares response (on the 11
-# hardest bench records one step covered the actual error as often as two, or more often).
+# Gauss-Newton steps of the likelihood response from the least-squares response (one covers
+# the actual error as well as more: docs/performance.md#identify).
 _LIKELIHOOD_STEPS = 1
 # The parameters bounded below by 0, and how close to 0 (in units of the parameter's scale, the
 # optimizer's variable z) a fitted one is taken as at the bound: the trust-region fit keeps its
