@@ -383,8 +383,8 @@ def _check_rest(data: Data, first: float, quantum: float,
             if angle is not None]
     for (name, angle), sigma in zip(seen, sigmas, strict=True):
         still = angle[before]
-        # Not noise.mad_sigma: the median of |Δ| itself (a drifting rest's differences are
-        # not centred), which the rest bound of the identify tests is tuned on.
+        # Not noise.mad_sigma: the median of |Δ| about 0, not about the median Δ, so a slow
+        # drift before the step counts in the scatter (the rest bound is set on this one).
         scatter = 1.4826 * float(np.median(np.abs(np.diff(still)))) / math.sqrt(2.0)
         moved = float(np.ptp(still))
         noise = max(scatter, sigma)
