@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 import secrets
 import sys
-from typing import Any, TYPE_CHECKING
+from typing import Any, TYPE_CHECKING, TypeVar
 
 from servo_backlash.cli.main import CliError
 
@@ -256,3 +256,24 @@ def warn_truncated(path: object, problems: Sequence[str], done: str) -> int:
     print(f'servo-backlash: warning: {file_state(path, problems)}; {done} what was readable',
           file=sys.stderr)
     return 2
+
+
+_Client = TypeVar('_Client')
+
+
+def start_client(make: Callable[[], _Client], namespace: str,
+                 ros_args: Sequence[str]) -> _Client:
+    """``make()``, a ROS participant of a command in ``namespace``, with its start-up errors
+    as one-line CliErrors: a namespace that is not a ROS name, bad ``--ros-args`` (rclpy's
+    RCLError or UnknownROSArgsError, without rcl's source location)."""
+    from rclpy.exceptions import NameValidationException
+
+    try:
+        return make()
+    except NameValidationException as error:
+        raise CliError(f'--ns {namespace!r}: {str(error).splitlines()[0]}') from None
+    except RuntimeError as error:
+        unknown = 'unknown ROS arguments ' if type(error).__name__ == 'UnknownROSArgsError' else ''
+        where = ' '.join(ros_args) if ros_args else 'cannot start ROS'
+        first = str(error).splitlines()[0].split(', at /')[0]
+        raise CliError(f'{where}: {unknown}{first}') from None

@@ -20,7 +20,7 @@ import re
 import sys
 from typing import Any
 
-from servo_backlash.cli.common import positive_float
+from servo_backlash.cli.common import positive_float, start_client
 from servo_backlash.cli.main import CliError
 from servo_backlash.cli.step import NUMBER_LIKE
 
@@ -153,19 +153,10 @@ def format_value(value: Any) -> str:
 def open_caller(namespace: str, ros_args: Sequence[str], name: str) -> Any:
     """A ServiceCaller node ``name`` in ``namespace``; CliError for a namespace that is not a
     ROS name or bad --ros-args."""
-    from rclpy.exceptions import NameValidationException
-
     from servo_backlash.nodes.client import ServiceCaller
 
-    try:
-        return ServiceCaller(name, namespace, args=ros_args)
-    except NameValidationException as error:
-        raise CliError(f'--ns {namespace!r}: {str(error).splitlines()[0]}') from None
-    except RuntimeError as error:  # rclpy's RCLError, UnknownROSArgsError: the --ros-args
-        unknown = 'unknown ROS arguments ' if type(error).__name__ == 'UnknownROSArgsError' else ''
-        where = ' '.join(ros_args) if ros_args else 'cannot start ROS'
-        first = str(error).splitlines()[0].split(', at /')[0]  # (not rcl's source location)
-        raise CliError(f'{where}: {unknown}{first}') from None
+    return start_client(lambda: ServiceCaller(name, namespace, args=ros_args), namespace,
+                        ros_args)
 
 
 def _node_name(node: str, namespace: str) -> str:

@@ -11,7 +11,7 @@ import sys
 import time
 from typing import Any
 
-from servo_backlash.cli.common import finite_float, positive_float, step_float
+from servo_backlash.cli.common import finite_float, positive_float, start_client, step_float
 from servo_backlash.cli.main import CliError
 
 PLANT_NODE = 'servo_plant'  # (servo_backlash.nodes.commander.PLANT_NODE, without rclpy)
@@ -98,16 +98,9 @@ def open_commander(namespace: str, ros_args: Sequence[str], use_sim_time: bool =
         validate_node_name(plant_node)
     except NameValidationException as error:
         raise CliError(f'--plant-node {plant_node!r}: {str(error).splitlines()[0]}') from None
-    try:
-        return Commander(namespace, use_sim_time=use_sim_time, args=ros_args,
-                         plant_node=plant_node, topic=topic)
-    except NameValidationException as error:
-        raise CliError(f'--ns {namespace!r}: {str(error).splitlines()[0]}') from None
-    except RuntimeError as error:  # rclpy's RCLError, UnknownROSArgsError: the --ros-args
-        unknown = 'unknown ROS arguments ' if type(error).__name__ == 'UnknownROSArgsError' else ''
-        where = ' '.join(ros_args) if ros_args else 'cannot start ROS'
-        first = str(error).splitlines()[0].split(', at /')[0]  # (not rcl's source location)
-        raise CliError(f'{where}: {unknown}{first}') from None
+    return start_client(lambda: Commander(
+        namespace, use_sim_time=use_sim_time, args=ros_args, plant_node=plant_node,
+        topic=topic), namespace, ros_args)
 
 
 def note(verbose: bool, text: str) -> None:

@@ -22,7 +22,7 @@ import sys
 import time
 from typing import Any
 
-from servo_backlash.cli.common import int_at_least, positive_float, print_json
+from servo_backlash.cli.common import int_at_least, positive_float, print_json, start_client
 from servo_backlash.cli.main import CliError
 
 __all__ = ['register', 'command_watch', 'state_line', 'half_cycle_line', 'DESCRIPTION_WAIT_S',
@@ -131,20 +131,13 @@ def command_watch(namespace: str = '', duration: float | None = None, rate: floa
     printed, or Ctrl-C or SIGTERM (0 either way), or until stdout is closed
     (``CLOSED_STDOUT_STATUS``); ``joint``: that joint only (CliError once the plant shows it
     has no such joint)."""
-    from rclpy.exceptions import NameValidationException
-
     from servo_backlash.nodes.runner import stop_on_signals
     from servo_backlash.nodes.watcher import Watcher
 
     printer = _Printer(rate, as_json)
-    try:
-        watcher = Watcher(namespace, printer.state, printer.half_cycle, args=ros_args,
-                          joint=joint)
-    except NameValidationException as error:
-        raise CliError(f'--ns {namespace!r}: {str(error).splitlines()[0]}') from None
-    except RuntimeError as error:  # rclpy's RCLError, UnknownROSArgsError: the --ros-args
-        where = ' '.join(ros_args) if ros_args else 'cannot start ROS'
-        raise CliError(f'{where}: {str(error).splitlines()[0].split(", at /")[0]}') from None
+    watcher = start_client(lambda: Watcher(
+        namespace, printer.state, printer.half_cycle, args=ros_args, joint=joint),
+        namespace, ros_args)
     end = None if duration is None else time.monotonic() + duration
     announced: dict[str, int] = {}
     # Ctrl-C (or SIGTERM) only asks the loop to stop, as in the nodes (nodes/runner.py): a
