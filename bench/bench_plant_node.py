@@ -32,8 +32,21 @@ Phase 3, joints (``--joints-duration`` s each, default 20, at ``--rate``): the C
 processes run one after the other in the same run, each publishing on /joint_states to this
 process: a bare rclpy timer + JointState publisher (``BASELINE``: 14 names, positions,
 velocities, efforts), the plant with one joint and with seven joints (all at rest: no
-command). Target: seven joints <= 1.5x one joint. Not measured here yet: a trajectory on
-seven joints (late ticks, command -> first reacting sample).
+command). Target: seven joints <= 1.5x one joint.
+
+Phase 4, trajectory (``--trajectory-duration`` s per part, default 20, at ``--rate``): one
+plant with seven joints; first a step part, the baseline: every ``PROBE_INTERVAL`` s (at a
+random phase) a ``commands`` message (Float64MultiArray, θi of joint k = ±(10 + 1e-3 n) + 0.1 k,
+alternating in sign); then a trajectory part: in the same way a ``joint_trajectory`` naming all
+seven joints, stamp zero (start on arrival), one point at time_from_start
+``TRAJECTORY_SPAN`` s with those θi (the interpolation from the held command, then a hold). Of
+each part: late ticks (the node's late_ticks / ticks over the part, from /diagnostics) and
+command -> first reacting sample p50/p90: from publishing (time.monotonic_ns) to the receipt of
+the first joint_states sample received after it whose θi of the first joint (recovered as
+θo + drive/K from its position and effort) shows the command: equal to the commanded θi
+(step), or off the θi held before the command by more than 1e-9 rad (trajectory: the first
+grid sample after the start is already a fraction of the way). Targets: the trajectory's late
+ticks <= the step's (+ 0.5 % of the ticks, the scatter between parts), its p50 <= one tick.
 
 Every figure is printed as measured vs target with PASS/FAIL; the exit status is 0 either way
 (a report, not a test). The node runs in a private ROS_DOMAIN_ID on localhost discovery.
@@ -59,6 +72,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+from builtin_interfaces.msg import Duration  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.context import Context  # noqa: E402
@@ -66,7 +80,8 @@ from rclpy.executors import Executor, SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64  # noqa: E402
+from std_msgs.msg import Float64, Float64MultiArray  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from servo_backlash.core.model.params import PlantParams  # noqa: E402
 from servo_backlash.core.model.plant import Plant  # noqa: E402
@@ -449,11 +464,134 @@ def joints_phase(duration: float, rate: float, env: dict[str, str], log: Path) -
     ]
 
 
+TRAJECTORY_JOINTS = tuple(f'j{k}' for k in range(7))
+TRAJECTORY_SPAN = 0.05  # [s]: time_from_start of the trajectory part's one point
+LATE_SCATTER = 0.5  # [% of ticks]: late ticks the trajectory part may have beyond the step's
+
+
+class JointsRecorder(Recorder):
+    """A ``Recorder`` of a plant with ``TRAJECTORY_JOINTS``: its samples are the first joint's
+    (stamp, receipt, θm, θo, θm', drive); publishes commands and joint_trajectory."""
+
+    def start(self) -> None:
+        super().start()
+        self.commands_pub = self.node.create_publisher(Float64MultiArray, '/commands', RELIABLE)
+        self.trajectory_pub = self.node.create_publisher(
+            JointTrajectory, '/joint_trajectory', RELIABLE)
+
+    def _on_joint(self, msg: JointState) -> None:
+        stamp = msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+        n = len(TRAJECTORY_JOINTS)  # the joints' (load) angles first, then their motors'
+        self.samples.append((stamp, time.monotonic_ns(), msg.position[n], msg.position[0],
+                             msg.velocity[n], msg.effort[n]))
+
+
+def reaction_latencies(params: PlantParams, probes: Sequence[tuple[float, float, int]],
+                       samples: Sequence[tuple[int, int, float, float, float, float]],
+                       equal: bool) -> list[float]:
+    """[ms] from each probe (θi sent, θi held before, published) to the first sample received
+    after it whose θi = θo + drive/K is the θi sent (``equal``) or is off the held θi."""
+    latencies = []
+    start = 0
+    for value, held, published in probes:
+        for index in range(start, len(samples)):
+            _, received, _, load, _, drive = samples[index]
+            if received < published:
+                start = index
+                continue
+            recovered = load + drive / params.velocity_constant
+            if (abs(recovered - value) <= 1e-9 * max(1.0, abs(value)) if equal
+                    else abs(recovered - held) > 1e-9):
+                latencies.append((received - published) / 1e6)
+                start = index
+                break
+    return latencies
+
+
+def trajectory_phase(duration: float, rate: float, env: dict[str, str],
+                     log: Path) -> list[Row]:
+    """Late ticks and command -> first reacting sample of a step part, then a trajectory part,
+    on one plant with seven joints."""
+    recorder = JointsRecorder()
+    recorder.start()
+    names = ','.join(TRAJECTORY_JOINTS)
+    process = start_node(['-p', f'publish_rate:={rate!r}', '-p', f'joints:=[{names}]'], env, log)
+    parts: dict[str, tuple[int, int, list[tuple[float, float, int]]]] = {}
+    try:
+        def plant_ready() -> bool:
+            if not process.running():
+                raise SystemExit(f'bench_plant_node: the node exited with status '
+                                 f'{process.returncode}')
+            return (bool(recorder.description) and len(recorder.samples) >= 3
+                    and recorder.commands_pub.get_subscription_count() > 0
+                    and recorder.trajectory_pub.get_subscription_count() > 0
+                    and bool(recorder.diagnostics))
+
+        recorder.wait('the plant', plant_ready)
+
+        def next_diagnostics(recorder: Recorder) -> None:
+            count = len(recorder.diagnostics)
+            recorder.wait('diagnostics', lambda: len(recorder.diagnostics) > count)
+
+        phases = random.Random(1)
+        held = 0.0
+        for part in ('step', 'trajectory'):
+            next_diagnostics(recorder)
+            first = recorder.diagnostics[-1][1]
+            probes: list[tuple[float, float, int]] = []
+            wall0 = time.monotonic_ns()
+            for index in range(int(duration / PROBE_INTERVAL)):
+                value = (-1.0) ** index * (PROBE_AMPLITUDE + 1e-3 * index)
+                values = [value + 0.1 * k for k in range(len(TRAJECTORY_JOINTS))]
+                due = wall0 + round((index + phases.uniform(0.1, 0.9)) * PROBE_INTERVAL * NS)
+                time.sleep(max(0.0, (due - time.monotonic_ns()) / NS))
+                if part == 'step':
+                    message = Float64MultiArray(data=values)
+                    probes.append((value, held, time.monotonic_ns()))
+                    recorder.commands_pub.publish(message)
+                else:
+                    span = Duration(sec=0, nanosec=round(TRAJECTORY_SPAN * NS))
+                    trajectory = JointTrajectory(joint_names=list(TRAJECTORY_JOINTS), points=[
+                        JointTrajectoryPoint(positions=values, time_from_start=span)])
+                    probes.append((value, held, time.monotonic_ns()))
+                    recorder.trajectory_pub.publish(trajectory)
+                held = value
+            time.sleep(max(0.0, (wall0 + duration * NS - time.monotonic_ns()) / NS))
+            next_diagnostics(recorder)
+            last = recorder.diagnostics[-1][1]
+            parts[part] = (int(last['ticks']) - int(first['ticks']),
+                           int(last['late_ticks']) - int(first['late_ticks']), probes)
+    finally:
+        status = process.stop(timeout=15.0)
+        recorder.stop()
+    params = PlantParams(*(float(recorder.description[name]) for name in (
+        'velocity_constant', 'motor_time_constant', 'coulomb_friction',
+        'backlash_half_width')))
+    tick_ms = 1e3 / rate
+    rows: list[Row] = [
+        ('node exit status', str(status), '0', status == 0),
+        ('machine load', f'{os.getloadavg()[0]:.2f}', 'info', None),
+    ]
+    late_percent: dict[str, float] = {}
+    for part, (ticks, late, probes) in parts.items():
+        latencies = reaction_latencies(params, probes, recorder.samples, part == 'step')
+        late_percent[part] = 100.0 * late / max(ticks, 1)
+        p50 = percentile(latencies, 50)
+        rows.append((f'{part}: late ticks', f'{late} of {ticks} ({late_percent[part]:.2f} %)',
+                     'info' if part == 'step' else f'<= step + {LATE_SCATTER:g} %',
+                     None if part == 'step' else
+                     late_percent[part] <= late_percent['step'] + LATE_SCATTER))
+        rows.append((f'{part}: cmd->sample p50/p90', f'{p50:.2f} / '
+                     f'{percentile(latencies, 90):.2f} ms ({len(latencies)}/{len(probes)})',
+                     f'p50 <= {tick_ms:g} ms', p50 <= tick_ms))
+    return rows
+
+
 def print_rows(title: str, rows: Sequence[Row]) -> None:
     print(title)
     for name, measured, target, ok in rows:
         verdict = '' if ok is None else ('PASS' if ok else 'FAIL')
-        print(f'  {name:<28} {measured:<44} {target:<16} {verdict}')
+        print(f'  {name:<31} {measured:<44} {target:<16} {verdict}')
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -465,6 +603,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--time-scale', type=float, default=20.0, help='publish_clock phase')
     parser.add_argument('--joints-duration', type=float, default=20.0,
                         help='joints phase: seconds per process (0: skip)')
+    parser.add_argument('--trajectory-duration', type=float, default=20.0,
+                        help='trajectory phase: seconds per part (0: skip)')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID (default: one leased machine-wide, see '
                         'servo_backlash.launching.domains)')
@@ -481,7 +621,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def run(args: argparse.Namespace, domain: int) -> int:
-    """Both phases in ROS_DOMAIN_ID ``domain``."""
+    """The phases in ROS_DOMAIN_ID ``domain``."""
     os.environ['ROS_DOMAIN_ID'] = str(domain)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env = dict(os.environ)
@@ -503,6 +643,11 @@ def run(args: argparse.Namespace, domain: int) -> int:
             rows = joints_phase(args.joints_duration, args.rate, env,
                                 Path(folder) / 'joints.log')
             print_rows(f'joints, {args.rate:g} Hz, {args.joints_duration:g} s each:', rows)
+        if args.trajectory_duration > 0.0:
+            rows = trajectory_phase(args.trajectory_duration, args.rate, env,
+                                    Path(folder) / 'trajectory.log')
+            print_rows(f'seven joints, {args.rate:g} Hz, step then trajectory, '
+                       f'{args.trajectory_duration:g} s each:', rows)
     return 0
 
 
