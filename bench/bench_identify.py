@@ -52,9 +52,11 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test' / 'core'))
 
 from scipy.integrate import solve_ivp  # noqa: E402
 from scipy.optimize import least_squares  # noqa: E402
+from stamp_jitter import jittered  # noqa: E402
 
 from servo_backlash.core.identify.identification import identify, IdentifyOptions  # noqa: E402
 from servo_backlash.core.identify.start import data_start  # noqa: E402
@@ -96,8 +98,7 @@ class Case:
 def make_record(case: Case) -> tuple[Any, Any, Any]:
     rng = np.random.default_rng(1000 + case.seed)
     count = int(DURATION * 1000.0)
-    times = np.sort(np.clip(np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count),
-                            0.0, None))
+    times = np.sort(np.clip(jittered(rng, count), 0.0, None))
     one = case.motor_count == case.load_count
     run = simulate_at(case.params, [t for t, _ in case.steps],
                       [case.zero + v for _, v in case.steps], times,
@@ -254,8 +255,7 @@ def trajectory_record(case: TrajectoryCase) -> tuple[Any, Any, Any, Any, Any]:
     """(stamps, θm, θo readings, input times, input values) of a trajectory record."""
     rng = np.random.default_rng(3000 + case.seed)
     count = int(TRAJECTORY_DURATION * 1000.0)
-    times = np.sort(np.clip(np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count),
-                            0.0, None))
+    times = np.sort(np.clip(jittered(rng, count), 0.0, None))
     input_times, input_values = trajectory_input()
     run = simulate_at(case.params, input_times, input_values, times,
                       encoder=Encoder(TWELVE_BIT, 3e-4, case.seed))
@@ -402,15 +402,14 @@ def run_mismatch(gain: float, alpha: float, friction: float, stiffness: float,
                  breakaway: float, delay: float, seed: int) -> dict[str, Any]:
     """identify on one record of ``identify_mismatch``; the residual rms of its fit and of the
     true parameters [rad]."""
-    from identify_mismatch import Mismatch, mismatch_run  # type: ignore[import-not-found]
+    from identify_mismatch import Mismatch, mismatch_run
 
     truth = PlantParams(gain, 1.0, friction, alpha)
     size = max(1.0, 4.0 * alpha)
     steps = [(0.5, size)] if seed % 2 == 0 else [(0.5, size), (4.5, -0.5 * size)]
     rng = np.random.default_rng(2000 + seed)
     count = 8000
-    times = np.sort(np.clip(np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count),
-                            0.0, None))
+    times = np.sort(np.clip(jittered(rng, count), 0.0, None))
     motor, load = mismatch_run(truth, Mismatch(stiffness, breakaway, delay), steps, times,
                                encoder=Encoder(TWELVE_BIT, 3e-4, seed))
     cpu = time.process_time()
@@ -431,7 +430,6 @@ def run_mismatch(gain: float, alpha: float, friction: float, stiffness: float,
 
 
 def mismatch_main(seeds: int) -> int:
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test' / 'core'))
     rows = []
     for stiffness in (50.0, 300.0, 1000.0):
         for delay in (0.0, 1e-3):

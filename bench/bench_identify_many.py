@@ -25,6 +25,7 @@ import time
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / 'test' / 'cli'))
+sys.path.insert(0, str(ROOT / 'test' / 'core'))
 
 from analyze_samples import jittered_times, write_recording  # noqa: E402
 

@@ -32,7 +32,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test' / 'core'))
 import numpy as np  # noqa: E402
 from rosbags.highlevel import AnyReader  # noqa: E402
 from rosbags.typesys import get_typestore, Stores  # noqa: E402
-import test_sample_accuracy as grid  # type: ignore[import-not-found]  # noqa: E402
+from stamp_jitter import jittered  # noqa: E402
+import test_sample_accuracy as grid  # noqa: E402
 
 from servo_backlash.core.halfcycles.analyzer import HalfCycleAnalyzer  # noqa: E402
 from servo_backlash.core.halfcycles.halfcycle import HalfCycle  # noqa: E402
@@ -99,7 +100,7 @@ def throughput(hours: float) -> float:
     params = PlantParams(4.0, 1.0, 2.5 * alpha, alpha)
     count = int(round(hours * 3600.0 * 1000.0))
     rng = np.random.default_rng(1)
-    times = np.sort(np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count))
+    times = np.sort(jittered(rng, count))
     times[0] = 0.0
     switches = np.arange(0.0, times[-1], 10.0)
     inputs = [10.0 * alpha * (1 if k % 2 == 0 else -1) for k in range(switches.size)]

@@ -14,6 +14,7 @@ import sys
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test' / 'cli'))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test' / 'core'))
 
 from analyze_samples import jittered_times, write_recording  # noqa: E402
 

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
+from stamp_jitter import jittered
 
 from servo_backlash.core.model.params import PlantParams
 from servo_backlash.core.model.simulate import SimulationResult
@@ -192,8 +193,7 @@ uint32 nanosec
 
 def jittered_times(duration: float, rate: float, jitter: float = 2e-4, seed: int = 5) -> Any:
     """Nominal instants k/rate [s] each moved by a uniform ±``jitter`` s (sorted, >= 0)."""
-    nominal = np.arange(int(duration * rate) + 1) / rate
-    moved = nominal + np.random.default_rng(seed).uniform(-jitter, jitter, nominal.size)
+    moved = jittered(np.random.default_rng(seed), int(duration * rate) + 1, rate, jitter)
     return np.sort(np.clip(moved, 0.0, None))
 
 

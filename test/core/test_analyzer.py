@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from stamp_jitter import jittered
 
 from servo_backlash.core.halfcycles.analyzer import HalfCycleAnalyzer
 from servo_backlash.core.halfcycles.halfcycle import half_cycles_from_events, HalfCycle
@@ -66,7 +67,7 @@ def _noisy(params: PlantParams, input_times: list[float], inputs: list[float],
            duration: float, seed: int) -> SimulationResult:
     count = int(duration * 1000.0)
     rng = np.random.default_rng(seed)
-    times = np.sort(np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count))
+    times = np.sort(jittered(rng, count))
     times[0] = 0.0
     return simulate_at(params, input_times, inputs, times,
                        encoder=Encoder(TWELVE_BIT, 3e-4, seed))

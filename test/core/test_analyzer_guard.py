@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 import numpy as np
 import numpy.typing as npt
 import pytest
+from stamp_jitter import jittered
 
 from servo_backlash.core.halfcycles.analyzer import HalfCycleAnalyzer, RESOLVED_READINGS
 from servo_backlash.core.halfcycles.halfcycle import half_cycles_from_events, HalfCycle
@@ -37,7 +38,7 @@ class Run:
         self.params = PlantParams(gain, 1.0, ratio * alpha, alpha)
         rng = np.random.default_rng(500 + seed)
         count = int(duration * RATE)
-        times = np.arange(count) / RATE + rng.uniform(-JITTER, JITTER, count)
+        times = jittered(rng, count, RATE, JITTER)
         times[0] = 0.0
         self.time = np.sort(times)
         run = simulate_at(self.params, [0.0], [10.0 * alpha], self.time,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from stamp_jitter import jittered
 
 from servo_backlash.core.model.compiled_at import angles_at
 from servo_backlash.core.model.params import PlantParams
@@ -15,8 +16,7 @@ def _trajectory(seconds: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Jittered 1 kHz stamps; a smooth out-and-back command held for each 1 ms tick."""
     rng = np.random.default_rng(5)
     count = int(seconds * 1000.0)
-    times = np.sort(np.clip(np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count),
-                            0.0, None))
+    times = np.sort(np.clip(jittered(rng, count), 0.0, None))
     ticks = np.arange(100, count) / 1000.0
     values = 0.8 * np.sin(2.0 * np.pi * 0.4 * (ticks - 0.1)) ** 2 * np.sign(
         np.sin(2.0 * np.pi * 0.2 * (ticks - 0.1)))

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from stamp_jitter import jittered
 
 from servo_backlash.core.halfcycles.analyzer import HalfCycleAnalyzer
 from servo_backlash.core.halfcycles.halfcycle import half_cycles_from_events, HalfCycleTracker
@@ -111,7 +112,7 @@ def _noisy_step(gain: float, friction: float, alpha: float, duration: float,
                 encoder: Encoder | None, seed: int = 0) -> SimulationResult:
     count = int(duration * 1000.0)
     rng = np.random.default_rng(seed)
-    times = np.sort(np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count))
+    times = np.sort(jittered(rng, count))
     times[0] = 0.0
     return simulate_at(PlantParams(gain, 1.0, friction, alpha), [0.0], [10.0 * alpha],
                        np.sort(times), encoder=encoder)

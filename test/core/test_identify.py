@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from stamp_jitter import jittered
 
 from servo_backlash.core.identify.identification import (
     IdentificationError,
@@ -32,7 +33,7 @@ NAMES = ('velocity_constant', 'motor_time_constant', 'coulomb_friction',
 def stamps(duration: float, seed: int) -> Any:
     rng = np.random.default_rng(seed)
     count = int(duration * 1000.0)
-    times = np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count)
+    times = jittered(rng, count)
     return np.sort(np.clip(times, 0.0, None))
 
 

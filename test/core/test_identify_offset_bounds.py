@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from stamp_jitter import jittered
 
 from servo_backlash.core.identify.identification import (
     IdentificationResult,
@@ -30,8 +31,7 @@ def record(params: PlantParams, steps: tuple[tuple[float, float], ...], duration
            seed: int) -> tuple[Any, Any, Any]:
     rng = np.random.default_rng(seed)
     count = int(duration * 1000.0)
-    times = np.sort(np.clip(np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count),
-                            0.0, None))
+    times = np.sort(np.clip(jittered(rng, count), 0.0, None))
     run = simulate_at(params, [t for t, _ in steps], [v for _, v in steps], times,
                       encoder=Encoder(TWELVE_BIT, 3e-4, seed))
     return times, run.motor_angle, run.load_angle

@@ -10,6 +10,7 @@ from typing import Any
 
 from identify_mismatch import Mismatch, mismatch_run
 import numpy as np
+from stamp_jitter import jittered
 
 from servo_backlash.core.identify.identification import identify, IdentifyOptions
 from servo_backlash.core.identify.problem import Data, Problem
@@ -25,8 +26,7 @@ def _record() -> tuple[Any, Any, Any]:
     """The record of bench_identify --mismatch (λ = 1000 1/s, no delay, breakaway C, seed
     0): 8 s at 1 kHz, stamps jittered by ±0.2 ms, both encoders 12 bit, σ = 0.3 mrad."""
     rng = np.random.default_rng(2000)
-    times = np.sort(np.clip(np.arange(8000) / 1000.0 + rng.uniform(-2e-4, 2e-4, 8000),
-                            0.0, None))
+    times = np.sort(np.clip(jittered(rng, 8000), 0.0, None))
     motor, load = mismatch_run(TRUTH, Mismatch(1000.0, 1.0, 0.0), [(0.5, 1.0)], times,
                                encoder=Encoder(TWELVE_BIT, 3e-4, 0))
     return times, motor, load

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from stamp_jitter import jittered
 
 from servo_backlash.core.identify.identification import identify, IdentifyOptions
 from servo_backlash.core.identify.problem import window_ends
@@ -17,8 +18,7 @@ def _record(params: PlantParams, seconds: float) -> tuple[np.ndarray, ...]:
     """Jittered 1 kHz stamps, 12-bit readings; out and back by 1 rad at 1 rad/s, 4 rad/s²."""
     rng = np.random.default_rng(9)
     count = int(seconds * 1000.0)
-    times = np.sort(np.clip(np.arange(count) / 1000.0 + rng.uniform(-2e-4, 2e-4, count),
-                            0.0, None))
+    times = np.sort(np.clip(jittered(rng, count), 0.0, None))
     ticks = np.arange(count) / 1000.0
     tau = ticks % 3.0  # moves at 0.5 s and 2.0 s of every 3 s
     ramp = np.clip(tau - 0.5, 0.0, 1.25)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from stamp_jitter import jittered
 
 from servo_backlash.core.halfcycles.analyzer import HalfCycleAnalyzer
 from servo_backlash.core.halfcycles.halfcycle import HalfCycle
@@ -34,7 +35,7 @@ def node_like(rate: float, rest: float, seed: int, offset: bool) -> tuple[
     Returns the step time [s], stamps [s], motor and load readings [rad], exact half cycles."""
     count = int((rest + DURATION) * rate)
     rng = np.random.default_rng(seed)
-    times = np.arange(count) / rate + rng.uniform(-JITTER, JITTER, count)
+    times = jittered(rng, count, rate, JITTER)
     times[0] = 0.0
     times = np.sort(times)
     step_at = rest + rng.uniform(0.0, 1.0 / rate)

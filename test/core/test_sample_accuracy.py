@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 import pytest
+from stamp_jitter import jittered
 
 from servo_backlash.core.halfcycles.analyzer import HalfCycleAnalyzer
 from servo_backlash.core.halfcycles.halfcycle import HalfCycle
@@ -47,7 +48,7 @@ def recording(gain: float, ratio: float, alpha: float, seed: int, rate: float = 
     duration = DURATION.get((gain, ratio), 30.0) + rest
     count = int(duration * rate)
     rng = np.random.default_rng(10_000 + seed)
-    times = np.arange(count) / rate + rng.uniform(-JITTER, JITTER, count)
+    times = jittered(rng, count, rate, JITTER)
     times[0] = 0.0
     times = np.sort(times)
     step_at = rest + rng.uniform(0.0, 1.0 / rate) if rest > 0.0 else 0.0

@@ -11,6 +11,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 import pytest
+from stamp_jitter import jittered
 
 from servo_backlash.core.halfcycles.halfcycle import Restart
 from servo_backlash.core.halfcycles.samples.guard import Gap, Passed, SampleGuard
@@ -27,7 +28,7 @@ FloatArray = npt.NDArray[np.float64]
 def stamps(duration: float, seed: int, rate: float = RATE) -> FloatArray:
     rng = np.random.default_rng(100 + seed)
     count = int(duration * rate)
-    times = np.arange(count) / rate + rng.uniform(-JITTER, JITTER, count)
+    times = jittered(rng, count, rate, JITTER)
     times[0] = 0.0
     return np.sort(times)
 

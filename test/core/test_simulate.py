@@ -7,6 +7,7 @@ from typing import Any
 from hypothesis import given, HealthCheck, settings
 import numpy as np
 import pytest
+from stamp_jitter import jittered
 from strategies import params_strategy, schedule_strategy
 
 from servo_backlash.core.model.params import PlantParams
@@ -172,10 +173,9 @@ _AT_PARAMS = PlantParams(velocity_constant=4.0, motor_time_constant=1.0,
 
 
 def _jittered(rate: float, duration: float, seed: int) -> np.ndarray:
-    grid = np.arange(int(duration * rate) + 1) / rate
-    jitter = np.random.default_rng(seed).uniform(-0.2e-3, 0.2e-3, grid.size)
-    jitter[0] = 0.0
-    return np.sort(grid + jitter)
+    times = jittered(np.random.default_rng(seed), int(duration * rate) + 1, rate)
+    times[0] = 0.0
+    return np.sort(times)
 
 
 @pytest.mark.parametrize('schedule', [([0.0], [10.0]), ([0.0, 3.2, 7.1], [10.0, -4.0, 2.5])])
