@@ -16,7 +16,8 @@ Outputs:
   fields Foxglove and PlotJuggler plot by name; header.frame_id = the joint of a plant with
   joints (empty for the single servo).
 * ``decrement`` and ``half_period`` (std_msgs/Float64): the measured values alone.
-* ``predictions`` (diagnostic_msgs/DiagnosticStatus, latched, once per parameter set): the
+* ``predictions`` (diagnostic_msgs/DiagnosticStatus, transient local with a history of
+  ``interface.PREDICTIONS_HISTORY`` messages, once per joint and parameter set): the
   describing-function and exact limit cycles for the current model (computed by a worker
   thread: they take up to a second, which the executor must not spend).
 * ``/diagnostics`` (1 Hz of wall time, also on sim time; stamped with the node's clock): a
@@ -74,7 +75,12 @@ from servo_backlash.nodes import messages
 from servo_backlash.nodes.analysis_source import Source, SourceChoice
 from servo_backlash.nodes.cdr_encode import JointStateEncoder
 from servo_backlash.nodes.clock_watch import ClockWatch, ready_line
-from servo_backlash.nodes.interface import EVENTS_HISTORY, LATCHED, NS, RELIABLE_DEEP
+from servo_backlash.nodes.interface import (
+    EVENTS_HISTORY,
+    NS,
+    PREDICTIONS_QOS,
+    RELIABLE_DEEP,
+)
 from servo_backlash.nodes.joints import MOTOR_SUFFIX
 from servo_backlash.nodes.node_parameters import NodeParameters, physics_from, physics_reason
 from servo_backlash.nodes.parameters import ANALYSIS_PARAMETERS
@@ -219,7 +225,9 @@ class ServoAnalysisNode(Node):
         self._half_cycle_encoders: dict[str, JointStateEncoder] = {}
         self._decrement_pub = self.create_publisher(Float64, 'decrement', RELIABLE_DEEP)
         self._half_period_pub = self.create_publisher(Float64, 'half_period', RELIABLE_DEEP)
-        self._predictions_pub = self.create_publisher(DiagnosticStatus, 'predictions', LATCHED)
+        # A history (PREDICTIONS_QOS): a late reader gets every joint's latest.
+        self._predictions_pub = self.create_publisher(
+            DiagnosticStatus, 'predictions', PREDICTIONS_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', RELIABLE_DEEP)
         # Decoded only where the analysis needs them (joint_states and commands only from
         # samples).

@@ -7,8 +7,12 @@ transient-local reader gets the last ``EVENTS_HISTORY`` events and the last
 ``DESCRIPTION_HISTORY`` descriptions (every parameter set) the plant published, in order,
 before the live ones. A volatile reader (``watch``, ``step``) matches them as well and gets the
 live messages only. Samples (``joint_states``) have no such history: a recorder holds them
-from the moment it matched. ``input_subscribers`` (the plant) and ``predictions`` (the
-analysis node) are latched: their last message reaches a late reader. The other topics are
+from the moment it matched. ``predictions`` (the analysis node, one message per joint and
+parameter set) is transient local with a history likewise: a late reader gets the last
+``PREDICTIONS_HISTORY`` of them, in order, so the latest of every joint (the last one naming
+it) of a plant with up to that many joints even after parameter changes.
+``input_subscribers`` (the plant) is latched: its last message reaches a late reader. The
+other topics are
 reliable and volatile; a profile's depth is only how many messages its writer or reader
 queues (matching needs reliability and durability alone).
 """
@@ -18,13 +22,14 @@ from __future__ import annotations
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 __all__ = ['COMMANDS_QOS', 'DESCRIPTION_HISTORY', 'DESCRIPTION_QOS', 'EVENTS_HISTORY',
-           'EVENTS_QOS', 'HISTORY_QOS', 'LATCHED', 'LATCHED_TOPICS', 'NS', 'RELIABLE',
-           'RELIABLE_DEEP']
+           'EVENTS_QOS', 'HISTORY_QOS', 'LATCHED', 'LATCHED_TOPICS', 'NS', 'PREDICTIONS_HISTORY',
+           'PREDICTIONS_QOS', 'RELIABLE', 'RELIABLE_DEEP']
 
 NS = 1_000_000_000  # nanoseconds per second (header stamps, stamp_ns, time_origin_ns)
 
 EVENTS_HISTORY = 10_000  # events kept for late-joining readers
 DESCRIPTION_HISTORY = 100  # plant descriptions (parameter sets, restarts) kept likewise
+PREDICTIONS_HISTORY = 100  # the analysis node's predictions (per joint and parameter set)
 
 EVENTS_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=EVENTS_HISTORY,
@@ -32,17 +37,22 @@ EVENTS_QOS = QoSProfile(
 DESCRIPTION_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=DESCRIPTION_HISTORY,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+PREDICTIONS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=PREDICTIONS_HISTORY,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 # By a topic's last name: the profile a reader takes to receive that topic's history.
-HISTORY_QOS = {'events': EVENTS_QOS, 'plant_description': DESCRIPTION_QOS}
+HISTORY_QOS = {'events': EVENTS_QOS, 'plant_description': DESCRIPTION_QOS,
+               'predictions': PREDICTIONS_QOS}
 
-# The last message only, for a late reader: input_subscribers, predictions; watch's reader of
+# The last message only, for a late reader: input_subscribers; watch's reader of
 # plant_description (which needs the latest only).
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# The topics a recorder reads latched (by last name; a topic of HISTORY_QOS takes that).
-# input_subscribers is not among them: a recorder has always read it volatile.
-LATCHED_TOPICS = frozenset({'predictions'})
+# The topics a recorder reads latched (by last name; a topic of HISTORY_QOS takes that): none
+# now that predictions has a history. input_subscribers is not among them: a recorder has
+# always read it volatile.
+LATCHED_TOPICS: frozenset[str] = frozenset()
 
 # The plant's reliable joint_states and /diagnostics, /clock, watch's reader of half_cycle.
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)

@@ -163,3 +163,40 @@ def test_each_joints_half_cycles_equal_the_core_and_none_over_a_trajectory(
         assert_equal_rows([m for m in got if ends <= record_of(m)['t_start']
                            and record_of(m)['t_end'] <= later], after, joint)
         assert len(after) >= 2 and all(row['input_angle'] == 0.8 for row in after)
+
+
+def test_a_late_reader_gets_every_joints_predictions(
+        plant_node: StartNode, analysis_node: StartAnalysis, namespace: str,
+        ros_domain_id: int, tmp_path: Path) -> None:
+    del ros_domain_id  # requested for its environment (the private ROS_DOMAIN_ID)
+    isolation = isolation_args(namespace)
+    early = JointWatcher(namespace)
+    late: JointWatcher | None = None
+
+    def joints_of(watcher: JointWatcher) -> dict[str, dict[str, str]]:
+        found = {}
+        for status in list(watcher.predictions):
+            pairs = {item.key: item.value for item in status.values}
+            found[pairs.get('joint', '')] = pairs
+        return found
+
+    try:
+        with plant_node(*isolation, '--params-file', str(params_file(tmp_path))) as plant, \
+                analysis_node(*isolation, '-p', 'record:=false') as analysis:
+            early.watch('plant_node', plant)
+            early.watch('analysis_node', analysis)
+            early.wait_for(lambda: set(JOINTS) <= set(joints_of(early)),
+                           "every joint's predictions")
+            # A reader that joins after all of them were published.
+            late = JointWatcher(namespace)
+            late.watch('analysis_node', analysis)
+            late.wait_for(lambda: set(JOINTS) <= set(joints_of(late)),
+                          "every joint's predictions, late")
+    finally:
+        early.close()
+        if late is not None:
+            late.close()
+    assert all(status.message.split(':')[0] in JOINTS for status in late.predictions)
+    for joint, pairs in joints_of(late).items():
+        assert float(pairs['velocity_constant']) == joint_value(joint, 'velocity_constant')
+        assert float(pairs['coulomb_friction']) == joint_value(joint, 'coulomb_friction')
