@@ -426,6 +426,124 @@ def _noise(fitted: list[FloatArray], readings: list[FloatArray], zeros: list[flo
                        quanta)
 
 
+def _check_schedule(input_times: npt.ArrayLike, input_values: npt.ArrayLike,
+                    initial_input: float) -> tuple[FloatArray, FloatArray]:
+    """The input schedule's times and values as flat arrays, both finite and as many."""
+    schedule_t = np.asarray(input_times, dtype=float).ravel()
+    schedule_v = np.asarray(input_values, dtype=float).ravel()
+    if schedule_t.size != schedule_v.size:
+        raise IdentificationError(f'input schedule: {schedule_t.size} times but '
+                                  f'{schedule_v.size} values')
+    if not (np.all(np.isfinite(schedule_t)) and np.all(np.isfinite(schedule_v))
+            and math.isfinite(initial_input)):
+        raise IdentificationError('the input schedule must be finite')
+    return schedule_t, schedule_v
+
+
+# A z and the (θm, θo) simulated at it.
+_Checked = tuple[FloatArray, tuple[FloatArray, FloatArray]]
+
+
+def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, FloatArray],
+                counts: list[int], others: list[dict[str, float]], floors: list[float],
+                first: float, readings: list[FloatArray], zeros: list[float],
+                quanta: list[float], options: IdentifyOptions, progress: Progress | None,
+                warnings: list[str]) -> tuple[Any, FloatArray, list[DevianceTable] | None,
+                                              float, _Checked | None]:
+    """The continuation from ``z``: a least-squares stage per window of ``counts``, restarted
+    from ``others`` after the full window, then (quantised readings) the likelihood runs.
+    Appends its notes to ``warnings``; returns the last fit, its z, the deviance tables of the
+    likelihood fit (None: least squares), σ [rad] and the trajectory simulated for σ."""
+    data, free = problem.data, problem.free
+    low, high = limits
+    quantum = max(quanta)
+    fit: Any = None
+    fit_likely = False  # the last fit that ran was a likelihood run
+    # The least-squares stages, then (quantised readings) the likelihood fit on the full
+    # window, restarted (a fresh trust region) while it stops short of convergence; σ is
+    # taken again after its first run.
+    stages: list[tuple[int, bool]] = [(count, False) for count in counts]
+    if quantum > 0.0:  # (each angle on counts of its own size; q = 0: least squares)
+        stages.extend([(counts[-1], True)] * _LIKELIHOOD_RUNS)
+    tables: list[DevianceTable] | None = None
+    planned = len(counts) + (len(stages) > len(counts))  # stages the progress lines count
+    sigma = math.nan
+    previous = math.inf  # the deviance of the likelihood run before
+    resample = options.noise_level is None  # σ once more, after the first likelihood run
+    checked: _Checked | None = None
+    for stage, (count, likely) in enumerate(stages):
+        if likely and tables is not None:
+            fresh = False
+            if resample:
+                # σ of the least-squares fit is too large where its error shows in the
+                # residuals (a load count 20 σ wide beside a 12-bit motor): σ of the
+                # likelihood fit's trajectory, and the runs left with it if it moved by more
+                # than _NOISE_CHANGE.
+                resample = False
+                checked = (z.copy(), problem.simulate(problem.values(z), data.times.size))
+                again = _noise(_observed(data, *checked[1]), readings, zeros, quanta, options)
+                if abs(again - sigma) > _NOISE_CHANGE * sigma:
+                    sigma, tables, fresh, previous = again, _tables(quanta, again), True, \
+                        math.inf
+            if not fresh:
+                if fit.status in _CONVERGED or previous - fit.cost <= 1e-9 * fit.cost:
+                    break
+                previous = fit.cost
+        budget = options.max_evaluations - problem.evaluations
+        if budget <= len(free) + 1:
+            where = 'in the likelihood fit' if likely else 'before the full window'
+            warnings.append(f'the fit stopped at its budget of {options.max_evaluations} '
+                            f'evaluations {where}')
+            break
+        final_window = likely or (len(stages) == len(counts) and stage == len(counts) - 1)
+        tol = _FINAL_TOLERANCE if final_window else _STAGE_TOLERANCE
+        residuals: Callable[..., FloatArray] = problem.residuals
+        args: tuple[Any, ...] = (count,)
+        if likely:
+            if tables is None:  # σ of the least-squares fit
+                least = _observed(data, *problem.simulate(problem.values(z), data.times.size))
+                sigma = _noise(least, readings, zeros, quanta, options)
+                tables = _tables(quanta, sigma)
+            residuals, args = problem.likelihood_residuals, (count, tables)
+        iterations = _LIKELIHOOD_ITERATIONS if likely else _STAGE_ITERATIONS
+        try:
+            attempt = least_squares(
+                residuals, z, bounds=(low, high), args=args, method='trf',
+                tr_solver='exact' if final_window else 'lsmr', xtol=tol, ftol=tol, gtol=tol,
+                max_nfev=max(1, min(iterations, budget // (len(free) + 1))))
+        except ValueError as error:  # residuals not finite where the run starts
+            if not likely:
+                raise IdentificationError(f'the least-squares fit failed: {error}') from None
+            warnings.append('the likelihood fit of the counts could not run (its residuals '
+                            'are not finite at the least-squares fit): the least-squares fit '
+                            'is kept; give --noise-level if the noise is known')
+            if not fit_likely:
+                tables = None
+            break
+        fit, fit_likely = attempt, likely
+        z = fit.x
+        if progress is not None:
+            rms = math.sqrt(2.0 * fit.cost / fit.fun.size)
+            number = min(stage + 1, planned)
+            what = (f'likelihood fit (run {stage + 2 - planned}), deviance {rms:.3g}' if likely
+                    else f'rms {rms:.3g} rad')
+            progress(f'identify: stage {number}/{planned}, samples to '
+                     f't = {float(data.times[count - 1]):.4g} s, {problem.evaluations} '
+                     f'evaluations, {what}')
+        if not likely and stage == len(counts) - 1:
+            # The least-squares fit of the full window leaves more than the record's noise:
+            # the best of it and fits from other starts goes on.
+            better = restart(problem, fit, others, (low, high), floors, first,
+                             (options.max_evaluations - problem.evaluations) // 2)
+            if better is not None:
+                fit, z = better, better.x
+                if progress is not None:
+                    progress(f'identify: restarted from other starts, {problem.evaluations} '
+                             f'evaluations, rms {math.sqrt(2.0 * fit.cost / fit.fun.size):.3g} '
+                             'rad')
+    return fit, z, tables, sigma, checked
+
+
 def identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
              load_angle: npt.ArrayLike | None, input_times: npt.ArrayLike,
              input_values: npt.ArrayLike, initial_input: float = 0.0,
@@ -464,14 +582,7 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     options = options or IdentifyOptions()
     t, motor, load, observed = _check_inputs(times, motor_angle, load_angle, options)
     fixed = _check_fixed(options)
-    schedule_t = np.asarray(input_times, dtype=float).ravel()
-    schedule_v = np.asarray(input_values, dtype=float).ravel()
-    if schedule_t.size != schedule_v.size:
-        raise IdentificationError(f'input schedule: {schedule_t.size} times but '
-                                  f'{schedule_v.size} values')
-    if not (np.all(np.isfinite(schedule_t)) and np.all(np.isfinite(schedule_v))
-            and math.isfinite(initial_input)):
-        raise IdentificationError('the input schedule must be finite')
+    schedule_t, schedule_v = _check_schedule(input_times, input_values, initial_input)
     data, first = _window(t, motor, load, schedule_t, schedule_v, float(initial_input),
                           options)
     quanta = [quantum_of(angle) for angle in (data.motor, data.load) if angle is not None]
@@ -543,92 +654,11 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     low, high = bounds(free, scale)
     margin = np.where(np.isfinite(high - low), 1e-9 * (high - low), 0.0)
     z = np.clip(z, low + margin, high - margin)
-    fit: Any = None
-    fit_likely = False  # the last fit that ran was a likelihood run
-    # The least-squares stages, then (quantised readings) the likelihood fit on the full
-    # window, restarted (a fresh trust region) while it stops short of convergence; σ is
-    # taken again after its first run.
-    stages: list[tuple[int, bool]] = [(count, False) for count in counts]
-    if quantum > 0.0:  # (each angle on counts of its own size; q = 0: least squares)
-        stages.extend([(counts[-1], True)] * _LIKELIHOOD_RUNS)
-    tables: list[DevianceTable] | None = None
     readings = [a for a in (data.motor, data.load) if a is not None]
     zeros = [count_zero(a, q) for a, q in zip(readings, quanta, strict=True)]
-    planned = len(counts) + (len(stages) > len(counts))  # stages the progress lines count
-    sigma = math.nan
-    previous = math.inf  # the deviance of the likelihood run before
-    resample = options.noise_level is None  # σ once more, after the first likelihood run
-    checked: tuple[FloatArray, tuple[FloatArray, FloatArray]] | None = None  # (z, θm, θo)
-    for stage, (count, likely) in enumerate(stages):
-        if likely and tables is not None:
-            fresh = False
-            if resample:
-                # σ of the least-squares fit is too large where its error shows in the
-                # residuals (a load count 20 σ wide beside a 12-bit motor: 1.55x): σ of the
-                # likelihood fit's trajectory, and the runs left with it if it moved by more
-                # than _NOISE_CHANGE.
-                resample = False
-                checked = (z.copy(), problem.simulate(problem.values(z), data.times.size))
-                again = _noise(_observed(data, *checked[1]), readings, zeros, quanta, options)
-                if abs(again - sigma) > _NOISE_CHANGE * sigma:
-                    sigma, tables, fresh, previous = again, _tables(quanta, again), True, \
-                        math.inf
-            if not fresh:
-                if fit.status in _CONVERGED or previous - fit.cost <= 1e-9 * fit.cost:
-                    break
-                previous = fit.cost
-        budget = options.max_evaluations - problem.evaluations
-        if budget <= len(free) + 1:
-            where = 'in the likelihood fit' if likely else 'before the full window'
-            warnings.append(f'the fit stopped at its budget of {options.max_evaluations} '
-                            f'evaluations {where}')
-            break
-        final_window = likely or (len(stages) == len(counts) and stage == len(counts) - 1)
-        tol = _FINAL_TOLERANCE if final_window else _STAGE_TOLERANCE
-        residuals: Callable[..., FloatArray] = problem.residuals
-        args: tuple[Any, ...] = (count,)
-        if likely:
-            if tables is None:  # σ of the least-squares fit
-                least = _observed(data, *problem.simulate(problem.values(z), data.times.size))
-                sigma = _noise(least, readings, zeros, quanta, options)
-                tables = _tables(quanta, sigma)
-            residuals, args = problem.likelihood_residuals, (count, tables)
-        iterations = _LIKELIHOOD_ITERATIONS if likely else _STAGE_ITERATIONS
-        try:
-            attempt = least_squares(
-                residuals, z, bounds=(low, high), args=args, method='trf',
-                tr_solver='exact' if final_window else 'lsmr', xtol=tol, ftol=tol, gtol=tol,
-                max_nfev=max(1, min(iterations, budget // (len(free) + 1))))
-        except ValueError as error:  # residuals not finite where the run starts
-            if not likely:
-                raise IdentificationError(f'the least-squares fit failed: {error}') from None
-            warnings.append('the likelihood fit of the counts could not run (its residuals '
-                            'are not finite at the least-squares fit): the least-squares fit '
-                            'is kept; give --noise-level if the noise is known')
-            if not fit_likely:
-                tables = None
-            break
-        fit, fit_likely = attempt, likely
-        z = fit.x
-        if progress is not None:
-            rms = math.sqrt(2.0 * fit.cost / fit.fun.size)
-            number = min(stage + 1, planned)
-            what = (f'likelihood fit (run {stage + 2 - planned}), deviance {rms:.3g}' if likely
-                    else f'rms {rms:.3g} rad')
-            progress(f'identify: stage {number}/{planned}, samples to '
-                     f't = {float(data.times[count - 1]):.4g} s, {problem.evaluations} '
-                     f'evaluations, {what}')
-        if not likely and stage == len(counts) - 1:
-            # The least-squares fit of the full window leaves more than the record's noise:
-            # the best of it and fits from other starts goes on.
-            better = restart(problem, fit, others, (low, high), floors, first,
-                             (options.max_evaluations - problem.evaluations) // 2)
-            if better is not None:
-                fit, z = better, better.x
-                if progress is not None:
-                    progress(f'identify: restarted from other starts, {problem.evaluations} '
-                             f'evaluations, rms {math.sqrt(2.0 * fit.cost / fit.fun.size):.3g} '
-                             'rad')
+    fit, z, tables, sigma, checked = _fit_stages(
+        problem, z, (low, high), counts, others, floors, first, readings, zeros, quanta,
+        options, progress, warnings)
     assert fit is not None
     final = problem.values(z)
     model_motor, model_load = checked[1] if checked is not None and np.array_equal(
