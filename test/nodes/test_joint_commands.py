@@ -80,3 +80,32 @@ def test_two_arms_are_commanded_apart_joint_by_joint(
     assert not b.events_of('trajectory')
     assert len(lines) == 3 and all(line['joint'] == 'elbow' for line in lines)
     assert {line['kind'] for line in lines} == {'state'}
+
+
+def test_a_yaml_trajectory_and_watch_of_every_joint(
+        plant_node: StartNode, ros_domain_id: int, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    del ros_domain_id  # requested for its environment (the private ROS_DOMAIN_ID)
+    name = fresh_namespace()
+    wave = tmp_path / 'wave.yaml'
+    wave.write_text('joint_names: [wrist, shoulder]\npoints:\n'
+                    '  - {time_from_start: 0.4, positions: [0.6, -0.2]}\n')
+    with plant_node(*own_clock(name), '--params-file', str(params_file(tmp_path))) as plant:
+        arm = JointListener(name, plant)
+        try:
+            arm.wait_for(lambda: arm.matched() and len(arm.samples) >= 3, 'the arm discovered')
+            assert main(['trajectory', str(wave), '--ns', name, *TIMEOUT]) == 0
+            sent = capsys.readouterr().out
+            # Without --joint: every joint's state, each line naming its joint.
+            assert main(['watch', '--ns', name, '--json', '--count', '6',
+                         '--duration', '30']) == 0
+            lines = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+            arm.wait_for(lambda: len(arm.events_of('trajectory')) >= 2, 'the trajectory events')
+        finally:
+            arm.close()
+    assert 'sent a trajectory of 1 point(s) for wrist, shoulder' in sent and 'started by' in sent
+    assert [len(arm.joint_events(j, 'trajectory')) for j in JOINTS] == [1, 0, 1]
+    assert arm.joint_events('wrist', 'trajectory')[0].values['points'] == '400000000:0.6'
+    assert arm.joint_events('shoulder', 'trajectory')[0].values['points'] == '400000000:-0.2'
+    assert len(lines) == 6 and {line['joint'] for line in lines} == set(JOINTS)
+    assert {line['kind'] for line in lines} == {'state'}
