@@ -544,6 +544,26 @@ def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, Float
     return fit, z, tables, sigma, checked
 
 
+def _spread_warnings(estimates: tuple[Estimate, ...],
+                     correlations: list[tuple[str, str, float]], span: float,
+                     quantum: float) -> list[str]:
+    """The notes on free estimates whose spread reaches their value and on strongly
+    correlated pairs."""
+    notes: list[str] = []
+    for item in estimates:
+        # θ_d's natural value is 0: its spread is judged against the record's span.
+        floor = 0.01 * max(span, quantum) if item.name == 'input_offset' else quantum
+        if not item.fixed and not item.at_bound and (item.spread is None or item.spread >= max(
+                abs(item.value), floor)):
+            notes.append(f'{item.name} is not identifiable from this record (spread '
+                         f'{item.spread if item.spread is not None else "unbounded"} vs '
+                         f'value {item.value:.4g})')
+    for first_name, second_name, rho in correlations:
+        notes.append(f'{first_name} and {second_name} are strongly correlated '
+                     f'(correlation {rho:+.3f}): the record does not tell them apart well')
+    return notes
+
+
 def identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
              load_angle: npt.ArrayLike | None, input_times: npt.ArrayLike,
              input_values: npt.ArrayLike, initial_input: float = 0.0,
@@ -678,17 +698,7 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     params, state, input_t, input_v = problem.model(final)
     estimates = tuple(Estimate(name, final[name], spreads.get(name), name in fixed,
                                name in held) for name in PHYSICAL)
-    for item in estimates:
-        # θ_d's natural value is 0: its spread is judged against the record's span.
-        floor = 0.01 * max(span, quantum) if item.name == 'input_offset' else quantum
-        if not item.fixed and not item.at_bound and (item.spread is None or item.spread >= max(
-                abs(item.value), floor)):
-            warnings.append(f'{item.name} is not identifiable from this record (spread '
-                            f'{item.spread if item.spread is not None else "unbounded"} vs '
-                            f'value {item.value:.4g})')
-    for first_name, second_name, rho in correlations:
-        warnings.append(f'{first_name} and {second_name} are strongly correlated '
-                        f'(correlation {rho:+.3f}): the record does not tell them apart well')
+    warnings.extend(_spread_warnings(estimates, correlations, span, quantum))
     rms_values = [float(np.sqrt(np.mean(part ** 2))) for part in misfits]
     rms_motor = rms_values[0] if data.motor is not None else None
     rms_load = rms_values[-1] if data.load is not None else None
