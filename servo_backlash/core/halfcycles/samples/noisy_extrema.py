@@ -35,54 +35,27 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-import numpy as np
-
 from servo_backlash.core.halfcycles.halfcycle import Restart
-from servo_backlash.core.halfcycles.samples.noise import (
-    NoiseEstimate,
-    NoiseRenewal,
-    rest_level,
-    warmed_up,
-)
-from servo_backlash.core.halfcycles.samples.peakfit import (
-    CONTACT,
-    fit_peak,
-    GAP,
-    STUCK,
-    TIME_TOLERANCE,
+from servo_backlash.core.halfcycles.samples.noise import NoiseEstimate, NoiseRenewal, warmed_up
+from servo_backlash.core.halfcycles.samples.peakfit import CONTACT, GAP, STUCK
+from servo_backlash.core.halfcycles.samples.turn_fit import (
+    FIT_MIN_SAMPLES,
+    FIT_SECONDS,
+    fit_turn,
+    left_start,
+    Turn,
 )
 from servo_backlash.core.model.params import PlantParams
 from servo_backlash.core.theory.transient import half_cycle
 
-__all__ = ['Found', 'Turn', 'TurningDetector']
+__all__ = ['FIT_SECONDS', 'Found', 'Turn', 'TurningDetector']
 
 STOP_FACTOR = 10.0
 STOP_MIN_SAMPLES = 3
 FIT_HYSTERESES = 24.0
-FIT_SECONDS = 2.0
-FIT_MIN_SAMPLES = 3
 CONTACT_SHARE = 0.9  # of the contact travel before an extremum, at most, in its fit
 GAP_SHARE = 0.9  # of the gap travel 2α after a motor extremum, at most, in its fit
-FINE_HYSTERESIS = 1e-6  # rad: below this (finer than any encoder) the readings count as exact
-FINE_TIME_TOLERANCE = 1e-12  # s: how closely t* is located in exact readings
 _KEEP = 1 << 14
-
-
-@dataclass(frozen=True)
-class Turn:
-    """A turning point of the signal: time [s], angle [rad], ``sign`` +1 at a maximum and -1 at
-    a minimum, ``stop`` when the signal stayed there; ``other``, the companion value fed with
-    the reading nearest to the time; the fit's accelerations on the two sides [rad/s²] and rms
-    residual [rad] (NaN when too few readings were there to fit)."""
-
-    time: float
-    angle: float
-    sign: int
-    stop: bool
-    other: float = math.nan
-    left_acceleration: float = math.nan
-    right_acceleration: float = math.nan
-    rms: float = math.nan
 
 
 Found = list[Turn | Restart]
@@ -430,13 +403,8 @@ class TurningDetector:
         """List position where the fit window of an extreme at ``index`` begins: readings within
         ``limit`` of its angle, back to the turning point before (``first_index``, default the
         last one) and at most FIT_SECONDS."""
-        t, x, base = self._t, self._x, self._base
-        i = index - base
-        first = max((self._start if first_index is None else first_index) - base, 0)
-        t_first = t[i] - FIT_SECONDS
-        while i > first and abs(x[i - 1] - angle) <= limit and t[i - 1] >= t_first:
-            i -= 1
-        return min(i, max(index - base - FIT_MIN_SAMPLES, first))
+        first = max((self._start if first_index is None else first_index) - self._base, 0)
+        return left_start(self._t, self._x, index - self._base, angle, limit, first)
 
     def _finish_pending(self, before: int | None = None) -> Found:
         pending = self._pending
@@ -511,30 +479,6 @@ class TurningDetector:
     def _fit(self, left: int, centre: int, right: int, pieces: tuple[str, str], sign: int,
              stop: bool, angle: float | None = None, latest: float = math.inf,
              debias: bool = True) -> Turn:
-        """Fit readings [left, right) (list positions) around ``centre``; t* is sought among
-        the readings within 2h of the extreme (and one beyond on each side)."""
-        t = np.array(self._t[left:right])
-        x = np.array(self._x[left:right])
-        angle = self._x[centre] if angle is None else angle
-        if t.size < 3:
-            return Turn(self._t[centre], angle, sign, stop, self._a[centre])
-        inside = np.flatnonzero(np.abs(x - angle) <= 2.0 * self._h)
-        if not inside.size:
-            inside = np.array([centre - left])
-        lo_i = max(int(inside[0]) - 1, 0)
-        hi_i = min(int(inside[-1]) + 1, t.size - 1)
-        bracket = (float(t[lo_i]), max(min(float(t[hi_i]), latest), float(t[lo_i])))
-        # readings without noise or counts locate t* far closer than noisy ones can
-        tolerance = TIME_TOLERANCE if self._h > FINE_HYSTERESIS else FINE_TIME_TOLERANCE
-        fitted = fit_peak(self.params, pieces, t, x, bracket, time_tolerance=tolerance)
-        noise = self.noise
-        if debias and pieces[1] == STUCK and noise is not None and noise.quantum > 0.0:
-            after = x[t > fitted.time]  # at rest: the level without the rounding's bias
-            if after.size > FIT_MIN_SAMPLES:
-                fitted = fit_peak(self.params, pieces, t, x, bracket,
-                                  rest_level(after, noise), tolerance)
-        if not (math.isfinite(fitted.time) and math.isfinite(fitted.angle)):
-            return Turn(self._t[centre], angle, sign, stop, self._a[centre])
-        nearest = left + int(np.argmin(np.abs(t - fitted.time)))
-        return Turn(fitted.time, fitted.angle, sign, stop, self._a[nearest],
-                    fitted.left_acceleration, fitted.right_acceleration, fitted.rms)
+        """``turn_fit.fit_turn`` over readings [left, right) (list positions)."""
+        return fit_turn(self.params, self._h, self.noise, (self._t, self._x, self._a), left,
+                        centre, right, pieces, sign, stop, angle, latest, debias)
