@@ -1,6 +1,7 @@
 """The analysis node on a plant with ``joints``: half cycles found per joint, each naming its
 joint, equal to the offline core of that joint's model and applied input; none reported over a
-trajectory (the input is not constant there), and the chain taken up again after it.
+trajectory (the input is not constant there), and the chain taken up again after it; on the
+samples source (``source:=samples``), equal to it to the sample path's tolerances.
 
 Both nodes are child processes; the reference is the core (``Plant`` of each joint's model with
 the inputs the plant's own events state, ``half_cycles_from_events``).
@@ -200,3 +201,58 @@ def test_a_late_reader_gets_every_joints_predictions(
     for joint, pairs in joints_of(late).items():
         assert float(pairs['velocity_constant']) == joint_value(joint, 'velocity_constant')
         assert float(pairs['coulomb_friction']) == joint_value(joint, 'coulomb_friction')
+
+
+# The sample path's accuracy at 100 Hz with velocities (test_analysis_node.py): Δ, T/2 [s].
+SAMPLE_DECREMENT_TOL, SAMPLE_HALF_PERIOD_TOL = 1e-6, 1e-4
+SAMPLE_TOLERANCE = dict(
+    amplitude=10 * SAMPLE_DECREMENT_TOL, decrement=SAMPLE_DECREMENT_TOL,
+    predicted_decrement=SAMPLE_DECREMENT_TOL, half_period=SAMPLE_HALF_PERIOD_TOL,
+    t_start=SAMPLE_HALF_PERIOD_TOL, t_end=SAMPLE_HALF_PERIOD_TOL, input_angle=0.0)
+
+
+def test_each_joints_sample_path_half_cycles_match_the_core(
+        plant_node: StartNode, analysis_node: StartAnalysis, namespace: str,
+        ros_domain_id: int, tmp_path: Path) -> None:
+    del ros_domain_id  # requested for its environment (the private ROS_DOMAIN_ID)
+    watcher = JointWatcher(namespace)
+    isolation = isolation_args(namespace)
+    try:
+        with plant_node(*isolation, '--params-file', str(params_file(tmp_path))) as plant, \
+                analysis_node(*isolation, '-p', 'source:=samples',
+                              '-p', 'record:=false') as analysis:
+            watcher.watch('plant_node', plant)
+            watcher.watch('analysis_node', analysis)
+
+            def ready() -> bool:
+                status = watcher.analysis_status()
+                return (watcher.commands_pub.get_subscription_count() >= 2
+                        and set(JOINTS) <= watcher.described() and watcher.streams_matched()
+                        and len(watcher.joint_states) >= 3 and status is not None
+                        and status['source'] == 'samples')
+            watcher.wait_for(ready, 'plant and analysis ready')
+            origin = watcher.descriptions[0].time_origin_ns
+            watcher.commands_pub.publish(Float64MultiArray(data=list(COMMAND)))
+            watcher.wait_for(lambda: all(watcher.joint_events(j, 'input_change')
+                                         for j in JOINTS), 'an input_change of each joint')
+            change = {j: watcher.joint_events(j, 'input_change')[0].time for j in JOINTS}
+            horizon = max(change.values()) + 6.0
+            watcher.wait_for(lambda: watcher.stamps()[-1] > origin + round((horizon + 0.5) * NS),
+                             'samples past the horizon')
+            watcher.analysis_barrier()
+    finally:
+        watcher.close()
+    for index, joint in enumerate(JOINTS):
+        plant_ = core_run(joint, [(change[joint], COMMAND[index])], horizon + 0.5)
+        expected = [row for row in expected_half_cycles(
+            plant_.events, joint_value(joint, 'backlash_half_width'),
+            lambda t, j=joint: joint_params(j))  # type: ignore[misc]
+            if change[joint] <= row['t_start'] and row['t_end'] <= horizon]
+        got = [m for m in watcher.joint_half_cycles(joint) if record_of(m)['t_end'] <= horizon]
+        assert joint == 'wrist' or expected  # the wrist (C = 2) may stop without one
+        assert joint != 'shoulder' or len(expected) >= 3  # K = 10, C = 0: it rings
+        assert len(got) == len(expected), (joint, len(got), len(expected))
+        for msg, want in zip(got, expected, strict=True):
+            record = record_of(msg)
+            for name, tolerance in SAMPLE_TOLERANCE.items():
+                assert record[name] == pytest.approx(want[name], abs=tolerance), (joint, name)
