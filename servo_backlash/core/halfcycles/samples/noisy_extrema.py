@@ -38,6 +38,13 @@ import math
 from servo_backlash.core.halfcycles.halfcycle import Restart
 from servo_backlash.core.halfcycles.samples.noise import NoiseEstimate, NoiseRenewal, warmed_up
 from servo_backlash.core.halfcycles.samples.peakfit import CONTACT, GAP, STUCK
+from servo_backlash.core.halfcycles.samples.stop_test import (
+    climb,
+    gap_wait,
+    STOP_FACTOR,
+    STOP_MIN_SAMPLES,
+    turns_back,
+)
 from servo_backlash.core.halfcycles.samples.turn_fit import (
     FIT_MIN_SAMPLES,
     FIT_SECONDS,
@@ -46,12 +53,9 @@ from servo_backlash.core.halfcycles.samples.turn_fit import (
     Turn,
 )
 from servo_backlash.core.model.params import PlantParams
-from servo_backlash.core.theory.transient import half_cycle
 
 __all__ = ['FIT_SECONDS', 'Found', 'Turn', 'TurningDetector']
 
-STOP_FACTOR = 10.0
-STOP_MIN_SAMPLES = 3
 FIT_HYSTERESES = 24.0
 CONTACT_SHARE = 0.9  # of the contact travel before an extremum, at most, in its fit
 GAP_SHARE = 0.9  # of the gap travel 2α after a motor extremum, at most, in its fit
@@ -281,20 +285,12 @@ class TurningDetector:
         the first reading after a gap (``resume``) if later (and at least STOP_MIN_SAMPLES
         readings)."""
         if self._rest is None or self._rest[0] != self._ext_i:
-            t, x, base, d = self._t, self._x, self._base, self._direction
-            first = max(self._start - base, 0)
-            i = self._ext_i - base
-            while i > first and (x[i - 1] - self._ext_x) * d >= -self._h:
-                i -= 1
-            onset = i
-            while i > first and (x[i - 1] - self._ext_x) * d >= -2.0 * self._h:
-                i -= 1
-            # the climb from the last reading more than 2h below: at least one reading
-            # interval, also when no reading fell between 2h and h below (a fast approach);
-            # not seen climbing from 2h below since the last turning point: no rest yet
-            climb = STOP_FACTOR * (t[onset] - t[i - 1]) if i > first else math.inf
-            self._rest = (self._ext_i, onset + base, climb)
-            self._gap = self._gap_wait() if self.frozen_after else 0.0
+            base = self._base
+            onset, wait = climb(self._t, self._x, max(self._start - base, 0),
+                                self._ext_i - base, self._ext_x, self._direction, self._h)
+            self._rest = (self._ext_i, onset + base, wait)
+            self._gap = gap_wait(self.params, self.input_angle, self._ext_x,
+                                 self._direction) if self.frozen_after else 0.0
         _, onset, wait = self._rest
         if gap:
             wait += self._gap
@@ -303,20 +299,6 @@ class TurningDetector:
             since = max(since, self._resume)  # no reading in a gap: the rest counts after it
         return (k - onset >= STOP_MIN_SAMPLES and time - since >= wait
                 and time >= self._recheck)
-
-    def _gap_wait(self) -> float:
-        """How long the load may rest while the motor crosses the gap [s]: 1.5·t2 of eq. (21)
-        for the motor's extremum θm = θo ± α (0 if the closed form says the motor sticks)."""
-        alpha = self.params.backlash_half_width
-        motor = self._ext_x + self._direction * alpha
-        if alpha <= 0.0:
-            return 0.0
-        equilibrium = self.input_angle + self.params.input_offset
-        phi = (motor - equilibrium) * self._direction / alpha
-        if not phi > 1.0:
-            return 0.0  # the drive pushes on: the motor sticks there
-        solution = half_cycle(self.params, phi)
-        return 0.0 if solution.gap_time is None else 1.5 * solution.gap_time
 
     def _still(self, k: int) -> bool:
         """Whether the readings since the running extreme show no motion beyond the noise:
@@ -333,14 +315,7 @@ class TurningDetector:
                            stop=False, angle=self._ext_x, latest=latest)
         resting = self._fit(left, j, end, (CONTACT, STUCK), self._direction, stop=True,
                             angle=self._ext_x, latest=latest, debias=False)
-        noise = self.noise
-        variance = 0.0 if noise is None else noise.sigma ** 2 + noise.quantum ** 2 / 12.0
-        # the readings' variance about the better fit, and at least that of the noise: exact
-        # readings (σ found ~1e-13 rad) leave the shapes' own misfit as the variance
-        variance = max(variance, moving.rms ** 2)
-        gain = (resting.rms ** 2 - moving.rms ** 2) * (end - left)
-        turns_back = moving.right_acceleration * self._direction < 0.0
-        if turns_back and gain > 25.0 * variance:
+        if turns_back(moving, resting, self.noise, end - left, self._direction):
             assert self._rest is not None
             self._recheck = 2.0 * self._t[-1] - self._t[self._rest[1] - base]
             return False
