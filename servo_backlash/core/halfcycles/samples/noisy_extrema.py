@@ -28,6 +28,9 @@ each stop of the signal, a bounded time late:
 A reversal waits for its right-hand readings until the signal has left the fit band, at most
 ``FIT_SECONDS``, or until the hysteresis turned it if that took longer; a stop is reported
 when it is declared. ``flush`` settles what the end of the data allows.
+
+The window of each fit and the fit are in ``turn_fit``, the stop's wait and test in
+``stop_test``; this class holds the hysteresis state and the readings.
 """
 
 from __future__ import annotations
@@ -49,7 +52,10 @@ from servo_backlash.core.halfcycles.samples.turn_fit import (
     FIT_MIN_SAMPLES,
     FIT_SECONDS,
     fit_turn,
+    left_limit,
     left_start,
+    right_end,
+    right_limit,
     Turn,
 )
 from servo_backlash.core.model.params import PlantParams
@@ -57,8 +63,6 @@ from servo_backlash.core.model.params import PlantParams
 __all__ = ['FIT_SECONDS', 'Found', 'Turn', 'TurningDetector']
 
 FIT_HYSTERESES = 24.0
-CONTACT_SHARE = 0.9  # of the contact travel before an extremum, at most, in its fit
-GAP_SHARE = 0.9  # of the gap travel 2α after a motor extremum, at most, in its fit
 _KEEP = 1 << 14
 
 
@@ -358,20 +362,16 @@ class TurningDetector:
     def _pending_ready(self, pending: _Pending, k: int, time: float, angle: float) -> bool:
         if k - pending.index <= FIT_MIN_SAMPLES:
             return False
-        limit = self._right_limit(pending)
+        limit = self._right_limit()
         return (abs(angle - pending.angle) > limit
                 or time - self._t[pending.index - self._base] > FIT_SECONDS)
 
-    def _right_limit(self, pending: _Pending) -> float:
-        alpha = self.params.backlash_half_width
-        return min(self._band(), GAP_SHARE * 2.0 * alpha) if alpha > 0.0 else self._band()
+    def _right_limit(self) -> float:
+        return right_limit(self._band(), self.params.backlash_half_width)
 
     def _left_limit(self, angle: float, previous: float | None) -> float:
-        band = self._band()
-        if previous is None:
-            return band
-        contact = abs(angle - previous) - 2.0 * self.params.backlash_half_width
-        return min(band, max(CONTACT_SHARE * contact, 2.0 * self._h))
+        return left_limit(self._band(), self._h, self.params.backlash_half_width, angle,
+                          previous)
 
     def _left_start(self, index: int, angle: float, limit: float,
                     first_index: int | None = None) -> int:
@@ -387,14 +387,8 @@ class TurningDetector:
             return []
         self._pending = None
         end = self._base + len(self._t) if before is None else before
-        x, base = self._x, self._base
-        limit = self._right_limit(pending)
-        j = pending.index - base
-        stop = end - base
-        right = j + 1
-        while right < stop and abs(x[right] - pending.angle) <= limit:
-            right += 1
-        right = max(right, min(j + 1 + FIT_MIN_SAMPLES, stop))
+        j = pending.index - self._base
+        right = right_end(self._x, j, end - self._base, pending.angle, self._right_limit())
         left = self._left_start(
             pending.index, pending.angle,
             self._left_limit(pending.angle, pending.previous_angle), pending.first)

@@ -1,9 +1,12 @@
-"""One turning point fitted over a window of readings: the window's left edge and the fit.
+"""One turning point fitted over a window of readings: the window's edges and the fit.
 
 The readings are the detector's lists (times, angles, companion values); a window is given by
-list positions. ``fit_turn`` refines the extremum with ``peakfit.fit_peak`` at the readings'
-own times, and after a stop takes the rest level without the rounding's bias
-(``noise.rest_level``).
+list positions. It holds the readings within a band of the extreme's angle: on the left the
+band, at most ``CONTACT_SHARE`` of the contact travel (``left_limit``), back to the turning
+point before and ``FIT_SECONDS`` (``left_start``); on the right the band, at most ``GAP_SHARE``
+of the gap travel (``right_limit``, ``right_end``). ``fit_turn`` refines the extremum with
+``peakfit.fit_peak`` at the readings' own times, and after a stop takes the rest level without
+the rounding's bias (``noise.rest_level``).
 """
 
 from __future__ import annotations
@@ -17,10 +20,15 @@ from servo_backlash.core.halfcycles.samples.noise import NoiseEstimate, rest_lev
 from servo_backlash.core.halfcycles.samples.peakfit import fit_peak, STUCK, TIME_TOLERANCE
 from servo_backlash.core.model.params import PlantParams
 
-__all__ = ['FIT_MIN_SAMPLES', 'FIT_SECONDS', 'fit_turn', 'left_start', 'Turn']
+__all__ = [
+    'FIT_MIN_SAMPLES', 'FIT_SECONDS', 'fit_turn', 'left_limit', 'left_start', 'right_end',
+    'right_limit', 'Turn',
+]
 
 FIT_SECONDS = 2.0
 FIT_MIN_SAMPLES = 3
+CONTACT_SHARE = 0.9  # of the contact travel before an extremum, at most, in its fit
+GAP_SHARE = 0.9  # of the gap travel 2α after a motor extremum, at most, in its fit
 FINE_HYSTERESIS = 1e-6  # rad: below this (finer than any encoder) the readings count as exact
 FINE_TIME_TOLERANCE = 1e-12  # s: how closely t* is located in exact readings
 
@@ -40,6 +48,33 @@ class Turn:
     left_acceleration: float = math.nan
     right_acceleration: float = math.nan
     rms: float = math.nan
+
+
+def left_limit(band: float, hysteresis: float, alpha: float, angle: float,
+               previous: float | None) -> float:
+    """How far from the extreme's ``angle`` the readings before it are fitted [rad]: the
+    ``band``, at most ``CONTACT_SHARE`` of the contact travel since the ``previous`` extreme
+    (its travel less the gap 2α; but never less than 2h)."""
+    if previous is None:
+        return band
+    contact = abs(angle - previous) - 2.0 * alpha
+    return min(band, max(CONTACT_SHARE * contact, 2.0 * hysteresis))
+
+
+def right_limit(band: float, alpha: float) -> float:
+    """How far from the extreme's angle the readings after it are fitted [rad]: the ``band``,
+    at most ``GAP_SHARE`` of the gap travel 2α."""
+    return min(band, GAP_SHARE * 2.0 * alpha) if alpha > 0.0 else band
+
+
+def right_end(angles: list[float], j: int, stop: int, angle: float, limit: float) -> int:
+    """List position where the fit window of an extreme at list position ``j`` ends (one past
+    its last reading): readings within ``limit`` of its ``angle``, before list position
+    ``stop``; at least FIT_MIN_SAMPLES after it when there are."""
+    right = j + 1
+    while right < stop and abs(angles[right] - angle) <= limit:
+        right += 1
+    return max(right, min(j + 1 + FIT_MIN_SAMPLES, stop))
 
 
 def left_start(times: list[float], angles: list[float], i: int, angle: float, limit: float,
