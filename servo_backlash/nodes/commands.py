@@ -169,8 +169,8 @@ class EventQueue:
 
     def __init__(self, publish: Callable[[bytes], Any]) -> None:
         self._publish = publish
-        # (event, its joint's name or None) or an already serialised message
-        self._pending: deque[tuple[Event, str | None] | bytes] = deque()
+        # (event, its joint's name or None), a serialised message, or what serialises one
+        self._pending: deque[tuple[Event, str | None] | bytes | Callable[[], bytes]] = deque()
         self.deadline = 0.0  # time.perf_counter until which ``publish_some`` goes on
 
     def __len__(self) -> int:
@@ -180,8 +180,9 @@ class EventQueue:
         """Events of one joint (None: the single servo)."""
         self._pending.extend((event, joint) for event in events)
 
-    def append_cdr(self, data: bytes) -> None:
-        """A serialised events message, published in its turn."""
+    def append_cdr(self, data: bytes | Callable[[], bytes]) -> None:
+        """A serialised events message (or what serialises it, called when its turn comes:
+        after the tick's sample), published in its turn."""
         self._pending.append(data)
 
     def start_tick(self, start: float, period_s: float) -> float:
@@ -218,7 +219,9 @@ class EventQueue:
             publish(_cdr(pending.popleft(), origin_ns))
 
 
-def _cdr(item: tuple[Event, str | None] | bytes, origin_ns: int) -> bytes:
+def _cdr(item: tuple[Event, str | None] | bytes | Callable[[], bytes], origin_ns: int) -> bytes:
     if isinstance(item, bytes):
         return item
+    if callable(item):
+        return item()
     return messages.event_cdr(item[0], origin_ns, item[1])

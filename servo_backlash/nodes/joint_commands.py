@@ -12,14 +12,15 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 import math
 import struct
-from typing import Any
+from typing import Any, NamedTuple
 
 from servo_backlash.core.model.trajectory import check_trajectory, Trajectory
 from servo_backlash.nodes.commands import CommandQueue, Intake
-from servo_backlash.nodes.messages import stamp_ns
+from servo_backlash.nodes.interface import NS
 from servo_backlash.nodes.throttle import Throttled
 
-__all__ = ['ArrayCommandQueue', 'CommandQueues', 'float64_array_from_cdr', 'TrajectoryQueue']
+__all__ = ['ArrayCommandQueue', 'CommandQueues', 'float64_array_from_cdr',
+           'joint_trajectory_from_cdr', 'TrajectoryCdr', 'TrajectoryQueue']
 
 _U32 = (struct.Struct('>I'), struct.Struct('<I'))
 
@@ -56,6 +57,92 @@ def float64_array_from_cdr(data: bytes) -> tuple[float, ...] | None:
         return struct.unpack_from(f'{end}{n}d', body, at)
     except struct.error:
         return None
+
+
+class TrajectoryCdr(NamedTuple):
+    """What the plant reads of a trajectory_msgs/msg/JointTrajectory: ``header.stamp`` [ns],
+    ``joint_names``, and of each point its ``time_from_start`` [ns], its ``positions`` and the
+    lengths of its ``velocities``, ``accelerations`` and ``effort``."""
+
+    stamp_ns: int
+    joint_names: tuple[str, ...]
+    offsets_ns: tuple[int, ...]
+    positions: tuple[tuple[float, ...], ...]
+    derivative_counts: tuple[tuple[int, int, int], ...]
+
+
+def joint_trajectory_from_cdr(data: bytes) -> TrajectoryCdr | None:
+    """A CDR-serialised trajectory_msgs/msg/JointTrajectory, read by hand (rclpy's
+    deserialize_message builds every field as Python objects, at several times the cost, in
+    the tick); None if malformed (truncated, a length beyond the data, a name not UTF-8)."""
+    if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+        return None
+    little = data[1]
+    u32 = _U32[little]
+    end = '<' if little else '>'
+    body = memoryview(data)[4:]
+    size = len(body)
+    at = 0
+
+    def count() -> int:
+        nonlocal at
+        at += -at % 4
+        value = int(u32.unpack_from(body, at)[0])
+        at += 4
+        return value
+
+    def time_ns() -> int:  # builtin_interfaces Time/Duration: int32 sec, uint32 nanosec
+        nonlocal at
+        at += -at % 4
+        sec, nanosec = struct.unpack_from(f'{end}iI', body, at)
+        at += 8
+        return int(sec) * NS + int(nanosec)
+
+    def string() -> str:
+        nonlocal at
+        length = count()  # with the terminating NUL
+        if at + length > size:
+            raise ValueError('a string beyond the data')
+        text = bytes(body[at:at + max(length - 1, 0)]).decode('utf-8')
+        at += length
+        return text
+
+    def doubles() -> tuple[float, ...]:
+        nonlocal at
+        n = count()
+        if n:
+            at += -at % 8
+        if at + 8 * n > size:
+            raise ValueError('an array beyond the data')
+        values = struct.unpack_from(f'{end}{n}d', body, at)
+        at += 8 * n
+        return values
+
+    def skip_doubles() -> int:
+        nonlocal at
+        n = count()
+        if n:
+            at += -at % 8
+        at += 8 * n
+        if at > size:
+            raise ValueError('an array beyond the data')
+        return n
+
+    try:
+        stamp = time_ns()
+        string()  # header.frame_id
+        names = tuple(string() for _ in range(count()))
+        points = count()
+        if 4 * points > size - at:  # each point takes at least 4 bytes
+            return None
+        offsets, positions, counts = [], [], []
+        for _ in range(points):
+            positions.append(doubles())
+            counts.append((skip_doubles(), skip_doubles(), skip_doubles()))
+            offsets.append(time_ns())
+    except (struct.error, ValueError):  # UnicodeDecodeError is a ValueError
+        return None
+    return TrajectoryCdr(stamp, names, tuple(offsets), tuple(positions), tuple(counts))
 
 
 class ArrayCommandQueue(CommandQueue):
@@ -123,33 +210,26 @@ class TrajectoryQueue(CommandQueue):
         self._warned_derivatives = False
 
     def _apply_one(self, data: bytes, ns: int) -> None:
-        from rclpy.serialization import deserialize_message
-        from trajectory_msgs.msg import JointTrajectory
-
-        try:
-            msg = deserialize_message(data, JointTrajectory)
-        except Exception:  # rclpy raises its own error types for bad CDR
+        msg = joint_trajectory_from_cdr(data)
+        if msg is None:
             self._refuse(f'{len(data)} bytes are not a serialised '
                          'trajectory_msgs/msg/JointTrajectory')
             return
-        names = [str(name) for name in msg.joint_names]
-        offsets = [stamp_ns(p.time_from_start) for p in msg.points]
-        positions = [[float(v) for v in p.positions] for p in msg.points]
+        names, offsets, positions = msg.joint_names, msg.offsets_ns, msg.positions
         reason = check_trajectory(names, self._joints, offsets, positions, self.input_limit)
         if reason:
             self._refuse(reason)
             return
-        unused = [field for field in ('velocities', 'accelerations')
-                  if any(len(getattr(p, field)) for p in msg.points)]
+        unused = [field for column, field in enumerate(('velocities', 'accelerations'))
+                  if any(point[column] for point in msg.derivative_counts)]
         if unused and not self._warned_derivatives:
             self._warned_derivatives = True
             self._logger.warning(
                 f'joint_trajectory: {" and ".join(unused)} are not used (linear '
                 'interpolation of the positions only)')
-        stamp = stamp_ns(msg.header.stamp)
         self._apply_trajectory(Trajectory(
-            tuple(self._joints.index(name) for name in names), tuple(offsets),
-            tuple(tuple(point) for point in positions), stamp or ns), ns)
+            tuple(self._joints.index(name) for name in names), offsets, positions,
+            msg.stamp_ns or ns), ns)
         self.accepted += 1
 
     def _refuse(self, reason: str) -> None:

@@ -323,23 +323,28 @@ class ServoPlantNode(Node):
                                 self._command_period_ns, starts)
         self._queue_events()
         for column, index in enumerate(trajectory.joints):
-            self._trajectory_event(ns, index, trajectory, starts[column], points_text(
+            self._trajectory_event(ns, index, trajectory, starts[column], (
                 trajectory.offsets_ns, [point[column] for point in trajectory.positions]))
         if replaced is not None and replaced.next_ns is not None:
             for index in sorted(set(replaced.trajectory.joints) - set(trajectory.joints)):
                 self._trajectory_event(
-                    ns, index, trajectory, self._joints[index].plant.state.input_angle, '')
+                    ns, index, trajectory, self._joints[index].plant.state.input_angle, ((), ()))
 
     def _trajectory_event(self, ns: int, index: int, trajectory: Trajectory, start: float,
-                          points: str) -> None:
-        """The trajectory event of joint ``index`` at ``ns`` (see trajectory.py)."""
+                          points: tuple[Sequence[int], Sequence[float]]) -> None:
+        """The trajectory event of joint ``index`` at ``ns`` (see trajectory.py), serialised
+        when its turn comes to be published: after the tick's sample, which it would delay."""
         joint = self._joints[index]
         name = str(joint.name)
         t = self._seconds(ns)
-        self._events.append_cdr(encode_diagnostic_status(
-            0, TRAJECTORY_KIND, f'{name}: trajectory at t = {t:.9f} s from {start!r} rad',
-            'servo_plant', event_values(t, ns, name, start, trajectory.start_ns,
-                                        self._command_period_ns, points)))
+        period_ns = self._command_period_ns
+
+        def encode() -> bytes:
+            return encode_diagnostic_status(
+                0, TRAJECTORY_KIND, f'{name}: trajectory at t = {t:.9f} s from {start!r} rad',
+                'servo_plant', event_values(t, ns, name, start, trajectory.start_ns,
+                                            period_ns, points_text(*points)))
+        self._events.append_cdr(encode)
 
     def _queue_events(self) -> None:
         """The core's events into the queue, each joint's oldest first."""
