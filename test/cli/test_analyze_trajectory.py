@@ -66,8 +66,10 @@ def run_joint(joint: str) -> tuple[list[Event], list[tuple[int, float, float]], 
     return list(plant.pop_events()), samples, moved
 
 
-def write(path: Path) -> dict[str, tuple[list[Event], set[int]]]:
-    """The recording; returns each joint's complete events and trajectory change instants."""
+def write(path: Path, encoder: Any = None) -> dict[str, tuple[list[Event], set[int]]]:
+    """The recording; returns each joint's complete events and trajectory change instants.
+    ``encoder`` (a ``core.model.sensor.Encoder``): joint_states as its readings, an encoder of
+    that model per joint (seeds from its own), else the exact angles."""
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
@@ -79,9 +81,17 @@ def write(path: Path) -> dict[str, tuple[list[Event], set[int]]]:
     records: list[tuple[int, str, bytes]] = []
     runs: dict[str, tuple[list[Event], set[int]]] = {}
     columns = []
-    for joint, params in JOINTS.items():
+    for k, (joint, params) in enumerate(JOINTS.items()):
         events, samples, moved = run_joint(joint)
         runs[joint] = (events, moved)
+        if encoder is not None:
+            from dataclasses import replace
+
+            reader = replace(encoder, seed=encoder.seed + k).reader()
+            motor, load = reader.read(np.array([m for _, m, _ in samples]),
+                                      np.array([o for _, _, o in samples]))
+            samples = [(ns, float(m), float(o))
+                       for (ns, _, _), m, o in zip(samples, motor, load, strict=True)]
         columns.append(samples)
         status = messages.description_status(params, T0_NS, 0, parameter_time=0.0,
                                               input_limit=10.0, input_angle=0.0, joint=joint)

@@ -115,3 +115,23 @@ def test_identify_refuses_before_fitting_and_leaves_the_file(
     assert 'has no joints' in capsys.readouterr().err
     assert target.read_text().endswith('velocity_constant: 4.0\n')
     assert sorted(p.name for p in tmp_path.iterdir()) == ['arm.mcap', 'servo.yaml']
+
+
+def test_identify_of_a_joint_read_by_the_encoder_model(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The two-joint trajectory recording with joint_states as the project's 12-bit encoders
+    give them (σ = 0.3 mrad): ``identify --joint elbow`` recovers the elbow's K, T_m, α to
+    1e-3 and C to 2e-3 of max(C, α) (the step records' targets)."""
+    from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
+
+    write(tmp_path / 'arm.mcap', Encoder(TWELVE_BIT, 3e-4, 11))
+    capsys.readouterr()
+    assert main(['identify', str(tmp_path / 'arm.mcap'), '--joint', 'elbow', '--json',
+                 '--fix', 'input_offset=0']) == 0, capsys.readouterr().err
+    fitted = {name: item['value']
+              for name, item in json.loads(capsys.readouterr().out)['parameters'].items()}
+    truth = JOINTS['elbow']
+    for name in ('velocity_constant', 'motor_time_constant', 'backlash_half_width'):
+        assert abs(fitted[name] / getattr(truth, name) - 1.0) < 1e-3, (name, fitted)
+    scale = max(truth.coulomb_friction, truth.backlash_half_width)
+    assert abs(fitted['coulomb_friction'] - truth.coulomb_friction) / scale < 2e-3, fitted
