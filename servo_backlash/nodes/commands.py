@@ -64,6 +64,8 @@ class CommandQueue:
         input_limit: the largest |command| accepted [rad].
     """
 
+    topic = 'input_angle'  # the command topic, as the warnings name it
+
     def __init__(self, intake: Intake, logger: Any, clock: Callable[[], int | None],
                  arrival_scale: Callable[[], float], core_ns: Callable[[], int],
                  apply: Callable[[float, int], None], input_limit: float) -> None:
@@ -150,7 +152,7 @@ class CommandQueue:
         if taken:
             self.rejected += len(taken)
             self._warn_clock.warning(
-                f'rejected {len(taken)} input_angle message(s): the clock is not valid yet '
+                f'rejected {len(taken)} {self.topic} message(s): the clock is not valid yet '
                 '(use_sim_time without /clock)')
 
     def restart(self, now: int) -> None:

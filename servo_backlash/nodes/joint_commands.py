@@ -145,7 +145,27 @@ def joint_trajectory_from_cdr(data: bytes) -> TrajectoryCdr | None:
     return TrajectoryCdr(stamp, names, tuple(offsets), tuple(positions), tuple(counts))
 
 
-class ArrayCommandQueue(CommandQueue):
+class _WholeMessageQueue(CommandQueue):
+    """A command queue whose messages are taken or refused whole (counted, and warned about
+    at most once a second)."""
+
+    def __init__(self, intake: Intake, logger: Any, clock: Callable[[], int | None],
+                 arrival_scale: Callable[[], float], core_ns: Callable[[], int],
+                 input_limit: float) -> None:
+        super().__init__(intake, logger, clock, arrival_scale, core_ns,
+                         lambda value, ns: None, input_limit)
+        self._warn_values = Throttled(logger, 1.0)
+
+    def _named(self) -> str:
+        """One command as the warnings name it."""
+        return f'a {self.topic} message'
+
+    def _refuse(self, reason: str) -> None:
+        self.rejected += 1
+        self._warn_values.warning(f'rejected {self._named()} whole: {reason}')
+
+
+class ArrayCommandQueue(_WholeMessageQueue):
     """``commands`` messages, applied each at its arrival instant (see ``CommandQueue``).
 
     Args:
@@ -158,10 +178,8 @@ class ArrayCommandQueue(CommandQueue):
                  arrival_scale: Callable[[], float], core_ns: Callable[[], int],
                  apply: Callable[[Sequence[float], int], None], input_limit: float,
                  count: int, topic: str = 'commands') -> None:
-        super().__init__(intake, logger, clock, arrival_scale, core_ns,
-                         lambda value, ns: None, input_limit)
-        self._apply_values, self._count, self._topic = apply, count, topic
-        self._warn_values = Throttled(logger, 1.0)
+        super().__init__(intake, logger, clock, arrival_scale, core_ns, input_limit)
+        self._apply_values, self._count, self.topic = apply, count, topic
 
     def _apply_one(self, data: bytes, ns: int) -> None:
         values = float64_array_from_cdr(data)
@@ -179,33 +197,21 @@ class ArrayCommandQueue(CommandQueue):
         self._apply_values(values, ns)
         self.accepted += 1
 
-    def _refuse(self, reason: str) -> None:
-        self.rejected += 1
-        self._warn_values.warning(f'rejected a {self._topic} message whole: {reason}')
 
-    def reject_all(self) -> None:
-        taken = self._intake.take()
-        if taken:
-            self.rejected += len(taken)
-            self._warn_clock.warning(
-                f'rejected {len(taken)} {self._topic} message(s): the clock is not valid yet '
-                '(use_sim_time without /clock)')
-
-
-class TrajectoryQueue(CommandQueue):
+class TrajectoryQueue(_WholeMessageQueue):
     """``joint_trajectory`` messages (trajectory_msgs/JointTrajectory), checked whole at
     their arrival instant (``trajectory.check_trajectory``): a bad one is rejected, counted
     and warned about (at most once a second) and changes nothing; ``apply(trajectory, ns)``
     takes a good one. ``velocities``/``accelerations`` are not used (one warning)."""
 
+    topic = 'joint_trajectory'
+
     def __init__(self, intake: Intake, logger: Any, clock: Callable[[], int | None],
                  arrival_scale: Callable[[], float], core_ns: Callable[[], int],
                  apply: Callable[[Trajectory, int], None], input_limit: float,
                  joints: Sequence[str]) -> None:
-        super().__init__(intake, logger, clock, arrival_scale, core_ns,
-                         lambda value, ns: None, input_limit)
+        super().__init__(intake, logger, clock, arrival_scale, core_ns, input_limit)
         self._apply_trajectory, self._joints = apply, tuple(joints)
-        self._warn_values = Throttled(logger, 1.0)
         self._logger = logger
         self._warned_derivatives = False
 
@@ -232,17 +238,8 @@ class TrajectoryQueue(CommandQueue):
             msg.stamp_ns or ns), ns)
         self.accepted += 1
 
-    def _refuse(self, reason: str) -> None:
-        self.rejected += 1
-        self._warn_values.warning(f'rejected a joint_trajectory whole: {reason}')
-
-    def reject_all(self) -> None:
-        taken = self._intake.take()
-        if taken:
-            self.rejected += len(taken)
-            self._warn_clock.warning(
-                f'rejected {len(taken)} joint_trajectory message(s): the clock is not valid '
-                'yet (use_sim_time without /clock)')
+    def _named(self) -> str:
+        return 'a joint_trajectory'
 
 
 class CommandQueues:
