@@ -72,7 +72,50 @@ def joint_state_cdr(index: int, *, names: tuple[str, ...] = ('motor', 'load'),
     message.position = [values.get(n, (7.0, 0.0))[0] for n in names]
     message.velocity = [values.get(n, (0.0, 7.0))[1] for n in names] if velocity else []
     message.effort = [1.5] * len(names)
-    return bytes(serialize_message(message))
+    return _zero_joint_state_padding(bytes(serialize_message(message)))
+
+
+def _zero_joint_state_padding(data: bytes) -> bytes:
+    """``data`` (a little-endian JointState CDR) with its alignment padding set to zero.
+
+    rclpy leaves the padding uninitialised, so the same message serialises to other bytes in
+    every process; compressed chunks then differ in size and a test that fills a device of a
+    set capacity would fail at another message each run.
+    """
+    out = bytearray(data)
+    offset = 4  # after the encapsulation header; CDR aligns relative to here
+
+    def align(size: int) -> None:
+        nonlocal offset
+        end = 4 + -(-(offset - 4) // size) * size
+        out[offset:end] = bytes(end - offset)
+        offset = end
+
+    def count() -> int:
+        nonlocal offset
+        align(4)
+        (value,) = struct.unpack_from('<I', out, offset)
+        offset += 4
+        return int(value)
+
+    def string() -> None:
+        nonlocal offset
+        length = count()
+        offset += length
+
+    offset += 8  # stamp: sec, nanosec
+    string()  # frame_id
+    for _ in range(count()):  # name
+        string()
+    for _ in range(3):  # position, velocity, effort
+        length = count()
+        if length:
+            align(8)
+            offset += 8 * length
+    if not 0 <= len(out) - offset <= 8:  # rclpy may add 4-8 bytes (see joint_state_cdr)
+        raise AssertionError(f'JointState layout walk ended at {offset} of {len(out)} B')
+    out[offset:] = bytes(len(out) - offset)
+    return bytes(out)
 
 
 def float64_cdr(value: float) -> bytes:

@@ -124,13 +124,15 @@ def test_enospc_while_writing_the_summary(tmp_path: Path) -> None:
         for index in range(200):
             recorder.write('/joint_states', joint_state_cdr(index), log_time_ns(index))
 
-    with McapRecorder(reference) as recorder:
+    # clock fixed in both: chunks close by size only, so the second file's summary starts
+    # where the reference's does (a flush interval on the wall clock could move it)
+    with McapRecorder(reference, clock=lambda: 0.0) as recorder:
         fill(recorder)
     data = reference.read_bytes()
     summary_start = int.from_bytes(data[-28:-20], 'little')
     assert len(data) - summary_start > 200  # the summary repeats the schema: it is large
     path = tmp_path / 'summary.mcap'
-    recorder = McapRecorder(path, opener=lambda p: cast(
+    recorder = McapRecorder(path, clock=lambda: 0.0, opener=lambda p: cast(
         BinaryIO, Device(p, capacity=summary_start + 100)))
     fill(recorder)
     with pytest.raises(RecordingError, match='closed without a summary'):
