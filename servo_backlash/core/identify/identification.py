@@ -97,11 +97,9 @@ _CONVERGED = (1, 2, 4)
 # trust region, whatever the first run's status).
 _NOISE_CHANGE = 0.1
 # least_squares' max_nfev per window (its Jacobians cost len(free) more each). A window that
-# stops at it hands on to the next, longer one. At 40 the first window of a load-only record
-# (K = 10, C/α = 1, α = 0.05; bench_identify --motor-bits 16 --random-zero, seed 0) took 280
-# evaluations and the record 517; at 25 it took 392. On the 216 records of bench_identify
-# --seeds 3, with and without --random-zero, 25 and 40 gave the same counts within target and
-# the same coverage (docs/performance.md#identify).
+# stops at it hands on to the next, longer one: a cap lower than a full run needs costs no
+# accuracy, as the next window goes on from there (how 25 was chosen:
+# docs/performance.md#identify).
 _STAGE_ITERATIONS = 25
 # Motion before the first step below this fraction of the angle's motion in the window, though
 # above the record's noise, is a rest that dithers; beyond it the window does not start at rest.
@@ -444,6 +442,40 @@ def _check_schedule(input_times: npt.ArrayLike, input_values: npt.ArrayLike,
 _Checked = tuple[FloatArray, tuple[FloatArray, FloatArray]]
 
 
+@dataclass(frozen=True)
+class _Moving:
+    """Which entries of z a stage moves (``keep``); the others stay where they are."""
+
+    keep: npt.NDArray[np.bool_]
+
+    def residuals(self, function: Callable[..., FloatArray],
+                  z: FloatArray) -> Callable[..., FloatArray]:
+        if self.keep.all():
+            return function
+        return lambda moved, *args: function(self.full(z, moved), *args)
+
+    def full(self, z: FloatArray, moved: FloatArray) -> FloatArray:
+        out = np.array(z, dtype=float)
+        out[self.keep] = moved
+        return out
+
+
+def _held_offset(problem: Problem, count: int, full_window: bool) -> _Moving:
+    """θ_d held in a window whose input moves one way only (before the full window): there
+    a constant shift of the input and the friction's dead band move the servo alike, so
+    both free is a valley the stage runs along to its iteration cap. A window with a
+    reversal of the input, and the full window, move it."""
+    keep = np.ones(len(problem.free), dtype=bool)
+    if full_window or 'input_offset' not in problem.free:
+        return _Moving(keep)
+    data = problem.data
+    inside = data.input_times < data.times[count - 1]
+    steps = np.diff(np.concatenate(([data.initial_input], data.input_values[inside])))
+    if not (np.any(steps > 0.0) and np.any(steps < 0.0)):
+        keep[problem.free.index('input_offset')] = False
+    return _Moving(keep)
+
+
 def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, FloatArray],
                 counts: list[int], others: list[dict[str, float]], floors: list[float],
                 first: float, readings: list[FloatArray], zeros: list[float],
@@ -506,11 +538,14 @@ def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, Float
                 tables = _tables(quanta, sigma)
             residuals, args = problem.likelihood_residuals, (count, tables)
         iterations = _LIKELIHOOD_ITERATIONS if likely else _STAGE_ITERATIONS
+        moving = _held_offset(problem, count, stage == len(counts) - 1 or likely)
         try:
             attempt = least_squares(
-                residuals, z, bounds=(low, high), args=args, method='trf',
+                moving.residuals(residuals, z), z[moving.keep], args=args,
+                bounds=(low[moving.keep], high[moving.keep]), method='trf',
                 tr_solver='exact' if final_window else 'lsmr', xtol=tol, ftol=tol, gtol=tol,
-                max_nfev=max(1, min(iterations, budget // (len(free) + 1))))
+                max_nfev=max(1, min(iterations, budget // (int(moving.keep.sum()) + 1))))
+            attempt.x = moving.full(z, attempt.x)
         except ValueError as error:  # residuals not finite where the run starts
             if not likely:
                 raise IdentificationError(f'the least-squares fit failed: {error}') from None
