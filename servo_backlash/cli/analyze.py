@@ -4,7 +4,7 @@ Parses the options into ``recording.analyze.AnalyzeOptions``, calls ``analyze_re
 prints its report. With ``--json`` exactly one JSON document goes to stdout in every outcome
 (an error too: ``{"error": ...}``). Exit status: 0 done; 1 no half cycle in the window; 2 a bad
 argument or file, or a damaged file (what was readable is analyzed and printed, with a
-warning).
+warning). ``--unit m`` (a linear axis) relabels what people read; the numbers stay.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from servo_backlash.cli.common import (
     write_file,
 )
 from servo_backlash.cli.main import CliError
+from servo_backlash.cli.units import add_unit_flag, printed, relabel
 
 if TYPE_CHECKING:
     from servo_backlash.recording.analyze import AnalyzeOptions, RecordingAnalysis
@@ -63,6 +64,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument('--quiet', action='store_true',
                         help='print neither the table nor the progress bar (errors and '
                         'warnings still go to stderr)')
+    add_unit_flag(parser)
     parser.set_defaults(handler=command)
     return parser
 
@@ -119,9 +121,9 @@ def analyze_or_fail(path: Path, options: AnalyzeOptions, progress: Any = None
         raise CliError(text if text.startswith(str(path)) else f'{path}: {text}') from None
 
 
-def plot_analysis(analysis: RecordingAnalysis, path: Path) -> None:
+def plot_analysis(analysis: RecordingAnalysis, path: Path, unit: str = 'rad') -> None:
     """The analysis plot of ``analysis`` into ``path`` (the format from its suffix); θi is
-    drawn only where the recording shows it."""
+    drawn only where the recording shows it; ``unit``: 'rad' or 'm' (a linear axis)."""
     from servo_backlash.plotting.run_analysis import plot_run_analysis
 
     rec, params = analysis.recording, analysis.params
@@ -129,7 +131,7 @@ def plot_analysis(analysis: RecordingAnalysis, path: Path) -> None:
                 rec.input_value, analysis.half_cycles,
                 f'{Path(rec.path).name}: K = {params.velocity_constant:g}, '
                 f'C/α = {params.friction_ratio:g}, α = {params.backlash_half_width:g}',
-                initial_input=rec.initial_input if rec.input_known else None)
+                initial_input=rec.initial_input if rec.input_known else None, unit=unit)
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
@@ -152,33 +154,49 @@ def command(args: argparse.Namespace) -> int:
         show = _progress_bar(sys.stderr.isatty() and not args.quiet and not args.json)
         analysis = analyze_or_fail(args.file, options, show)
     except CliError as error:
+        error = CliError(relabel(str(error), args.unit))
         if args.json:
             print_json({'error': str(error), 'half_cycles': [], 'summary': None})
-        raise
+        raise error from None
     rec, path = analysis.recording, args.file
     for warning in analysis.warnings:
-        print(f'servo-backlash: warning: {path}: {warning}', file=sys.stderr)
+        print(f'servo-backlash: warning: {path}: {relabel(warning, args.unit)}',
+              file=sys.stderr)
     doc = analysis.document()
     if args.json:
-        print_json(doc)
+        print_json(_json_document(doc, args.unit))
     elif not args.quiet and (analysis.half_cycles or analysis.run.rests):
-        print_table(doc)
+        printed(args.unit, lambda: print_table(doc))
     if args.csv is not None:
         _write_csv(args.csv, analysis.rows())
     if args.plot is not None:
         def plot(target: Path) -> None:
             try:
-                plot_analysis(analysis, target)
+                plot_analysis(analysis, target, args.unit)
             except (RuntimeError, ValueError) as error:  # a writer matplotlib lacks here
                 raise CliError(f'cannot plot {args.plot}: {error}') from None
 
         write_file(args.plot, plot)
     if analysis.reason is not None:
-        print(f'servo-backlash: error: {path}: {analysis.reason}', file=sys.stderr)
+        print(f'servo-backlash: error: {path}: {relabel(analysis.reason, args.unit)}',
+              file=sys.stderr)
         return 2 if rec.truncated else 1
     if rec.truncated:
         return warn_truncated(path, rec.problems, 'analyzed')
     return 0
+
+
+def _json_document(doc: dict[str, Any], unit: str) -> dict[str, Any]:
+    """``doc`` with the unit of its positions stated and its sentences (warnings, reasons)
+    in that unit; the numbers and keys as they are."""
+    summary = dict(doc['summary'])
+    summary['warnings'] = [relabel(line, unit) for line in summary['warnings']]
+    if summary.get('reason'):
+        summary['reason'] = relabel(summary['reason'], unit)
+    left = summary.get('left_out')
+    if isinstance(left, dict) and left.get('reason'):
+        summary['left_out'] = {**left, 'reason': relabel(left['reason'], unit)}
+    return {**doc, 'summary': summary, 'unit': unit}
 
 
 def print_table(doc: dict[str, Any]) -> None:

@@ -43,11 +43,11 @@ def plot_run_analysis(
         path: Path, params: PlantParams, time: FloatArray, motor_angle: FloatArray | None,
         load_angle: FloatArray | None, input_time: FloatArray, input_value: FloatArray,
         half_cycles: Sequence[AnalyzedHalfCycle], title: str,
-        initial_input: float | None = None) -> None:
+        initial_input: float | None = None, unit: str = 'rad') -> None:
     """Write the analysis figure to ``path`` (110 dpi; the format from its suffix, see
     ``plot_formats``). θi is drawn as steps: ``initial_input`` (if given) from the first
     sample, then each ``input_value`` from its ``input_time``; an angle given as None (not
-    recorded) is left out."""
+    recorded) is left out. ``unit``: 'rad' or 'm' (a linear axis: the position axis in m)."""
     import matplotlib
 
     matplotlib.use('Agg')
@@ -70,7 +70,7 @@ def plot_run_analysis(
         for cycle in half_cycles:
             angles.axvline(cycle.measured.t_start, color='0.75', linewidth=0.7, linestyle=':')
         angles.set_xlabel('t [s]')
-        angles.set_ylabel('angle [rad]')
+        angles.set_ylabel('angle [rad]' if unit == 'rad' else 'position [m]')
         angles.set_title(title)
         angles.legend(loc='best', fontsize=8)
         angles.grid(alpha=0.3)

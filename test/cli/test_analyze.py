@@ -114,7 +114,7 @@ def run_json(capsys: pytest.CaptureFixture[str], *argv: object) -> dict[str, Any
     assert outcome.err == ''
     assert outcome.out.endswith('\n') and outcome.out.count('\n') == 1
     doc = json.loads(outcome.out)
-    assert set(doc) == {'half_cycles', 'summary'}
+    assert set(doc) == {'half_cycles', 'summary', 'unit'} and doc['unit'] == 'rad'
     assert set(doc['summary']) == SUMMARY_KEYS
     assert all(set(row) == ROW_KEYS for row in doc['half_cycles'])
     return doc
