@@ -239,13 +239,15 @@ def _source_warnings(recording: Recording) -> list[str]:
 
 
 def print_table(result: IdentificationResult) -> None:
-    """The estimates for people: value, 95 % spread, unit."""
+    """The estimates for people: value, 95 % spread, unit; a parameter fitted to its bound
+    (C or α at 0) says so after its unit, its spread being one-sided."""
     print(f"{'parameter':<22} {'symbol':<6} {'value':>14} {'spread (95 %)':>14}  unit")
     for item in result.estimates + (result.time_shift,):
         symbol, unit = SYMBOLS[item.name]
         spread = 'fixed' if item.fixed else (
             'unbounded' if item.spread is None else f'{item.spread:.3g}')
-        print(f'{item.name:<22} {symbol:<6} {item.value:14.8g} {spread:>14}  {unit}')
+        note = '  (at bound 0: the value lies in [0, spread])' if item.at_bound else ''
+        print(f'{item.name:<22} {symbol:<6} {item.value:14.8g} {spread:>14}  {unit}{note}')
     rms = ', '.join(f'{name} {value:.3g} rad' for name, value in (
         ('motor', result.residual_rms_motor), ('load', result.residual_rms_load))
         if value is not None)
