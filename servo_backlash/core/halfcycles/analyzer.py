@@ -133,7 +133,7 @@ class HalfCycleAnalyzer:
     declared for a stop); ``flush`` gives what the end of the data settles. When more than one half
     cycle is settled by one sample, ``on_sample`` returns the first and the next samples the
     others. A sample off the local motion waits, with those after it, for
-    ``sample_guard.LOOKAHEAD`` more before it is judged; input changes keep their place among
+    ``guard.LOOKAHEAD`` more before it is judged; input changes keep their place among
     the samples.
 
     Attributes:

@@ -25,6 +25,9 @@ any other (and every reading while the noise is unknown, or after a gap) waits f
   them make one). What a gap means for the turns is the analyser's to decide.
 
 Readings that are not finite, or not later than the one before, are dropped (``dropped``).
+
+The outlier test and its constants are in ``outliers``, the gaps' median interval in ``gaps``;
+this class holds the readings waiting for their verdict and the noise.
 """
 
 from __future__ import annotations
@@ -32,32 +35,25 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 import math
-import statistics
 from typing import cast, Generic, NamedTuple, TypeVar
 
 from servo_backlash.core.halfcycles.halfcycle import Restart
+from servo_backlash.core.halfcycles.samples.gaps import Gap, Intervals
 from servo_backlash.core.halfcycles.samples.noise import (
     NoiseEstimate,
     NoiseRenewal,
     NoiseTracker,
     rough_noise,
-    second_difference,
     WARM_UP,
     warmed_up,
 )
+from servo_backlash.core.halfcycles.samples.outliers import fast_limit, LINE_POINTS, passes
 
 __all__ = ['Gap', 'Item', 'Passed', 'SampleGuard']
 
 P = TypeVar('P')
 
 LOOKAHEAD = 3  # readings held after the one being screened
-LINE_POINTS = 4  # accepted readings the local line is fitted through
-OUTLIER_HYSTERESES = 1.5
-CURVATURE_ALLOWANCE = 1.0
-GAP_INTERVALS = 5.0
-INTERVAL_WINDOW = 64
-MIN_INTERVALS = 8
-EXACT_HYSTERESIS = 1e-5  # rad: below this (finer than a 2^19-count encoder) readings are exact
 
 
 class Passed(NamedTuple, Generic[P]):
@@ -68,46 +64,7 @@ class Passed(NamedTuple, Generic[P]):
     payload: P
 
 
-@dataclass(frozen=True)
-class Gap:
-    """No reading from ``start`` to ``end`` [s] (the readings before and after it)."""
-
-    start: float
-    end: float
-
-    @property
-    def duration(self) -> float:
-        """end - start [s]."""
-        return self.end - self.start
-
-
 Item = Passed[P] | Gap | Restart
-
-
-class _Intervals:
-    """The running median of the last ``INTERVAL_WINDOW`` intervals between readings (NaN
-    until ``MIN_INTERVALS``), renewed at every interval until the window is full, then at
-    every half window; an interval over ``gap_after`` (``GAP_INTERVALS`` medians) is a gap."""
-
-    def __init__(self) -> None:
-        self._window: deque[float] = deque(maxlen=INTERVAL_WINDOW)
-        self.median = math.nan
-        self.gap_after = math.inf  # [s]
-        self._since = 0
-        self._every = 1
-
-    def note(self, interval: float) -> None:
-        """Add an interval that is not a gap [s]."""
-        window = self._window
-        window.append(interval)
-        self._since += 1
-        if self._since >= self._every:
-            n = len(window)
-            if n >= MIN_INTERVALS:
-                self.median = statistics.median(window)
-                self.gap_after = GAP_INTERVALS * self.median
-            self._since = 0
-            self._every = INTERVAL_WINDOW // 2 if n == INTERVAL_WINDOW else 1
 
 
 @dataclass(slots=True)
@@ -146,7 +103,7 @@ class SampleGuard(Generic[P]):
         self._others = 0  # gaps and markers in the queue
         self._segment = 0
         self._last_time = -math.inf
-        self._intervals = _Intervals()
+        self._intervals = Intervals()
         self._left: deque[tuple[float, float]] = deque(maxlen=LINE_POINTS)  # last accepted
         self._left_segment = 0  # ... in this segment
 
@@ -169,7 +126,7 @@ class SampleGuard(Generic[P]):
         """Take the noise from elsewhere from now on (the turning detector's, made from the
         accepted readings): the guard's own estimate stops."""
         self._noise = estimate
-        self._fast_limit = self._fast()
+        self._fast_limit = fast_limit(self.hysteresis)
         self._renewal.due_at = math.inf
         self._estimating = False
 
@@ -255,7 +212,7 @@ class SampleGuard(Generic[P]):
             self._first_noise()
         elif self._renewal.due():
             self._noise = self._renewal.renew()
-            self._fast_limit = self._fast()
+            self._fast_limit = fast_limit(self.hysteresis)
         return self._drain(final=False)
 
     def mark(self, input_angle: float) -> list[Item[P]]:
@@ -285,12 +242,8 @@ class SampleGuard(Generic[P]):
             probe.feed(time, angle, None)
         probe.flush()
         self._noise = self._renewal.given(probe._tracker.estimate())
-        self._fast_limit = self._fast()
+        self._fast_limit = fast_limit(self.hysteresis)
         self._renewal.due_at = WARM_UP
-
-    def _fast(self) -> float:
-        h = self.hysteresis
-        return math.inf if h < EXACT_HYSTERESIS else OUTLIER_HYSTERESES * h
 
     def _drain(self, final: bool) -> list[Item[P]]:
         """Screen what can be screened, then let through everything up to the first reading
@@ -348,63 +301,6 @@ class SampleGuard(Generic[P]):
 
     def _screen(self, held: _Held[P], right: list[_Held[P]]) -> bool:
         """True to accept the reading (see the module docstring)."""
-        h = self.hysteresis
-        if h < EXACT_HYSTERESIS:
-            return True
         left = list(self._left) if held.segment == self._left_segment else []
-        if len(left) >= 2:
-            line = _line(left)
-            curvature = _curvature(left)
-        elif len(right) >= 3:
-            points = [(r.time, r.angle) for r in right[:2]]
-            line = _line(points)
-            curvature = _curvature([(r.time, r.angle) for r in right[:3]])
-            if abs(right[2].angle - _at(line, right[2].time)) > self._limit(h, curvature):
-                return True  # the readings after it do not agree among themselves
-            return abs(held.angle - _at(line, held.time)) <= self._limit(h, curvature)
-        else:
-            return True
-        deviation = held.angle - _at(line, held.time)
-        if abs(deviation) <= self._limit(h, curvature):
-            return True
-        if not right:
-            return False  # nothing after it follows it
-        # rejected only if one of the next two readings is back near the line
-        return not any(abs(r.angle - _at(line, r.time)) < 0.5 * abs(deviation)
-                       for r in right[:2])
-
-    def _limit(self, h: float, curvature: float) -> float:
-        return OUTLIER_HYSTERESES * h + CURVATURE_ALLOWANCE * abs(curvature)
-
-
-def _line(points: list[tuple[float, float]]) -> tuple[float, float, float]:
-    """Least-squares line through (time, angle) points: (mean time, mean angle, slope)."""
-    n = len(points)
-    tm = xm = 0.0
-    for t, x in points:
-        tm += t
-        xm += x
-    tm /= n
-    xm /= n
-    stt = stx = 0.0
-    for t, x in points:
-        stt += (t - tm) * (t - tm)
-        stx += (t - tm) * (x - xm)
-    return tm, xm, 0.0 if stt <= 0.0 else stx / stt
-
-
-def _at(line: tuple[float, float, float], time: float) -> float:
-    tm, xm, slope = line
-    return xm + slope * (time - tm)
-
-
-def _curvature(points: list[tuple[float, float]]) -> float:
-    """The mean second difference of successive readings, scaled to their mean interval [rad]
-    (0 with fewer than three)."""
-    total = 0.0
-    count = 0
-    for (t0, x0), (t1, x1), (t2, x2) in zip(points, points[1:], points[2:], strict=False):
-        if t1 > t0 and t2 > t1:
-            total += second_difference(t0, x0, t1, x1, t2, x2)
-            count += 1
-    return total / count if count else 0.0
+        return passes(held.time, held.angle, left, [(r.time, r.angle) for r in right],
+                      self.hysteresis)
