@@ -2,37 +2,16 @@
 
 Glue only: messages -> ``HalfCycleAnalyzer`` (servo_backlash/core/halfcycles/analyzer.py, the same
 code the analyze command runs) -> result messages; raw CDR of the recorded topics ->
-``TopicRecorder`` (topic_recorder.py).
+``TopicRecorder`` (topic_recorder.py). Its topics (``half_cycle``, ``decrement``,
+``half_period``, ``predictions``, /diagnostics), parameters and refusals are described in
+docs/ros-interface.md.
 
 Model: from the plant's latched ``plant_description`` (so plant and analysis cannot silently
 disagree), unless ``model_override`` is true (a foreign plant: this node's own parameters).
 Source (analysis_source.py): the plant's exact events, or the ``joint_states`` samples alone.
-
-Outputs:
-* ``half_cycle`` (sensor_msgs/JointState, one message per half cycle, stamped at its end):
-  ``name`` lists the quantities and ``position`` holds their values — amplitude (φ),
-  decrement, predicted_decrement, decrement_error, half_period [s], predicted_half_period [s],
-  half_period_error [s], t_start [s], t_end [s], input_angle [rad]. A typed record whose
-  fields Foxglove and PlotJuggler plot by name; header.frame_id = the joint of a plant with
-  joints (empty for the single servo).
-* ``decrement`` and ``half_period`` (std_msgs/Float64): the measured values alone.
-* ``predictions`` (diagnostic_msgs/DiagnosticStatus, transient local with a history of
-  ``interface.PREDICTIONS_HISTORY`` messages, once per joint and parameter set): the
-  describing-function and exact limit cycles for the current model (computed by a worker
-  thread: they take up to a second, which the executor must not spend).
-* ``/diagnostics`` (1 Hz of wall time, also on sim time; stamped with the node's clock): a
-  status named ``<fully qualified node name>: half cycles``: half cycles found, source in use,
-  plant restarts, recording state.
-
 Subscriptions (raw_subscriptions.py): one raw subscription per topic, made again with what a
-publisher offers when it cannot match it (a best-effort ``joint_states`` under
-``joint_states_qos:=sensor_data``, a volatile writer of a latched topic).
-
-Start-up refuses with one line (and leaves no file): an empty or blank ``motor_joint`` or
-``load_joint``, or both naming the same joint (refused at run time too),
-a ``file_name`` that is not a plain name inside ``output_dir``, a topic in ``record_topics``
-that is not a valid ROS name. The node logs one ``ready:`` line (name, ROS_DOMAIN_ID, topics)
-and one line while it waits for /clock.
+publisher offers when it cannot match it. The ``predictions`` are computed by a worker thread
+(they take up to a second, which the executor must not spend).
 
 Joints: one analysis per joint (``_JointAnalysis``: analyzer, model timeline, early events,
 trajectories), keyed by the ``joint`` of events and descriptions (None: the single servo). A

@@ -491,11 +491,6 @@ class Commander(ClientNode):
                 return False, acked_at is not None
             self.spin_for(0.02)
 
-    def wait_acknowledged(self, timeout: float = 5.0) -> bool:
-        """True once every subscriber acknowledged everything sent (DDS heartbeats make this
-        take up to a few seconds)."""
-        return bool(self.publisher.wait_for_all_acked(Duration(seconds=timeout)))
-
     # --- time -------------------------------------------------------------------------------
     def now(self) -> float:
         """The node clock's time [s] (sim time with use_sim_time)."""

@@ -56,12 +56,8 @@ __all__ = [
     'stamp', 'stamp_ns', 'event_status', 'event_cdr',
     'event_from_status',
     'description_status', 'description_from_status', 'plant_description', 'key_values',
-    'JOINT_NAMES',
     'subscribers_status',
 ]
-
-JOINT_NAMES = ('motor', 'load')
-
 
 def stamp(ns: int) -> TimeMsg:
     return TimeMsg(sec=ns // NS, nanosec=ns % NS)

@@ -3,48 +3,25 @@
 The node never changes the physics; it only translates: parameters -> ``PlantParams``,
 ``input_angle`` messages -> ``Plant.set_input`` at the instant they arrive, timer ticks ->
 ``Plant.run_until(now)`` and one ``joint_states`` sample, core events -> ``events`` messages.
+Its topics, parameters, time and diagnostics are described in docs/ros-interface.md.
 
-Commands and events (commands.py): ``CommandIntake`` (intake.py) keeps the input_angle
-subscription out of the executor; each tick applies the messages received so far, each at its
-arrival instant, before the sample at ``now`` (a steady 2 ms poll takes them too when ticks are
-further apart or follow /clock). With a backlog left after 60 % of the period the tick samples
-exactly, just before the first command left (``lagging_samples``, ``max_sample_lag_ms``);
-events go out after the sample within their share of the tick and queue during a burst
-(``events_pending``). At shutdown the node applies what has arrived and publishes every event.
+The parts: commands and events (commands.py, joint_commands.py): ``CommandIntake``
+(intake.py) keeps the input_angle subscription out of the executor; each tick applies the
+messages received so far, each at its arrival instant, before the sample at ``now`` (a steady
+2 ms poll takes them too when ticks are further apart or follow /clock), and events go out
+after the sample within their share of the tick. Time (time_source.py): the core's time is
+seconds since a time origin, computed from integer nanoseconds, so late ticks lose no accuracy
+and the simulation never drifts from the clock; a clock that goes back restarts the plant.
+Listeners (listeners.py): the latched ``input_subscribers``. Sensor: ``joint_states``
+positions go through ``core.model.sensor.Encoder`` (the noise stream of
+``simulate(..., encoder=)`` for the same seed, two draws a sample); the ``events`` stay exact.
 
-Time (time_source.py): the core's time is seconds since a time origin (the first valid clock
-reading), computed from integer nanoseconds as ``(now_ns - origin_ns) * 1e-9``, so late ticks
-lose no accuracy and the simulation never drifts from the clock. A clock that goes back
-restarts the plant from its initial state with a new time origin (``clock_jumps_back`` in
-/diagnostics). Under use_sim_time with no /clock message yet (the clock reads 0: at start-up,
-or use_sim_time set at run time) the plant stands still with its state kept, rejects commands
-(the clock cannot place them) and says it waits for /clock; when /clock comes, a reading
-behind the last one restarts the plant as above, a later one continues it. With
-``publish_clock`` the plant owns time: it publishes /clock, runs ``time_scale`` times faster
-than real time and publishes its samples on a fixed grid of 1/publish_rate simulated seconds.
-
-Sensor: ``joint_states`` positions go through ``core.model.sensor.Encoder``
-(``encoder_resolution``, ``position_noise``, ``noise_seed``; the noise stream of
-``simulate(..., encoder=)`` for the same seed, two draws a sample); ``publish_velocity:=false``
-leaves velocity and effort empty. The ``events`` stay exact.
-
-Listeners (listeners.py): the latched ``input_subscribers`` lists the nodes subscribed to the
-resolved input_angle topic (checked every 0.2 s of steady time); a commander waits for each.
-
-Names and logs: the /diagnostics status is named ``<fully qualified node name>: simulation``;
-the node logs one ``ready:`` line (name, ROS_DOMAIN_ID, topics) once its clock is valid, one
-line while it waits for /clock (use_sim_time, at start-up or set at run time), and, with
-publish_clock, a warning while another node publishes /clock too. An integer given for a
-double parameter (``-p velocity_constant:=4``, at start-up or at run time) is that double.
-
-Pacing: one sample per timer tick, stamped with the tick's clock reading (or, with a backlog of
-commands, the earlier instant up to which they are applied); a tick delayed by
-more than a period (the process not scheduled) is not repeated: rcl timers skip missed periods,
-so the next sample simply covers the longer interval (``late_ticks`` in /diagnostics counts
-intervals over 1.5 periods). The node spins rclpy's EventsExecutor when the installed rclpy has
-it (``SERVO_BACKLASH_EXECUTOR=single`` selects the SingleThreadedExecutor), in a
-``spin_once`` loop in the main thread. SIGINT/SIGTERM are handled by the node, not by rclpy:
-the first stops the loop and shuts down cleanly (exit status 0), a second one interrupts.
+Pacing: one sample per timer tick; rcl timers skip missed periods, so a late tick is not
+repeated and the next sample covers the longer interval. The node spins rclpy's EventsExecutor
+when the installed rclpy has it (``SERVO_BACKLASH_EXECUTOR=single`` selects the
+SingleThreadedExecutor), in a ``spin_once`` loop in the main thread. SIGINT/SIGTERM are
+handled by the node, not by rclpy: the first stops the loop and shuts down cleanly (exit
+status 0), a second one interrupts.
 """
 
 from __future__ import annotations

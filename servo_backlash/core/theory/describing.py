@@ -20,7 +20,7 @@ from servo_backlash.core.theory.roots import refine_root, sign_change_brackets
 
 __all__ = [
     'backlash_describing_function', 'backlash_describing_function_slope',
-    'coulomb_describing_function', 'inverse_motor_response', 'motor_response',
+    'coulomb_describing_function', 'inverse_motor_response',
     'closed_loop_response', 'closed_loop_magnitude', 'ResonancePeak', 'resonance_peak',
     'DescribingLimitCycle', 'DescribingPrediction', 'describing_limit_cycles',
     'require_backlash',
@@ -105,11 +105,6 @@ def inverse_motor_response(omega: float, n: float, params: PlantParams) -> compl
         bias = 4.0 * params.friction_ratio * n / math.pi
     real = -params.motor_time_constant * omega * omega
     return complex(real, omega + bias) / params.velocity_constant
-
-
-def motor_response(omega: float, n: float, params: PlantParams) -> complex:
-    """G(jω, θ̂m) of eq. (9) [-] (ω > 0 unless C > 0)."""
-    return 1.0 / inverse_motor_response(omega, n, params)
 
 
 def closed_loop_response(omega: float, n: float, params: PlantParams) -> complex:

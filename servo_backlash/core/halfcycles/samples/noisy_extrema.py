@@ -278,9 +278,6 @@ class TurningDetector:
     def _at(self, index: int) -> float:
         return self._x[index - self._base]
 
-    def _ext_t(self) -> float:
-        return self._t[self._ext_i - self._base]
-
     def _resting(self, k: int, time: float, gap: bool = True) -> bool:
         """Whether the signal has stayed within h of its running extreme long enough to be
         tested for a stop: ``STOP_FACTOR`` times the time it took to climb from 2h to h below
