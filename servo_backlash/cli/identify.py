@@ -194,7 +194,8 @@ def command(args: argparse.Namespace) -> int:
     warnings = [relabel(line, args.unit)
                 for line in list(result.warnings) + _source_warnings(recording)]
     if args.json:
-        print_json({**result.as_dict(), 'warnings': warnings, 'unit': args.unit,
+        print_json({'joint': getattr(args, 'joint', None), **result.as_dict(),
+                    'warnings': warnings, 'unit': args.unit,
                     **({'validation': validation.as_json(validated)} if validated else {})})
     elif not args.quiet:
         printed(args.unit, lambda: print_table(result))

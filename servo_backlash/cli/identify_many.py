@@ -4,9 +4,10 @@ in a process pool.
 Each file runs ``identify``'s own path (``identify._identify``, then ``--validate`` if given)
 in a worker process with the same flags. With ``--json`` every file is one line of JSON Lines,
 in the order given, printed as soon as it and the ones before it are done: ``file``,
-``parameters``, ``time_shift``, ``residual_rms``, ... (as for one file) and ``warnings``; a
-file that fails is ``{"file": ..., "error": ..., "parameters": null}`` and the others go on.
-Without it a summary table, one row per file. Exit status: 0 when every file was identified,
+``joint`` (``--joint``'s, null without), ``parameters``, ``time_shift``, ``residual_rms``, ...
+(as for one file) and ``warnings``; a file that fails is ``{"file": ..., "joint": ...,
+"error": ..., "parameters": null}`` and the others go on. Without it a summary table, one row
+per file (with a joint column under ``--joint``). Exit status: 0 when every file was identified,
 2 when any failed or was truncated. ``--params-out`` and ``--plot`` name one file and are
 refused with several recordings.
 
@@ -45,12 +46,13 @@ def fit_file(args: argparse.Namespace, path: Path) -> dict[str, Any]:
     from servo_backlash.cli import identify, identify_validate
 
     mine = argparse.Namespace(**{**vars(args), 'file': path, 'quiet': True, 'json': True})
+    joint = getattr(args, 'joint', None)
     try:
         others = identify_validate.load_records(mine)
         recording, result = identify._identify(mine)
         validated = identify_validate.validate_all(mine, result, others)
     except CliError as error:
-        return {'file': str(path), 'error': relabel(str(error), args.unit),
+        return {'file': str(path), 'joint': joint, 'error': relabel(str(error), args.unit),
                 'parameters': None}
     warnings = list(result.warnings) + identify._source_warnings(recording)
     if recording.truncated:
@@ -58,7 +60,7 @@ def fit_file(args: argparse.Namespace, path: Path) -> dict[str, Any]:
 
         warnings.append(f'{file_state(path, recording.problems)}; identified from what was '
                         'readable')
-    document = {'file': str(path), **result.as_dict(),
+    document = {'file': str(path), 'joint': joint, **result.as_dict(),
                 'warnings': [relabel(line, args.unit) for line in warnings],
                 'unit': args.unit, 'truncated': recording.truncated}
     if validated:
@@ -117,19 +119,27 @@ def print_summary(rows: list[dict[str, Any]]) -> None:
 
     symbols = [SYMBOLS.get(name, (name, ''))[0] for name in names]
     width = max([len('file')] + [len(row['file']) for row in rows])
-    print(f"{'file':<{width}} " + ' '.join(f'{symbol:>12}' for symbol in symbols)
+    joints = [row['joint'] for row in rows if row.get('joint')]
+    joint_width = max([len('joint')] + [len(joint) for joint in joints])
+
+    def joint_of(row: dict[str, Any]) -> str:
+        """The joint column (only when --joint named one)."""
+        return f'{row.get("joint") or "-":<{joint_width}} ' if joints else ''
+
+    print(f"{'file':<{width}} " + joint_of({'joint': 'joint'})
+          + ' '.join(f'{symbol:>12}' for symbol in symbols)
           + f" {'rms motor':>10} {'rms load':>10}  status")
     for row in rows:
         if row.get('parameters') is None:
-            print(f'{row["file"]:<{width}} ' + ' '.join(f'{"-":>12}' for _ in symbols)
-                  + f' {"-":>10} {"-":>10}  error')
+            print(f'{row["file"]:<{width}} ' + joint_of(row)
+                  + ' '.join(f'{"-":>12}' for _ in symbols) + f' {"-":>10} {"-":>10}  error')
             continue
         values = ' '.join(f'{row["parameters"][name]["value"]:12.6g}' for name in names)
         rms = ' '.join('         -' if value is None else f'{value:10.3g}'
                        for value in (row['residual_rms']['motor'], row['residual_rms']['load']))
         status = 'ok' if not row['warnings'] else f'{len(row["warnings"])} warning' + (
             's' if len(row['warnings']) > 1 else '')
-        print(f'{row["file"]:<{width}} {values} {rms}  {status}')
+        print(f'{row["file"]:<{width}} {joint_of(row)}{values} {rms}  {status}')
     units = ', '.join(f'{symbol} [{SYMBOLS[name][1]}]' for name, symbol in zip(
         names, symbols, strict=True) if name in SYMBOLS)
     print(f'units: {units}; rms [rad]')
