@@ -1,20 +1,13 @@
 """The names and QoS of the nodes' interface: every node and client takes its profiles here.
 
-What the plant did since it started must reach a reader that joins late (a recorder that
-discovery showed only after the first command): ``events`` and ``plant_description`` are
-reliable and transient local with a history deep enough for a run, so a late-joining
-transient-local reader gets the last ``EVENTS_HISTORY`` events and the last
-``DESCRIPTION_HISTORY`` descriptions (every parameter set) the plant published, in order,
-before the live ones. A volatile reader (``watch``, ``step``) matches them as well and gets the
-live messages only. Samples (``joint_states``) have no such history: a recorder holds them
-from the moment it matched. ``predictions`` (the analysis node, one message per joint and
-parameter set) is transient local with a history likewise: a late reader gets the last
-``PREDICTIONS_HISTORY`` of them, in order, so the latest of every joint (the last one naming
-it) of a plant with up to that many joints even after parameter changes.
-``input_subscribers`` (the plant) is latched: its last message reaches a late reader. The
-other topics are
-reliable and volatile; a profile's depth is only how many messages its writer or reader
-queues (matching needs reliability and durability alone).
+What the plant did since it started must reach a reader that joins late: ``events``,
+``plant_description`` and the analysis's ``predictions`` are reliable and transient local with
+a history (``EVENTS_HISTORY``, ``DESCRIPTION_HISTORY``, ``PREDICTIONS_HISTORY``), so a
+late-joining transient-local reader gets them in order before the live ones, and a volatile
+reader (``watch``, ``step``) the live ones only; ``input_subscribers`` is latched. The other
+topics are reliable and volatile; a profile's depth is only how many messages its writer or
+reader queues (matching needs reliability and durability alone). The why and the limits:
+docs/ros-interface.md (Late joiners).
 """
 
 from __future__ import annotations

@@ -1,36 +1,12 @@
 """Translation between core objects and standard ROS 2 messages (imports the message packages).
 
-* joint_states: ``sensor_msgs/JointState``, name ['motor', 'load'], position [θm, θo] rad,
-  velocity [θm', θo'] rad/s, effort [K*θe, F] rad/s (drive and friction of eq. 1, in the paper's
-  normalised torque units), header.stamp = the time of the sample.
-* events: ``diagnostic_msgs/DiagnosticStatus``, name = the event kind, message = a readable
-  line, values = key/value strings (floats in ``repr`` form, so they parse back exactly):
-  time (s since the time origin), stamp_ns, motor_angle, motor_velocity, load_angle,
-  input_angle, motor_mode, coupling; with ``joints`` also joint (the joint's name).
-* plant_description (latched, with a history: ``interface``):
-  ``diagnostic_msgs/DiagnosticStatus`` named 'servo_plant', values = the four model
-  parameters (velocity_constant K [1/s], motor_time_constant T_m [s], coulomb_friction C
-  [rad/s], backlash_half_width α [rad]), time_origin_ns (the stamp of t = 0
-  of the core), parameter_set (a counter of model changes, 0 at start-up), parameter_time
-  (the core time [s] since which this parameter set is in force), software_version,
-  input_limit [rad] (the largest |θi| the plant accepts on input_angle; larger or non-finite
-  commands are rejected) and input_angle [rad] (θi in force when the description is
-  published: the initial input at start-up and after a clock restart, else the current one).
-  The plant publishes it at start-up (once its clock is valid), after a clock restart (new
-  time_origin_ns), when the model changes (parameter_set + 1) and when input_limit changes
-  (the same parameter_set and time_origin_ns: not a model change). With ``joints`` there is
-  one description per joint (values also hold joint = its name; parameter_set, parameter_time
-  and input_angle are that joint's), all of them at start-up and after a clock restart, the
-  changed joint's alone when its model changes.
-* input_subscribers (latched, published whenever the set changes; the count is checked every
-  0.2 s of steady time, the names when it changes and once a second):
-  ``diagnostic_msgs/DiagnosticStatus`` named after the plant's resolved command
-  topic (e.g. '/servo/input_angle'), hardware_id = the plant's fully qualified node name,
-  message = a readable line, values = one key/value per node that subscribes to that topic in
-  the plant's view of the ROS graph: key = the fully qualified node name, value = the number of
-  its subscriptions there (decimal; the plant's own included). ``servo-backlash step`` waits
-  until its publisher has matched every node listed: the plant has long discovered a recorder
-  that a new participant may discover seconds later.
+The layouts are those of docs/ros-interface.md: ``joint_states`` (sensor_msgs/JointState:
+positions [θm, θo] rad, velocities, efforts [K*θe, F] in the paper's normalised torque units),
+and as diagnostic_msgs/DiagnosticStatus the ``events`` (name = the event kind, values = key/value
+strings, floats in ``repr`` form so that they parse back exactly), ``plant_description``
+(the model, time_origin_ns, parameter_set, parameter_time, input_limit, input_angle; one per
+joint with ``joints``) and ``input_subscribers`` (one key per node subscribed to the plant's
+command topic in the plant's view of the graph, value = its subscription count).
 """
 
 from __future__ import annotations
@@ -55,7 +31,7 @@ from servo_backlash.recording.events import (
 __all__ = [
     'stamp', 'stamp_ns', 'event_status', 'event_cdr',
     'event_from_status',
-    'description_status', 'description_from_status', 'plant_description', 'key_values',
+    'description_status', 'plant_description', 'key_values',
     'subscribers_status',
 ]
 
@@ -141,12 +117,6 @@ def description_status(
 def plant_description(msg: DiagnosticStatus) -> PlantDescription:
     """The whole plant_description (raises ValueError/KeyError if malformed)."""
     return description_from_values(_values(msg))
-
-
-def description_from_status(msg: DiagnosticStatus) -> tuple[PlantParams, int, int]:
-    """(params, time_origin_ns, parameter_set) from a plant_description message."""
-    description = description_from_values(_values(msg))
-    return description.params, description.time_origin_ns, description.parameter_set
 
 
 def subscribers_status(topic: str, plant: str, counts: Mapping[str, int]) -> DiagnosticStatus:

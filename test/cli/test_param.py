@@ -18,7 +18,7 @@ from servo_backlash.cli.main import build_parser, CliError, main
 from servo_backlash.cli.param import format_value, parse_value
 from servo_backlash.launching.processes import ros_environment
 from servo_backlash.nodes.interface import LATCHED
-from servo_backlash.nodes.messages import description_from_status
+from servo_backlash.nodes.messages import plant_description
 from servo_backlash.nodes.parameters import PLANT_PARAMETERS
 
 TIMEOUT_S = 30.0
@@ -104,7 +104,7 @@ def test_bad_arguments_are_one_line(capsys: pytest.CaptureFixture[str], argv: li
 
 # --- against a running plant ---------------------------------------------------------------------
 class Descriptions(Observer):
-    """The plant's latched plant_description messages (params, origin, parameter_set): read
+    """The plant's latched plant_description messages (``PlantDescription``): read
     by the package's parser, not ``record_plant``'s, as this test judges the plant by it."""
 
     def __init__(self, namespace: str) -> None:
@@ -114,7 +114,7 @@ class Descriptions(Observer):
     def _setup(self) -> None:
         super()._setup()
         self.record(DiagnosticStatus, 'plant_description', self.descriptions, LATCHED,
-                    description_from_status)
+                    plant_description)
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -132,19 +132,19 @@ def test_param_sets_gets_and_lists_on_a_running_plant(
         listener.watch('the plant', plant)
         listener.wait_for(lambda: bool(listener.descriptions), 'the plant_description')
         first = listener.descriptions[-1]
-        assert first[0].coulomb_friction == 2.5 and first[2] == 0
+        assert first.params.coulomb_friction == 2.5 and first.parameter_set == 0
 
         assert run(capsys, 'set', node, 'coulomb_friction', '1.5') == (
             0, f'coulomb_friction = 1.5 (double) on {node} (was 2.5)\n', '')
-        listener.wait_for(lambda: listener.descriptions[-1][2] == 1, 'the new model')
-        assert listener.descriptions[-1][0].coulomb_friction == 1.5
+        listener.wait_for(lambda: listener.descriptions[-1].parameter_set == 1, 'the new model')
+        assert listener.descriptions[-1].params.coulomb_friction == 1.5
         assert run(capsys, 'get', 'servo_plant', 'coulomb_friction', '--ns', '/servo') == (
             0, 'coulomb_friction = 1.5 (double)\n', '')
 
         # An integer for a double is that double (the node's rule); the node holds 2.0.
         assert run(capsys, 'set', node, 'coulomb_friction', '2') == (
             0, f'coulomb_friction = 2.0 (double) on {node} (was 1.5)\n', '')
-        listener.wait_for(lambda: listener.descriptions[-1][2] == 2, 'the second model')
+        listener.wait_for(lambda: listener.descriptions[-1].parameter_set == 2, 'the second model')
 
         code, out, err = run(capsys, 'set', node, 'coulomb_friction', '-1.0')
         assert (code, out) == (1, '')
@@ -165,7 +165,7 @@ def test_param_sets_gets_and_lists_on_a_running_plant(
         assert names == sorted(names)
         assert set(names) >= {spec.name for spec in PLANT_PARAMETERS} | {'use_sim_time'}
         # The refusal changed nothing: no model change came after the second one.
-        assert [d[2] for d in listener.descriptions][-1] == 2
+        assert [d.parameter_set for d in listener.descriptions][-1] == 2
 
 
 @pytest.mark.ros
