@@ -1,6 +1,6 @@
 """The sample path on noisy recordings: accuracy over many seeds, and throughput.
 
-1. Accuracy (issue 14): recordings from our sensor model (12-bit encoder, 2π/4096 rad per
+1. Accuracy: recordings from our sensor model (12-bit encoder, 2π/4096 rad per
    count, σ = 0.3 mrad, 1 kHz with ±0.2 ms uniform stamp jitter, positions only) over the grid
    K ∈ {2, 4, 10}, C/α ∈ {0, 2.5}, α ∈ {1, 0.05}, step 10α, T_m = 1, ``--seeds`` seeds each,
    through ``HalfCycleAnalyzer.on_sample`` (motor, and the load alone), against the exact

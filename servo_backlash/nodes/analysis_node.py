@@ -192,10 +192,10 @@ class ServoAnalysisNode(Node):
 
     def _start_serving(self) -> None:
         """Publishers, subscriptions and timers (after the recorder opened)."""
-        # The predictions take 0.1 s to over 1 s of CPU (the core's root finder imports scipy
-        # on first use): a worker thread computes and publishes them, in order, so that the
+        # The predictions are long root searches (the core's root finder imports scipy on
+        # first use): a worker thread computes and publishes them, in order, so that the
         # executor goes on taking messages (a stall that long overflows the subscription
-        # queues at 1000 messages/s: samples would be lost, to the analysis and the recording).
+        # queues: samples would be lost, to the analysis and the recording).
         self._predictor = ThreadPoolExecutor(max_workers=1, thread_name_prefix='predictions')
         self._predictor.submit(refine_root, lambda x: x, -1.0, 1.0)  # that import, now
         self._half_cycle_pub = self.create_publisher(JointState, 'half_cycle', RELIABLE_DEEP)

@@ -33,10 +33,9 @@ class StartupError(Exception):
 
 
 def default_executor() -> Executor:
-    """rclpy's EventsExecutor (C++; about 2.5x less CPU per tick and fewer late ticks than the
-    SingleThreadedExecutor, which rebuilds its wait set in Python on every wake-up, and it
-    does not drop messages above ~1500/s), unless SERVO_BACKLASH_EXECUTOR=single or this
-    rclpy has none."""
+    """rclpy's EventsExecutor (C++: less CPU per tick and fewer late ticks than the
+    SingleThreadedExecutor, which rebuilds its wait set in Python on every wake-up), unless
+    SERVO_BACKLASH_EXECUTOR=single or this rclpy has none."""
     if os.environ.get('SERVO_BACKLASH_EXECUTOR', 'events') != 'single':
         try:
             from rclpy.experimental import EventsExecutor

@@ -31,9 +31,9 @@ each sample is then moved to its own time by a second-order Taylor step, the der
 from eq. 1; left out: ε³·θm‴/6, at most (ε·rate)³/6 <= 1.7e-19 of the amplitude.
 
 ``numba`` is optional: ``available()`` says whether it imports. ``compiled_simulation()``
-compiles on first use (5-15 s) and keeps the machine code in a disk cache,
-``$XDG_CACHE_HOME/servo_backlash/numba/<hash>`` (default ``~/.cache``), that later processes load
-in about a second (0.5 s of it importing numba). The hash covers this file, ``closed_form.py``
+compiles on first use (how long: docs/performance.md) and keeps the machine code in a disk
+cache, ``$XDG_CACHE_HOME/servo_backlash/numba/<hash>`` (default ``~/.cache``), that later
+processes load instead of compiling. The hash covers this file, ``closed_form.py``
 and the numba version: numba's own cache checks only the file that defines each function, so
 it would keep the old machine code of a closed form changed in ``closed_form.py``. Where no
 cache directory can be made the kernel is compiled in every process. (numba reads its cache
@@ -529,7 +529,7 @@ def compiled_simulation() -> Callable[..., int]:
 
 @functools.cache
 def _compile() -> Callable[..., int]:
-    """``run_schedule`` compiled with everything it calls (on the first call: 5-15 s).
+    """``run_schedule`` compiled with everything it calls (on the first call).
 
     Each function is compiled from a copy sharing one namespace, in which every name of this
     module and of ``closed_form`` is bound and the functions are replaced by their compiled

@@ -122,8 +122,8 @@ def simulate(
         initial: the initial state (default at rest at 0, t0 = 0).
         engine: 'python' (``kernel.py``'s state machine and run loop as plain Python, numpy
             per piece) or 'compiled' (the same compiled by numba: several times faster on
-            long runs; the first call on a machine compiles for 5-15 s, later processes load
-            the machine code from a disk cache in ~1 s; samples equal to rounding, events to
+            long runs; the first call on a machine compiles, later processes load the
+            machine code from a disk cache; samples equal to rounding, events to
             the last bit up to the libm; needs numba).
         max_events: the run's event budget (see MAX_EVENTS).
         encoder: the position sensor (``core.model.sensor``): motor_angle and load_angle are

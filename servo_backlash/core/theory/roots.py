@@ -31,7 +31,7 @@ def refine_root(function: Callable[[float], float], lo: float, hi: float) -> flo
         return hi
     if _sign(f_lo) == _sign(f_hi):
         raise ValueError(f'no sign change on [{lo!r}, {hi!r}]: f = {f_lo!r}, {f_hi!r}')
-    from scipy.optimize import brentq  # here: importing scipy costs ~1 s at CLI start-up
+    from scipy.optimize import brentq  # here: a CLI run that finds no root skips scipy's import
 
     guess = float(brentq(function, lo, hi, xtol=1e-300, rtol=_RTOL, maxiter=200))
     # Shrink [lo, hi] to a few ulps around the estimate, keeping the sign change.
