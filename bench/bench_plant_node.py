@@ -48,6 +48,15 @@ the first joint_states sample received after it whose θi of the first joint (re
 grid sample after the start is already a fraction of the way). Targets: the trajectory's late
 ticks <= the step's (+ 0.5 % of the ticks, the scatter between parts), its p50 <= one tick.
 
+Phase 5, intake (``--intake-duration`` s per window, default 10, at ``--rate``; commands at
+``--intake-rate`` per second, default 2000): the CPU of one plant (all its threads, from
+/proc/<pid>/stat) at rest, then while this process publishes input_angle commands it accepts
+(alternating ±10 rad), then commands it rejects (NaN: counted, one throttled warning a second);
+the extra CPU over the rest window per command (an accepted one with its input_change event),
+in µs. In this process, the cost of one call of rclpy's ``logger.warning(...,
+throttle_duration_sec=...)`` while throttled and of the package's ``Throttled.warning``
+(nodes/throttle.py) while throttled, in µs (best of 5 rounds).
+
 Every figure is printed as measured vs target with PASS/FAIL; the exit status is 0 either way
 (a report, not a test). The node runs in a private ROS_DOMAIN_ID on localhost discovery.
 
@@ -91,6 +100,7 @@ from servo_backlash.launching.domains import (  # noqa: E402
     lease_domain_id,
 )
 from servo_backlash.launching.processes import NodeProcess  # noqa: E402
+from servo_backlash.nodes.throttle import Throttled  # noqa: E402
 
 NS = 1_000_000_000
 PROBE_INTERVAL = 0.25  # [s] between input_angle commands
@@ -587,6 +597,72 @@ def trajectory_phase(duration: float, rate: float, env: dict[str, str],
     return rows
 
 
+def intake_phase(duration: float, rate: float, command_rate: float, env: dict[str, str],
+                 log: Path) -> list[Row]:
+    """The plant's CPU per command taken (accepted, rejected) over its CPU at rest, and the
+    cost of a throttled warning call (rclpy's logger, ``Throttled``)."""
+    recorder = Recorder()
+    recorder.start()
+    process = start_node(['-p', f'publish_rate:={rate!r}'], env, log)
+    cpu: dict[str, float] = {}  # [s of CPU per s]
+    elapsed: dict[str, float] = {}  # [s]
+    sent: dict[str, int] = {}
+    try:
+        recorder.wait('the plant', lambda: ready(recorder, process))
+        time.sleep(1.0)  # start-up done
+        for label, value in (('rest', None), ('accepted', PROBE_AMPLITUDE),
+                             ('rejected', math.nan)):
+            start, cpu0 = time.monotonic(), cpu_seconds(process.pid)
+            count = 0
+            while (now := time.monotonic()) < start + duration:
+                if value is not None and count < (now - start) * command_rate:
+                    data = value if math.isnan(value) else (-1.0) ** count * (value + 1e-6 * count)
+                    recorder.input_pub.publish(Float64(data=data))
+                    count += 1
+                else:
+                    time.sleep(0.0005)
+            time.sleep(0.5)  # what was sent is taken
+            elapsed[label] = time.monotonic() - start
+            cpu[label] = (cpu_seconds(process.pid) - cpu0) / elapsed[label]
+            sent[label] = count
+        logger = recorder.node.get_logger()
+        logger.warning('bench_plant_node: a throttled warning (printed once)',
+                       throttle_duration_sec=3600.0)
+        throttled = Throttled(logger, 3600.0)
+        throttled.warning('bench_plant_node: a Throttled warning (printed once)')
+        calls = 20_000
+        rclpy_us, ours_us = math.inf, math.inf
+        for _ in range(5):
+            begin = time.perf_counter()
+            for _ in range(calls):
+                logger.warning('bench_plant_node: a throttled warning (printed once)',
+                               throttle_duration_sec=3600.0)
+            middle = time.perf_counter()
+            for _ in range(calls):
+                throttled.warning('bench_plant_node: a Throttled warning (printed once)')
+            end = time.perf_counter()
+            rclpy_us = min(rclpy_us, 1e6 * (middle - begin) / calls)
+            ours_us = min(ours_us, 1e6 * (end - middle) / calls)
+        load = os.getloadavg()[0]
+    finally:
+        process.stop(timeout=15.0)
+        recorder.stop()
+
+    def per_command(label: str) -> str:
+        extra = (cpu[label] - cpu['rest']) * elapsed[label] / max(sent[label], 1)
+        return (f'{1e6 * extra:.1f} µs of CPU per command ({sent[label]} in {duration:g} s, '
+                f'{100.0 * cpu[label]:.1f} % of one core)')
+
+    return [
+        ('machine load', f'{load:.2f}', 'info', None),
+        ('plant at rest', f'{100.0 * cpu["rest"]:.1f} % of one core', 'info', None),
+        ('accepted (+ input_change event)', per_command('accepted'), 'info', None),
+        ('rejected commands (NaN)', per_command('rejected'), 'info', None),
+        ('rclpy throttled warning call', f'{rclpy_us:.2f} µs', 'info', None),
+        ('Throttled.warning call', f'{ours_us:.3f} µs', 'info', None),
+    ]
+
+
 def print_rows(title: str, rows: Sequence[Row]) -> None:
     print(title)
     for name, measured, target, ok in rows:
@@ -605,6 +681,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='joints phase: seconds per process (0: skip)')
     parser.add_argument('--trajectory-duration', type=float, default=20.0,
                         help='trajectory phase: seconds per part (0: skip)')
+    parser.add_argument('--intake-duration', type=float, default=10.0,
+                        help='intake phase: seconds per window (0: skip)')
+    parser.add_argument('--intake-rate', type=float, default=2000.0,
+                        help='intake phase: commands per second')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID (default: one leased machine-wide, see '
                         'servo_backlash.launching.domains)')
@@ -648,6 +728,11 @@ def run(args: argparse.Namespace, domain: int) -> int:
                                     Path(folder) / 'trajectory.log')
             print_rows(f'seven joints, {args.rate:g} Hz, step then trajectory, '
                        f'{args.trajectory_duration:g} s each:', rows)
+        if args.intake_duration > 0.0:
+            rows = intake_phase(args.intake_duration, args.rate, args.intake_rate, env,
+                                Path(folder) / 'intake.log')
+            print_rows(f'intake, {args.rate:g} Hz, commands at {args.intake_rate:g}/s, '
+                       f'{args.intake_duration:g} s each:', rows)
     return 0
 
 

@@ -4,9 +4,10 @@ An executor wakes up, takes and dispatches every message on its own, so a 10 kHz
 commands would eat much of a core before the plant does any physics, and the timer ticks queue
 behind the messages. ``CommandIntake`` instead keeps its subscription out of the executor (a
 subscription of the node, so names, remapping and the graph are as usual) and the plant takes
-everything received so far at each tick, at a fraction of that cost. Every message comes with
-the instant the middleware received it (``received_timestamp``, system clock), so an input
-still takes effect exactly when it arrived, not when it was taken.
+everything received so far at each tick, at a fraction of that cost (docs/performance.md: the
+plant command intake). Every message comes with the instant the middleware received it
+(``received_timestamp``, system clock), so an input still takes effect exactly when it
+arrived, not when it was taken.
 
 This uses rclpy's binding (``rclpy.impl.implementation_singleton.rclpy_implementation``), as
 rclpy's own ``Node.create_subscription`` and executors do. If that binding is missing or changed,

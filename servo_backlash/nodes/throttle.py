@@ -2,7 +2,8 @@
 
 rclpy's ``logger.warning(..., throttle_duration_sec=...)`` inspects the caller's frame on every
 call, throttled or not, so a burst of bad commands logged that way would stall the node.
-``Throttled`` checks the clock first and says how many messages it held back.
+``Throttled`` checks the clock first and says how many messages it held back (the two costs:
+docs/performance.md, the plant command intake).
 """
 
 from __future__ import annotations
