@@ -134,7 +134,7 @@ def print_summary(rows: list[dict[str, Any]]) -> None:
             print(f'{row["file"]:<{width}} ' + joint_of(row)
                   + ' '.join(f'{"-":>12}' for _ in symbols) + f' {"-":>10} {"-":>10}  error')
             continue
-        values = ' '.join(f'{row["parameters"][name]["value"]:12.6g}' for name in names)
+        values = ' '.join(_value(row['parameters'][name]) for name in names)
         rms = ' '.join('         -' if value is None else f'{value:10.3g}'
                        for value in (row['residual_rms']['motor'], row['residual_rms']['load']))
         status = 'ok' if not row['warnings'] else f'{len(row["warnings"])} warning' + (
@@ -142,4 +142,13 @@ def print_summary(rows: list[dict[str, Any]]) -> None:
         print(f'{row["file"]:<{width}} {joint_of(row)}{values} {rms}  {status}')
     units = ', '.join(f'{symbol} [{SYMBOLS[name][1]}]' for name, symbol in zip(
         names, symbols, strict=True) if name in SYMBOLS)
-    print(f'units: {units}; rms [rad]')
+    print(f'units: {units}; rms [rad]' + ('; * at bound 0 (the value lies in [0, spread])'
+                                           if any(row.get('parameters') and any(
+                                               item.get('at_bound') for item in
+                                               row['parameters'].values()) for row in rows)
+                                           else ''))
+
+
+def _value(item: dict[str, Any]) -> str:
+    """A parameter's table cell: its value, marked * when fitted to its bound."""
+    return f'{item["value"]:11.6g}*' if item.get('at_bound') else f'{item["value"]:12.6g}'

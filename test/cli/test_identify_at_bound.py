@@ -56,3 +56,20 @@ def test_the_row_of_a_parameter_at_its_bound_says_so(
             f'{parameters[bound]["spread"]:.3g}', named[bound]]
         assert rows[bound].endswith(f'{named[bound]}  {NOTE}'), rows[bound]
         assert all('at bound' not in line for name, line in rows.items() if name != bound)
+
+
+def test_the_summary_table_of_several_files_marks_the_value_at_its_bound(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    truth, seed, _, bound = CASES['no friction']
+    paths = [make_recording(tmp_path / 'free.mcap', truth, seed),
+             make_recording(tmp_path / 'rubs.mcap', PlantParams(4.0, 1.0, 0.25, 0.5), seed)]
+    assert main(['identify', *map(str, paths)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    header = lines[0].split()
+    rows = {line.split()[0]: line.split() for line in lines[1:3]}
+    column = header.index('C')
+    assert rows[str(paths[0])][column] == '0*'
+    assert not rows[str(paths[1])][column].endswith('*')
+    assert all(not cell.endswith('*') for row in rows.values()
+               for index, cell in enumerate(row) if index != column)
+    assert lines[-1].endswith('; * at bound 0 (the value lies in [0, spread])')
