@@ -24,7 +24,8 @@ __all__ = [
     'finite_float', 'bounded_float', 'positive_float', 'nonnegative_float', 'int_at_least',
     'positive_int', 'range_float', 'model_float', 'step_float',
     'MODEL_FLAGS', 'add_model_flag', 'add_plant_arguments', 'add_window_flags',
-    'add_noise_level_flag', 'add_topic_flags', 'plant_params_from_args', 'print_json',
+    'add_noise_level_flag', 'add_target_flags', 'add_topic_flags', 'plant_params_from_args',
+    'print_json',
     'recording_options', 'refuse_existing', 'write_file',
 ]
 
@@ -126,6 +127,18 @@ def add_noise_level_flag(parser: argparse.ArgumentParser, what: str) -> None:
     """``--noise-level``: σ [rad] of the angle noise, ``what`` completing its help."""
     parser.add_argument('--noise-level', type=nonnegative_float, metavar='SIGMA',
                         help=f'σ [rad] of the {what}')
+
+
+PLANT_NAMESPACE = ('the plant\'s namespace, e.g. /servo (default: root; a --ros-args -r '
+                   '__ns:=NS remap does the same)')
+
+
+def add_target_flags(parser: Any, waits_for: str, namespace: str = PLANT_NAMESPACE) -> None:
+    """``--ns`` and ``--timeout`` (15 s) of a command that talks to a running node:
+    ``namespace`` is the help of ``--ns``, ``waits_for`` what the timeout bounds."""
+    parser.add_argument('--ns', default='', metavar='NAMESPACE', help=namespace)
+    parser.add_argument('--timeout', type=positive_float, default=15.0, metavar='S',
+                        help=f'seconds to wait for {waits_for} (default 15)')
 
 
 def plant_params_from_args(args: argparse.Namespace) -> PlantParams:

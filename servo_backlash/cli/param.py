@@ -20,7 +20,7 @@ import re
 import sys
 from typing import Any
 
-from servo_backlash.cli.common import positive_float, start_client
+from servo_backlash.cli.common import add_target_flags, start_client
 from servo_backlash.cli.main import CliError
 from servo_backlash.cli.step import NUMBER_LIKE
 
@@ -55,12 +55,9 @@ def register(subparsers: Any) -> None:
     common.add_argument('node', metavar='NODE',
                         help='the node: a full name such as /servo/servo_plant, or a name in '
                         'the namespace of --ns')
-    common.add_argument('--ns', default='', metavar='NAMESPACE',
-                        help='the namespace of a NODE given without one (default: root; a '
-                        '--ros-args -r __ns:=NS remap does the same)')
-    common.add_argument('--timeout', type=positive_float, default=15.0, metavar='S',
-                        help='seconds to wait for the node\'s service, and again for each '
-                        'answer (default 15)')
+    add_target_flags(common, 'the node\'s service, and again for each answer',
+                     'the namespace of a NODE given without one (default: root; a --ros-args '
+                     '-r __ns:=NS remap does the same)')
     get = verbs.add_parser('get', parents=[common], help='print one parameter\'s value',
                            description='Print the value and type of parameter NAME.')
     get.add_argument('name', metavar='NAME', help='the parameter')

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import sys
 from typing import Any
 
-from servo_backlash.cli.common import positive_float
+from servo_backlash.cli.common import add_target_flags
 from servo_backlash.cli.main import CliError
 
 __all__ = ['command', 'register']
@@ -18,12 +18,7 @@ def register(subparsers: Any) -> None:
         'reset', help='return the plant to its initial state',
         description='Call the plant\'s reset service (std_srvs/Trigger, NAMESPACE/reset): it '
         'goes back to its initial angles and input, now; print its answer.')
-    parser.add_argument('--ns', default='', metavar='NAMESPACE',
-                        help='the plant\'s namespace, e.g. /servo (default: root; a '
-                        '--ros-args -r __ns:=NS remap does the same)')
-    parser.add_argument('--timeout', type=positive_float, default=15.0, metavar='S',
-                        help='seconds to wait for the service, and again for its answer '
-                        '(default 15)')
+    add_target_flags(parser, 'the service, and again for its answer')
     parser.set_defaults(handler=lambda a: command(a.ns, a.timeout, a.ros_args))
 
 

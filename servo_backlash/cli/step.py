@@ -11,13 +11,13 @@ import sys
 import time
 from typing import Any
 
-from servo_backlash.cli.common import finite_float, positive_float, start_client, step_float
+from servo_backlash.cli.common import add_target_flags, finite_float, start_client, step_float
 from servo_backlash.cli.main import CliError
 
 PLANT_NODE = 'servo_plant'  # (servo_backlash.nodes.commander.PLANT_NODE, without rclpy)
 
-__all__ = ['register', 'command_step', 'command_steps', 'open_commander', 'parse_schedule',
-           'plant_joints', 'wait_for_plant', 'note']
+__all__ = ['add_commander_flags', 'register', 'command_step', 'command_steps', 'open_commander',
+           'parse_schedule', 'plant_joints', 'wait_for_plant', 'note']
 
 # Arguments that argparse must take as values, not options: '-1e3', '-.5', '-1:5, 2:0'.
 # (argparse's own test is for plain '-1' and '-1.5' only.)
@@ -45,25 +45,27 @@ def parse_schedule(text: str) -> list[tuple[float, float]]:
     return steps
 
 
+def add_commander_flags(parser: Any, wait_for: str, verbose: str) -> None:
+    """``--plant-node``, ``--wait-for`` (``wait_for``: what the node must have; repeatable) and
+    ``--verbose`` (``verbose``: what it says, on stderr) of a command that publishes to the
+    plant."""
+    parser.add_argument('--plant-node', default=PLANT_NODE, metavar='NAME',
+                        help=f'the plant\'s node name in the namespace (default {PLANT_NODE})')
+    parser.add_argument('--wait-for', action='append', default=[], metavar='NODE',
+                        help=f'{wait_for}; repeatable')
+    parser.add_argument('--verbose', '-v', action='store_true', help=f'{verbose} (on stderr)')
+
+
 def register(subparsers: Any) -> None:
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument('--ns', default='', metavar='NAMESPACE',
-                        help='the plant\'s namespace, e.g. /servo (default: root; a '
-                        '--ros-args -r __ns:=NS remap does the same)')
-    common.add_argument('--timeout', type=positive_float, default=15.0,
-                        help='seconds to wait for the plant to be discovered, and again for '
-                        'it to confirm the commands (default 15)')
-    common.add_argument('--plant-node', default=PLANT_NODE, metavar='NAME',
-                        help=f'the plant\'s node name in the namespace (default {PLANT_NODE})')
-    common.add_argument('--wait-for', action='append', default=[], metavar='NODE',
-                        help='a node (name in the namespace, or /full/name) whose input_angle '
-                        'subscription must match too, e.g. servo_analysis; repeatable')
+    add_target_flags(common, 'the plant to be discovered, and again for it to confirm the '
+                     'commands')
+    add_commander_flags(common, 'a node (name in the namespace, or /full/name) whose '
+                        'input_angle subscription must match too, e.g. servo_analysis',
+                        'say which subscribers were waited for and how long each phase took')
     common.add_argument('--joint', default=None, metavar='NAME',
                         help='a plant with joints: step this joint (on commands, the other '
                         'joints held where they stand)')
-    common.add_argument('--verbose', '-v', action='store_true',
-                        help='say which subscribers were waited for and how long each phase '
-                        'took (on stderr)')
     parser = subparsers.add_parser(
         'step', parents=[common], help='publish one input angle θi',
         description='Publish θi once on input_angle once the plant (and every other '

@@ -18,9 +18,10 @@ import sys
 import time
 from typing import Any
 
-from servo_backlash.cli.common import positive_float
+from servo_backlash.cli.common import add_target_flags
 from servo_backlash.cli.main import CliError
 from servo_backlash.cli.step import (
+    add_commander_flags,
     note,
     NUMBER_LIKE,
     open_commander,
@@ -127,18 +128,9 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--joints', type=_joint_list, default=None, metavar='A,B,...',
                         help='the joints the positions are for (default: the file\'s '
                         'joint_names, else every joint of the plant in its order)')
-    parser.add_argument('--ns', default='', metavar='NAMESPACE',
-                        help='the plant\'s namespace, e.g. /arm (default: root)')
-    parser.add_argument('--timeout', type=positive_float, default=15.0,
-                        help='seconds to wait for the plant, and again for its confirmation '
-                        '(default 15)')
-    parser.add_argument('--plant-node', default=PLANT_NODE, metavar='NAME',
-                        help=f'the plant\'s node name in the namespace (default {PLANT_NODE})')
-    parser.add_argument('--wait-for', action='append', default=[], metavar='NODE',
-                        help='a node whose joint_trajectory subscription must match too; '
-                        'repeatable')
-    parser.add_argument('--verbose', '-v', action='store_true',
-                        help='say what was waited for (on stderr)')
+    add_target_flags(parser, 'the plant, and again for its confirmation')
+    add_commander_flags(parser, 'a node whose joint_trajectory subscription must match too',
+                        'say what was waited for')
     parser._negative_number_matcher = NUMBER_LIKE
     parser.set_defaults(handler=command)
 
