@@ -6,11 +6,11 @@
 parameters, the closed-form decrement and half period of eqs. (21)-(28). The analysis node and
 the analyze command both use this class unchanged.
 
-Samples: one detector for every recording (``turning.TurningDetector``): the noise and the
+Samples: one detector for every recording (``noisy_extrema.TurningDetector``): the noise and the
 encoder's count are found from the data (or σ given), turning points need an excursion above
 the noise, and each extremum and stop is fitted with the model's shapes at the samples' own
 times. Exact positions that come with velocities take the velocity path of
-``extrema.SampleExtremumFinder`` instead. In front of both, ``sample_guard.SampleGuard``
+``extrema.SampleExtremumFinder`` instead. In front of both, ``guard.SampleGuard``
 rejects outliers (encoder glitches: ``rejected_samples``) and finds gaps (``gaps``,
 ``longest_gap``): a rest counts only from the first sample after a gap, and an extremum within
 ``RESOLVED_READINGS`` median sample intervals of a gap is unresolved (the turn, or the onset of

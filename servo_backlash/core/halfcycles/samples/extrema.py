@@ -1,8 +1,8 @@
 """Motor extrema from samples alone (no event log): for recordings and foreign plants.
 
-Noisy or quantised positions (real encoders) go through ``turning.TurningDetector`` (hysteresis
-above the noise, a physical fit at each extremum and stop); ``HalfCycleAnalyzer`` picks the
-path. This module holds the two helpers of that path for whole arrays, ``estimate_noise``
+Noisy or quantised positions (real encoders) go through ``noisy_extrema.TurningDetector``
+(hysteresis above the noise, a physical fit at each extremum and stop); ``HalfCycleAnalyzer``
+picks the path. This module holds the two helpers of that path for whole arrays, ``estimate_noise``
 (``noise.py``) and ``rest_onset``, and the path for exact positions with velocities.
 
 Fed one sample at a time, ``SampleExtremumFinder`` reports each extremum of θm between samples:
