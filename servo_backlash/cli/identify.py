@@ -19,29 +19,26 @@ from servo_backlash.cli.common import (
     add_noise_level_flag,
     add_topic_flags,
     add_window_flags,
-    finite_float,
     positive_int,
     print_json,
-    recording_options,
     refuse_existing,
     warn_truncated,
     write_file,
 )
+from servo_backlash.cli.identify_fit import (
+    document,
+    identify_file,
+    parse_fixed,
+    source_warnings,
+    SYMBOLS,
+)
 from servo_backlash.cli.main import CliError
 from servo_backlash.cli.units import add_unit_flag, params_comment, printed, relabel
-from servo_backlash.nodes.parameters import PLANT_PHYSICS
 
 if TYPE_CHECKING:
-    from servo_backlash.core.identify.identification import IdentificationResult, IdentifyOptions
-    from servo_backlash.recording.load import Recording
+    from servo_backlash.core.identify.identification import IdentificationResult
 
 __all__ = ['register', 'command', 'params_yaml', 'parse_fixed', 'print_table']
-
-# Symbol and unit of each fitted parameter: the plant's from its ParamSpec; the time shift
-# of the input schedule is the fit's own, no plant parameter.
-SYMBOLS = {spec.name: (spec.symbol, spec.unit) for spec in PLANT_PHYSICS} | {
-    'time_shift': ('delta', 's')}
-
 
 def register(subparsers: Any) -> argparse.ArgumentParser:
     parser = subparsers.add_parser(
@@ -77,21 +74,6 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     return parser
 
 
-def parse_fixed(items: list[str]) -> dict[str, float]:
-    """``NAME=VALUE`` strings as a mapping (CliError on a malformed one)."""
-    fixed: dict[str, float] = {}
-    for item in items:
-        name, sep, text = item.partition('=')
-        if not sep or name.strip() not in SYMBOLS:
-            raise CliError(f'--fix {item}: expected NAME=VALUE with NAME one of '
-                           f'{", ".join(SYMBOLS)}')
-        try:
-            fixed[name.strip()] = finite_float(text)
-        except (argparse.ArgumentTypeError, ValueError):
-            raise CliError(f'--fix {item}: {text!r} is not a finite number') from None
-    return fixed
-
-
 def params_values(result: IdentificationResult) -> list[tuple[str, float]]:
     """The plant's parameters of the identified model and the fitted starting state."""
     p, state = result.params, result.initial
@@ -115,28 +97,6 @@ def params_yaml(result: IdentificationResult) -> str:
     return '\n'.join(lines) + '\n'
 
 
-def _options(args: argparse.Namespace, recording: Recording) -> IdentifyOptions:
-    from servo_backlash.core.identify.identification import IdentifyOptions
-
-    return IdentifyOptions(
-        observe=args.observe or 'auto', fixed=parse_fixed(args.fix),
-        fit_time_shift=recording.input_source != 'events',
-        noise_level=args.noise_level)
-
-
-def _load(args: argparse.Namespace) -> Recording:
-    from servo_backlash.recording.errors import RecordingError
-    from servo_backlash.recording.load import load_recording
-
-    options = recording_options(args)
-    try:
-        return load_recording(args.file, options)
-    except (RecordingError, ValueError, OSError) as error:
-        text = str(error)
-        raise CliError(text if text.startswith(str(args.file)) else f'{args.file}: {text}'
-                       ) from None
-
-
 def _check_outputs(args: argparse.Namespace) -> None:
     joint = getattr(args, 'joint', None)
     refuse_existing(None if joint is not None else args.params_out, args.plot)
@@ -156,22 +116,6 @@ def _check_outputs(args: argparse.Namespace) -> None:
                            f'{", ".join("." + f for f in sorted(formats))}')
 
 
-def _identify(args: argparse.Namespace) -> tuple[Recording, IdentificationResult]:
-    from servo_backlash.core.identify.identification import IdentificationError, identify
-
-    recording = _load(args)
-    options = _options(args, recording)
-    show = None if args.quiet or args.json else (
-        lambda line: print(relabel(line, args.unit), file=sys.stderr, flush=True))
-    try:
-        result = identify(recording.time, recording.motor_angle, recording.load_angle,
-                          recording.input_time, recording.input_value,
-                          recording.initial_input, options, progress=show)
-    except IdentificationError as error:
-        raise CliError(f'{args.file}: {error}') from None
-    return recording, result
-
-
 def command(args: argparse.Namespace) -> int:
     if isinstance(args.file, list):
         if len(args.file) > 1:
@@ -184,7 +128,7 @@ def command(args: argparse.Namespace) -> int:
         _check_outputs(args)
         validation.check_outputs(args)
         others = validation.load_records(args)
-        recording, result = _identify(args)
+        recording, result = identify_file(args)
         validated = validation.validate_all(args, result, others)
     except CliError as error:
         error = CliError(relabel(str(error), args.unit))
@@ -192,11 +136,9 @@ def command(args: argparse.Namespace) -> int:
             print_json({'error': str(error), 'parameters': None})
         raise error from None
     warnings = [relabel(line, args.unit)
-                for line in list(result.warnings) + _source_warnings(recording)]
+                for line in list(result.warnings) + source_warnings(recording)]
     if args.json:
-        print_json({'joint': getattr(args, 'joint', None), **result.as_dict(),
-                    'warnings': warnings, 'unit': args.unit,
-                    **({'validation': validation.as_json(validated)} if validated else {})})
+        print_json(document(args, recording, result, validated, warnings))
     elif not args.quiet:
         printed(args.unit, lambda: print_table(result))
         printed(args.unit, lambda: validation.print_scores(validated))
@@ -226,17 +168,6 @@ def command(args: argparse.Namespace) -> int:
     if recording.truncated:
         return warn_truncated(args.file, recording.problems, 'identified from')
     return 0
-
-
-def _source_warnings(recording: Recording) -> list[str]:
-    """What the spread leaves out because of where the input schedule came from."""
-    if recording.input_source != 'topic':
-        return []
-    return ['the input schedule comes from the input topic (the file has no input_change '
-            'events): each input change is taken at the time the recorder logged it, not '
-            'when the plant applied it, and the spread excludes that delivery latency (the '
-            'fitted time shift takes out a constant delay, not its variation from one change '
-            "to the next); record the plant's events topic for an exact schedule"]
 
 
 def print_table(result: IdentificationResult) -> None:

@@ -1,20 +1,9 @@
 """``identify FILE FILE ...``: each recording fitted on its own, ``--jobs N`` of them at a time
 in a process pool.
 
-Each file runs ``identify``'s own path (``identify._identify``, then ``--validate`` if given)
-in a worker process with the same flags. With ``--json`` every file is one line of JSON Lines,
-in the order given, printed as soon as it and the ones before it are done: ``file``,
-``joint`` (``--joint``'s, null without), ``parameters``, ``time_shift``, ``residual_rms``, ...
-(as for one file) and ``warnings``; a file that fails is ``{"file": ..., "joint": ...,
-"error": ..., "parameters": null}`` and the others go on. Without it a summary table, one row
-per file (with a joint column under ``--joint``). Exit status: 0 when every file was identified,
-2 when any failed or was truncated. ``--params-out`` and ``--plot`` name one file and are
-refused with several recordings.
-
-The workers are started by 'spawn' with OPENBLAS_NUM_THREADS=1 (and the other BLAS thread
-variables) in their environment: N fits on N cores, not N times the BLAS threads (each fit
-runs with one OpenBLAS thread anyway, ``core/identify/blas_threads.py``; this also covers reading
-and validation).
+Each file runs ``identify``'s own path (``identify_fit``, then ``--validate`` if given) in a
+worker process with the same flags; its output (JSON Lines, a summary table, exit status):
+docs/cli.md#identify.
 """
 
 from __future__ import annotations
@@ -27,6 +16,7 @@ import sys
 from typing import Any
 
 from servo_backlash.cli.common import print_json
+from servo_backlash.cli.identify_fit import document, identify_file, source_warnings, SYMBOLS
 from servo_backlash.cli.main import CliError
 from servo_backlash.cli.units import printed, relabel
 
@@ -43,29 +33,25 @@ def _one_thread() -> None:
 
 def fit_file(args: argparse.Namespace, path: Path) -> dict[str, Any]:
     """Identify ``path`` with the flags of ``args`` (quiet): the JSON Lines object of it."""
-    from servo_backlash.cli import identify, identify_validate
+    from servo_backlash.cli import identify_validate
 
     mine = argparse.Namespace(**{**vars(args), 'file': path, 'quiet': True, 'json': True})
     joint = getattr(args, 'joint', None)
     try:
         others = identify_validate.load_records(mine)
-        recording, result = identify._identify(mine)
+        recording, result = identify_file(mine)
         validated = identify_validate.validate_all(mine, result, others)
     except CliError as error:
         return {'file': str(path), 'joint': joint, 'error': relabel(str(error), args.unit),
                 'parameters': None}
-    warnings = list(result.warnings) + identify._source_warnings(recording)
+    warnings = list(result.warnings) + source_warnings(recording)
     if recording.truncated:
         from servo_backlash.recording.errors import file_state
 
         warnings.append(f'{file_state(path, recording.problems)}; identified from what was '
                         'readable')
-    document = {'file': str(path), 'joint': joint, **result.as_dict(),
-                'warnings': [relabel(line, args.unit) for line in warnings],
-                'unit': args.unit, 'truncated': recording.truncated}
-    if validated:
-        document['validation'] = identify_validate.as_json(validated)
-    return document
+    return {'file': str(path), **document(mine, recording, result, validated, [
+        relabel(line, args.unit) for line in warnings]), 'truncated': recording.truncated}
 
 
 def _results(args: argparse.Namespace) -> Iterator[dict[str, Any]]:
@@ -96,17 +82,17 @@ def command(args: argparse.Namespace) -> int:
             raise CliError(message)
     failed = False
     rows: list[dict[str, Any]] = []
-    for document in _results(args):
-        failed |= 'error' in document or bool(document.get('truncated'))
+    for item in _results(args):
+        failed |= 'error' in item or bool(item.get('truncated'))
         if args.json:
-            print_json(document)
+            print_json(item)
             sys.stdout.flush()
         else:
-            rows.append(document)
-        if 'error' in document:
-            print(f'servo-backlash: error: {document["error"]}', file=sys.stderr)
-        for line in document.get('warnings', ()):
-            print(f'servo-backlash: warning: {document["file"]}: {line}', file=sys.stderr)
+            rows.append(item)
+        if 'error' in item:
+            print(f'servo-backlash: error: {item["error"]}', file=sys.stderr)
+        for line in item.get('warnings', ()):
+            print(f'servo-backlash: warning: {item["file"]}: {line}', file=sys.stderr)
     if not args.json and not args.quiet:
         printed(args.unit, lambda: print_summary(rows))
     return 2 if failed else 0
@@ -115,8 +101,6 @@ def command(args: argparse.Namespace) -> int:
 def print_summary(rows: list[dict[str, Any]]) -> None:
     """One row per file: the fitted parameters, the residual rms, how it went."""
     names = next((list(row['parameters']) for row in rows if row.get('parameters')), [])
-    from servo_backlash.cli.identify import SYMBOLS
-
     symbols = [SYMBOLS.get(name, (name, ''))[0] for name in names]
     width = max([len('file')] + [len(row['file']) for row in rows])
     joints = [row['joint'] for row in rows if row.get('joint')]
