@@ -1,27 +1,14 @@
 """``analysis_node`` (node ``servo_analysis``): online half cycles, recorded to MCAP.
 
-Glue only: messages -> ``HalfCycleAnalyzer`` (servo_backlash/core/halfcycles/analyzer.py, the same
-code the analyze command runs) -> result messages; raw CDR of the recorded topics ->
-``TopicRecorder`` (topic_recorder.py). Its topics (``half_cycle``, ``decrement``,
-``half_period``, ``predictions``, /diagnostics), parameters and refusals are described in
-docs/ros-interface.md.
-
-Model: from the plant's latched ``plant_description`` (so plant and analysis cannot silently
-disagree), unless ``model_override`` is true (a foreign plant: this node's own parameters).
-Source (analysis_source.py): the plant's exact events, or the ``joint_states`` samples alone.
-Subscriptions (raw_subscriptions.py): one raw subscription per topic, made again with what a
-publisher offers when it cannot match it. The ``predictions`` are computed by a worker thread
-(they take up to a second, which the executor must not spend).
-
-Joints: one analysis per joint (``_JointAnalysis``: analyzer, model timeline, early events,
-trajectories), keyed by the ``joint`` of events and descriptions (None: the single servo). A
-half cycle over which a trajectory changed the joint's input is no step response: counted
-(``not_step_responses``), logged, not published; after a trajectory the chain restarts with
-its last point.
-
-Shutdown (SIGINT/SIGTERM): the half cycles the sample analysis settles only at the end of the
-data (``HalfCycleAnalyzer.flush``) are published and written to the recording, then the file
-is finished.
+Glue only: messages -> ``HalfCycleAnalyzer`` (core/halfcycles/analyzer.py, the code the analyze
+command runs) -> result messages; raw CDR of the recorded topics -> ``TopicRecorder``
+(topic_recorder.py). Topics, parameters, refusals and the model source (the plant's latched
+``plant_description`` unless ``model_override``): docs/ros-interface.md#analysis_node. Source:
+analysis_source.py; subscriptions: raw_subscriptions.py; ``predictions`` come from a worker
+thread (up to a second each, which the executor must not spend). One ``_JointAnalysis`` per
+joint; a half cycle over which a trajectory changed the input is counted
+(``not_step_responses``), not published. At shutdown the half cycles that only the end of the
+data settles (``HalfCycleAnalyzer.flush``) are published and recorded, then the file finished.
 """
 
 from __future__ import annotations
@@ -31,7 +18,6 @@ from collections import deque
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
-import inspect
 import math
 from pathlib import Path
 import sys
@@ -76,8 +62,6 @@ _TRAJECTORIES_KEPT = 100  # per joint: the half cycles judged against them end a
 HALF_CYCLE_FIELDS = (
     'amplitude', 'decrement', 'predicted_decrement', 'decrement_error', 'half_period',
     'predicted_half_period', 'half_period_error', 't_start', 't_end', 'input_angle')
-# The sample analysis takes the noise level when this core's HalfCycleAnalyzer has it.
-_TAKES_NOISE_LEVEL = 'noise_level' in inspect.signature(HalfCycleAnalyzer.__init__).parameters
 
 
 def check_joint_names(motor_joint: str, load_joint: str) -> str | None:
@@ -238,12 +222,8 @@ class ServoAnalysisNode(Node):
         self._clock_watch.check()
 
     def _new_analyzer(self, params: PlantParams) -> HalfCycleAnalyzer:
-        """The analyzer for ``params``, with noise_level (None: estimated from the data) when
-        the core takes it."""
-        options: dict[str, Any] = {}
-        if _TAKES_NOISE_LEVEL:
-            options['noise_level'] = float(self._values['noise_level']) or None
-        return HalfCycleAnalyzer(params, **options)
+        """The analyzer for ``params``, with noise_level (None: estimated from the data)."""
+        return HalfCycleAnalyzer(params, noise_level=float(self._values['noise_level']) or None)
 
     def _joint(self, joint: str | None) -> _JointAnalysis:
         """The analysis of ``joint``, made on first use (with the override's analyzer while

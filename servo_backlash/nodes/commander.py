@@ -1,25 +1,11 @@
 """A small rclpy client that commands θi on ``input_angle`` (used by ``step``, ``steps``, demo).
 
-Before it publishes, ``wait_for_plant`` waits until the plant's own subscription (found by its
-node name, ``servo_plant`` by default, in the target namespace, through the ROS graph) has
-matched this node's publisher, together with every node the plant lists on its latched
-``input_subscribers`` (the subscribers of its command topic in the plant's view of the graph:
-a recorder the plant has long discovered, which DDS may show this new participant seconds
-later; layout in nodes/messages.py), every other compatible subscriber discovered so far, and
-the nodes named in ``also``. A plant that publishes no ``input_subscribers`` (a foreign plant)
-gives no list: then the set discovered so far must stay the same for ``SETTLE_S``, and a
-recorder that must not miss the command is named in ``also``. After it publishes, ``confirm``
-waits for the plant's account of each command: its ``input_change`` event with that θi. A
-command the plant received but did not apply (beyond its ``input_limit``, or before its clock
-is valid) shows as acknowledged but not applied.
-
-A plant with joints takes ``commands`` (one θi per joint, in its joints order) and
-``joint_trajectory`` instead (``Commander(topic=...)``). ``send_joint`` steps one joint with
-the others held where they stand (``JointInputs``: each joint's θi from the plant's latest
-event of it, a trajectory's last point, else its latest description, read from the latched
-histories of ``events`` and ``plant_description``; the joints order from ``joint_states``) and
-is confirmed by that joint's input_change; ``send_trajectory`` is confirmed by the plant's
-``trajectory`` event of each named joint with those points.
+``wait_for_plant`` waits until every subscriber that must get the commands has matched (the
+plant's latched ``input_subscribers`` list among them: docs/ros-interface.md#plant_node);
+``confirm`` and ``confirm_trajectory`` wait for the plant's account of the commands, its
+``input_change`` and ``trajectory`` events (docs/cli.md#step-steps). A plant with joints takes
+``commands`` and ``joint_trajectory`` (``Commander(topic=...)``); ``send_joint`` holds the other
+joints where ``JointInputs`` says they stand.
 """
 
 from __future__ import annotations
@@ -424,17 +410,14 @@ class Commander(ClientNode):
                 position = index + 1
         return result
 
-    def confirm(self, timeout: float) -> list[Delivery]:
-        """Wait until the plant's input_change came back for every command sent since the last
-        call, or (without the plant's events, or for a command it did not apply) until every
-        subscriber acknowledged them; at most ``timeout`` [s]. One Delivery per command."""
+    def _until_confirmed(self, timeout: float, confirmed: Callable[[bool], bool]) -> bool:
+        """Spin until ``confirmed(acknowledged)``, or until every subscriber acknowledged what
+        was sent (and, while the plant's events are followed, ``APPLY_GRACE_S`` more), at most
+        ``timeout`` [s]; whether every subscriber acknowledged."""
         end = time.monotonic() + timeout
         acked_at: float | None = None
-        while True:
-            applied = self._applied()
+        while not confirmed(acked_at is not None):
             now = time.monotonic()
-            if all(done or (done is None and acked_at is not None) for done in applied):
-                break
             if acked_at is None and self.publisher.wait_for_all_acked(
                     Duration(nanoseconds=1_000_000)):
                 acked_at = now
@@ -444,7 +427,16 @@ class Commander(ClientNode):
             if now >= end:
                 break
             self.spin_for(0.02)
-        acknowledged = all(done is not False for done in applied) or acked_at is not None
+        return acked_at is not None
+
+    def confirm(self, timeout: float) -> list[Delivery]:
+        """Wait until the plant's input_change came back for every command sent since the last
+        call, or (without the plant's events, or for a command it did not apply) until every
+        subscriber acknowledged them; at most ``timeout`` [s]. One Delivery per command."""
+        acked = self._until_confirmed(timeout, lambda acked: all(
+            done or (done is None and acked) for done in self._applied()))
+        applied = self._applied()
+        acknowledged = all(done is not False for done in applied) or acked
         deliveries = [Delivery(value, bool(done or (done is None and acknowledged)),
                                bool(done or acknowledged))
                       for (_, value, _, _), done in zip(self._sent, applied, strict=True)]
@@ -474,22 +466,12 @@ class Commander(ClientNode):
         ``trajectory`` event of every named joint with its points came back; acknowledged by
         DDS (asked only while not applied). At most ``timeout`` [s]."""
         first, due = self._trajectory_due
-        end = time.monotonic() + timeout
-        acked_at: float | None = None
-        while True:
-            came = set(self._trajectories[first:])
-            if all((name, text) in came for name, text in due.items()):
-                return True, True
-            now = time.monotonic()
-            if acked_at is None and self.publisher.wait_for_all_acked(
-                    Duration(nanoseconds=1_000_000)):
-                acked_at = now
-            if acked_at is not None and (
-                    not self.follows_events or now - acked_at >= APPLY_GRACE_S):
-                return False, True
-            if now >= end:
-                return False, acked_at is not None
-            self.spin_for(0.02)
+
+        def came(_: bool) -> bool:
+            return set(due.items()) <= set(self._trajectories[first:])
+
+        acked = self._until_confirmed(timeout, came)
+        return (True, True) if came(acked) else (False, acked)
 
     # --- time -------------------------------------------------------------------------------
     def now(self) -> float:

@@ -1,13 +1,10 @@
 """The names and QoS of the nodes' interface: every node and client takes its profiles here.
 
-What the plant did since it started must reach a reader that joins late: ``events``,
-``plant_description`` and the analysis's ``predictions`` are reliable and transient local with
-a history (``EVENTS_HISTORY``, ``DESCRIPTION_HISTORY``, ``PREDICTIONS_HISTORY``), so a
-late-joining transient-local reader gets them in order before the live ones, and a volatile
-reader (``watch``, ``step``) the live ones only; ``input_subscribers`` is latched. The other
-topics are reliable and volatile; a profile's depth is only how many messages its writer or
-reader queues (matching needs reliability and durability alone). The why and the limits:
-docs/ros-interface.md (Late joiners).
+``events``, ``plant_description`` and ``predictions`` are reliable and transient local with a
+history (``EVENTS_HISTORY``, ``DESCRIPTION_HISTORY``, ``PREDICTIONS_HISTORY``) for late joiners;
+``input_subscribers`` is latched; the other topics are reliable and volatile. A profile's depth
+is only how many messages its writer or reader queues. Why, and the limits:
+docs/ros-interface.md#late-joiners.
 """
 
 from __future__ import annotations

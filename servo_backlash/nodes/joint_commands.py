@@ -1,10 +1,7 @@
-"""The plant's ``commands`` (std_msgs/Float64MultiArray): one θi per joint, in ``joints`` order,
-and its ``joint_trajectory`` (trajectory_msgs/JointTrajectory, ``TrajectoryQueue``).
-
-As forward_command_controller's ``~/commands``: ``data`` holds the inputs, ``layout`` is
-ignored. A message of the wrong length, with a non-finite value or one beyond ``input_limit``
-is rejected whole (counted, warned about at most once a second) and changes nothing. The
-messages are taken like input_angle's (``CommandQueue``): each at its arrival instant.
+"""The plant's ``commands`` (std_msgs/Float64MultiArray, one θi per joint in ``joints`` order:
+``ArrayCommandQueue``) and ``joint_trajectory`` (trajectory_msgs/JointTrajectory:
+``TrajectoryQueue``), taken like input_angle's (``CommandQueue``), each at its arrival instant;
+what they accept and reject: docs/ros-interface.md#joints-a-robot-in-one-plant.
 """
 
 from __future__ import annotations

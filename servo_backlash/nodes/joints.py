@@ -1,12 +1,9 @@
 """The plant's joints: one exact servo per name in ``joints``, each with its own parameters.
 
-No rclpy here. ``joints`` empty is the single servo (``motor``/``load``). With ``joints`` every
-parameter of ``JOINT_SPECS`` (the physics of ``PLANT_PHYSICS`` and every spec marked
-``per_joint``: the initial state and the encoder) exists once more per joint as
-``<joint>.<name>``, whose default is the top-level value (a params file: a nested map under the
-joint's name). The k-th joint's ``noise_seed`` defaults to ``noise_seed + k``, so the joints'
-encoders are independent unless a seed is given. The physics of a joint are set at run time by
-``<joint>.<name>``; the top-level ones are then the start-up defaults only.
+No rclpy here. ``joints`` empty is the single servo (``motor``/``load``); with ``joints`` every
+parameter of ``JOINT_SPECS`` also exists per joint as ``<joint>.<name>``, defaulting to the
+top-level value, and the k-th joint's ``noise_seed`` to ``noise_seed + k``
+(docs/ros-interface.md#joints-a-robot-in-one-plant).
 """
 
 from __future__ import annotations

@@ -1,11 +1,9 @@
 """The plant's ``input_subscribers``: who listens to its commands, as its ROS graph shows it.
 
 Every ``LISTENERS_S`` of steady time the plant reads which nodes subscribe to its resolved
-input_angle topic and publishes that set (node name -> number of subscriptions, its own
-included) on the latched ``input_subscribers`` whenever it changes (layout: messages.py). An
-endpoint whose node name the graph does not know yet is left out until it does. A commander
-waits for every node listed there, so a recorder the plant has long discovered is never
-missed by a command sent from a new process.
+command topic and publishes that set on the latched ``input_subscribers`` when it changes
+(layout: docs/ros-interface.md#plant_node), so a commander never misses a recorder the plant
+has long discovered.
 """
 
 from __future__ import annotations

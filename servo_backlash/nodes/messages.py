@@ -1,12 +1,9 @@
 """Translation between core objects and standard ROS 2 messages (imports the message packages).
 
-The layouts are those of docs/ros-interface.md: ``joint_states`` (sensor_msgs/JointState:
-positions [θm, θo] rad, velocities, efforts [K*θe, F] in the paper's normalised torque units),
-and as diagnostic_msgs/DiagnosticStatus the ``events`` (name = the event kind, values = key/value
-strings, floats in ``repr`` form so that they parse back exactly), ``plant_description``
-(the model, time_origin_ns, parameter_set, parameter_time, input_limit, input_angle; one per
-joint with ``joints``) and ``input_subscribers`` (one key per node subscribed to the plant's
-command topic in the plant's view of the graph, value = its subscription count).
+The layouts are those of docs/ros-interface.md#plant_node: ``joint_states`` (positions
+[θm, θo] rad, efforts [K*θe, F] in the paper's normalised torque units) and, as
+DiagnosticStatus, ``events``, ``plant_description`` and ``input_subscribers`` (key/value
+strings; floats in ``repr`` form, so that they parse back exactly).
 """
 
 from __future__ import annotations

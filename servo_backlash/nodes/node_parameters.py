@@ -1,20 +1,12 @@
 """A node's declared parameters, checked at start-up and as one batch at every change.
 
-Both nodes declare their ``ParamSpec``s (parameters.py) through ``NodeParameters``: start-up
-values are declared (an integer given for a double is that double), each is checked by its
-spec and then all of them together by the node's ``check`` (cross-parameter rules); a failure
-is a ``StartupError`` naming the parameter. At run time the same checks veto a change with the
-reason, before anything of it applies. rclpy itself refuses read-only parameters, wrong types
-and values outside the declared ranges, and calls the check once per parameter for
-SetParameters (the good ones of a request apply, each alone) and once for the whole batch for
-SetParametersAtomically (one bad value: none apply). After a change ``values`` holds the new
-values and ``on_change`` gets the names set.
-
-A start-up value (``-p``, a params file) of a name the node does not know is refused by name
-with the closest known name (a typo would otherwise leave the default in force). The names
-rclpy owns stay accepted: those it declared on the node before (``use_sim_time``,
-``start_type_description_service``) and its QoS overrides ``qos_overrides.*``, which it
-declares later, as publishers and subscriptions are created.
+Both nodes declare their ``ParamSpec``s (parameters.py) through ``NodeParameters``: each value
+is checked by its spec, then all together by the node's ``check``; a failure is a
+``StartupError`` naming the parameter at start-up, and vetoes a change at run time before any
+of it applies (rclpy calls the check per parameter for SetParameters, once for
+SetParametersAtomically). After a change ``values`` holds the new values and ``on_change`` gets
+the names set. A start-up value of an unknown name is refused with the closest known name,
+except the names rclpy owns (docs/ros-interface.md#parameters).
 """
 
 from __future__ import annotations

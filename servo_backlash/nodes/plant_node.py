@@ -1,27 +1,13 @@
 """``plant_node`` (node ``servo_plant``): the exact plant core paced by a ROS 2 clock.
 
 The node never changes the physics; it only translates: parameters -> ``PlantParams``,
-``input_angle`` messages -> ``Plant.set_input`` at the instant they arrive, timer ticks ->
-``Plant.run_until(now)`` and one ``joint_states`` sample, core events -> ``events`` messages.
-Its topics, parameters, time and diagnostics are described in docs/ros-interface.md.
-
-The parts: commands and events (commands.py, joint_commands.py): ``CommandIntake``
-(intake.py) keeps the input_angle subscription out of the executor; each tick applies the
-messages received so far, each at its arrival instant, before the sample at ``now`` (a steady
-2 ms poll takes them too when ticks are further apart or follow /clock), and events go out
-after the sample within their share of the tick. Time (time_source.py): the core's time is
-seconds since a time origin, computed from integer nanoseconds, so late ticks lose no accuracy
-and the simulation never drifts from the clock; a clock that goes back restarts the plant.
-Listeners (listeners.py): the latched ``input_subscribers``. Sensor: ``joint_states``
-positions go through ``core.model.sensor.Encoder`` (the noise stream of
-``simulate(..., encoder=)`` for the same seed, two draws a sample); the ``events`` stay exact.
-
-Pacing: one sample per timer tick; rcl timers skip missed periods, so a late tick is not
-repeated and the next sample covers the longer interval. The node spins rclpy's EventsExecutor
-when the installed rclpy has it (``SERVO_BACKLASH_EXECUTOR=single`` selects the
-SingleThreadedExecutor), in a ``spin_once`` loop in the main thread. SIGINT/SIGTERM are
-handled by the node, not by rclpy: the first stops the loop and shuts down cleanly (exit
-status 0), a second one interrupts.
+commands -> ``Plant.set_input`` at their arrival instants, timer ticks -> ``Plant.run_until(now)``
+and one ``joint_states`` sample, core events -> ``events`` messages (topics, parameters, time,
+pacing and diagnostics: docs/ros-interface.md#plant_node and #time). The parts: commands.py,
+joint_commands.py and intake.py (commands taken by each tick, and by a 2 ms steady poll, before
+the sample; events after it), time_source.py (integer ns since a time origin: no drift; a clock
+that goes back restarts the plant), listeners.py (``input_subscribers``), runner.py (executor
+and SIGINT/SIGTERM), ``core.model.sensor.Encoder`` (``joint_states`` only; events stay exact).
 """
 
 from __future__ import annotations
@@ -242,10 +228,7 @@ class ServoPlantNode(Node):
         """The core up to ``ns`` (never backwards)."""
         if self._pending is not None or self._running is not None:
             self._follow_trajectory(ns)
-        t = self._seconds(ns)
-        if t > self._plant.time:
-            for joint in self._joints:
-                joint.plant.run_until(t)
+        self._run_plants_to(ns)
 
     # --- trajectories -----------------------------------------------------------------------
     def _accept_trajectory(self, trajectory: Trajectory, ns: int) -> None:

@@ -1,15 +1,10 @@
 """The plant node's time: the node clock, or time the plant owns (``publish_clock``).
 
-``NodeTime`` reads the node's clock: the system clock, or /clock with ``use_sim_time`` (then
-no reading until the first /clock message). Ticks follow that clock, one sample per tick.
-
-``OwnedTime`` is the plant owning time: simulated time is steady wall time since start-up
-times ``time_scale``, published on /clock after each tick; ticks follow the steady clock, and
-the samples lie on a fixed grid of 1/publish_rate simulated seconds (``grid_until``).
-
-Either way the node asks its time source for the current time (integer ns), the timer period
-and clock, the interval after which a tick counts as late, and how the age of a command (wall
-time since the middleware received it) maps to simulated time.
+``NodeTime`` reads the node's clock (the system clock, or /clock with ``use_sim_time``: no
+reading before the first message); ``OwnedTime`` is steady wall time since start-up times
+``time_scale``, published on /clock, with the samples on a grid of 1/publish_rate simulated
+seconds (docs/ros-interface.md#time). Either gives the time (integer ns), the timer period and
+clock, when a tick is late, and how a command's age maps to simulated time.
 """
 
 from __future__ import annotations

@@ -1,12 +1,10 @@
 """The analysis node's recorder: the topics of ``record_topics`` to MCAP, as received.
 
-``TopicRecorder`` opens one ``McapRecorder`` (``output_dir``/``file_name``, rotated past
-``max_file_size`` or ``max_file_duration``, on disk every ``flush_interval``), subscribes to
-each topic of ``record_topics`` once its type is known (the node's own subscription, the ROS
-graph, or this package's names; retried at 1 Hz of steady time) and writes every message's CDR
-as received, stamped with the node's clock as rosbag2 records it. An existing file stops the
-start-up; a directory that cannot be written, or a write that fails, stops the recording only
-(the error goes to /diagnostics, the analysis goes on).
+``TopicRecorder`` opens one ``McapRecorder`` and subscribes to each topic once its type is known
+(the node's own subscription, the ROS graph, or this package's names; retried at 1 Hz of steady
+time), writing every message's CDR stamped with the node's clock, as rosbag2 does. An existing
+file stops the start-up; a failed write stops the recording only (the error goes to
+/diagnostics): docs/ros-interface.md#recording.
 """
 
 from __future__ import annotations

@@ -1,12 +1,9 @@
 """A small rclpy client that follows a plant and its analysis (used by ``servo-backlash watch``).
 
-It subscribes, in its own context, to the namespace's ``joint_states`` (best effort, so that it
-matches a plant publishing reliably as well as one with ``joint_states_qos:=sensor_data``),
-``half_cycle`` (the analysis node's records) and the latched ``plant_description`` (for the
-plant's time origin), and hands each message on as plain Python values. A plant with joints
-(``joint_states`` names ``<joint>`` and ``<joint>_motor``) gives one state per joint, each
-naming its joint, or only the one ``joint`` asks for; a half cycle names its joint as the
-analysis node's ``header.frame_id`` does.
+In its own context it subscribes to the namespace's ``joint_states`` (best effort: it matches a
+reliable plant and a ``sensor_data`` one), ``half_cycle`` and the latched
+``plant_description`` (the time origin), and hands each message on as plain Python values, one
+state per joint of a plant with joints (docs/cli.md#watch).
 """
 
 from __future__ import annotations
