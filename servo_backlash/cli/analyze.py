@@ -1,10 +1,8 @@
 """``servo-backlash analyze FILE.mcap``: half cycles of a recording, measured vs eq. (28).
 
 Parses the options into ``recording.analyze.AnalyzeOptions``, calls ``analyze_recording`` and
-prints its report. With ``--json`` exactly one JSON document goes to stdout in every outcome
-(an error too: ``{"error": ...}``). Exit status: 0 done; 1 no half cycle in the window; 2 a bad
-argument or file, or a damaged file (what was readable is analyzed and printed, with a
-warning). ``--unit m`` (a linear axis) relabels what people read; the numbers stay.
+prints its report (``--json``: one JSON document in every outcome, an error too; exit status:
+docs/cli.md#analyze). ``--unit m`` (a linear axis) relabels what people read; the numbers stay.
 """
 
 from __future__ import annotations

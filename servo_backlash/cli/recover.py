@@ -1,12 +1,9 @@
 """``servo-backlash recover IN.mcap OUT.mcap``: a killed or damaged recording made whole.
 
-Copies every readable message of IN (raw CDR, times, sequence numbers, schemas, channels
-with their QoS, Metadata) into the new complete file OUT (``recording.recover_file``), which
-rosbags and ``ros2 bag`` then read. IN is never modified; an existing OUT is never touched.
-Exit status: 0 copied (IN was complete, truncated or damaged), 2 a bad argument, an empty
-or unreadable IN, or an IN without any readable message (then no OUT is written). With
-``--json`` every outcome prints one JSON object: the report, or ``{"error": ...}`` (with the
-source and destination) besides the one-line error on stderr.
+Copies every readable message of IN into the new complete file OUT
+(``recording.recover_file``); IN is never modified and an existing OUT never touched. Exit
+status 0 copied, 2 a bad argument or no readable message (no OUT written); ``--json`` prints
+one object in every outcome (docs/cli.md#recover).
 """
 
 from __future__ import annotations

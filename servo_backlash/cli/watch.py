@@ -2,15 +2,9 @@
 namespace (the live view for installs without ros2cli: ``ros2 topic echo`` of joint_states,
 throttled, and of half_cycle).
 
-A state's ``time`` (seconds since the plant's t = 0) needs the plant's latched
-plant_description: state lines wait for it up to ``DESCRIPTION_WAIT_S`` of wall time after the
-first sample, then go on without it (``time`` null in ``--json``, the header stamp in the
-text). A reader that closes stdout (``watch --json | head -3``) ends the watch quietly with exit
-status 141 (128 + SIGPIPE, as ``yes | head`` gives).
-
-A plant with joints: each line names its joint (``elbow: t = ...``; ``"joint"`` in
-``--json``), every joint's or only that of ``--joint NAME`` (refused, with the plant's joints
-named, once a joint_states message shows the plant has no such joint).
+State lines wait up to ``DESCRIPTION_WAIT_S`` of wall time for the latched plant_description
+(``time``: s since the plant's t = 0), then go on with the header stamp; a closed stdout ends
+the watch with exit status 141; joints, ``--joint`` and ``--json``: docs/cli.md#watch.
 """
 
 from __future__ import annotations

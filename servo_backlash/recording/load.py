@@ -1,27 +1,13 @@
 """``load_recording``: one MCAP recording as typed arrays on one time axis, in one pass.
 
-The time axis [s] counts from the log time of the file's earliest message. Samples are
-placed at their own ``header.stamp`` (jitter kept, ordered by stamp, not by log time) when
-every sample of a JointState source has a distinct stamp; otherwise (Float64 sources,
-missing or repeated stamps) at their log times. Stamps on another clock than the log times
-(the median log - stamp lag is over ``CLOCK_GAP`` s, e.g. sim time) are moved by that median
-lag, and the plant's events with them.
-
-The plant's events are placed by their own stamps (each carries its time origin), so events
-a recorder received late, from the plant's history, sit where the plant made them: before the
-first sample when the recorder joined after them.
-
-The input schedule is the one the plant accepted: from its exact ``input_change`` and
-``reset`` events when the file has them (the plant's own account; every event states the θi
-in force, so the first event fixes it from then on), else from the input topic without the
-values the plant rejects (NaN, ±inf, beyond ``input_limit`` when the plant_description or the
-metadata states it). A joint's trajectories add their applied samples (rebuilt exactly
-from its ``trajectory`` events, ``core.model.trajectory.applied_inputs``: they have no event of
-their own) where they change θi; ``trajectory_time`` lists those instants. ``start``/``end``
-select [start, end) on the time axis; ``initial_input`` is θi in force at ``start``.
-
-The model in force: each parameter set of the plant's descriptions (``ParameterSet``, from
-its time on), so that every half cycle is judged with the model it ran under.
+The time axis [s] counts from the log time of the file's earliest message; samples sit at their
+own ``header.stamp`` when the stamps move (``_sample_axis``), moved by the median lag when they
+are on another clock (over ``CLOCK_GAP`` s), and the plant's events by their own stamps, with
+them (docs/cli.md#analyze, "Recordings of real servos"). The input schedule is the one the
+plant accepted (``_schedule``: its ``input_change`` and ``reset`` events, else the input topic
+without the values it rejects), with the samples its trajectories applied
+(``core.model.trajectory.applied_inputs``; ``trajectory_time``); each half cycle is judged
+with the ``ParameterSet`` it ran under.
 """
 
 from __future__ import annotations

@@ -1,19 +1,13 @@
 """One sequential pass over an MCAP file, needing neither its summary nor its footer.
 
-mcap's ``StreamReader`` frames the data section and parses its Header, Schema, Channel,
-Metadata and Chunk records; each Chunk is decompressed here and its Message records are
-found from the Message Index records that follow it (kept as bytes and read by numpy: no
-per-message Python) or, without a usable index, by walking the chunk. Each channel's
-messages go to a sink as (buffer, record offsets). The pass stops at DataEnd, at the end of
-the file, or at the first record that cannot be read (a cut or garbled tail; but see the
-summary below); a chunk whose CRC or decompression fails is skipped. What went wrong is
-listed in ``problems``; ``complete`` means DataEnd and a valid Footer were reached cleanly.
-
-A file that ends with a valid Footer also has its summary read first (when its CRC holds):
-its Schema and Channel records stand in for those of a damaged chunk, so the messages of the
-intact chunks keep their channels, and its Chunk Index records let the pass go on at the
-next chunk after a record it cannot read. A problem of a file cut short is a
-``Truncation``; every other one is damage inside the file (``errors.condition``).
+mcap's ``StreamReader`` frames the records; each Chunk is decompressed here and its messages
+found from the Message Index records after it (read by numpy: no per-message Python), else by
+walking the chunk, and passed per channel to a sink as (buffer, record offsets). The pass stops
+at DataEnd, the end of the file or the first unreadable record; a chunk whose CRC or
+decompression fails is skipped; a valid summary stands in for damaged Schema and Channel
+records and lets the pass go on at the next chunk (docs/cli.md#from-python). ``problems``
+lists what went wrong (a ``Truncation`` for a file cut short, else damage:
+``errors.condition``); ``complete``: DataEnd and a valid Footer reached cleanly.
 """
 
 from __future__ import annotations

@@ -1,25 +1,9 @@
 """``read_series``: the servo's angles and input from a recording, as numpy arrays.
 
-Times: every log time is in seconds since ``time_origin_ns``, the log time of the file's
-earliest message (any topic), so an analysis starts at 0 whatever the clock; ``sample_time``
-is the JointState ``header.stamp`` in seconds since ``stamp_origin_ns``, its first value.
-``start``/``end`` select log times in [start, end) on that axis.
-
-Topics: ``joint_topic`` defaults to ``joint_states`` and ``input_topic`` to ``input_angle``;
-a relative name also matches one namespaced topic (``/servo/joint_states``); an absent
-*default* input topic just leaves the input empty, any other missing, ambiguous or wrongly
-typed topic is a RecordingError listing what the file holds. ``motor_topic`` with
-``load_topic`` (std_msgs/Float64 each) replace the JointState source; their samples are
-paired in log-time order (the longer one is cut) and ``sample_time`` is NaN.
-
-Joints: ``joint_names`` is (motor, load); a None entry is a joint the file does not hold
-(its angles are NaN). With ``statuses=True`` the raw CDR of every
-diagnostic_msgs/DiagnosticStatus message (the plant's events and description) is kept per
-topic in ``status_records``, so one pass serves the events too.
-
-Truncated and damaged files are read as far as they are readable (see mcap_scan) and give
-``truncated=True`` (``errors.condition(problems)`` says which); a file that is empty or not
-MCAP raises RecordingError.
+Log times count from the log time of the file's earliest message (any topic), so an analysis
+starts at 0 whatever the clock. Truncated and damaged files are read as far as they are
+readable (mcap_scan.py) and give ``truncated=True``; one that is empty or not MCAP raises
+RecordingError.
 """
 
 from __future__ import annotations
@@ -251,9 +235,15 @@ def read_series(
 ) -> RecordedSeries:
     """Read the motor and load angles and the input of one MCAP recording.
 
-    ``joint_names``: the (motor, load) joint names in the JointState (None: not
-    recorded). ``progress(done,
-    total)`` is called with byte counts as the file is read.
+    ``joint_topic`` (default ``joint_states``) and ``input_topic`` (default ``input_angle``)
+    also match one namespaced topic (``/servo/joint_states``); an absent *default* input topic
+    leaves the input empty, any other missing, ambiguous or wrongly typed topic is a
+    RecordingError listing what the file holds. ``joint_names``: the (motor, load) joint names
+    in the JointState (None: not recorded, NaN angles). ``motor_topic`` with ``load_topic``
+    (std_msgs/Float64 each) replace the JointState, paired in log-time order (the longer one
+    cut; ``sample_time`` NaN). ``start``/``end``: log times in [start, end) [s].
+    ``statuses``: keep every DiagnosticStatus message's CDR (``status_records``).
+    ``progress(done, total)`` is called with byte counts as the file is read.
     """
     if len(joint_names) != 2 or all(name is None for name in joint_names):
         raise ValueError(f'joint_names must be (motor, load), at least one named, got '

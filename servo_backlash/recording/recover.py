@@ -1,14 +1,11 @@
 """``recover_file``: rewrite a killed or damaged recording as a complete MCAP file.
 
-A recorder killed by SIGKILL (or power loss) leaves a file with every chunk flushed before
-the kill but no summary or footer. rosbags and ``ros2 bag`` refuse such a file; mcap's
-streaming readers and ``read_series`` read it. ``recover_file(src, dst)`` copies every
-readable message (raw CDR, log and publish times, sequence numbers), the schemas as stored,
-the channels with their QoS metadata and the Metadata records into a new complete file,
-plus a Metadata record ``recovered_from`` saying what was lost. ``src`` is not modified.
-Every channel the source names is kept, also one whose messages were all lost, and its
-summary stands in for a damaged chunk's Schema and Channel records (``mcap_scan``). A copy
-without any message is refused: nothing is written.
+A recorder killed by SIGKILL (or power loss) leaves every chunk flushed before the kill but no
+summary or footer, which rosbags and ``ros2 bag`` refuse. ``recover_file(src, dst)`` copies
+every readable message (raw CDR, log and publish times, sequence numbers), the schemas as
+stored, every channel the source names with its QoS metadata and the Metadata records into a
+new complete file, plus a Metadata record ``recovered_from`` saying what was lost; ``src`` is
+not modified, and a copy without any message is refused (docs/cli.md#recover).
 """
 
 from __future__ import annotations

@@ -1,26 +1,14 @@
 """``McapRecorder``: raw CDR messages into ROS 2 MCAP files that rosbag2 tools can read.
 
-File layout (each file, rotated ones too): magic, Header (profile ``ros2``, library
-``servo_backlash <version> (mcap-python <version>)``), lz4 Chunks holding the Schema
-(``ros2msg`` full definitions, see schemas.py), Channel (message encoding ``cdr``, metadata
-``offered_qos_profiles`` and ``topic_type_hash``) and Message records, a Message Index after
-each chunk, Metadata records; on ``finish()`` DataEnd, the summary (schemas, channels,
-Statistics, chunk and metadata indexes, summary offsets), Footer, magic. lz4 because both
-mcap-python and rosbags always decompress it (mcap-python's zstd needs the ``zstandard``
-package, pinned in requirements.txt but not always installed; rosbags uses backports.zstd).
-
-Durability: every ``flush_interval`` seconds (checked on each write, by ``flush_if_due()``
-and, with ``background_flush=True``, by a thread) the open chunk is closed, written and
-fsynced, so a SIGKILL loses at most the last interval. What is left is a valid MCAP prefix
-with no footer: ``read_series`` reads it (``truncated=True``), ``mcap``'s streaming readers
-read it, and ``recover.recover_file`` rewrites it as a complete file.
-
-Write errors (ENOSPC, EIO, ...): the first OSError makes the recorder fail with
-``RecordingError`` (cause: the OSError), after the file is cut back to the end of the last
-record written whole and, if the device takes 50 more bytes, closed with DataEnd + a Footer
-without summary + magic (a complete MCAP that every reader opens; rosbags scans it). If even
-that fails the file stays cut at the last whole record: a footer-less prefix as after a
-SIGKILL. A file that holds less than its Header is deleted. Later calls raise RecordingError.
+Each file (rotated ones too) has the profile ``ros2``, ``ros2msg`` schemas (schemas.py), ``cdr``
+channels with ``offered_qos_profiles`` and ``topic_type_hash``, lz4 chunks (which mcap-python
+and rosbags always decompress), message indexes, Metadata and, on ``finish()``, the summary
+(docs/ros-interface.md#recording). Every ``flush_interval`` s the open chunk is written and
+fsynced (``flush_if_due()``, or a thread with ``background_flush=True``): a SIGKILL leaves a
+valid footer-less prefix that ``read_series`` and ``recover.recover_file`` read. The first
+OSError (ENOSPC, EIO, ...) fails the recorder with ``RecordingError``: the file is cut back to
+its last whole record and closed with DataEnd + a Footer if the device takes 50 more bytes; a
+file that holds less than its Header is deleted; later calls raise RecordingError.
 """
 
 from __future__ import annotations
