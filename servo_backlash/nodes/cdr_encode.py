@@ -1,13 +1,10 @@
-"""CDR encoding of the few messages the plant publishes at a high rate (no rclpy import; only
-the nodes use it).
+"""CDR encoding of the few messages the plant publishes at a high rate (no rclpy import).
 
-rclpy builds a Python message object and converts it field by field before it serialises; for a
-``diagnostic_msgs/DiagnosticStatus`` with eight key/values that costs more than a burst of
-commands (one exact ``input_change`` event each, at 10 kHz) can afford. ``publish`` also
-takes the serialised bytes: these encoders produce exactly what rclpy's serialiser produces
-(little-endian plain CDR, XCDR1), much faster. Tests hold them to the same length as
-``rclpy.serialization.serialize_message``'s output (which differs only in its uninitialised
-padding bytes) and decode them to the same message with rclpy and with rosbags.
+rclpy builds a message object and converts it field by field before it serialises: for a
+DiagnosticStatus with eight key/values, more than a 10 kHz burst of commands (one exact
+``input_change`` event each) can afford. ``publish`` also takes bytes: these encoders give what
+rclpy's serialiser gives (little-endian plain CDR, XCDR1; the tests hold them to its length and
+decode them with rclpy and rosbags), much faster.
 """
 
 from __future__ import annotations
@@ -89,7 +86,6 @@ class JointStateEncoder:
             size += pad8 + 8 * length
         self._struct = struct.Struct(''.join(layout))
         self._prefix = bytes(prefix)
-        self._count = count
         self._counts = counts
 
     def encode(self, sec: int, nanosec: int, position: Sequence[float],

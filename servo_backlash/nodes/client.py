@@ -1,11 +1,9 @@
 """A node of its own in a private rclpy context, for the CLI's clients (``step``, ``watch``,
 ``reset``, ``param``).
 
-``ClientNode`` starts the context (no signal handlers: the CLI handles Ctrl-C), creates the
-node in the namespace, lets the subclass create its publishers and subscriptions in
-``_setup`` (a failure there shuts the context down again), and adds an executor (single-threaded
-unless told otherwise); ``with`` closes it all. ``ServiceCaller`` is a ClientNode that calls
-services and waits for each, and for its response, with a timeout.
+``ClientNode`` starts the context (no signal handlers: the CLI handles Ctrl-C) and the node, lets
+the subclass create its endpoints in ``_setup`` and adds an executor; ``with`` closes it all.
+``ServiceCaller`` calls services, waiting for each and its response with a timeout.
 """
 
 from __future__ import annotations

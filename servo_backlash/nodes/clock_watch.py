@@ -1,10 +1,8 @@
 """What a node says about itself: one "ready" line, and whether it waits for /clock.
 
-``ready_line`` names the node (fully qualified), the topics it serves (resolved: namespace and
-remappings applied) and its ROS domain id. ``ClockWatch`` logs one line when the node's clock
-is ROS time (``use_sim_time``) with no /clock message yet, at start-up or after
-``use_sim_time`` is set at run time, and one line when /clock comes: without it a node on sim
-time stands still in silence.
+``ready_line`` names the node, the resolved topics it serves and its ROS domain id.
+``ClockWatch`` logs one line while the node is on sim time with no /clock message yet (at
+start-up, or once ``use_sim_time`` is set), and one when /clock comes (docs/ros-interface.md#time).
 """
 
 from __future__ import annotations

@@ -1,16 +1,11 @@
 """The plant node's commands and events, each within a share of the tick's wall time.
 
-``CommandQueue`` takes the input_angle messages a ``CommandIntake`` (intake.py) received (at
-most ``TAKE_LIMIT`` at a time into the node; the rest wait in the middleware), places each at
-its arrival instant on the plant's clock and hands the valid ones, in arrival order, to the
-plant. A tick gives the commands ``COMMAND_SHARE`` of its period: with a backlog left, the
-state is complete only up to the instant just before the first command left, and the tick
-samples there.
-
-``EventQueue`` holds the core's events until they are published, oldest first, CDR-encoded
-directly: within a tick, after its sample, until a deadline (half the period, or a fifth after
-the commands when those took more, at most ``TICK_SHARE`` of it), at least one a call, so a
-burst of commands delays events, never samples; all of them at a restart or at shutdown.
+``CommandQueue`` takes what a ``CommandIntake`` (intake.py) received (at most ``TAKE_LIMIT`` at a
+time), places each command at its arrival instant on the plant's clock and hands the valid ones
+to the plant in arrival order, within ``COMMAND_SHARE`` of the tick: with a backlog left, the
+tick samples just before the first command left. ``EventQueue`` publishes the core's events,
+oldest first and CDR-encoded, after the tick's sample until a deadline, at least one a call, so
+a burst of commands delays events, never samples; all of them at a restart or at shutdown.
 """
 
 from __future__ import annotations
@@ -163,11 +158,8 @@ class CommandQueue:
 
 
 class EventQueue:
-    """Events waiting to be published, oldest first.
-
-    Args:
-        publish: the events publisher's ``publish`` (takes serialised messages).
-    """
+    """Events waiting to be published, oldest first, by ``publish`` (the events publisher's:
+    it takes serialised messages)."""
 
     def __init__(self, publish: Callable[[bytes], Any]) -> None:
         self._publish = publish

@@ -1,18 +1,13 @@
-"""Command intake: input_angle messages taken in batches by the plant's ticks.
+"""Command intake: messages of a command topic taken in batches by the plant's ticks.
 
-An executor wakes up, takes and dispatches every message on its own, so a 10 kHz burst of
-commands would eat much of a core before the plant does any physics, and the timer ticks queue
-behind the messages. ``CommandIntake`` instead keeps its subscription out of the executor (a
-subscription of the node, so names, remapping and the graph are as usual) and the plant takes
-everything received so far at each tick, at a fraction of that cost (docs/performance.md: the
-plant command intake). Every message comes with the instant the middleware received it
-(``received_timestamp``, system clock), so an input still takes effect exactly when it
-arrived, not when it was taken.
-
-This uses rclpy's binding (``rclpy.impl.implementation_singleton.rclpy_implementation``), as
-rclpy's own ``Node.create_subscription`` and executors do. If that binding is missing or changed,
-the intake falls back to an ordinary raw subscription whose callback queues the messages with
-the system time of the callback (correct, only slower).
+An executor takes and dispatches every message on its own, so a 10 kHz burst of commands would
+eat much of a core and queue the ticks behind it. ``CommandIntake`` keeps its subscription (of
+the node: names, remapping and the graph as usual) out of the executor, and each tick takes
+everything received so far, each message with the instant the middleware received it
+(``received_timestamp``, system clock), so an input takes effect when it arrived
+(docs/performance.md: the plant command intake). It uses rclpy's binding
+(``rclpy_implementation``), as rclpy's own executors do; without it, a raw subscription queues
+the messages with the system time of the callback (correct, only slower).
 """
 
 from __future__ import annotations
@@ -39,14 +34,8 @@ def _bind_subscription(node: Node, msg_type: Any, topic: str, qos: QoSProfile) -
 
 
 class CommandIntake:
-    """Serialised messages of one topic, taken in arrival order with their arrival instants.
-
-    Args:
-        node: the node the subscription belongs to.
-        msg_type: the message class (taken serialised: ``take`` returns bytes).
-        topic: the topic name (relative names follow the node's namespace and remapping).
-        qos: the subscription's QoS.
-    """
+    """Serialised messages of ``msg_type`` on ``topic`` (a subscription of ``node``), taken
+    in arrival order with their arrival instants."""
 
     def __init__(self, node: Node, msg_type: Any, topic: str, qos: QoSProfile) -> None:
         self._node = node
@@ -58,7 +47,6 @@ class CommandIntake:
             self._handle = _bind_subscription(node, msg_type, topic, qos)
         except (ImportError, AttributeError, TypeError, ValueError):
             # ValueError: a bad topic name; create_subscription then says what is wrong.
-            self._handle = None
             self._subscription = node.create_subscription(
                 msg_type, topic, self._queue_message, qos, raw=True)
 

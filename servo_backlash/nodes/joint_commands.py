@@ -22,37 +22,74 @@ __all__ = ['ArrayCommandQueue', 'CommandQueues', 'float64_array_from_cdr',
 _U32 = (struct.Struct('>I'), struct.Struct('<I'))
 
 
-def float64_array_from_cdr(data: bytes) -> tuple[float, ...] | None:
-    """The ``data`` of a CDR-serialised std_msgs/msg/Float64MultiArray (None if malformed)."""
-    if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
-        return None
-    little = data[1]
-    u32 = _U32[little]
-    end = '<' if little else '>'
-    body = memoryview(data)[4:]
-    at = 0
+class _Cdr:
+    """A read cursor over one CDR-serialised message: ``at`` counts from the first byte after
+    the 4-byte encapsulation header, to which each field is aligned; struct.error or
+    ValueError (UnicodeDecodeError among them) for a message that is not CDR or is too short."""
 
-    def count() -> int:
-        nonlocal at
-        at += -at % 4
-        value = int(u32.unpack_from(body, at)[0])
-        at += 4
+    def __init__(self, data: bytes) -> None:
+        if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+            raise ValueError('not little- or big-endian CDR')
+        self._u32, self._end = _U32[data[1]], '<' if data[1] else '>'
+        self.body = memoryview(data)[4:]
+        self.at = 0
+
+    def count(self) -> int:
+        """A uint32: a length or a sequence count."""
+        self.at += -self.at % 4
+        value = int(self._u32.unpack_from(self.body, self.at)[0])
+        self.at += 4
         return value
 
-    try:
-        for _ in range(count()):  # layout.dim: label, size, stride
-            length = count()  # (not ``at += count()``: that reads ``at`` first)
-            at += length
-            count()
-            count()
-        count()  # layout.data_offset
-        n = count()
+    def time_ns(self) -> int:
+        """A builtin_interfaces Time or Duration (int32 sec, uint32 nanosec) in ns."""
+        self.at += -self.at % 4
+        sec, nanosec = struct.unpack_from(f'{self._end}iI', self.body, self.at)
+        self.at += 8
+        return int(sec) * NS + int(nanosec)
+
+    def string(self) -> str:
+        length = self.count()  # with the terminating NUL
+        if self.at + length > len(self.body):
+            raise ValueError('a string beyond the data')
+        text = bytes(self.body[self.at:self.at + max(length - 1, 0)]).decode('utf-8')
+        self.at += length
+        return text
+
+    def _doubles_count(self) -> int:
+        """A float64 sequence's count, the cursor then at its first element."""
+        n = self.count()
         if n:
-            at += -at % 8
-        if at + 8 * n > len(body):
-            return None
-        return struct.unpack_from(f'{end}{n}d', body, at)
-    except struct.error:
+            self.at += -self.at % 8
+        if self.at + 8 * n > len(self.body):
+            raise ValueError('an array beyond the data')
+        return n
+
+    def doubles(self) -> tuple[float, ...]:
+        n = self._doubles_count()
+        values = struct.unpack_from(f'{self._end}{n}d', self.body, self.at)
+        self.at += 8 * n
+        return values
+
+    def skip_doubles(self) -> int:
+        """A float64 sequence passed over: its length."""
+        n = self._doubles_count()
+        self.at += 8 * n
+        return n
+
+
+def float64_array_from_cdr(data: bytes) -> tuple[float, ...] | None:
+    """The ``data`` of a CDR-serialised std_msgs/msg/Float64MultiArray (None if malformed)."""
+    try:
+        cdr = _Cdr(data)
+        for _ in range(cdr.count()):  # layout.dim: label, size, stride
+            length = cdr.count()  # (not ``cdr.at += cdr.count()``: that reads ``at`` first)
+            cdr.at += length
+            cdr.count()
+            cdr.count()
+        cdr.count()  # layout.data_offset
+        return cdr.doubles()
+    except (struct.error, ValueError):
         return None
 
 
@@ -72,71 +109,19 @@ def joint_trajectory_from_cdr(data: bytes) -> TrajectoryCdr | None:
     """A CDR-serialised trajectory_msgs/msg/JointTrajectory, read by hand (rclpy's
     deserialize_message builds every field as Python objects, at several times the cost, in
     the tick); None if malformed (truncated, a length beyond the data, a name not UTF-8)."""
-    if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
-        return None
-    little = data[1]
-    u32 = _U32[little]
-    end = '<' if little else '>'
-    body = memoryview(data)[4:]
-    size = len(body)
-    at = 0
-
-    def count() -> int:
-        nonlocal at
-        at += -at % 4
-        value = int(u32.unpack_from(body, at)[0])
-        at += 4
-        return value
-
-    def time_ns() -> int:  # builtin_interfaces Time/Duration: int32 sec, uint32 nanosec
-        nonlocal at
-        at += -at % 4
-        sec, nanosec = struct.unpack_from(f'{end}iI', body, at)
-        at += 8
-        return int(sec) * NS + int(nanosec)
-
-    def string() -> str:
-        nonlocal at
-        length = count()  # with the terminating NUL
-        if at + length > size:
-            raise ValueError('a string beyond the data')
-        text = bytes(body[at:at + max(length - 1, 0)]).decode('utf-8')
-        at += length
-        return text
-
-    def doubles() -> tuple[float, ...]:
-        nonlocal at
-        n = count()
-        if n:
-            at += -at % 8
-        if at + 8 * n > size:
-            raise ValueError('an array beyond the data')
-        values = struct.unpack_from(f'{end}{n}d', body, at)
-        at += 8 * n
-        return values
-
-    def skip_doubles() -> int:
-        nonlocal at
-        n = count()
-        if n:
-            at += -at % 8
-        at += 8 * n
-        if at > size:
-            raise ValueError('an array beyond the data')
-        return n
-
     try:
-        stamp = time_ns()
-        string()  # header.frame_id
-        names = tuple(string() for _ in range(count()))
-        points = count()
-        if 4 * points > size - at:  # each point takes at least 4 bytes
+        cdr = _Cdr(data)
+        stamp = cdr.time_ns()
+        cdr.string()  # header.frame_id
+        names = tuple(cdr.string() for _ in range(cdr.count()))
+        points = cdr.count()
+        if 4 * points > len(cdr.body) - cdr.at:  # each point takes at least 4 bytes
             return None
         offsets, positions, counts = [], [], []
         for _ in range(points):
-            positions.append(doubles())
-            counts.append((skip_doubles(), skip_doubles(), skip_doubles()))
-            offsets.append(time_ns())
+            positions.append(cdr.doubles())
+            counts.append((cdr.skip_doubles(), cdr.skip_doubles(), cdr.skip_doubles()))
+            offsets.append(cdr.time_ns())
     except (struct.error, ValueError):  # UnicodeDecodeError is a ValueError
         return None
     return TrajectoryCdr(stamp, names, tuple(offsets), tuple(positions), tuple(counts))

@@ -1,14 +1,9 @@
 """The parameter tables of docs/ros-interface.md, rendered from the ParamSpec declarations.
 
-Each table sits between two marker comments naming its node::
-
-    <!-- param-table: servo_plant -->
-    | name | type | ... |
-    <!-- /param-table -->
-
-``python -m servo_backlash.nodes.param_docs`` prints every table; ``--update FILE`` rewrites the
-tables of FILE in place; ``--check FILE`` exits 1 when FILE's tables differ from the rendering.
-No rclpy: this reads ``servo_backlash/nodes/parameters.py`` only.
+Each table sits between the marker comments ``<!-- param-table: NODE -->`` and
+``<!-- /param-table -->``. ``python -m servo_backlash.nodes.param_docs`` prints every table;
+``--update FILE`` rewrites FILE's tables in place; ``--check FILE`` exits 1 when they differ
+from the rendering. No rclpy: this reads ``servo_backlash/nodes/parameters.py`` only.
 """
 
 from __future__ import annotations

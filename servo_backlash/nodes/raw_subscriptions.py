@@ -1,10 +1,8 @@
 """The analysis node's subscriptions: one raw (serialised) subscription per topic.
 
-Every message is handed over as received (no decode/re-encode), so it can be recorded as it
-came and decoded only where the analysis needs it. A subscription that meets a publisher it
-cannot match (a best-effort ``joint_states`` under ``joint_states_qos:=sensor_data``, a
-volatile writer of a latched topic) is made again with what that publisher offers, so the
-analysis and the recording get its messages.
+Every message is handed over as received, to be recorded as it came and decoded only where the
+analysis needs it. A subscription that cannot match a publisher (a best-effort ``joint_states``,
+a volatile writer of a latched topic) is made again with what that publisher offers.
 """
 
 from __future__ import annotations

@@ -25,7 +25,6 @@ from servo_backlash.nodes.joints import MOTOR_SUFFIX
 __all__ = ['HalfCycleRecord', 'PlantState', 'Watcher']
 
 
-
 @dataclass(frozen=True)
 class PlantState:
     """One joint_states sample: ``stamp`` [s, header stamp]; ``time`` [s since the plant's
