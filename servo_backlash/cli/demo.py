@@ -10,10 +10,8 @@ stamps), stops the analysis with SIGINT (it finishes its MCAP file), analyzes th
 recording with ``analyze`` and prints its half-cycle table (measured vs eq. 28), and writes a
 plot per case plus a comparison plot. Every file goes into a new run directory.
 
-The ROS_DOMAIN_ID: ``--domain-id``, else an exported ROS_DOMAIN_ID, else a private id leased
-machine-wide (``domains``). An exported id among those our runs lease (1..101) is leased too
-while the demo runs, so that no other demo, test run or benchmark of ours shares it; one that
-another run of ours holds is refused.
+The ROS_DOMAIN_ID: ``--domain-id``, else an exported one (leased too when our runs lease it),
+else a private id leased machine-wide (``domains``; docs/cli.md#demo).
 """
 
 from __future__ import annotations

@@ -1,14 +1,11 @@
 """One joint's block in a plant params file: written new, or merged into an existing file.
 
-``identify --joint NAME --params-out FILE`` writes ``NAME: {velocity_constant: ..., ...}``
-under the plant's ``ros__parameters`` (the nested map the plant reads as ``NAME.<parameter>``).
-A new file also lists ``joints: [NAME]``. An existing file is the one output ever updated:
-it must be a params file of the plant with ``joints`` naming NAME; only the values of the
-joint's identified parameters change (each where the file states it: ``NAME.<parameter>``, or
-a key of NAME's map), the missing ones are added to NAME's map (a new map after the last
-parameter when there is none); every other byte (comments, order, other nodes) stays. The
-merged text is read back and must hold the same parameters as before but for the joint's new
-values, else nothing is written.
+``identify --joint NAME --params-out FILE`` writes ``NAME: {velocity_constant: ..., ...}`` under
+the plant's ``ros__parameters`` (a new file also lists ``joints: [NAME]``), or merges it into a
+params file of the plant whose ``joints`` name NAME: only the joint's values change, where the
+file states them, the missing ones join NAME's map, every other byte stays, and the merged text
+must read back as the same parameters but for the new values, else nothing is written
+(docs/cli.md#identify).
 """
 
 from __future__ import annotations

@@ -1,11 +1,7 @@
 """``servo-backlash trajectory``: send a plant with joints a trajectory on ``joint_trajectory``
-(trajectory_msgs/JointTrajectory, what joint_trajectory_controller takes), wait for the plant
-like ``step`` and confirm by its ``trajectory`` events.
-
-The points: ``"0.5: [1, 2, 0.3]; 2.0: [0, 0, 0]"`` (time_from_start [s]: θi [rad] per joint)
-or a YAML file with ``joint_names`` and ``points`` (each ``time_from_start`` [s] and
-``positions``). Without joint names (``--joints`` or the file's) the trajectory names every
-joint of the plant in its order. Malformed points are refused before ROS starts.
+(trajectory_msgs/JointTrajectory), wait for the plant like ``step`` and confirm by its
+``trajectory`` events. The points, ``"0.5: [1, 2, 0.3]; 2.0: [0, 0, 0]"`` (time_from_start [s]:
+θi [rad] per joint) or a YAML file, are checked before ROS starts (docs/cli.md#trajectory).
 """
 
 from __future__ import annotations

@@ -1,17 +1,13 @@
 """Machine-wide ROS_DOMAIN_ID leases, so that two runs of our tools never share a domain.
 
-The demo, the benchmarks and the test suite each pick a ROS_DOMAIN_ID of their own. Picking by
-process id alone lets two runs at once on one machine land in the same id and see each other's
-nodes. A lease is an exclusive ``flock`` on ``<lock_dir>/servo_backlash-ros-domain-<id>.lock``
-(``lock_dir``: $SERVO_BACKLASH_LOCK_DIR, else /tmp, the one folder every user and every
-$TMPDIR shares). An id whose lock another process holds is skipped. The kernel drops the lock
-when the last descriptor goes, even on SIGKILL, so a crashed run never leaves an id blocked.
-Child nodes inherit the descriptors (``held_fds``, passed by ``processes.NodeProcess``), so an id
-stays leased while a node of a killed run still lives. Only our tools take leases: another
-ROS 2 program that uses the same id is not seen.
-
-Linux and macOS only (``fcntl``), like the rest of the package's process handling. Its users
-are the demo, the benchmarks and the tests; no node imports it.
+Picking an id by process id alone lets two runs at once land in the same one. A lease is an
+exclusive ``flock`` on ``<lock_dir>/servo_backlash-ros-domain-<id>.lock`` (``lock_dir``:
+$SERVO_BACKLASH_LOCK_DIR, else /tmp, which every user and $TMPDIR shares); an id whose lock
+another process holds is skipped. The kernel drops the lock with the last descriptor, even on
+SIGKILL, and child nodes inherit the descriptors (``held_fds``, passed by
+``processes.NodeProcess``), so an id stays leased while a node of a killed run lives. Only our
+tools take leases (docs/limits.md#ros-domains-and-tools). Linux and macOS only (``fcntl``); the
+demo, the benchmarks and the tests use it, no node imports it.
 """
 
 from __future__ import annotations

@@ -231,8 +231,9 @@ def analyze_recording(path: str | os.PathLike[str], options: AnalyzeOptions | No
     moved: int | None = None
     if source == 'events':
         moves = [(float(t), rec.input_at(float(t))) for t in rec.trajectory_time]
-        found = analyze_events(params, rec.events, [
-            sets[k][1] if sets and k >= 0 else params for k in _set_indices(rec, sets)], moves)
+        models = ([sets[k][1] if k >= 0 else params for k in rec.event_models] if sets
+                  else [params] * len(rec.events))
+        found = analyze_events(params, rec.events, models, moves)
         moved = moved_half_cycles(rec.events, [t for t, _ in moves])
     else:
         samples = _from_samples(options, rec, sets[0][1] if sets else params, observe, sets)
@@ -271,13 +272,6 @@ def _last_time(rec: Recording) -> float:
     times = [float(rec.time[-1])] if rec.sample_count else []
     times += [offset + event.time for offset, event in rec.events[-1:]]
     return max(times, default=-math.inf)
-
-
-def _set_indices(rec: Recording, sets: list[tuple[float, PlantParams]]) -> tuple[int, ...]:
-    """Each event's index in ``sets`` (-1: the default model)."""
-    if not sets:
-        return (-1,) * len(rec.events)
-    return rec.event_models
 
 
 def _source(options: AnalyzeOptions, rec: Recording) -> str:

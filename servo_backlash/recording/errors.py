@@ -1,10 +1,9 @@
 """The one exception type of the recording library, and the wording of a file's condition.
 
-A recording that cannot be read completely is in one of two conditions, worded the same by
-every command that reads recordings (``analyze``, ``identify``, ``recover``): *truncated*,
-cut short (a killed recorder, a copy that stopped), or *damaged*, with bytes inside the file
-that cannot be read (the byte offset is in the problem). An empty file is neither: it holds
-no recording at all and is refused (``empty_file``).
+A recording that cannot be read completely is *truncated* (cut short: a killed recorder, a copy
+that stopped) or *damaged* (bytes inside it that cannot be read; the byte offset is in the
+problem), worded the same by ``analyze``, ``identify`` and ``recover`` (docs/cli.md#recover). An
+empty file is neither: it holds no recording and is refused (``empty_file``).
 """
 
 from __future__ import annotations

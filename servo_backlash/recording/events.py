@@ -1,16 +1,15 @@
 """The plant's exact events and descriptions, as key/value records and from MCAP files.
 
-The plant publishes each core event as a ``diagnostic_msgs/DiagnosticStatus`` whose ``name``
-is the event kind and whose values are key/value strings (floats in ``repr`` form), and its
-model as a latched ``plant_description`` of the same type. The functions here turn those
-key/value records back into core objects without rclpy (``nodes/messages.py`` uses them for
-live messages, the recording library for recorded ones).
+The plant publishes each core event, and its model as the latched ``plant_description``, as a
+``diagnostic_msgs/DiagnosticStatus`` of key/value strings (docs/ros-interface.md#plant_node).
+The functions here turn those records back into core objects without rclpy (for the live
+messages in ``nodes/messages.py``, for recorded ones in the recording library).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import os
 from typing import TYPE_CHECKING
 
@@ -58,13 +57,10 @@ def description_from_values(values: Mapping[str, str]) -> PlantDescription:
         float(values['velocity_constant']), float(values['motor_time_constant']),
         float(values['coulomb_friction']), float(values['backlash_half_width']),
         float(values.get('input_offset', 0.0)))  # (descriptions before θ_d: 0)
-    limit = values.get('input_limit')
-    angle = values.get('input_angle')
-    since = values.get('parameter_time')
-    return PlantDescription(
-        params, int(values['time_origin_ns']), int(values['parameter_set']),
-        None if limit is None else float(limit), None if angle is None else float(angle),
-        None if since is None else float(since), values.get('joint'))
+    limit, angle, since = (None if values.get(key) is None else float(values[key])
+                           for key in ('input_limit', 'input_angle', 'parameter_time'))
+    return PlantDescription(params, int(values['time_origin_ns']), int(values['parameter_set']),
+                            limit, angle, since, values.get('joint'))
 
 
 def event_origin_ns(event: Event, values: Mapping[str, str]) -> int | None:
@@ -130,9 +126,7 @@ def read_events(
     result = scan(path, sink)
     recorded = events_from_records(kept.get(events_topic or '', []),
                                    kept.get(description_topic or '', []))
-    return RecordedEvents(recorded.events, recorded.descriptions,
-                          recorded.truncated or not result.complete, recorded.origins,
-                          recorded.joints, recorded.trajectories)
+    return replace(recorded, truncated=recorded.truncated or not result.complete)
 
 
 def events_from_records(

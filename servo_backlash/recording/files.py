@@ -9,6 +9,7 @@ back there (``salvage``).
 from __future__ import annotations
 
 from collections.abc import Callable
+from contextlib import suppress
 import errno
 import os
 from pathlib import Path
@@ -25,7 +26,6 @@ __all__ = [
     'TrackedFile', 'open_new_file', 'rotated_path', 'check_no_rotated_siblings',
     'unique_path', 'salvage', 'closing_tail',
 ]
-
 
 
 def closing_tail() -> bytes:
@@ -166,7 +166,8 @@ def salvage(stream: TrackedFile) -> tuple[str, bool]:
     raw = stream.raw
     try:
         if stream.header_end == 0 or keep < stream.header_end:
-            _close_quietly(stream)
+            with suppress(OSError):
+                stream.close()
             stream.path.unlink(missing_ok=True)
             return 'the file held no complete record and was deleted', True
         try:
@@ -181,18 +182,10 @@ def salvage(stream: TrackedFile) -> tuple[str, bool]:
             return (f'it was closed without a summary after its last complete record '
                     f'({keep} B); every reader opens it', False)
         except OSError:
-            try:
+            with suppress(OSError, ValueError):
                 raw.truncate(keep)
-            except (OSError, ValueError):
-                pass
             return (f'it ends after its last complete record ({keep} B) without a footer: '
                     'read it with read_series or rewrite it with recover_file', False)
     finally:
-        _close_quietly(stream)
-
-
-def _close_quietly(stream: TrackedFile) -> None:
-    try:
-        stream.close()
-    except OSError:
-        pass
+        with suppress(OSError):
+            stream.close()

@@ -13,7 +13,8 @@ file that holds less than its Header is deleted; later calls raise RecordingErro
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager, suppress
 import os
 from pathlib import Path
 import threading
@@ -180,8 +181,15 @@ class McapRecorder:
         self._stream.close()
 
     # -- error handling ------------------------------------------------------------------
-    def _guard(self) -> _Guard:
-        return _Guard(self)
+    @contextmanager
+    def _guard(self) -> Iterator[None]:
+        """An OSError inside the block becomes the recorder's salvage + RecordingError."""
+        try:
+            yield
+        except FileExistsError:
+            raise
+        except OSError as error:
+            raise self._fail(error) from error
 
     def _fail(self, error: OSError) -> RecordingError:
         outcome, deleted = salvage(self._stream)
@@ -349,11 +357,10 @@ class McapRecorder:
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join()
         with self._lock:
-            if self._finished or self._failure is not None:
-                self._finished = True
-                return self.files
+            done = self._finished or self._failure is not None
             self._finished = True
-            self._close_file()
+            if not done:
+                self._close_file()
             return self.files
 
     def close(self) -> list[Path]:
@@ -369,10 +376,8 @@ class McapRecorder:
             self._thread.join()
         with self._lock:
             self._finished = True
-            try:
+            with suppress(OSError):
                 self._stream.close()
-            except OSError:
-                pass
             for path in self._files:
                 path.unlink(missing_ok=True)
             self._files.clear()
@@ -383,18 +388,3 @@ class McapRecorder:
     def __exit__(self, kind: type[BaseException] | None, value: BaseException | None,
                  traceback: TracebackType | None) -> None:
         self.finish()
-
-
-class _Guard:
-    """Turns an OSError inside the block into the recorder's salvage + RecordingError."""
-
-    def __init__(self, recorder: McapRecorder) -> None:
-        self._recorder = recorder
-
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, kind: type[BaseException] | None, value: BaseException | None,
-                 traceback: TracebackType | None) -> None:
-        if isinstance(value, OSError) and not isinstance(value, FileExistsError):
-            raise self._recorder._fail(value) from value
