@@ -38,14 +38,10 @@ def ros_environment(domain_id: int, base: Mapping[str, str] | None = None) -> di
 class NodeProcess:
     """One node ('plant' or 'analysis') in a child process, stopped by SIGINT on exit.
 
-    The child holds this process's ROS_DOMAIN_ID leases (``domains.held_fds``).
-
-    Args:
-        node: 'plant' or 'analysis'.
-        ros_args: arguments after ``--ros-args``.
-        env: the child's environment (see ``ros_environment``).
-        log_path: where its stdout and stderr go, appended (None: inherited).
-        cwd: the child's working folder (None: this process's).
+    The child, with the arguments ``ros_args`` after ``--ros-args``, the environment ``env``
+    (``ros_environment``) and the working folder ``cwd`` (None: this process's), holds this
+    process's ROS_DOMAIN_ID leases (``domains.held_fds``); its stdout and stderr are appended
+    to ``log_path`` (None: inherited).
     """
 
     def __init__(self, node: str, ros_args: Sequence[str], env: Mapping[str, str],

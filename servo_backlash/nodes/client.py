@@ -32,16 +32,10 @@ def topic_in(namespace: str, name: str) -> str:
 
 
 class ClientNode:
-    """Node ``name`` in ``namespace`` in a context of its own.
-
-    Args:
-        name: the node name.
-        namespace: '' for the root (a ``__ns:=`` remap in ``args`` overrides it).
-        args: ROS arguments for the context (``--ros-args ...``).
-        domain_id: ROS_DOMAIN_ID (None: the environment's).
-        use_sim_time: set as the node's parameter when given.
-        executor_class: makes the executor (``executor_class(context=...)``).
-    """
+    """Node ``name`` in ``namespace`` ('' for the root; a ``__ns:=`` remap in the ROS
+    ``args`` overrides it) in a context of its own, on ``domain_id`` (None: the environment's
+    ROS_DOMAIN_ID); ``use_sim_time`` is set as its parameter when given, and
+    ``executor_class(context=...)`` makes the executor."""
 
     def __init__(self, name: str, namespace: str, *, args: Sequence[str] | None = None,
                  domain_id: int | None = None, use_sim_time: bool | None = None,

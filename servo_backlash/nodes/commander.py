@@ -139,18 +139,10 @@ class JointInputs:
 class Commander(ClientNode):
     """Publisher of θi in its own rclpy context (``with Commander(...) as c: c.send(1.0)``).
 
-    The node lives in ``namespace`` (a ``__ns:=`` remap in ``args`` overrides it, as for any
-    ROS node) and publishes the relative topic ``topic`` (``input_angle``; ``commands`` or
-    ``joint_trajectory`` for a plant with joints), so remaps apply.
-
-    Args:
-        namespace: the plant's namespace ('' for the root).
-        use_sim_time: follow /clock for ``steps`` timing.
-        args: ROS arguments for the context (``--ros-args ...``).
-        domain_id: ROS_DOMAIN_ID (None: the environment's).
-        plant_node: the plant's node name (in the node's namespace).
-        topic: a key of ``COMMAND_TOPICS``.
-    """
+    The node lives in the plant's ``namespace`` ('' for the root; a ``__ns:=`` remap in the ROS
+    ``args`` overrides it) beside ``plant_node``, and publishes the relative topic ``topic`` (a
+    key of ``COMMAND_TOPICS``), so remaps apply; ``use_sim_time`` times ``steps`` by /clock,
+    ``domain_id`` None takes the environment's ROS_DOMAIN_ID."""
 
     def __init__(self, namespace: str = '', *, use_sim_time: bool = False,
                  args: Sequence[str] | None = None, domain_id: int | None = None,
@@ -314,18 +306,11 @@ class Commander(ClientNode):
         events (to confirm commands by) have matched too. Without the plant's list (no
         publisher of it in the graph ``EVENTS_GRACE_S`` after the plant matched, or no list
         received ``LIST_GRACE_S`` after), the subscribers discovered so far must stay the
-        same for ``SETTLE_S``.
-
-        Args:
-            timeout: [s] of wall time; NoSubscriber after it.
-            also: node names (relative: in the namespace) whose subscriptions must be there
-                too, e.g. a recorder of a plant that publishes no list.
-            alive: checked while waiting; NoSubscriber at once when it turns False.
-
-        Returns:
-            The full node names of the subscribers waited for, the plant's first
-            (``plant_listeners`` then holds the plant's list, or None).
-        """
+        same for ``SETTLE_S``. ``also``: node names (relative: in the namespace), e.g. a
+        recorder of a plant that publishes no list. NoSubscriber after ``timeout`` [s of wall
+        time], or at once when ``alive()`` turns False. Returns the full node names of the
+        subscribers waited for, the plant's first (``plant_listeners`` then holds the plant's
+        list, or None)."""
         start = time.monotonic()
         named = [self.plant, *(name if name.startswith('/') else
                                _full_name(self.namespace, name) for name in also)]

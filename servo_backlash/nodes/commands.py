@@ -47,17 +47,11 @@ class Intake(Protocol):
 
 
 class CommandQueue:
-    """input_angle commands, applied each at its arrival instant, in arrival order.
-
-    Args:
-        intake: where the messages come from.
-        logger: for the (throttled) warnings about rejected commands.
-        clock: the plant's current time [ns] (None while not valid).
-        arrival_scale: simulated ns per ns of wall time a command waited (``TimeSource``).
-        core_ns: the instant [ns] up to which the plant has run.
-        apply: ``apply(value, ns)``: a valid command [rad], effective at ``ns``.
-        input_limit: the largest |command| accepted [rad].
-    """
+    """input_angle commands from ``intake``, applied by ``apply(value [rad], ns)`` each at its
+    arrival instant, in arrival order. ``clock()``: the plant's time [ns] (None while not
+    valid); ``core_ns()``: the instant [ns] up to which the plant has run; ``arrival_scale()``:
+    simulated ns per ns of wall time a command waited (``TimeSource``); ``input_limit``: the
+    largest |command| accepted [rad]; ``logger`` warns (throttled) about rejected commands."""
 
     topic = 'input_angle'  # the command topic, as the warnings name it
 

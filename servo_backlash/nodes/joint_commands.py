@@ -148,13 +148,8 @@ class _WholeMessageQueue(CommandQueue):
 
 
 class ArrayCommandQueue(_WholeMessageQueue):
-    """``commands`` messages, applied each at its arrival instant (see ``CommandQueue``).
-
-    Args:
-        count: the number of joints (the length a message must have).
-        apply: ``apply(values, ns)``: the inputs [rad] of every joint, effective at ``ns``.
-        the others: as ``CommandQueue``.
-    """
+    """``commands`` messages of ``count`` values (one per joint), applied by ``apply(values
+    [rad], ns)`` each at its arrival instant (the other arguments: as ``CommandQueue``)."""
 
     def __init__(self, intake: Intake, logger: Any, clock: Callable[[], int | None],
                  arrival_scale: Callable[[], float], core_ns: Callable[[], int],

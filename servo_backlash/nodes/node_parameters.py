@@ -76,17 +76,11 @@ def unknown_reason(node: Node, known: Iterable[str]) -> str | None:
 
 
 class NodeParameters:
-    """``specs`` declared on ``node`` (see the module docstring).
-
-    Args:
-        node: the node.
-        specs: its parameters.
-        check: the reason a full set of values (name -> value) is refused, or None.
-        on_change: called with the names set, after ``values`` took them.
-        derived: the further parameters the start-up values of ``specs`` call for (the
-            plant's ``<joint>.<name>``), declared after them; StartupError if the values
-            make none.
-    """
+    """``specs`` declared on ``node`` (see the module docstring). ``check`` gives the reason a
+    full set of values (name -> value) is refused, or None; ``on_change`` gets the names set,
+    after ``values`` took them; ``derived`` gives the further parameters the start-up values
+    call for (the plant's ``<joint>.<name>``), declared after them (StartupError for values
+    that make none)."""
 
     def __init__(self, node: Node, specs: Sequence[ParamSpec], check: Check,
                  on_change: Callable[[set[str]], None], derived: Derived | None = None

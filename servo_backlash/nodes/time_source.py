@@ -26,14 +26,8 @@ LATE = 1.5  # a tick interval over this many (expected) periods is late
 
 
 class TimeSource:
-    """What the plant node asks of its time (see the module docstring).
-
-    Args:
-        node: the plant node.
-        period_ns: sample period [ns of simulated time].
-        tick_s: timer period [s of wall time].
-        expected_s: expected tick interval [s of wall time] (a period of the samples).
-    """
+    """What the plant ``node`` asks of its time: sample period ``period_ns`` [ns of simulated
+    time], timer period ``tick_s`` and expected tick interval ``expected_s`` [s of wall time]."""
 
     topics: tuple[str, ...] = ()  # topics the time source publishes (for the ready line)
     grid = False  # samples on a fixed grid (``grid_until``), else one at each tick

@@ -10,6 +10,7 @@ file stops the start-up; a failed write stops the recording only (the error goes
 from __future__ import annotations
 
 from collections.abc import Sequence
+from contextlib import suppress
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -56,14 +57,8 @@ def _check_topic_names(node: Node, names: Sequence[str]) -> None:
 
 
 class TopicRecorder:
-    """The recording (see the module docstring); without ``record`` it records nothing.
-
-    Args:
-        node: the analysis node.
-        values: its parameters (``record``, ``output_dir``, ``file_name``, ``flush_interval``,
-            ``max_file_size``, ``max_file_duration``, ``record_topics``).
-        subscriptions: the node's raw subscriptions, which hand their messages to ``write``.
-    """
+    """The analysis ``node``'s recording, by its parameters ``values``; without ``record`` it
+    records nothing. ``subscriptions``, the node's raw ones, hand their messages to ``write``."""
 
     def __init__(self, node: Node, values: dict[str, Any],
                  subscriptions: RawSubscriptions) -> None:
@@ -189,10 +184,8 @@ class TopicRecorder:
         self._node.get_logger().error(f'recording stopped: {error} (analysis goes on)')
         recorder, self._mcap = self._mcap, None
         if recorder is not None:
-            try:
+            with suppress(Exception):  # the recorder already reported its failure
                 recorder.close()
-            except Exception:  # noqa: BLE001 - the recorder already reported its failure
-                pass
 
     def finish(self) -> list[Path]:
         """Finish the MCAP file(s) (summary, index); idempotent. Returns the files."""

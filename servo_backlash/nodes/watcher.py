@@ -59,18 +59,11 @@ def _joint(msg: JointState, name: str, field: Sequence[float]) -> float:
 
 
 class Watcher(ClientNode):
-    """Subscriptions to a plant's ``joint_states`` and its analysis' ``half_cycle``.
-
-    Args:
-        namespace: the nodes' namespace ('' for the root; a ``__ns:=`` remap in ``args``
-            overrides it).
-        on_state: called with each joint_states sample.
-        on_half_cycle: called with each half_cycle record.
-        args: ROS arguments (``--ros-args ...``).
-        motor_joint, load_joint: the JointState names of θm and θo (the single servo).
-        joint: a plant with joints: only this joint's states and half cycles (None: every
-            joint's).
-    """
+    """Subscriptions to a plant's ``joint_states`` (each sample to ``on_state``) and its
+    analysis' ``half_cycle`` (each record to ``on_half_cycle``) in ``namespace`` ('' for the
+    root; a ``__ns:=`` remap in the ROS ``args`` overrides it). ``motor_joint``,
+    ``load_joint``: the JointState names of θm and θo (the single servo); ``joint``: of a
+    plant with joints, only this joint (None: every joint)."""
 
     def __init__(self, namespace: str, on_state: Callable[[PlantState], None],
                  on_half_cycle: Callable[[HalfCycleRecord], None], *,
