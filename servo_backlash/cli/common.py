@@ -142,12 +142,8 @@ def add_target_flags(parser: Any, waits_for: str, namespace: str = PLANT_NAMESPA
 
 
 def plant_params_from_args(args: argparse.Namespace) -> PlantParams:
-    return PlantParams(
-        velocity_constant=args.gain,
-        motor_time_constant=args.time_constant,
-        coulomb_friction=args.friction,
-        backlash_half_width=args.backlash,
-    )
+    """K, T_m, C and α of the model flags (``add_plant_arguments``)."""
+    return PlantParams(args.gain, args.time_constant, args.friction, args.backlash)
 
 
 def _clean(value: Any) -> Any:

@@ -1,9 +1,6 @@
-"""``servo-backlash simulate``: the exact step response, its extrema and half cycles.
-
-With ``--encoder-resolution`` / ``--position-noise`` / ``--seed`` the CSV's motor and load
-angle columns are encoder readings (``core.model.sensor.Encoder``: white Gaussian noise, then
-rounding to the nearest count of a fixed zero, motor and load independently); the velocity
-column, the extrema and the half cycles stay exact.
+"""``servo-backlash simulate``: the exact step response, its extrema and half cycles; with
+``--encoder-resolution`` / ``--position-noise`` / ``--seed`` the CSV's angle columns are readings
+of ``core.model.sensor.Encoder``, the rest stays exact (docs/cli.md#simulate).
 """
 
 from __future__ import annotations

@@ -1,9 +1,8 @@
 """The unit of a recording's axis: rad (a rotary axis, the default) or m (a linear axis).
 
-The model does not care: eqs. (1)-(4) hold for a carriage in m as for a shaft in rad (C in
-m/s, α and the positions in m); only what people read changes. ``relabel`` rewrites the units
-in a line of text (tables, progress lines, warnings, errors); ``params_comment`` states the
-unit in a params file's header.
+Eqs. (1)-(4) hold for a carriage in m as for a shaft in rad (C in m/s, α and the positions in
+m): only what people read changes. ``relabel`` rewrites the units in a line of text,
+``params_comment`` states the unit in a params file's header.
 """
 
 from __future__ import annotations

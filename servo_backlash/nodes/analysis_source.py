@@ -1,9 +1,8 @@
 """Where the analysis node takes its half cycles from: the plant's exact events, or samples.
 
-The ``source`` parameter is ``Source.EVENTS``, ``Source.SAMPLES`` or ``Source.AUTO``: events
-while some node publishes them, or once one has come, else ``joint_states`` samples alone.
-``SourceChoice`` keeps the setting and what decides ``auto``; ``in_use`` is the source the
-analysis takes now (EVENTS or SAMPLES), also reported on /diagnostics.
+``SourceChoice`` keeps the ``source`` parameter (``Source``) and what decides ``auto``: events
+while some node publishes them, or once one has come, else ``joint_states`` samples alone;
+``in_use`` is the source taken now (EVENTS or SAMPLES), also reported on /diagnostics.
 """
 
 from __future__ import annotations
@@ -22,11 +21,7 @@ class Source(enum.Enum):
 
 
 class SourceChoice:
-    """The source setting and, for AUTO, whether events are there.
-
-    Args:
-        setting: the ``source`` parameter ('auto', 'events' or 'samples').
-    """
+    """The ``source`` parameter's ``setting`` and, for AUTO, whether events are there."""
 
     def __init__(self, setting: str) -> None:
         self.setting = Source(setting)

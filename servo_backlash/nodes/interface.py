@@ -12,7 +12,7 @@ from __future__ import annotations
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 __all__ = ['COMMANDS_QOS', 'DESCRIPTION_HISTORY', 'DESCRIPTION_QOS', 'EVENTS_HISTORY',
-           'EVENTS_QOS', 'HISTORY_QOS', 'LATCHED', 'LATCHED_TOPICS', 'NS', 'PREDICTIONS_HISTORY',
+           'EVENTS_QOS', 'HISTORY_QOS', 'LATCHED', 'NS', 'PREDICTIONS_HISTORY',
            'PREDICTIONS_QOS', 'RELIABLE', 'RELIABLE_DEEP']
 
 NS = 1_000_000_000  # nanoseconds per second (header stamps, stamp_ns, time_origin_ns)
@@ -39,10 +39,6 @@ HISTORY_QOS = {'events': EVENTS_QOS, 'plant_description': DESCRIPTION_QOS,
 # plant_description (which needs the latest only).
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# The topics a recorder reads latched (by last name; a topic of HISTORY_QOS takes that): none
-# now that predictions has a history. input_subscribers is not among them: a recorder has
-# always read it volatile.
-LATCHED_TOPICS: frozenset[str] = frozenset()
 
 # The plant's reliable joint_states and /diagnostics, /clock, watch's reader of half_cycle.
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)

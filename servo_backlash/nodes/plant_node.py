@@ -126,8 +126,8 @@ class ServoPlantNode(Node):
             self, max(1, round(NS / float(values['publish_rate']))),
             bool(values['publish_clock']), float(values['time_scale']))
         limit = float(values['input_limit'])
+        clocks = (self.get_logger(), self._now_ns, time.arrival_scale, self._core_ns)
         self._commands: CommandQueue | CommandQueues
-        self._intakes: list[CommandIntake] = []
         rate = float(values['command_rate']) or float(values['publish_rate'])
         self._command_period_ns = max(1, round(NS / rate))
         self._pending: tuple[Trajectory, int] | None = None  # (trajectory, start [ns])
@@ -135,18 +135,17 @@ class ServoPlantNode(Node):
         if self._joint_names:  # a robot: ros2_control's commands and joint_trajectory
             self._intake = CommandIntake(self, Float64MultiArray, 'commands', COMMANDS_QOS)
             trajectories = CommandIntake(self, JointTrajectory, 'joint_trajectory', COMMANDS_QOS)
-            self._intakes.append(trajectories)
-            self._commands = CommandQueues([ArrayCommandQueue(
-                self._intake, self.get_logger(), self._now_ns, time.arrival_scale,
-                self._core_ns, self._apply_inputs, limit, len(self._joints)), TrajectoryQueue(
-                trajectories, self.get_logger(), self._now_ns, time.arrival_scale,
-                self._core_ns, self._accept_trajectory, limit, self._joint_names)])
+            self._intakes = [self._intake, trajectories]
+            self._commands = CommandQueues([
+                ArrayCommandQueue(self._intake, *clocks, self._apply_inputs, limit,
+                                  len(self._joints)),
+                TrajectoryQueue(trajectories, *clocks, self._accept_trajectory, limit,
+                                self._joint_names)])
             command_topics = ['commands', 'joint_trajectory']
         else:
             self._intake = CommandIntake(self, Float64, 'input_angle', COMMANDS_QOS)
-            self._commands = CommandQueue(
-                self._intake, self.get_logger(), self._now_ns, time.arrival_scale,
-                self._core_ns, self._apply_input, limit)
+            self._intakes = [self._intake]
+            self._commands = CommandQueue(self._intake, *clocks, self._apply_input, limit)
             command_topics = ['input_angle']
         self._listeners = Listeners(self, self._intake.topic, LATCHED)
         self.create_service(Trigger, 'reset', self._on_reset)
@@ -442,7 +441,6 @@ class ServoPlantNode(Node):
         for publisher in self.publishers:
             left = max(0.0, deadline - wall.monotonic())
             publisher.wait_for_all_acked(Duration(nanoseconds=round(left * 1e9)))
-        self._intake.destroy()
         for intake in self._intakes:
             intake.destroy()
         super().destroy_node()

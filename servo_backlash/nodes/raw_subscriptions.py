@@ -16,7 +16,7 @@ from rclpy.event_handler import QoSRequestedIncompatibleQoSInfo, SubscriptionEve
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from servo_backlash.nodes.interface import HISTORY_QOS, LATCHED, LATCHED_TOPICS, RELIABLE_DEEP
+from servo_backlash.nodes.interface import HISTORY_QOS, RELIABLE_DEEP
 
 __all__ = ['RawSubscriptions', 'qos_for', 'type_name']
 
@@ -25,11 +25,9 @@ RESUBSCRIBE_S = 0.1  # period [s of steady time] of the incompatible-QoS check
 
 def qos_for(topic: str) -> QoSProfile:
     """The QoS this package gives ``topic`` (by its last name): with the plant's history
-    (``interface.HISTORY_QOS``: events, plant_description), latched, or reliable."""
-    name = topic.rsplit('/', 1)[-1]
-    if name in HISTORY_QOS:
-        return HISTORY_QOS[name]
-    return LATCHED if name in LATCHED_TOPICS else RELIABLE_DEEP
+    (``interface.HISTORY_QOS``: events, plant_description, predictions), else reliable and
+    volatile (the latched input_subscribers too: a recorder has always read it volatile)."""
+    return HISTORY_QOS.get(topic.rsplit('/', 1)[-1], RELIABLE_DEEP)
 
 
 def type_name(msg_class: Any) -> str:

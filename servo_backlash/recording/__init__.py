@@ -1,16 +1,9 @@
 """MCAP recording and reading of ROS 2 messages (profile ros2, CDR), without rclpy.
 
-Writer: ``McapRecorder`` (writer.py) stores raw CDR bytes with full ``ros2msg`` schemas
-(schemas.py), QoS metadata (qos.py), periodic fsync, rotation and never-overwrite
-(files.py). Reader: ``read_series`` (reader.py), on one pass (mcap_scan.py: mcap's
-StreamReader, Message Index entries read by numpy) and vectorised CDR decoding (cdr.py).
-``recover_file`` (recover.py) completes a recording cut by a kill.
-
-The analysis of a recording as a library (what ``servo-backlash analyze``, the demo and
-``identify`` call): ``load_recording(path, RecordingOptions(...)) -> Recording`` (load.py: the
-samples at their header stamps, the input schedule the plant accepted, its exact events) and
-``analyze_recording(path, AnalyzeOptions(...)) -> RecordingAnalysis`` (analyze.py: the half
-cycles beside eq. 28 and how the run ended).
+Writer: ``McapRecorder`` (writer.py). Reader: ``read_series`` (reader.py), one pass
+(mcap_scan.py) with vectorised CDR decoding (cdr.py); ``recover_file`` (recover.py) completes a
+recording cut by a kill. The analysis of a recording as a library, ``load_recording`` (load.py)
+and ``analyze_recording`` (analyze.py): docs/cli.md#from-python.
 """
 
 from __future__ import annotations

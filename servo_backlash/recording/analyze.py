@@ -1,10 +1,9 @@
 """``analyze_recording``: the half cycles of one recording and how its run ended, typed.
 
-One call reads the file once (``load_recording``), takes the model from the options or the file,
-finds the half cycles from the plant's exact events or from the samples
-(``core.halfcycles.run_analysis``), and has ``core.halfcycles.run_ending`` decide the ending (at
-rest, a sustained oscillation, or neither) from the window read. The ``analyze`` command, the demo
-and notebooks call it alike; ``RecordingAnalysis.document()`` is the JSON the command prints.
+One call reads the file once (``load_recording``), takes the model from the options or the
+file, finds the half cycles (``core.halfcycles.run_analysis``) and the ending
+(``core.halfcycles.run_ending``: at rest, a sustained oscillation, or neither) in the window
+read; ``RecordingAnalysis.document()`` is the JSON ``analyze`` prints (docs/cli.md#from-python).
 """
 
 from __future__ import annotations
