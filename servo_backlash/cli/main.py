@@ -19,22 +19,8 @@ from servo_backlash import __version__
 __all__ = ['CliError', 'main', 'build_parser', 'SUBCOMMANDS']
 
 # Module names under servo_backlash.cli, in the order of the help text.
-SUBCOMMANDS = (
-    'simulate',
-    'describe',
-    'transient',
-    'figures',
-    'nodes',
-    'step',
-    'trajectory',
-    'watch',
-    'reset',
-    'param',
-    'analyze',
-    'recover',
-    'identify',
-    'demo',
-)
+SUBCOMMANDS = ('simulate', 'describe', 'transient', 'figures', 'nodes', 'step', 'trajectory',
+               'watch', 'reset', 'param', 'analyze', 'recover', 'identify', 'demo')
 
 # Subcommands registered by a module of another name (the others: module name = subcommand).
 # Only a shortcut: a subcommand not found here or in SUBCOMMANDS builds the whole parser.

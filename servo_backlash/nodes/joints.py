@@ -124,9 +124,7 @@ def _joint(name: str | None, values: Mapping[str, Any]) -> Joint:
 
 def build_joints(values: Mapping[str, Any], joints: Sequence[str]) -> list[Joint]:
     """The joints in their initial state (ValueError naming the joint and the reason)."""
-    if not joints:
-        return [_joint(None, joint_values(values, None))]
-    return [_joint(joint, joint_values(values, joint)) for joint in joints]
+    return [_joint(joint, joint_values(values, joint)) for joint in joints or (None,)]
 
 
 def state_names(joints: Sequence[str]) -> tuple[str, ...]:

@@ -25,12 +25,9 @@ from servo_backlash.recording.events import (
     PlantDescription,
 )
 
-__all__ = [
-    'stamp', 'stamp_ns', 'event_status', 'event_cdr',
-    'event_from_status',
-    'description_status', 'plant_description', 'key_values',
-    'subscribers_status',
-]
+__all__ = ['stamp', 'stamp_ns', 'event_status', 'event_cdr', 'event_from_status',
+           'description_status', 'plant_description', 'key_values', 'subscribers_status']
+
 
 def stamp(ns: int) -> TimeMsg:
     return TimeMsg(sec=ns // NS, nanosec=ns % NS)

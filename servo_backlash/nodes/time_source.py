@@ -95,8 +95,7 @@ class OwnedTime(TimeSource):
         self._next = 0  # index of the next grid sample
         self.timer_clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.start_ns = 0
-        self._publisher = node.create_publisher(
-            ClockMsg, '/clock', RELIABLE)
+        self._publisher = node.create_publisher(ClockMsg, '/clock', RELIABLE)
         self._warn_clocks = Throttled(node.get_logger(), 10.0)
 
     def now_ns(self) -> int | None:
@@ -129,6 +128,4 @@ class OwnedTime(TimeSource):
 def time_source(node: Node, period_ns: int, publish_clock: bool,
                 time_scale: float) -> TimeSource:
     """``OwnedTime`` with ``publish_clock``, else ``NodeTime``."""
-    if publish_clock:
-        return OwnedTime(node, period_ns, time_scale)
-    return NodeTime(node, period_ns)
+    return OwnedTime(node, period_ns, time_scale) if publish_clock else NodeTime(node, period_ns)

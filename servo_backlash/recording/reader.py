@@ -264,10 +264,8 @@ def read_series(
                                        result)
     input_name = _pick(input_topic or 'input_angle', present, FLOAT64, result,
                        required=input_topic is not None)
-    if separate:
-        angles = _separate_angles(sink, motor_name, load_name, window)
-    else:
-        angles = _joint_angles(sink, motor_name, window)
+    angles = (_separate_angles(sink, motor_name, load_name, window) if separate
+              else _joint_angles(sink, motor_name, window))
     input_time, input_value = _scalar(sink, input_name, window)
     counts: dict[str, int] = {}
     for channel_id, count in result.message_counts.items():
