@@ -11,6 +11,7 @@ joints where ``JointInputs`` says they stand.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from contextlib import suppress
 from dataclasses import dataclass
 import time
 
@@ -99,14 +100,12 @@ class JointInputs:
 
     def description(self, values: Mapping[str, str]) -> None:
         joint, angle = values.get('joint'), values.get('input_angle')
-        try:
+        with suppress(KeyError, ValueError):
             origin = int(values['time_origin_ns'])
             since = round(float(values.get('parameter_time', '0')) * NS)
             self._origin_ns = origin
             if joint is not None and angle is not None:
                 self._take(origin, joint, origin + since, float(angle))
-        except (KeyError, ValueError):
-            pass
 
     def event(self, kind: str, values: Mapping[str, str]) -> None:
         joint = values.get('joint')
@@ -214,10 +213,8 @@ class Commander(ClientNode):
             self._trajectories.append((values.get('joint'), values.get('points', '')))
         if msg.name != 'input_change':
             return
-        try:
+        with suppress(KeyError, ValueError):
             self._changes.append((values.get('joint'), float(values['input_angle'])))
-        except (KeyError, ValueError):
-            pass
 
     def _on_history_event(self, msg: DiagnosticStatus) -> None:
         self._history_at = time.monotonic()
@@ -263,10 +260,8 @@ class Commander(ClientNode):
         for the topic this node publishes (a remapped command topic is another one)."""
         if msg.hardware_id != self.plant or msg.name != self.topic:
             return
-        try:
+        with suppress(ValueError):
             self._listed = {str(item.key): int(item.value) for item in msg.values}
-        except ValueError:
-            pass
 
     # --- before publishing ------------------------------------------------------------------
     def _subscribers(self) -> tuple[list[str], dict[str, int]]:

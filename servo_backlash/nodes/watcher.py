@@ -9,6 +9,7 @@ state per joint of a plant with joints (docs/cli.md#watch).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from contextlib import suppress
 from dataclasses import dataclass
 import math
 
@@ -99,10 +100,8 @@ class Watcher(ClientNode):
     def _description(self, msg: DiagnosticStatus) -> None:
         for item in msg.values:
             if item.key == 'time_origin_ns':
-                try:
+                with suppress(ValueError):
                     self._origin_ns = int(item.value)
-                except ValueError:
-                    pass
 
     def _joint_state(self, msg: JointState) -> None:
         stamp = messages.stamp_ns(msg.header.stamp)
