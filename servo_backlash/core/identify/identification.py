@@ -32,10 +32,12 @@ import numpy.typing as npt
 from scipy.optimize import least_squares
 
 from servo_backlash.core.identify.blas_threads import single_blas_thread
+from servo_backlash.core.identify.jacobian import SecantJacobian
 from servo_backlash.core.identify.likelihood import DevianceTable, MIN_NOISE_FRACTION
 from servo_backlash.core.identify.misfit import (
     angle_fit,
     AngleFit,
+    MISFIT_RATIO,
     misfit_warning,
     phase_misfits,
     PhaseMisfit,
@@ -101,6 +103,9 @@ _NOISE_CHANGE = 0.1
 # accuracy, as the next window goes on from there (how 25 was chosen:
 # docs/performance.md#identify).
 _STAGE_ITERATIONS = 25
+# The fraction of its cost below which z with C = 0 replaces z at a window's start
+# (``_friction_start``): a fall from a cliff, not a step a fit would take from there.
+_CLIFF = 0.5
 # Motion before the first step below this fraction of the angle's motion in the window, though
 # above the record's noise, is a rest that dithers; beyond it the window does not start at rest.
 _DITHER_FRACTION = 0.01
@@ -476,14 +481,39 @@ def _held_offset(problem: Problem, count: int, full_window: bool) -> _Moving:
     return _Moving(keep)
 
 
+def _friction_start(problem: Problem, z: FloatArray, count: int,
+                    floors: list[float]) -> FloatArray:
+    """z, or z with C at 0 if that cuts the cost on the first ``count`` samples below
+    ``_CLIFF`` of z's, where z leaves more than ``MISFIT_RATIO`` noise floors on an observed
+    angle (``floors``, motor first; one or two simulations). Without friction a stiff servo
+    hunts in its gap while the input holds and the smallest friction stops it: the cost is a
+    cliff at C = 0 and flat beyond it, so the differences at a small C see no way down to it
+    and the fit leaves along K instead."""
+    if 'coulomb_friction' not in problem.free:
+        return z
+    error = problem.residuals(z, count)
+    parts = np.split(error, len(floors))
+    if all(math.sqrt(float(np.mean(part ** 2))) <= MISFIT_RATIO * floor
+           for part, floor in zip(parts, floors, strict=True)):
+        return z
+    trial = np.array(z, dtype=float)
+    trial[problem.free.index('coulomb_friction')] = 0.0
+    if np.array_equal(trial, z):
+        return z
+    other = problem.residuals(trial, count)
+    return trial if float(np.dot(other, other)) < _CLIFF * float(np.dot(error, error)) else z
+
+
 def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, FloatArray],
                 counts: list[int], others: list[dict[str, float]], floors: list[float],
                 first: float, readings: list[FloatArray], zeros: list[float],
                 quanta: list[float], options: IdentifyOptions, progress: Progress | None,
                 warnings: list[str]) -> tuple[Any, FloatArray, list[DevianceTable] | None,
                                               float, _Checked | None]:
-    """The continuation from ``z``: a least-squares stage per window of ``counts``, restarted
-    from ``others`` after the full window, then (quantised readings) the likelihood runs.
+    """The continuation from ``z``: a least-squares stage per window of ``counts`` (each from
+    ``_friction_start``; before the full window with the Jacobian of ``jacobian.py``),
+    restarted from ``others`` after the full window, then (quantised readings) the
+    likelihood runs.
     Appends its notes to ``warnings``; returns the last fit, its z, the deviance tables of the
     likelihood fit (None: least squares), σ [rad] and the trajectory simulated for σ."""
     data, free = problem.data, problem.free
@@ -527,6 +557,8 @@ def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, Float
             warnings.append(f'the fit stopped at its budget of {options.max_evaluations} '
                             f'evaluations {where}')
             break
+        if not likely:
+            z = _friction_start(problem, z, count, floors)
         final_window = likely or (len(stages) == len(counts) and stage == len(counts) - 1)
         tol = _FINAL_TOLERANCE if final_window else _STAGE_TOLERANCE
         residuals: Callable[..., FloatArray] = problem.residuals
@@ -539,9 +571,16 @@ def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, Float
             residuals, args = problem.likelihood_residuals, (count, tables)
         iterations = _LIKELIHOOD_ITERATIONS if likely else _STAGE_ITERATIONS
         moving = _held_offset(problem, count, stage == len(counts) - 1 or likely)
+        function = moving.residuals(residuals, z)
+        jac: Any = '2-point'
+        if not final_window:
+            # An intermediate window only leads into the next one: the Jacobian updated
+            # along the steps (``jacobian.py``) where it still predicts the residuals.
+            secant = SecantJacobian(function, (low[moving.keep], high[moving.keep]))
+            function, jac = secant.fun, secant.jac
         try:
             attempt = least_squares(
-                moving.residuals(residuals, z), z[moving.keep], args=args,
+                function, z[moving.keep], args=args, jac=jac,
                 bounds=(low[moving.keep], high[moving.keep]), method='trf',
                 tr_solver='exact' if final_window else 'lsmr', xtol=tol, ftol=tol, gtol=tol,
                 max_nfev=max(1, min(iterations, budget // (int(moving.keep.sum()) + 1))))
