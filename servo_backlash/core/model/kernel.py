@@ -9,16 +9,12 @@ gap (eq. 3), separation when a pushing motor turns back, an input or parameter c
 piece locates its contact only when it is needed (``has_event_by``), so a plant advanced in
 many short steps pays for the root finding once.
 
-Two builds of the same functions:
-
-* plain Python (``st``, ``p``, ``counts`` lists; events appended to a list): ``Plant``
-  (plant.py), the plant node's object advanced event by event, and simulate's engine='python',
-  whose pieces are sampled by numpy (``pieces.py``);
-* numba (``compiled_simulation()``: numpy vectors, events written into a table, each sample by
-  the scalar closed forms or by anchors, below): simulate's engine='compiled'.
-
-They differ only in ``_log`` (the event sink) and ``sample`` (the sampler); every event comes
-from the same scalar code, so the two agree to the last bit up to differences of the libm.
+Two builds of the same functions: plain Python (``st``, ``p``, ``counts`` lists; events
+appended to a list) for ``Plant`` (plant.py) and simulate's engine='python' (pieces sampled by
+numpy, ``pieces.py``), and numba (``compiled_simulation()``: numpy vectors, events written into
+a table, samples by the scalar closed forms or by anchors, below) for engine='compiled'. They
+differ only in ``_log`` (the event sink) and ``sample`` (the sampler); every event comes from
+the same scalar code, so the two agree to the last bit up to differences of the libm.
 
 Sampling by anchors, on a uniform grid where ``closed_form.anchors_hold`` (at least two blocks
 of ``ANCHOR_BLOCK`` samples, the rounding of the grid times short against the piece's time
@@ -30,16 +26,16 @@ a later block differ from δ_j by the rounding of the absolute grid times (ε, u
 each sample is then moved to its own time by a second-order Taylor step, the derivatives taken
 from eq. 1; left out: ε³·θm‴/6, at most (ε·rate)³/6 <= 1.7e-19 of the amplitude.
 
-``numba`` is optional: ``available()`` says whether it imports. ``compiled_simulation()``
-compiles on first use (how long: docs/performance.md) and keeps the machine code in a disk
-cache, ``$XDG_CACHE_HOME/servo_backlash/numba/<hash>`` (default ``~/.cache``), that later
-processes load instead of compiling. The hash covers this file, ``closed_form.py``
-and the numba version: numba's own cache checks only the file that defines each function, so
-it would keep the old machine code of a closed form changed in ``closed_form.py``. Where no
-cache directory can be made the kernel is compiled in every process. (numba reads its cache
-directory from the process-wide ``numba.config.CACHE_DIR`` when a dispatcher is made: it is
-set for those moments only, under the compile lock; other numba code making dispatchers in
-another thread at that very moment would see it too.)
+``numba`` is optional (``available()``). ``compiled_simulation()`` compiles on first use
+(docs/limits.md, "Compiled engine") into a disk cache,
+``$XDG_CACHE_HOME/servo_backlash/numba/<hash>`` (default ``~/.cache``), that later processes
+load; where none can be made, every process compiles. The hash covers this file,
+``closed_form.py`` and the numba version: numba's own cache checks only the file that defines
+each function, so it would keep the old machine code of a closed form changed in
+``closed_form.py``. (numba reads its cache directory from the process-wide
+``numba.config.CACHE_DIR`` when a dispatcher is made: it is set for those moments only, under
+the compile lock; other numba code making dispatchers in another thread at that very moment
+would see it too.)
 """
 
 from __future__ import annotations
@@ -96,7 +92,6 @@ STUCK_PIECE, GAP_PIECE, CONTACT_PIECE = 0.0, 1.0, 2.0
 # Slots of the parameter vector: K, T_m, C, α, C/K, θ_d (the drive acts on θi + θ_d; st[INPUT]
 # and the event rows keep θi as commanded).
 P_GAIN, P_TIME_CONSTANT, P_FRICTION, P_ALPHA, P_DEAD_BAND, P_OFFSET = 0, 1, 2, 3, 4, 5
-PARAM_SIZE = 6
 
 # Codes of the event kinds: their index here (the values of plant.EventKind); -1: none.
 EVENT_KIND_NAMES = ('reversal', 'stick', 'breakaway', 'contact', 'separation', 'input_change',

@@ -44,10 +44,9 @@ class PlantParams:
         coulomb_friction: C >= 0 [rad/s], the Coulomb friction level of eq. (4), in the
             paper's normalised torque units (torque divided by the viscous coefficient).
         backlash_half_width: α >= 0 [rad], half the width of the play of eq. (3).
-        input_offset: θ_d [rad], a constant drive offset: a constant torque D on the motor
-            (in the normalised units of C) is K*θe + D = K*(θi + D/K - θo), the input shifted
-            by θ_d = D/K. Eq. (1) becomes ``T_m*θm'' + θm' + F = K*(θi + θ_d - θo)``; every
-            closed form holds with θi + θ_d for θi. 0 (the default) is the paper's model.
+        input_offset: θ_d [rad], a constant drive offset: a torque D on the motor (in the
+            units of C) is θ_d = D/K, eq. (1) with ``K*(θi + θ_d - θo)``; every closed form
+            holds with θi + θ_d for θi. 0 (the default) is the paper's model.
     """
 
     velocity_constant: float = 4.0

@@ -1,18 +1,11 @@
 """Closed-form pieces of eq. (1) sampled by numpy: the sampler of the plain-Python build.
 
-Between two events every quantity on the right of eq. (1) is constant, so the motor obeys one of
-three linear laws (``closed_form.py`` has their scalar solutions):
-
-* stuck: held by stiction (eq. 4 with θm' = 0): nothing moves;
-* in the gap: the load frozen (eq. 3), ``T_m*ω' + ω = K*(θi - θo) - s*C`` — first order in the
-  velocity ω = θm';
-* in contact: θo = θm - s*α, ``T_m*θm'' + θm' + K*θm = K*(θi + s*α) - s*C`` — a damped
-  second-order system (under-, critically or over-damped).
-
-``kernel.sample`` calls these for a piece of more than a few samples; the formulas are those of
-``closed_form.py`` written with numpy. Sampling by anchors follows ``closed_form.anchors_hold``
-like the compiled sampler; only the underdamped contact uses it here, since numpy evaluates
-the gap's one exponential per sample at the cost of the anchored products.
+Between two events the motor is stuck (nothing moves), in the gap (first order in the velocity)
+or in contact (a damped second-order system); ``closed_form.py`` has their laws and scalar
+solutions, written here with numpy. ``kernel.sample`` calls these for a piece of more than a
+few samples. Sampling by anchors follows ``closed_form.anchors_hold`` like the compiled
+sampler; only the underdamped contact uses it here, since numpy evaluates the gap's one
+exponential per sample at the cost of the anchored products.
 """
 
 from __future__ import annotations

@@ -1,14 +1,10 @@
 """The servo of eqs. (1)-(4) as an exact hybrid system: ``Plant.advance(t)`` and friends.
 
-The plant moves from one closed-form piece (``closed_form.py``) to the next at events located to
-rounding error: a velocity zero (the motor stops: it sticks if |K*θe| <= C, eq. 4, else it
-reverses), the motor reaching the far side of the gap (contact, eq. 3), contact lost when the
-velocity reverses (separation), and input or parameter changes (breakaway when |K*θe| > C).
-The transitions are those of ``kernel.py`` (its plain-Python build); ``Plant`` holds their
-state vector, places a user-given state into the gap, and turns event rows into ``Event``.
-
-Every piece keeps its own origin, so the state at a time does not depend on how the interval up
-to it was cut into ``advance`` calls.
+The plant moves from one closed-form piece (``closed_form.py``) to the next at events located
+to rounding error; the transitions are those of ``kernel.py`` (its plain-Python build, listed
+there). ``Plant`` holds their state vector, places a user-given state into the gap, and turns
+event rows into ``Event``. Every piece keeps its own origin, so the state at a time does not
+depend on how the interval up to it was cut into ``advance`` calls.
 """
 
 from __future__ import annotations
@@ -74,17 +70,8 @@ _KIND_OF_CODE = tuple(EventKind(name) for name in kernel.EVENT_KIND_NAMES)
 
 @dataclass(frozen=True)
 class PlantState:
-    """The full state at one instant.
-
-    Attributes:
-        time: t [s].
-        motor_angle: θm [rad].
-        motor_velocity: θm' [rad/s].
-        load_angle: θo [rad].
-        input_angle: θi [rad].
-        motor_mode: friction state (eq. 4).
-        coupling: backlash state (eq. 3).
-    """
+    """The full state at one instant: t [s], θm [rad], θm' [rad/s], θo [rad], θi [rad], the
+    friction state (eq. 4) and the backlash state (eq. 3)."""
 
     time: float = 0.0
     motor_angle: float = 0.0
@@ -129,6 +116,13 @@ def side_coupling(side: float) -> Coupling:
     if side > 0:
         return Coupling.PUSHING_UP
     return Coupling.PUSHING_DOWN if side < 0 else Coupling.GAP
+
+
+def _into_gap(motor: float, load: float, alpha: float) -> float:
+    """θo [rad], moved to the nearest side of the gap if it lies outside (the smallest change
+    consistent with eq. 3)."""
+    offset = motor - load
+    return motor - math.copysign(alpha, offset) if abs(offset) > alpha else load
 
 
 def event_from_row(row: tuple[float, ...] | list[float]) -> Event:
@@ -249,11 +243,7 @@ class Plant:
         it lies outside the new gap, then it moves to the nearest side (the smallest change
         consistent with eq. 3)."""
         state = self.state
-        alpha = params.backlash_half_width
-        load = state.load_angle
-        offset = state.motor_angle - load
-        if abs(offset) > alpha:
-            load = state.motor_angle - math.copysign(alpha, offset)
+        load = _into_gap(state.motor_angle, state.load_angle, params.backlash_half_width)
         self._params = params
         self._p = kernel.param_vector(params)
         st = self._st
@@ -266,15 +256,11 @@ class Plant:
         current time; may be earlier). The initial state's θo moves to the nearest side of
         the gap if the current α no longer holds it (``set_params``' rule)."""
         if state is None:
-            target = replace(self._initial, time=self.time if time is None else time)
-            alpha = self._params.backlash_half_width
-            offset = target.motor_angle - target.load_angle
-            if abs(offset) > alpha:
-                target = replace(
-                    target, load_angle=target.motor_angle - math.copysign(alpha, offset))
-        else:
-            target = state
-        self._start(target, kernel.K_RESET)
+            initial = self._initial
+            state = replace(initial, time=self.time if time is None else time,
+                            load_angle=_into_gap(initial.motor_angle, initial.load_angle,
+                                                 self._params.backlash_half_width))
+        self._start(state, kernel.K_RESET)
 
     def pop_events(self) -> list[Event]:
         """The events logged since the last call, removed from the log."""
@@ -297,9 +283,7 @@ class Plant:
         """F of eq. (4) at the current time [rad/s]: ±C while moving, the balancing value
         (= K*θe, |F| <= C) while stuck."""
         direction = self._st[kernel.DIRECTION]
-        if direction:
-            return direction * self._params.coulomb_friction
-        return self.drive()
+        return direction * self._params.coulomb_friction if direction else self.drive()
 
     # --- internals --------------------------------------------------------------------------
     def _start(self, state: PlantState, kind: int = kernel.NO_LOG) -> None:

@@ -1,20 +1,14 @@
 """A position encoder as real servos have: white Gaussian noise, then quantisation to counts.
 
-The plant's exact angles θm and θo go through ``EncoderReader.read`` before they are published
-on ``joint_states`` (or returned by ``simulate(..., encoder=...)``); the exact event log is not
-touched, so it stays the ground truth the sample analysis is judged against.
-
-Model, for each angle independently (motor and load have an encoder each):
-
     reading = q * round((θ + n) / q),   n ~ N(0, σ²) white,   q = resolution
 
-with q = 0 meaning no quantisation and σ = 0 no noise. ``round`` is to the nearest count of a
-fixed zero at 0 rad (numpy's round-half-to-even at the exact midpoints), so the error of a
-noise-free reading lies in [-q/2, q/2]. A 12-bit encoder on one turn has q = 2π/4096.
-
-The noise of one reader is one stream of a seeded PCG64 generator, drawn two values a sample
-(motor, load): reading a run sample by sample (the plant node) or as arrays (``simulate``) gives
-the same readings for the same seed.
+for θm and θo independently, q = 0 meaning no quantisation and σ = 0 no noise (the sensor as
+the plant node publishes it: docs/ros-interface.md, "A realistic sensor"). ``round`` is to the
+nearest count of a fixed zero at 0 rad, so the error of a noise-free reading lies in
+[-q/2, q/2]. The exact event log is not touched: it stays the ground truth the sample analysis
+is judged against. The noise of one reader is one stream of a seeded PCG64 generator, drawn
+two values a sample (motor, load): reading a run sample by sample (the plant node) or as
+arrays (``simulate``) gives the same readings for the same seed.
 """
 
 from __future__ import annotations

@@ -35,18 +35,10 @@ _KERNEL_EVENT_ROOM = 256
 
 @dataclass(frozen=True)
 class SimulationResult:
-    """Samples of one simulation and its exact event log.
-
-    Attributes:
-        params: the model constants.
-        t: sample times [s].
-        input_angle: θi at each sample [rad] (a change at a sample time shows at that sample).
-        motor_angle, motor_velocity, load_angle: θm [rad], θm' [rad/s], θo [rad].
-        events: every event, in order, with exact times.
-        final: the state at the end of the run.
-
-    The five sample columns are the rows of one (5, n) array (one allocation per run).
-    """
+    """Samples of one simulation and its exact event log: the sample times ``t`` [s]; at each,
+    θi [rad] (a change at a sample time shows at that sample), θm [rad], θm' [rad/s] and θo
+    [rad], the rows of one (5, n) array (one allocation per run); ``events``, every event in
+    order with exact times; ``final``, the state at the end of the run."""
 
     params: PlantParams
     t: FloatArray
@@ -85,12 +77,6 @@ def _schedule(
 MAX_EVENTS = 1_000_000
 
 
-def _too_many_events(plant_time: float, params: PlantParams, max_events: int) -> str:
-    rate = math.sqrt(params.velocity_constant / params.motor_time_constant)
-    return (f'more than {max_events} events by t = {plant_time:.6g} s (contact oscillates at '
-            f'up to sqrt(K/T_m) = {rate:.3g} rad/s): shorten the duration or raise max_events')
-
-
 # 2**48 samples (10 PiB of columns): far beyond any memory, and exact as a float.
 _SAMPLES_LIMIT = float(2**48)
 
@@ -120,11 +106,9 @@ def simulate(
         duration: length of the run [s] after the initial time.
         rate: samples per second [Hz]; samples at t0 + k/rate, k = 0 .. floor(duration*rate).
         initial: the initial state (default at rest at 0, t0 = 0).
-        engine: 'python' (``kernel.py``'s state machine and run loop as plain Python, numpy
-            per piece) or 'compiled' (the same compiled by numba: several times faster on
-            long runs; the first call on a machine compiles, later processes load the
-            machine code from a disk cache; samples equal to rounding, events to
-            the last bit up to the libm; needs numba).
+        engine: 'python' (``kernel.py`` as plain Python, numpy per piece) or 'compiled' (the
+            same compiled by numba, ``kernel.py``: several times faster on long runs; samples
+            equal to rounding, events to the last bit up to the libm; needs numba).
         max_events: the run's event budget (see MAX_EVENTS).
         encoder: the position sensor (``core.model.sensor``): motor_angle and load_angle are
             then its readings (noise, quantisation); velocities and the event log stay exact.
@@ -264,7 +248,11 @@ def _finish(plant: Plant, status: int, state: list[float], rows: list[Any], fina
     """The events and final state of a run of ``kernel.run_schedule`` (RuntimeError if it
     stopped: over the event budget, or a cascade)."""
     if status == kernel.FULL:
-        raise RuntimeError(_too_many_events(state[kernel.TIME], plant.params, max_events))
+        rate = math.sqrt(plant.params.velocity_constant / plant.params.motor_time_constant)
+        raise RuntimeError(
+            f'more than {max_events} events by t = {state[kernel.TIME]:.6g} s (contact '
+            f'oscillates at up to sqrt(K/T_m) = {rate:.3g} rad/s): shorten the duration or '
+            'raise max_events')
     if status == kernel.CASCADE:
         raise RuntimeError(f'event cascade at t = {state[kernel.TIME]!r}: kernel state '
                            f'{state!r}')

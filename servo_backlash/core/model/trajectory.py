@@ -1,16 +1,12 @@
 """Trajectories of the plant's joints, sampled as a controller does (no rclpy here).
 
-A trajectory (joint_trajectory_controller's ``joint_trajectory``) names some of the joints and
-gives points: ``time_from_start`` [ns] and a θi per named joint. It starts at its stamp (zero:
-when it arrives); from where each joint's command stands at that instant, θi follows the
-linear interpolation between the points, sampled on the plant's time grid (core offsets
-``k * period_ns`` from the time origin) and held in between; from the first sample at or after
-the last point's time it holds the last point. A trajectory that starts replaces the running
-one; the joints of the old one that the new one does not name hold their command.
-
-The plant publishes one ``trajectory`` event per joint when a trajectory starts (and one with
-no points for each joint of a replaced trajectory the new one leaves out): from it and
-``samples`` the inputs the plant applied follow exactly (``applied_inputs``).
+What a trajectory does to θi (``joint_trajectory``: docs/ros-interface.md): from where each
+joint's command stands at its start, the linear interpolation between the points, sampled on
+the plant's time grid (core offsets ``k * period_ns`` from the time origin) and held in
+between, then the last point; a trajectory that starts replaces the running one. From the
+plant's one ``trajectory`` event per joint at a start (one with no points for each joint of a
+replaced trajectory the new one leaves out) and ``samples`` the inputs the plant applied follow
+exactly (``applied_inputs``).
 """
 
 from __future__ import annotations

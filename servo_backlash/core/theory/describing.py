@@ -212,18 +212,6 @@ def _frequency_on_locus(n: float, params: PlantParams) -> float:
     return math.sqrt(params.velocity_constant * _beta(n) / params.motor_time_constant)
 
 
-def _imaginary_residual(n: float, params: PlantParams) -> float:
-    """K·Im(1/G + G_B) on the real-part solution: ω(n) + 4(C/α)n/π - Kγ(n)."""
-    bias = 4.0 * params.friction_ratio * n / math.pi
-    return _frequency_on_locus(n, params) + bias - params.velocity_constant * _gamma(n)
-
-
-def _scan_grid(points: int) -> list[float]:
-    uniform = [k / points for k in range(1, points)]
-    ends = [10.0 ** -e for e in range(4, 13)]
-    return sorted(set(uniform + ends + [1.0 - e for e in ends]))
-
-
 def _loeb_index(n: float, omega: float, params: PlantParams) -> float:
     K, T, alpha = params.velocity_constant, params.motor_time_constant, params.backlash_half_width
     slope = backlash_describing_function_slope(n)
@@ -246,10 +234,15 @@ def describing_limit_cycles(params: PlantParams, scan_points: int = 2000) -> Des
     alpha = params.backlash_half_width
 
     def residual(n: float) -> float:
-        return _imaginary_residual(n, params)
+        """K·Im(1/G + G_B) on the real-part solution: ω(n) + 4(C/α)n/π - Kγ(n)."""
+        bias = 4.0 * params.friction_ratio * n / math.pi
+        return _frequency_on_locus(n, params) + bias - params.velocity_constant * _gamma(n)
 
+    ends = [10.0 ** -e for e in range(4, 13)]
+    grid = sorted({k / scan_points for k in range(1, scan_points)} | set(ends)
+                  | {1.0 - e for e in ends})
     cycles = []
-    for lo, hi in sign_change_brackets(residual, _scan_grid(scan_points)):
+    for lo, hi in sign_change_brackets(residual, grid):
         n = refine_root(residual, lo, hi)
         omega = _frequency_on_locus(n, params)
         if not 0.0 < n < 1.0 or omega <= 0.0:
