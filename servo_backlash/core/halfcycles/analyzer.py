@@ -6,26 +6,13 @@
 parameters, the closed-form decrement and half period of eqs. (21)-(28). The analysis node and
 the analyze command both use this class unchanged.
 
-Samples: one detector for every recording (``noisy_extrema.TurningDetector``): the noise and the
-encoder's count are found from the data (or σ given), turning points need an excursion above
-the noise, and each extremum and stop is fitted with the model's shapes at the samples' own
-times. Exact positions that come with velocities take the velocity path of
-``extrema.SampleExtremumFinder`` instead. In front of both, ``guard.SampleGuard``
-rejects outliers (encoder glitches: ``rejected_samples``) and finds gaps (``gaps``,
-``longest_gap``): a rest counts only from the first sample after a gap, and an extremum within
-``RESOLVED_READINGS`` median sample intervals of a gap is unresolved (the turn, or the onset of
-a stop, may lie inside the gap): the chain restarts there, so neither the half cycle it ends
-nor the one it starts is reported (``unresolved_turns``). A half cycle that spans a gap with
-both its extrema resolved is kept. A half cycle that would end before it starts (turns out of
-time order) is never reported: the chain restarts (``disordered_turns``).
-
-With ``observe='load'`` only θo is used. The load follows the motor while pushed and freezes
-the instant the motor turns (eq. 3), at θo = θm,peak ∓ α; so each rest of the load starts at a
-motor extremum: its onset is the extremum's time and θm = θo ± α (+ after the load rose, − after
-it fell) its angle. The half cycles are those of the motor between such extrema, with the load
-angles read and the motor angles so derived. A motor that sticks inside the gap after turning
-leaves no trace on the load: that chain ends at the turn, reported as final (a stop) once the
-load has rested 1.5 times the gap-crossing time t2 of eq. (21) for that extremum.
+Samples go through ``guard.SampleGuard`` (outliers, gaps), then one detector for every
+recording (``noisy_extrema.TurningDetector``), or, for exact positions that come with
+velocities, the velocity path of ``extrema.SampleExtremumFinder``. What a gap, an extremum
+within ``RESOLVED_READINGS`` median intervals of one, a half cycle out of time order and the
+load-only path (``observe='load'``: each rest of θo starts at a motor extremum, θm = θo ± α)
+mean: docs/verification.md, "Half cycles from noisy samples" and "Outliers and gaps in the
+samples".
 """
 
 from __future__ import annotations
@@ -58,7 +45,6 @@ RESOLVED_READINGS = 2.0  # median sample intervals between an extremum and a gap
 _GAPS_KEPT = 1024
 
 Reading = tuple[float, float, float | None]  # θm [rad], θo [rad], θm' [rad/s] of a sample
-
 
 
 @dataclass(frozen=True)
@@ -125,7 +111,7 @@ class HalfCycleAnalyzer:
         noise_level: σ of the position noise [rad]; None: estimated from the data (the count
             of a quantised encoder is always found from the data).
         observe: 'motor' (θm valid) or 'load' (only θo valid: the motor angle may be NaN; each
-            half cycle is that of the motor, found from the load's rests, see the module doc).
+            half cycle is that of the motor, found from the load's rests; docs/verification.md).
 
     Samples are used at their own times. While the first samples are held back for the noise
     estimate (``noise.warmed_up``) nothing is reported; afterwards a half cycle comes back a
@@ -263,7 +249,7 @@ class HalfCycleAnalyzer:
         else:
             self._take(self._guard.hold(
                 time, angle, (motor_angle, load_angle, motor_velocity)))
-        return self._next()
+        return self._queue.popleft() if self._queue else None
 
     def _on_reading(self, time: float, motor_angle: float, load_angle: float,
                     motor_velocity: float | None) -> None:
@@ -273,10 +259,8 @@ class HalfCycleAnalyzer:
             if extremum is not None:
                 self._queue.extend(self._pair(extremum))
             return
-        if self.observe == 'load':
-            found = self._detector.feed(time, load_angle, motor_angle)
-        else:
-            found = self._detector.feed(time, motor_angle, load_angle)
+        pair = (load_angle, motor_angle) if self.observe == 'load' else (motor_angle, load_angle)
+        found = self._detector.feed(time, *pair)
         if self._held is not None:
             self._held.append((time, motor_angle, load_angle, motor_velocity))
             if self._detector.noise is not None:
@@ -335,13 +319,10 @@ class HalfCycleAnalyzer:
                 self._emit_input = item.input_angle
                 self._tracker.restart(alpha)
                 continue
-            if self.observe == 'load':
-                extremum = Extremum(item.time, item.angle + item.sign * alpha, item.angle,
-                                    self._emit_input, final=item.stop)
-            else:
-                extremum = Extremum(item.time, item.angle, item.other, self._emit_input,
-                                    final=item.stop)
-            out += self._pair(extremum)
+            # the load's rest starts at the motor's extremum, θm = θo ± α (eq. 3)
+            angles = ((item.angle + item.sign * alpha, item.angle) if self.observe == 'load'
+                      else (item.angle, item.other))
+            out += self._pair(Extremum(item.time, *angles, self._emit_input, final=item.stop))
         return out
 
     def _pair(self, extremum: Extremum) -> list[AnalyzedHalfCycle]:
@@ -367,9 +348,6 @@ class HalfCycleAnalyzer:
             if gap.start < time + reach:
                 return True
         return False
-
-    def _next(self) -> AnalyzedHalfCycle | None:
-        return self._queue.popleft() if self._queue else None
 
     def _close(self, measured: HalfCycle | None) -> AnalyzedHalfCycle | None:
         return None if measured is None else predict(self.params, measured)

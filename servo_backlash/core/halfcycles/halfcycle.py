@@ -10,11 +10,9 @@ measured half-period decrement follows eq. (28), with the angles taken about the
 Without backlash (α = 0) the amplitude is |θm,start - θi| in radians and Δ is the plain ratio
 |θm,end - θi| / |θm,start - θi|. With a drive offset θ_d (``PlantParams.input_offset``) the
 equilibrium is θi + θ_d and every θi above reads θi + θ_d; the extrema and half cycles keep θi
-as commanded. A change of input or of parameters restarts the chain: the
-extremum before it does not pair with the one after it.
-
-``HalfCycleTracker`` is the online form (fed one extremum at a time, used by the analysis node and
-the analyze command); ``half_cycles_from_events`` runs it over an exact event log.
+as commanded. A change of input or of parameters restarts the chain: the extremum before it
+does not pair with the one after it. ``HalfCycleTracker`` is the online form (one extremum at a
+time); ``half_cycles_from_events`` runs it over an exact event log.
 """
 
 from __future__ import annotations
@@ -26,7 +24,6 @@ import math
 from servo_backlash.core.model.plant import Event, EventKind, EXTREMUM_KINDS, RESTART_KINDS
 
 __all__ = ['Extremum', 'HalfCycle', 'HalfCycleTracker', 'half_cycles_from_events', 'Restart']
-
 
 
 @dataclass(frozen=True)

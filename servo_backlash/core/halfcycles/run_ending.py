@@ -34,18 +34,11 @@ ModelSets = Sequence[tuple[float, PlantParams]]
 
 @dataclass(frozen=True)
 class RunWindow:
-    """The window of a run the ending is decided from.
-
-    Attributes:
-        time: [s] the sample times, increasing.
-        motor_angle, load_angle: [rad] the samples (None: the angle is not recorded).
-        events: (time offset [s], exact event) of the plant, in order.
-        input_time: [s] the input changes in the window.
-        input_known: θi is known at the window's start.
-        trajectory_time: [s] the input changes that are samples of a trajectory.
-        final_input: θi [rad] at the window's end (NaN: not known).
-        input_at: θi [rad] in force at a time [s] (NaN: not known).
-    """
+    """The window of a run the ending is decided from: the sample times [s] (increasing),
+    θm and θo [rad] at them (None: not recorded), the plant's (time offset [s], exact event)
+    in order, the times [s] of the input changes and of those that are samples of a
+    trajectory, whether θi is known at the start, θi [rad] at the end and θi in force at a
+    time [s] (``input_at``; NaN: not known)."""
 
     time: FloatArray
     motor_angle: FloatArray | None
@@ -102,7 +95,10 @@ def run_ending(run: RunWindow, params: PlantParams, source: str,
     first = max(int(np.searchsorted(run.time, last_change)), 0)
     if found:
         first = max(first, int(np.searchsorted(run.time, found[-1].measured.t_start)) - 1)
-    onset = None if exact else _rest_onset(run.time, angle, noise_level, params, first)
+    onset = None
+    if not exact and run.time.size - first >= 2:  # (one sample shows no rest)
+        rest = rest_onset(run.time[first:], angle[first:], noise_level, params=params)
+        onset = None if rest is None else first + int(rest)
     motor = math.nan if run.motor_angle is None else float(run.motor_angle[-1])
     load = math.nan if run.load_angle is None else float(run.load_angle[-1])
     stopped = float(run.time[onset]) if onset is not None else float(run.time[-1])
@@ -177,13 +173,3 @@ def _sample_step_rests(run: RunWindow, steps: list[tuple[float, float]], observe
         time = float(run.time[first + int(onset)])
         rests.append(rest_summary(in_force(time), time, motor, load, run.input_at(time)))
     return rests
-
-
-def _rest_onset(time: FloatArray, angle: FloatArray, noise_level: float | None,
-                params: PlantParams, first: int = 0) -> int | None:
-    """Index of the first sample of the final rest, None if the motion has not stopped
-    (the samples from ``first`` on are examined)."""
-    if time.size - first < 2:
-        return None  # one sample shows no rest
-    onset = rest_onset(time[first:], angle[first:], noise_level, params=params)
-    return None if onset is None else first + int(onset)

@@ -1,9 +1,8 @@
 """Motor extrema from samples alone (no event log): for recordings and foreign plants.
 
-Noisy or quantised positions (real encoders) go through ``noisy_extrema.TurningDetector``
-(hysteresis above the noise, a physical fit at each extremum and stop); ``HalfCycleAnalyzer``
-picks the path. This module holds the two helpers of that path for whole arrays, ``estimate_noise``
-(``noise.py``) and ``rest_onset``, and the path for exact positions with velocities.
+Noisy or quantised positions go through ``noisy_extrema.TurningDetector`` (``HalfCycleAnalyzer``
+picks the path); here: that path's helpers for whole arrays, ``estimate_noise`` (``noise.py``)
+and ``rest_onset``, and the path for exact positions with velocities.
 
 Fed one sample at a time, ``SampleExtremumFinder`` reports each extremum of θm between samples:
 
@@ -64,16 +63,11 @@ def rest_onset(
     else:
         detector = TurningDetector(params, noise_level)
     last: Turn | None = None
-    moved = False
-    for k in range(t.size):
-        for item in detector.feed(float(t[k]), float(x[k])):
-            if isinstance(item, Turn):
-                last = item
-    for item in detector.flush():
+    found = [item for k in range(t.size) for item in detector.feed(float(t[k]), float(x[k]))]
+    for item in found + detector.flush():
         if isinstance(item, Turn):
             last = item
-    moved = detector.moving or last is not None
-    if not moved:
+    if not (detector.moving or last is not None):
         return 0
     if last is None or not last.stop or detector.moving:
         return None
@@ -151,10 +145,9 @@ class SampleExtremumFinder:
             self, t0: float, x0: float, v0: float, t1: float, x1: float, v1: float,
             load: float, input_angle: float) -> Extremum | None:
         if v1 == 0.0:
-            if self._stopped or self._direction == 0:
-                self._stopped = True
+            stopped, self._stopped = self._stopped, True
+            if stopped or self._direction == 0:
                 return None
-            self._stopped = True
             self._direction = 0
             return Extremum(_stop_time(t0, x0, v0, t1, x1), x1, load, input_angle, final=True)
         self._stopped = False
@@ -173,10 +166,9 @@ class SampleExtremumFinder:
             x0: float) -> Extremum | None:
         step = x1 - x0
         if step == 0.0:
-            if self._stopped or self._direction == 0:
-                self._stopped = True
+            stopped, self._stopped = self._stopped, True
+            if stopped or self._direction == 0:
                 return None
-            self._stopped = True
             self._direction = 0
             return Extremum(self._samples[-2][0], x1, load, input_angle, final=True)
         self._stopped = False

@@ -1,31 +1,20 @@
 """Screening of position readings before the turning detector: gaps and outliers.
 
 ``SampleGuard`` is fed one reading (time, angle, payload) at a time and gives them back in
-order, without the outliers and with each gap in between. A reading within
+order, without the outliers and with each gap in between; the rules, and what they were
+measured to do: docs/verification.md, "Outliers and gaps in the samples". A reading within
 ``OUTLIER_HYSTERESES``·h of the line through the last two accepted readings passes at once;
 any other (and every reading while the noise is unknown, or after a gap) waits for the
-``LOOKAHEAD`` readings after it to be judged, and the readings after it wait with it:
+``LOOKAHEAD`` readings after it to be judged, and the readings after it wait with it.
 
-* the noise: the hysteresis h of ``noise.NoiseEstimate`` (σ given or estimated, the count q
-  found from the data, as the turning detector does) of the accepted readings, or the one
-  given by ``use_noise``; the first readings are held until it is known (``noise.warmed_up``),
-  and screened first with the noise of ``noise.rough_noise``, which an outlier cannot spoil;
-* an outlier (an encoder glitch): a reading more than ``OUTLIER_HYSTERESES``·h from the line
-  through the last two accepted readings and more than that plus ``CURVATURE_ALLOWANCE``
-  times the local mean second difference away from the local motion (the least-squares line
-  through the last four accepted readings, at its own time), that the next readings do not
-  follow (one of the next two is back within half that distance of the line).
-  A run of up to two such readings is rejected; a jump that the readings keep is motion. At
-  the start of the data and after a gap the line is drawn backwards through the next two
-  readings (when a third agrees with it). With h < ``EXACT_HYSTERESIS`` the readings count
-  as exact (h is then the motion's own misfit, no noise) and none is rejected;
-* a gap: an interval longer than ``GAP_INTERVALS`` times the median of the last
-  ``INTERVAL_WINDOW`` intervals (at least ``MIN_INTERVALS`` seen), let through as a ``Gap``
-  just before the first accepted reading after it (gaps with only rejected readings between
-  them make one). What a gap means for the turns is the analyser's to decide.
+* h is that of the accepted readings' ``noise.NoiseEstimate``, or the one given by
+  ``use_noise``; the first readings are held until it is known (``noise.warmed_up``), and
+  screened first with the noise of ``noise.rough_noise``, which an outlier cannot spoil;
+* a gap (over ``GAP_INTERVALS`` running median intervals) is let through as a ``Gap`` just
+  before the first accepted reading after it (gaps with only rejected readings between them
+  make one). What a gap means for the turns is the analyser's to decide.
 
 Readings that are not finite, or not later than the one before, are dropped (``dropped``).
-
 The outlier test and its constants are in ``outliers``, the gaps' median interval in ``gaps``;
 this class holds the readings waiting for their verdict and the noise.
 """
@@ -290,7 +279,9 @@ class SampleGuard(Generic[P]):
 
     def _accept(self, held: _Held[P], right: list[_Held[P]]) -> bool:
         """Screen a reading and note the verdict."""
-        if self._screen(held, right):
+        left = list(self._left) if held.segment == self._left_segment else []
+        if passes(held.time, held.angle, left, [(r.time, r.angle) for r in right],
+                  self.hysteresis):
             if held.segment != self._left_segment:
                 self._left.clear()
                 self._left_segment = held.segment
@@ -298,9 +289,3 @@ class SampleGuard(Generic[P]):
             return True
         self.rejected += 1
         return False
-
-    def _screen(self, held: _Held[P], right: list[_Held[P]]) -> bool:
-        """True to accept the reading (see the module docstring)."""
-        left = list(self._left) if held.segment == self._left_segment else []
-        return passes(held.time, held.angle, left, [(r.time, r.angle) for r in right],
-                      self.hysteresis)

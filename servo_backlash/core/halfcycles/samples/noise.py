@@ -73,11 +73,6 @@ class NoiseEstimate:
         return max(self.quantum + HYSTERESIS_SIGMAS * self.sigma,
                    HYSTERESIS_COUNTS * self.quantum)
 
-    @property
-    def exact(self) -> bool:
-        """True when the readings carry no noise and no quantisation."""
-        return self.sigma == 0.0 and self.quantum == 0.0
-
 
 class NoiseTracker:
     """The online form of ``estimate_noise``: fed one reading at a time, sums kept."""

@@ -1,36 +1,26 @@
 """Turning points and stops of a noisy, quantised position signal, online.
 
 ``TurningDetector`` is fed one reading (time, angle) at a time and reports each extremum and
-each stop of the signal, a bounded time late:
+each stop of the signal, a bounded time late; the rules and their accuracy:
+docs/verification.md, "Half cycles from noisy samples". Where each rule lives:
 
-* noise: the hysteresis h of ``NoiseEstimate`` (q + 11·σ, at least 2.5 counts; σ given or
-  estimated, the count q found from the data by ``noise.NoiseTracker``; the first readings
-  are held back until then (``noise.warmed_up``), and the estimate is renewed as the data
-  grows, ``noise.NoiseRenewal``). The
-  running maximum of a rising signal becomes a turning point only once the signal has fallen
-  h below it (alike for a minimum), so a noise wiggle or a repeated count never turns it;
-* a stop: the readings stay within h of the running extreme for ``STOP_FACTOR`` times as long
-  as the signal took to climb from 2h to h below it (from the last reading below 2h: never
-  less than one reading interval; at least ``STOP_MIN_SAMPLES`` readings),
-  and a fit that lets the signal turn back there (a_R free) does not explain the readings
-  better than a rest by more than 25 reading variances (that fit's own, at least σ² + q²/12;
-  else asked again after as long again): a slow reversal, with friction, lingers
-  sqrt(a_L/a_R) times longer than it came;
+* the hysteresis h: ``noise.NoiseEstimate`` (σ given or estimated, q from the data); the first
+  readings are held back until then (``noise.warmed_up``), and the estimate is renewed as the
+  data grows (``noise.NoiseRenewal``);
+* a stop: ``STOP_FACTOR`` climb times within h of the running extreme (at least
+  ``STOP_MIN_SAMPLES`` readings), and ``stop_test.turns_back`` false (if true, asked again
+  after as long again: a slow reversal, with friction, lingers sqrt(a_L/a_R) times longer
+  than it came);
 * each one refined by ``peakfit.fit_peak`` over the readings within ``FIT_HYSTERESES``·h of it
-  (and within 0.9 of the contact travel before it, α after it), at their own times: the motor
-  before an extremum is in contact, after it in the gap (in contact without backlash); after
-  a stop nothing moves, its level taken from the rest readings without the rounding's bias
-  (``noise.rest_level``);
-* ``frozen_after`` (the load): the load rests from the instant the motor turns until the motor
-  has crossed the gap; the onset of each rest is fitted (the rest readings before the load
-  moves off), and a rest counts as a stop only after 1.5 gap-crossing times t2 (eq. 21).
+  (and within 0.9 of the contact travel before it, α after it), the window and the fit in
+  ``turn_fit``; a stop's level from its rest readings (``noise.rest_level``);
+* ``frozen_after`` (the load): the onset of each rest is fitted, and a rest counts as a stop
+  only after 1.5 gap-crossing times t2 (eq. 21, ``stop_test.gap_wait``).
 
 A reversal waits for its right-hand readings until the signal has left the fit band, at most
 ``FIT_SECONDS``, or until the hysteresis turned it if that took longer; a stop is reported
-when it is declared. ``flush`` settles what the end of the data allows.
-
-The window of each fit and the fit are in ``turn_fit``, the stop's wait and test in
-``stop_test``; this class holds the hysteresis state and the readings.
+when it is declared. ``flush`` settles what the end of the data allows. This class holds the
+hysteresis state and the readings.
 """
 
 from __future__ import annotations
@@ -147,8 +137,7 @@ class TurningDetector:
         self._resume = max(self._resume, time)
 
     def _restart(self, mark: Restart) -> Found:
-        found: Found = []
-        found += self._finish_pending()
+        found = self._finish_pending()
         self._restart_state()
         self.input_angle = mark.input_angle
         found.append(mark)
@@ -309,7 +298,6 @@ class TurningDetector:
         """
         if self._h == 0.0 or self.frozen_after:
             return True
-        base = self._base
         left, j, end = self._stop_window(k)
         latest = self._latest_onset()
         moving = self._fit(left, j, end, (CONTACT, self._after_piece()), self._direction,
@@ -318,7 +306,7 @@ class TurningDetector:
                             angle=self._ext_x, latest=latest, debias=False)
         if turns_back(moving, resting, self.noise, end - left, self._direction):
             assert self._rest is not None
-            self._recheck = 2.0 * self._t[-1] - self._t[self._rest[1] - base]
+            self._recheck = 2.0 * self._t[-1] - self._t[self._rest[1] - self._base]
             return False
         return True
 
@@ -359,8 +347,7 @@ class TurningDetector:
     def _pending_ready(self, pending: _Pending, k: int, time: float, angle: float) -> bool:
         if k - pending.index <= FIT_MIN_SAMPLES:
             return False
-        limit = self._right_limit()
-        return (abs(angle - pending.angle) > limit
+        return (abs(angle - pending.angle) > self._right_limit()
                 or time - self._t[pending.index - self._base] > FIT_SECONDS)
 
     def _right_limit(self) -> float:

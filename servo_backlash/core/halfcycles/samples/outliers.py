@@ -1,5 +1,15 @@
 """Whether one held reading is an outlier: the local line through the readings around it, and
-the test against it (the rules are in ``guard``'s module docstring).
+the test against it.
+
+An outlier (an encoder glitch) lies more than ``OUTLIER_HYSTERESES``·h from the line through
+the last two accepted readings and more than that plus ``CURVATURE_ALLOWANCE`` times the local
+mean second difference from the local motion (the least-squares line through the last four
+accepted readings, at its own time), and the next readings do not follow it (one of the next
+two is back within half that distance of the line): a run of up to two such readings is
+rejected, a jump that the readings keep is motion. At the start of the data and after a gap
+the line is drawn backwards through the next two readings (when a third agrees with it). With
+h < ``EXACT_HYSTERESIS`` the readings count as exact (h is then the motion's own misfit, no
+noise) and none is rejected.
 
 Points are (time [s], angle [rad]); ``left`` are the last accepted readings of the reading's
 segment (at most ``LINE_POINTS``), ``right`` the readings after it in the same segment."""
