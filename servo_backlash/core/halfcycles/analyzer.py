@@ -113,14 +113,13 @@ class HalfCycleAnalyzer:
         observe: 'motor' (θm valid) or 'load' (only θo valid: the motor angle may be NaN; each
             half cycle is that of the motor, found from the load's rests; docs/verification.md).
 
-    Samples are used at their own times. While the first samples are held back for the noise
-    estimate (``noise.warmed_up``) nothing is reported; afterwards a half cycle comes back a
-    bounded time after its end (``noisy_extrema.FIT_SECONDS`` for a reversal, when a stop is
-    declared for a stop); ``flush`` gives what the end of the data settles. When more than one half
-    cycle is settled by one sample, ``on_sample`` returns the first and the next samples the
-    others. A sample off the local motion waits, with those after it, for
-    ``guard.LOOKAHEAD`` more before it is judged; input changes keep their place among
-    the samples.
+    Samples are used at their own times. Nothing is reported while the first ones are held
+    back for the noise estimate (``noise.warmed_up``), then each half cycle a bounded time
+    after its end (``noisy_extrema.FIT_SECONDS`` after a reversal, when a stop is declared);
+    ``flush`` gives what the end of the data settles. When one sample settles more than one
+    half cycle, ``on_sample`` returns the first and the next samples the others. A sample off
+    the local motion waits, with those after it, for ``guard.LOOKAHEAD`` more; input changes
+    keep their place among the samples.
 
     Attributes:
         unresolved_turns: extrema dropped next to a gap; ``disordered_turns``: half cycles

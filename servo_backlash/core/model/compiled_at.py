@@ -2,14 +2,13 @@
 
 A fit simulates the same record hundreds of times and reads only θm and θo at the samples. On
 a record commanded by a trajectory (a new input value at every 1 ms sample) the plain-Python
-run loop spends its time on the tens of thousands of input changes (each a ``restart`` of the
-state machine) and ``simulate_at`` as much again turning their event rows into ``Event``
-objects. Here ``kernel.run_schedule`` runs compiled (the same Python, ``kernel.compiled_
-simulation``) at the given sample times, its event rows written into a table that is thrown
-away. The events are those of the plain-Python build to the last bit up to the libm; the
-samples are each piece's scalar closed form at each sample time, where the Python build
-evaluates the same formulas by numpy: equal to rounding (test_compiled_at.py holds them to
-1e-12 of simulate_at on trajectory inputs).
+run loop spends its time on the tens of thousands of input changes (each a ``restart``) and
+``simulate_at`` as much again making ``Event`` objects of them. Here ``kernel.run_schedule``
+runs compiled (``kernel.compiled_simulation``) at the given sample times, its event rows
+written into a table that is thrown away: the events are the plain-Python build's to the last
+bit up to the libm, the samples each piece's scalar closed form where the Python build uses
+numpy, equal to rounding (test_compiled_at.py holds them to 1e-12 of simulate_at on
+trajectory inputs).
 """
 
 from __future__ import annotations
