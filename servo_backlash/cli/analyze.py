@@ -164,7 +164,7 @@ def command(args: argparse.Namespace) -> int:
     if args.json:
         print_json(_json_document(doc, args.unit))
     elif not args.quiet and (analysis.half_cycles or analysis.run.rests):
-        printed(args.unit, lambda: print_table(doc))
+        printed(args.unit, lambda: print_table(doc, args.unit))
     if args.csv is not None:
         _write_csv(args.csv, analysis.rows())
     if args.plot is not None:
@@ -197,12 +197,14 @@ def _json_document(doc: dict[str, Any], unit: str) -> dict[str, Any]:
     return {**doc, 'summary': summary, 'unit': unit}
 
 
-def print_table(doc: dict[str, Any]) -> None:
+def print_table(doc: dict[str, Any], unit: str = 'rad') -> None:
     """The half cycles (a row each, with the θi they ran under), then the summary: how many,
-    a sustained oscillation or not, and one line per rest (one per step that came to rest)."""
+    a sustained oscillation or not, and one line per rest (one per step that came to rest).
+    ``unit`` heads the θi column (the rest is relabelled by ``units.printed``)."""
     if doc['half_cycles']:
+        angle = f'θi [{unit}]'
         print(f"{'t_start [s]':>12} {'phi-1':>9} {'Δ meas':>10} {'Δ eq.28':>10} "
-              f"{'T/2 meas':>10} {'T/2 pred':>10} {'θi [rad]':>12}")
+              f"{'T/2 meas':>10} {'T/2 pred':>10} {angle:>12}")
     for c in doc['half_cycles']:
         print(f"{c['t_start']:12.4f} {c['amplitude'] - 1:9.4f} {c['decrement']:10.6f} "
               f"{c['predicted_decrement']:10.6f} {c['half_period']:10.5f} "

@@ -54,8 +54,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                         help='the angles to fit (default: those recorded)')
     add_window_flags(parser, '; the servo must be at rest there')
     parser.add_argument('--fix', action='append', default=[], metavar='NAME=VALUE',
-                        help='hold a parameter fixed (velocity_constant, motor_time_constant, '
-                        'coulomb_friction, backlash_half_width, time_shift); repeatable')
+                        help=f'hold a parameter fixed ({", ".join(SYMBOLS)}); repeatable')
     add_noise_level_flag(parser, 'encoder noise (default: from the residuals)')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.add_argument('--params-out', type=Path, metavar='FILE.yaml',

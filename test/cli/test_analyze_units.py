@@ -58,6 +58,9 @@ def test_the_text_is_in_m_with_the_same_numbers(
     assert RAD.search(out_rad)
     assert not RAD.search(out_m) and not RAD.search(err_m), (out_m, err_m)
     assert out_m.splitlines()[0].split()[-2:] == ['θi', '[m]']
+    # the header's columns end where the rows' do, in m as in rad
+    assert len(out_m.splitlines()[0]) == len(out_rad.splitlines()[0]) == len(
+        out_m.splitlines()[1])
     assert NUMBER.findall(out_m) == NUMBER.findall(out_rad)
     assert NUMBER.findall(err_m) == NUMBER.findall(err_rad)
     assert len(out_m.splitlines()) == len(out_rad.splitlines())

@@ -474,8 +474,10 @@ def _held_offset(problem: Problem, count: int, full_window: bool) -> _Moving:
     if full_window or 'input_offset' not in problem.free:
         return _Moving(keep)
     data = problem.data
-    inside = data.input_times < data.times[count - 1]
-    steps = np.diff(np.concatenate(([data.initial_input], data.input_values[inside])))
+    begun = data.input_times <= data.times[0]
+    at_start = data.input_values[begun][-1] if np.any(begun) else data.initial_input
+    inside = ~begun & (data.input_times < data.times[count - 1])
+    steps = np.diff(np.concatenate(([at_start], data.input_values[inside])))
     if not (np.any(steps > 0.0) and np.any(steps < 0.0)):
         keep[problem.free.index('input_offset')] = False
     return _Moving(keep)
@@ -511,7 +513,7 @@ def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, Float
                 warnings: list[str]) -> tuple[Any, FloatArray, list[DevianceTable] | None,
                                               float, _Checked | None]:
     """The continuation from ``z``: a least-squares stage per window of ``counts`` (each from
-    ``_friction_start``; before the full window with the Jacobian of ``jacobian.py``),
+    ``_friction_start``; with the Jacobian of ``jacobian.py`` where a stage follows it),
     restarted from ``others`` after the full window, then (quantised readings) the
     likelihood runs.
     Appends its notes to ``warnings``; returns the last fit, its z, the deviance tables of the
@@ -551,14 +553,14 @@ def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, Float
                 if fit.status in _CONVERGED or previous - fit.cost <= 1e-9 * fit.cost:
                     break
                 previous = fit.cost
+        if not likely and options.max_evaluations - problem.evaluations > len(free) + 1:
+            z = _friction_start(problem, z, count, floors)
         budget = options.max_evaluations - problem.evaluations
         if budget <= len(free) + 1:
             where = 'in the likelihood fit' if likely else 'before the full window'
             warnings.append(f'the fit stopped at its budget of {options.max_evaluations} '
                             f'evaluations {where}')
             break
-        if not likely:
-            z = _friction_start(problem, z, count, floors)
         final_window = likely or (len(stages) == len(counts) and stage == len(counts) - 1)
         tol = _FINAL_TOLERANCE if final_window else _STAGE_TOLERANCE
         residuals: Callable[..., FloatArray] = problem.residuals
@@ -574,8 +576,8 @@ def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, Float
         function = moving.residuals(residuals, z)
         jac: Any = '2-point'
         if not final_window:
-            # An intermediate window only leads into the next one: the Jacobian updated
-            # along the steps (``jacobian.py``) where it still predicts the residuals.
+            # A stage that another follows only leads into it: the Jacobian updated along
+            # the steps (``jacobian.py``) where it still predicts the residuals.
             secant = SecantJacobian(function, (low[moving.keep], high[moving.keep]))
             function, jac = secant.fun, secant.jac
         try:
@@ -585,6 +587,8 @@ def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, Float
                 tr_solver='exact' if final_window else 'lsmr', xtol=tol, ftol=tol, gtol=tol,
                 max_nfev=max(1, min(iterations, budget // (int(moving.keep.sum()) + 1))))
             attempt.x = moving.full(z, attempt.x)
+            if not final_window or not moving.keep.all():
+                attempt.jac = None  # updated, or over fewer columns: not the spread's
         except ValueError as error:  # residuals not finite where the run starts
             if not likely:
                 raise IdentificationError(f'the least-squares fit failed: {error}') from None
@@ -761,8 +765,8 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     misfits = [f - a for f, a in zip(fitted, readings, strict=True)]
     if tables is None:
         sigma = _noise(fitted, readings, zeros, quanta, options)
-    jacobian = fit.jac if tables is None and fit.fun.size == sum(m.size for m in misfits) \
-        else None
+    jacobian = fit.jac if tables is None and fit.jac is not None and fit.fun.size == sum(
+        m.size for m in misfits) else None
     spreads, correlations, spread_notes = monte_carlo_spread(
         problem, z, jacobian, fitted, sigma, quanta, options.replicas, options.seed,
         shared_zero=same_grid(zeros, quanta), tables=tables)

@@ -3,8 +3,9 @@ rank-one update) and takes forward differences again only when the update stops 
 the residuals.
 
 Every residual evaluation of ``identify`` is one simulation, and a forward-difference
-Jacobian costs one per free quantity. On an intermediate continuation window the fit only
-has to bring the parameters into the basin of the next, longer window, so there the Jacobian
+Jacobian costs one per free quantity. A stage that another follows (a continuation window
+before the full one, or the full window's least squares before the likelihood runs) only
+has to bring the parameters into the basin of the next stage, so there the Jacobian
 after an accepted step is the last one corrected along that step (the secant condition
 J s = f(x + s) - f(x)), as long as the step's actual reduction of the cost is at least
 ``_AGREEMENT`` of what that Jacobian predicted and at most ``_UPDATES`` updates have been made

@@ -165,6 +165,8 @@ def restart(problem: Problem, fit: Any, starts: Sequence[Mapping[str, float]],
         return None
     low, high = bounds
     width = len(problem.free) + 1
+    if budget <= width:
+        return None
     best = fit
     for start in screen(problem, starts, full, RESTARTS):
         z = _inside(problem.to_z(start), low, high)
