@@ -155,11 +155,15 @@ def test_each_joints_half_cycles_equal_the_core_and_none_over_a_trajectory(
         assert joint == 'wrist' or first  # the wrist (C = 2) may stop without one
         if joint != 'shoulder':
             continue
-        start = float(trajectory['time'])
+        # The trajectory's first change of θi: from its activation (its event's time) to
+        # there the input still holds, and a half cycle ending then is a step response's.
+        held = float(trajectory['input_angle'])
+        start = min(at for at, value in changes[1:] if value != held)
+        assert start > float(trajectory['time'])
         assert len(first) >= 3  # it rings
         # Nothing over the trajectory; after it, the core's half cycles from its last point.
         assert not [m for m in got if record_of(m)['t_start'] < ends
-                    and record_of(m)['t_end'] > start]
+                    and record_of(m)['t_end'] >= start]
         after = [row for row in expected if row['t_start'] >= ends and row['t_end'] <= later]
         assert_equal_rows([m for m in got if ends <= record_of(m)['t_start']
                            and record_of(m)['t_end'] <= later], after, joint)
