@@ -347,6 +347,19 @@ def _trajectory_row(case: TrajectoryCase, outcome: dict[str, Any]) -> str:
             f'{outcome["cpu"]:6.2f} s cpu {outcome["evaluations"]:5d} ev')
 
 
+def _accuracy_line(observe: str, outcomes: list[dict[str, Any]]) -> str:
+    """Per parameter: the records within its target, the worst error and the records whose
+    spread covers the error, of ``outcomes`` (one observation's)."""
+    parts = []
+    for n in NAMES:
+        within = sum(o['errors'][n] <= TARGET[n] for o in outcomes)
+        worst = max(o['errors'][n] for o in outcomes)
+        cover = sum(o['covered'][n] for o in outcomes)
+        parts.append(f'{SHORT[n]} {within}/{len(outcomes)} (worst {worst:.1e}, covered '
+                     f'{cover}/{len(outcomes)})')
+    return f'  {observe}: ' + ', '.join(parts)
+
+
 def trajectory_main(quick: bool, baseline_cases: int) -> int:
     cases = trajectory_cases(quick)
     outcomes = []
@@ -360,13 +373,8 @@ def trajectory_main(quick: bool, baseline_cases: int) -> int:
         mine = [o for c, o in outcomes if c.observe == observe]
         if not mine:
             continue
-        within = {n: sum(o['errors'][n] <= TARGET[n] for o in mine) for n in NAMES}
-        cover = {n: sum(o['covered'][n] for o in mine) for n in NAMES}
-        worst = {n: max(o['errors'][n] for o in mine) for n in NAMES}
         cpu = sorted(o['cpu'] for o in mine)
-        print(f'  {observe}: ' + ', '.join(
-            f'{SHORT[n]} {within[n]}/{len(mine)} (worst {worst[n]:.1e}, covered '
-            f'{cover[n]}/{len(mine)})' for n in NAMES))
+        print(_accuracy_line(observe, mine))
         print(f'  {observe}: cpu seconds median {cpu[len(cpu) // 2]:.2f}, max {cpu[-1]:.2f}, '
               f'< 3 s: {sum(s < 3.0 for s in cpu)}/{len(cpu)}; evaluations max '
               f'{max(o["evaluations"] for o in mine)}, < 300: '
@@ -505,15 +513,10 @@ def main() -> int:
     print('identify, per observation: cases within the target / cases, spread coverage')
     for observe in ('both', 'load'):
         mine = [o for c, o in outcomes if c.observe == observe]
-        within = {n: sum(o['errors'][n] <= TARGET[n] for o in mine) for n in NAMES}
-        cover = {n: sum(o['covered'][n] for o in mine) for n in NAMES}
-        worst = {n: max(o['errors'][n] for o in mine) for n in NAMES}
         seconds = sorted(o['seconds'] for o in mine)
         cpu = sorted(o['cpu'] for o in mine)
         evaluations = max(o['evaluations'] for o in mine)
-        print(f'  {observe}: ' + ', '.join(
-            f'{SHORT[n]} {within[n]}/{len(mine)} (worst {worst[n]:.1e}, covered '
-            f'{cover[n]}/{len(mine)})' for n in NAMES))
+        print(_accuracy_line(observe, mine))
         print(f'  {observe}: seconds median {seconds[len(seconds) // 2]:.2f}, max '
               f'{seconds[-1]:.2f}; evaluations max {evaluations}; cases < 2 s: '
               f'{sum(s < 2.0 for s in seconds)}/{len(seconds)}; cpu seconds median '
