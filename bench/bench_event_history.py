@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 
-from servo_backlash.launching.domains import cycle_from, DOMAIN_COUNT, lease_domain_id
+from servo_backlash.launching.domains import from_this_process, lease_domain_id
+from servo_backlash.launching.processes import ros_environment
 
 _CHILD = """
 import json, os, sys
@@ -50,9 +50,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--events', type=int, default=12_000)
     args = parser.parse_args()
-    with lease_domain_id(cycle_from(1 + os.getpid() % DOMAIN_COUNT)) as lease:
-        env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-                   ROS_DOMAIN_ID=str(lease.domain_id))
+    with lease_domain_id(from_this_process()) as lease:
+        env = ros_environment(lease.domain_id)
         for writer in ('history', 'volatile'):
             out = subprocess.run([sys.executable, '-c', _CHILD, writer, str(args.events)],
                                  env=env, capture_output=True, text=True, check=True).stdout

@@ -94,11 +94,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 
 from servo_backlash.core.model.params import PlantParams  # noqa: E402
 from servo_backlash.core.model.plant import Plant  # noqa: E402
-from servo_backlash.launching.domains import (  # noqa: E402
-    cycle_from,
-    DOMAIN_COUNT,
-    lease_domain_id,
-)
+from servo_backlash.launching.domains import run_in_domain  # noqa: E402
 from servo_backlash.launching.processes import NodeProcess  # noqa: E402
 from servo_backlash.nodes.throttle import Throttled  # noqa: E402
 
@@ -689,15 +685,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='ROS_DOMAIN_ID (default: one leased machine-wide, see '
                         'servo_backlash.launching.domains)')
     args = parser.parse_args(argv)
-    if args.domain_id is not None:
-        return run(args, args.domain_id)
-    try:
-        lease = lease_domain_id(cycle_from(1 + os.getpid() % DOMAIN_COUNT))
-    except RuntimeError as error:
-        print(f'bench_plant_node: {error}; pass --domain-id', file=sys.stderr)
-        return 2
-    with lease:
-        return run(args, lease.domain_id)
+    return run_in_domain(lambda domain: run(args, domain), args.domain_id, 'bench_plant_node')
 
 
 def run(args: argparse.Namespace, domain: int) -> int:

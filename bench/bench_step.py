@@ -31,11 +31,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from servo_backlash.launching.domains import (  # noqa: E402
-    cycle_from,
-    DOMAIN_COUNT,
-    lease_domain_id,
-)
+from servo_backlash.launching.domains import run_in_domain  # noqa: E402
 from servo_backlash.launching.processes import NodeProcess, ros_environment  # noqa: E402
 from servo_backlash.recording import read_series  # noqa: E402
 
@@ -84,15 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.steps < 1:
         parser.error('--steps must be at least 1')
-    if args.domain_id is not None:
-        return run(args, args.domain_id)
-    try:
-        lease = lease_domain_id(cycle_from(1 + os.getpid() % DOMAIN_COUNT))
-    except RuntimeError as error:
-        print(f'bench_step: {error}; pass --domain-id', file=sys.stderr)
-        return 2
-    with lease:
-        return run(args, lease.domain_id)
+    return run_in_domain(lambda domain: run(args, domain), args.domain_id, 'bench_step')
 
 
 def run(args: argparse.Namespace, domain: int) -> int:

@@ -38,10 +38,9 @@ from servo_backlash.cli.common import (
 from servo_backlash.cli.main import CliError
 from servo_backlash.core.model.params import LIMITS, PlantParams
 from servo_backlash.launching.domains import (
-    cycle_from,
-    DOMAIN_COUNT,
     DOMAIN_ID_MAX,
     DOMAIN_ID_MIN,
+    from_this_process,
     lease_domain_id,
     ROS_DOMAIN_ID_MAX,
 )
@@ -265,8 +264,7 @@ def command(args: argparse.Namespace) -> int:
             return run_demo(args, exported)
     else:
         args.domain_origin = 'a private one leased for the demo'
-    candidates = [exported] if exported is not None else cycle_from(
-        1 + os.getpid() % DOMAIN_COUNT)
+    candidates = [exported] if exported is not None else from_this_process()
     try:  # held while the demo runs: no other demo, test run or benchmark gets it
         lease = lease_domain_id(candidates)
     except RuntimeError as error:

@@ -12,16 +12,17 @@ demo, the benchmarks and the tests use it, no node imports it.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 import fcntl
 import os
 from pathlib import Path
+import sys
 import tempfile
 from types import TracebackType
 
 __all__ = ['DOMAIN_COUNT', 'DOMAIN_ID_MAX', 'DOMAIN_ID_MIN', 'DomainLease', 'cycle_from',
-           'held_fds', 'lease_domain_id', 'LOCK_DIR_VARIABLE', 'lock_path',
-           'ROS_DOMAIN_ID_MAX']
+           'from_this_process', 'held_fds', 'lease_domain_id', 'LOCK_DIR_VARIABLE',
+           'lock_path', 'ROS_DOMAIN_ID_MAX', 'run_in_domain']
 
 # 0 is ROS's default (what other programs on the machine use); 101 is the largest id whose DDS
 # ports stay below Linux's ephemeral range.
@@ -81,6 +82,12 @@ def cycle_from(first: int) -> Iterator[int]:
     range) and wrapping round."""
     for k in range(DOMAIN_COUNT):
         yield DOMAIN_ID_MIN + (first - DOMAIN_ID_MIN + k) % DOMAIN_COUNT
+
+
+def from_this_process() -> Iterator[int]:
+    """``cycle_from`` where this process's id falls: runs started together try other ids
+    first."""
+    return cycle_from(1 + os.getpid() % DOMAIN_COUNT)
 
 
 def held_fds() -> tuple[int, ...]:
@@ -164,3 +171,18 @@ def lease_domain_id(candidates: Iterable[int], lock_dir: Path | None = None) -> 
         unreadable) else ''
     raise RuntimeError(f'no free ROS_DOMAIN_ID among {len(tried)} tried: other runs hold their '
                        f'leases ({folder}/servo_backlash-ros-domain-*.lock){why}')
+
+
+def run_in_domain(run: Callable[[int], int], domain_id: int | None, name: str) -> int:
+    """``run(domain_id)``, or without an id ``run`` in one leased for it
+    (``from_this_process``); if none is free, ``name: why; pass --domain-id`` on stderr and 2.
+    For the benchmarks' ``--domain-id``."""
+    if domain_id is not None:
+        return run(domain_id)
+    try:
+        lease = lease_domain_id(from_this_process())
+    except RuntimeError as error:
+        print(f'{name}: {error}; pass --domain-id', file=sys.stderr)
+        return 2
+    with lease:
+        return run(lease.domain_id)

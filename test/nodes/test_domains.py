@@ -18,10 +18,12 @@ from servo_backlash.launching.domains import (
     DOMAIN_COUNT,
     DOMAIN_ID_MAX,
     DOMAIN_ID_MIN,
+    from_this_process,
     held_fds,
     lease_domain_id,
     LOCK_DIR_VARIABLE,
     lock_path,
+    run_in_domain,
 )
 
 # A child that leases ids from argv[2] on in the lock folder argv[1], prints each and waits.
@@ -52,6 +54,44 @@ def test_cycle_from_wraps_round_the_range(first: int, expected: list[int]) -> No
     ids = list(cycle_from(first))
     assert ids[:3] == expected
     assert sorted(ids) == list(range(DOMAIN_ID_MIN, DOMAIN_ID_MAX + 1))
+
+
+def test_this_process_starts_where_its_id_falls() -> None:
+    ids = list(from_this_process())
+    assert ids[0] == DOMAIN_ID_MIN + os.getpid() % DOMAIN_COUNT
+    assert sorted(ids) == list(range(DOMAIN_ID_MIN, DOMAIN_ID_MAX + 1))
+
+
+def test_run_in_domain_runs_in_the_given_id_or_a_leased_one(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv(LOCK_DIR_VARIABLE, str(tmp_path))
+    seen: list[tuple[int, int]] = []
+    before = held_fds()  # (the session's own lease, if any)
+
+    def run(domain_id: int) -> int:
+        seen.append((domain_id, len(held_fds()) - len(before)))
+        return 7
+
+    assert run_in_domain(run, 42, 'bench') == 7
+    assert seen == [(42, 0)]  # the given id: no lease
+    assert run_in_domain(run, None, 'bench') == 7
+    assert seen[1] == (next(from_this_process()), 1)  # one lease, held while it runs
+    assert held_fds() == before
+
+
+def test_run_in_domain_without_a_free_id_is_one_line_and_2(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setenv(LOCK_DIR_VARIABLE, str(tmp_path))
+    child, _ = hold(tmp_path, DOMAIN_ID_MIN, DOMAIN_COUNT)
+    try:
+        assert run_in_domain(lambda domain_id: 0, None, 'bench_x') == 2
+    finally:
+        child.kill()
+        child.wait()
+    err = capsys.readouterr().err
+    assert err.startswith('bench_x: no free ROS_DOMAIN_ID') and err.endswith(
+        '; pass --domain-id\n') and err.count('\n') == 1, err
 
 
 def test_leases_in_one_process_get_different_ids(tmp_path: Path) -> None:
