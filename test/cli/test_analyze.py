@@ -32,10 +32,10 @@ from analyze_samples import (
     write_recording,
     write_rosbags,
 )
+from cli_run import run_cli
 import numpy as np
 import pytest
 
-from servo_backlash.cli.main import main
 from servo_backlash.core.halfcycles.halfcycle import half_cycles_from_events, HalfCycle
 from servo_backlash.core.model.params import PlantParams
 from servo_backlash.core.model.plant import (
@@ -96,15 +96,7 @@ class Outcome:
 
 def run(capsys: pytest.CaptureFixture[str], *argv: object) -> Outcome:
     """``servo-backlash analyze ARGV`` in this process (argparse's exits included)."""
-    capsys.readouterr()
-    try:
-        code = main(['analyze', *map(str, argv)])
-    except SystemExit as error:
-        assert isinstance(error.code, int)
-        code = error.code
-    out, err = capsys.readouterr()
-    assert 'Traceback' not in err
-    return Outcome(code, out, err)
+    return Outcome(*run_cli(capsys, ['analyze', *argv]))
 
 
 def run_json(capsys: pytest.CaptureFixture[str], *argv: object) -> dict[str, Any]:

@@ -12,10 +12,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from analyze_samples import jittered_times, model_metadata, write_recording
+from cli_run import run_cli
 from mcap.reader import make_reader
 import pytest
 
-from servo_backlash.cli.main import main
 from servo_backlash.core.model.params import PlantParams
 from servo_backlash.core.model.simulate import simulate_at
 
@@ -62,15 +62,7 @@ def make(condition: str, whole: Path, tmp_path: Path) -> tuple[Path, str]:
 
 
 def run(capsys: pytest.CaptureFixture[str], argv: list[str]) -> tuple[int, str, str]:
-    capsys.readouterr()
-    try:
-        code = main(argv)
-    except SystemExit as error:
-        assert isinstance(error.code, int)
-        code = error.code
-    out, err = capsys.readouterr()
-    assert 'Traceback' not in err
-    return code, out, err
+    return run_cli(capsys, argv)
 
 
 def argv(command: str, path: Path, tmp_path: Path) -> list[str]:

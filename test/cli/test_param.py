@@ -8,6 +8,7 @@ from pathlib import Path
 import time
 from typing import Any
 
+from cli_run import run_cli
 from diagnostic_msgs.msg import DiagnosticStatus
 import harness
 from harness import Observer
@@ -93,11 +94,7 @@ def test_the_verbs_parse(argv: list[str], verb: str, value: str | None) -> None:
 ])
 def test_bad_arguments_are_one_line(capsys: pytest.CaptureFixture[str], argv: list[str],
                                     message: str) -> None:
-    try:
-        code = main(argv)
-    except SystemExit as error:  # argparse's errors
-        code = int(str(error.code))
-    out, err = capsys.readouterr()
+    code, out, err = run_cli(capsys, argv)
     assert (code, out) == (2, '')
     assert err.startswith('servo-backlash') and message in err and err.count('\n') == 1, err
 

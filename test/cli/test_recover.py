@@ -8,6 +8,7 @@ from pathlib import Path
 import struct
 
 from analyze_samples import write_recording
+from cli_run import run_cli
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import make_reader, NonSeekingReader
 from mcap.records import ChunkIndex, Message
@@ -15,21 +16,12 @@ from mcap.stream_reader import StreamReader
 import pytest
 from rosbags.highlevel import AnyReader
 
-from servo_backlash.cli.main import main
 from servo_backlash.core.model.params import PlantParams
 from servo_backlash.core.model.simulate import simulate
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: object) -> tuple[int, str, str]:
-    capsys.readouterr()
-    try:
-        code = main(['recover', *map(str, argv)])
-    except SystemExit as error:
-        assert isinstance(error.code, int)
-        code = error.code
-    out, err = capsys.readouterr()
-    assert 'Traceback' not in err
-    return code, out, err
+    return run_cli(capsys, ['recover', *argv])
 
 
 def one_error_line(outcome: tuple[int, str, str]) -> str:

@@ -7,6 +7,7 @@ from pathlib import Path
 import time
 from typing import Any
 
+from cli_run import run_cli
 import harness
 from harness import Observer, stamp_ns
 import pytest
@@ -138,11 +139,7 @@ def test_a_plant_that_does_not_answer_is_exit_1(
 def test_bad_arguments_are_one_line(capsys: pytest.CaptureFixture[str], ros_domain_id: int,
                                     argv: list[str], message: str) -> None:
     del ros_domain_id  # (a bad --ns is found as the caller node starts)
-    try:
-        code = main(argv)
-    except SystemExit as error:  # argparse's errors
-        code = int(str(error.code))
-    out, err = capsys.readouterr()
+    code, out, err = run_cli(capsys, argv)
     assert (code, out) == (2, '')
     assert message in err and err.count('\n') == 1, err
 

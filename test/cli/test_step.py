@@ -15,6 +15,7 @@ import functools
 from pathlib import Path
 import time
 
+from cli_run import run_cli
 from diagnostic_msgs.msg import DiagnosticStatus
 import harness
 from harness import NodeProcess, Observer
@@ -84,11 +85,7 @@ def test_negative_numbers_are_values_not_options(
 def test_negative_arguments_get_their_own_error(
         capsys: pytest.CaptureFixture[str], argv: list[str], message: str) -> None:
     """Rejected before any ROS participant starts, for what is wrong with the value."""
-    try:
-        code = main(argv)
-    except SystemExit as error:  # argparse's errors
-        code = int(str(error.code))
-    out, err = capsys.readouterr()
+    code, out, err = run_cli(capsys, argv)
     assert (code, out) == (2, '')
     assert err.startswith('servo-backlash') and message in err and err.count('\n') == 1, err
 
@@ -192,11 +189,7 @@ def test_waiting_for_subscribers_stops_when_our_nodes_die(ros_domain_id: int) ->
 def test_inputs_beyond_the_input_limit_are_refused(
         capsys: pytest.CaptureFixture[str], argv: list[str]) -> None:
     """(|θi| <= params.INPUT_LIMIT = 1e9, which is also the most input_limit may be.)"""
-    try:
-        code = main(argv)  # steps: the schedule's error
-    except SystemExit as error:  # step: argparse's
-        code = int(str(error.code))
-    err = capsys.readouterr().err
+    code, _, err = run_cli(capsys, argv)  # step: argparse's error; steps: the schedule's
     assert code == 2 and 'must be within ±1e+09' in err and err.count('\n') == 1, err
 
 
