@@ -86,3 +86,27 @@ def test_a_short_record_on_a_small_budget_gives_a_result(budget: int) -> None:
     assert any('budget' in line for line in result.warnings)
     assert all(np.isfinite(item.value) for item in result.estimates)
     assert all(item.spread is None or np.isfinite(item.spread) for item in result.estimates)
+
+
+def test_a_simulation_repeated_soon_is_kept_not_run_again() -> None:
+    """The latest simulations are kept (a stage starts where the one before ended, and
+    least_squares evaluates its start first): the same values give the same arrays, read-only,
+    without an evaluation; a fifth distinct one pushes out the oldest."""
+    problem = _problem([1.0], [2.0])
+    base = {'velocity_constant': 4.0, 'motor_time_constant': 1.0, 'coulomb_friction': 0.1,
+            'backlash_half_width': 0.05, 'input_offset': 0.0, 'time_shift': 0.0,
+            'initial_angle': 0.0, 'initial_offset': 0.0}
+    first = problem.simulate(base, 500)
+    assert problem.evaluations == 1
+    again = problem.simulate(dict(base), 500)
+    assert problem.evaluations == 1 and again[0] is first[0] and again[1] is first[1]
+    with pytest.raises(ValueError, match='read-only'):
+        first[0][0] = 1.0
+    assert problem.simulate(base, 400)[0].size == 400 and problem.evaluations == 2
+    for gain in (5.0, 6.0, 7.0, 8.0):
+        problem.simulate({**base, 'velocity_constant': gain}, 500)
+    assert problem.evaluations == 6
+    fresh = problem.simulate(base, 500)  # pushed out by then: run again, the same values
+    assert problem.evaluations == 7 and fresh[0] is not first[0]
+    np.testing.assert_array_equal(fresh[0], first[0])
+    np.testing.assert_array_equal(fresh[1], first[1])

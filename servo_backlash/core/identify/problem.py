@@ -11,6 +11,7 @@ shifted by δ.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass
 import math
@@ -33,6 +34,8 @@ FloatArray = npt.NDArray[np.float64]
 PHYSICAL = ('velocity_constant', 'motor_time_constant', 'coulomb_friction',
             'backlash_half_width', 'input_offset')
 FIXABLE = PHYSICAL + ('time_shift',)
+# What a simulation depends on (``Problem.model``).
+_MODEL_NAMES = FIXABLE + ('initial_angle', 'initial_offset')
 # |δ| [s] the fit allows between the input schedule and the sample stamps.
 TIME_SHIFT_LIMIT = 0.1
 # The event budget of one simulation (a misfit far from the data may oscillate fast).
@@ -45,6 +48,9 @@ GROWTH_STAGES = 3
 # loop costs ~7 us per change). Below it, step records keep the plain-Python engine, which
 # needs no numba and no kernel load (~1 s the first time in a process).
 COMPILED_INPUTS = 64
+# The simulations a Problem keeps, the latest ones: a stage often starts at the point the one
+# before ended at or a start was judged at (a run of least_squares evaluates its x0 first).
+_KEPT_SIMULATIONS = 4
 
 
 @dataclass(frozen=True)
@@ -68,6 +74,8 @@ class Problem:
         self.scale = scale
         self.evaluations = 0
         self.count = data.times.size
+        self._kept: OrderedDict[tuple[tuple[float, ...], int],
+                                tuple[FloatArray, FloatArray]] = OrderedDict()
 
     def values(self, z: FloatArray) -> dict[str, float]:
         out = dict(self.fixed)
@@ -99,14 +107,29 @@ class Problem:
 
     def simulate(self, values: Mapping[str, float], count: int) -> tuple[FloatArray,
                                                                         FloatArray]:
+        """θm, θo [rad] at the first ``count`` samples (read-only arrays); one evaluation,
+        unless the same values and count were among the last simulated (kept, not run
+        again)."""
+        key = (tuple(float(values[name]) for name in _MODEL_NAMES), count)
+        kept = self._kept.get(key)
+        if kept is not None:
+            self._kept.move_to_end(key)
+            return kept
         params, state, times, inputs = self.model(values)
         self.evaluations += 1
         if len(times) > COMPILED_INPUTS and compiled_at.available():
-            return compiled_at.angles_at(params, times, inputs, self.data.times[:count],
-                                         initial=state, max_events=EVENT_BUDGET)
-        run = simulate_at(params, times, inputs, self.data.times[:count], initial=state,
-                          max_events=EVENT_BUDGET)
-        return run.motor_angle, run.load_angle
+            motor, load = compiled_at.angles_at(params, times, inputs, self.data.times[:count],
+                                                initial=state, max_events=EVENT_BUDGET)
+        else:
+            run = simulate_at(params, times, inputs, self.data.times[:count], initial=state,
+                              max_events=EVENT_BUDGET)
+            motor, load = run.motor_angle, run.load_angle
+        for angle in (motor, load):
+            angle.flags.writeable = False
+        self._kept[key] = (motor, load)
+        if len(self._kept) > _KEPT_SIMULATIONS:
+            self._kept.popitem(last=False)
+        return motor, load
 
     def residuals(self, z: FloatArray, count: int) -> FloatArray:
         d = self.data
