@@ -67,6 +67,7 @@ def identify_file(args: argparse.Namespace) -> tuple[Recording, IdentificationRe
     from servo_backlash.core.identify.identification import IdentificationError, identify
 
     recording = _load(args)
+    _check_one_model(args, recording)
     options = _options(args, recording)
     show = None if args.quiet or args.json else (
         lambda line: print(relabel(line, args.unit), file=sys.stderr, flush=True))
@@ -90,6 +91,28 @@ def source_warnings(recording: Recording) -> list[str]:
             "to the next); record the plant's events topic for an exact schedule"]
 
 
+def _check_one_model(args: argparse.Namespace, recording: Recording) -> None:
+    """CliError if the plant was reset, or its model changed, between the window's first and
+    last sample: the fit has one model and one start, so it could explain neither."""
+    from servo_backlash.core.model.plant import EventKind
+
+    if recording.time.size == 0:
+        return
+    first, last = float(recording.time[0]), float(recording.time[-1])
+    previous = None
+    for (offset, event), model in zip(recording.events, recording.event_models, strict=True):
+        at = offset + event.time
+        params = recording.parameter_sets[model].params if model >= 0 else None
+        changed = event.kind is EventKind.PARAMETER_CHANGE and (
+            params is None or previous is None or params != previous)
+        previous = params
+        if not first < at < last or not (event.kind is EventKind.RESET or changed):
+            continue
+        what = ('the plant was reset' if event.kind is EventKind.RESET
+                else "the plant's model changed (a parameter_change)")
+        raise CliError(f'{args.file}: {what} at t = {at:.6g} s, inside the window: the fit '
+                       'has one model and one start; identify the part before or after it '
+                       f'(--end {at:.6g} or --start {at:.6g})')
 
 
 def document(args: argparse.Namespace, recording: Recording, result: IdentificationResult,
