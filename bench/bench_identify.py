@@ -31,11 +31,19 @@ jittered by ±0.2 ms, the input a trapezoidal-velocity trajectory held for each 
 both encoders and the motor encoder alone (12 bit, σ = 0.3 mrad); ``--quick``: 6 of them (one
 (α, C) and one observation per (K, K·T_m) of K·T_m ∈ {0.5, 4}). Targets: those of the step
 records (α with α = 0: within 0.1 % of C), < 3 s CPU (median < 1.5 s), < 300 evaluations.
+The input (``test/core/trapezoid.py``): moves of +1, -2, +1.5, -0.5 rad at 1 rad/s and 4
+rad/s², each followed by a hold of 1.5 s; ``--speeds``: the same moves at 1, 2, 0.5 and 0.25
+rad/s and 4, 20, 4, 20 rad/s². Each row gives in parentheses the record's Cramér–Rao σ of each
+parameter over its target (``information_bound.py``: the least σ any unbiased estimator
+reaches on that record; above 1, no estimator meets the target reliably), with C = 0 or α = 0
+held at 0, and on such records also with them free ("zeros free"); the summary says how many of
+the records off target have a bound above it.
 The baseline runs ``solve_ivp`` once over the record with the held input as a function of time
 (``max_step`` 1 ms: it steps onto each hold) on the first ``--baseline-cases`` records.
 
 Run: ``.venv/bin/python bench/bench_identify.py [--seeds 3] [--baseline-cases 6]
-[--random-zero] [--motor-bits 12] [--load-bits 12] [--mismatch] [--trajectory [--quick]]``.
+[--random-zero] [--motor-bits 12] [--load-bits 12] [--mismatch] [--trajectory [--quick]
+[--speeds]]``.
 """
 
 from __future__ import annotations
@@ -53,10 +61,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test' / 'core'))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from information_bound import information_bound  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 from scipy.optimize import least_squares  # noqa: E402
 from stamp_jitter import jittered  # noqa: E402
+from trapezoid import trapezoidal_input, VARIED_ACCELERATIONS, VARIED_SPEEDS  # noqa: E402
 
 from servo_backlash.core.identify.identification import identify, IdentifyOptions  # noqa: E402
 from servo_backlash.core.identify.start import data_start  # noqa: E402
@@ -203,9 +214,6 @@ def run_baseline(case: Case) -> dict[str, Any]:
 
 
 TRAJECTORY_DURATION = 25.0
-# The moves of the trajectory [rad], in turn, each followed by a hold of _HOLD s.
-_MOVES = (1.0, -2.0, 1.5, -0.5)
-_SPEED, _ACCELERATION, _HOLD = 1.0, 4.0, 1.5  # [rad/s], [rad/s²], [s]
 
 
 @dataclass(frozen=True)
@@ -226,38 +234,15 @@ class TrajectoryCase:
         return self.friction / self.alpha if self.alpha > 0.0 else math.inf
 
 
-def trajectory_input() -> tuple[Any, Any]:
-    """The held input: (tick times [s], values [rad]) at each 1 ms tick where it changes."""
-    ramp = _SPEED / _ACCELERATION
-    ticks = np.arange(int(TRAJECTORY_DURATION * 1000.0)) / 1000.0
-    values = np.zeros(ticks.size)
-    begin, position = 0.5, 0.0
-    index = 0
-    while begin < TRAJECTORY_DURATION:
-        distance = _MOVES[index % len(_MOVES)]
-        cruise = abs(distance) / _SPEED - ramp
-        tau = np.clip(ticks - begin, 0.0, None)
-        moved = np.where(tau < ramp, 0.5 * _ACCELERATION * tau ** 2,
-                         np.where(tau < ramp + cruise, 0.5 * _SPEED * ramp
-                                  + _SPEED * (tau - ramp),
-                                  abs(distance) - 0.5 * _ACCELERATION * np.clip(
-                                      2.0 * ramp + cruise - tau, 0.0, None) ** 2))
-        inside = ticks >= begin
-        values[inside] = position + math.copysign(1.0, distance) * moved[inside]
-        position += distance
-        begin += 2.0 * ramp + cruise + _HOLD
-        index += 1
-    changes = np.flatnonzero(np.diff(values, prepend=0.0) != 0.0)
-    return ticks[changes], values[changes]
-
-
-def trajectory_record(case: TrajectoryCase) -> tuple[Any, Any, Any, Any, Any]:
+def trajectory_record(case: TrajectoryCase, speeds: bool = False) -> tuple[
+        Any, Any, Any, Any, Any]:
     """(stamps, θm, θo readings, input times, input values) of a trajectory record."""
     rng = np.random.default_rng(3000 + case.seed)
     count = int(TRAJECTORY_DURATION * 1000.0)
     times = np.sort(np.clip(jittered(rng, count), 0.0, None))
-    input_times, input_values = trajectory_input()
-    run = simulate_at(case.params, input_times, input_values, times,
+    input_times, input_values = trapezoidal_input(TRAJECTORY_DURATION, *(
+        (VARIED_SPEEDS, VARIED_ACCELERATIONS) if speeds else ()))
+    run = simulate_at(case.params, input_times.tolist(), input_values.tolist(), times,
                       encoder=Encoder(TWELVE_BIT, 3e-4, case.seed))
     return times, run.motor_angle, run.load_angle, input_times, input_values
 
@@ -272,18 +257,34 @@ def trajectory_cases(quick: bool) -> list[TrajectoryCase]:
             for k in (2.0, 10.0, 150.0) for kt in (0.5, 1.5, 4.0) for a, c in pairs]
 
 
-def run_trajectory(case: TrajectoryCase) -> dict[str, Any]:
-    times, motor, load, input_times, input_values = trajectory_record(case)
+def _scale(name: str, truth: PlantParams) -> float:
+    """What ``relative_errors`` divides the error of ``name`` by [its unit]."""
+    true = getattr(truth, name)
+    if name == 'coulomb_friction' or true == 0.0:
+        return max(truth.coulomb_friction, truth.backlash_half_width)
+    return float(true)
+
+
+def run_trajectory(case: TrajectoryCase, speeds: bool = False) -> dict[str, Any]:
+    """identify on one trajectory record; its errors, whether the spread covers them, and the
+    record's Cramér–Rao σ (``information_bound``) of each parameter over its target."""
+    times, motor, load, input_times, input_values = trajectory_record(case, speeds)
     cpu = time.process_time()
     result = identify(times, motor, load if case.observe == 'both' else None, input_times,
                       input_values, options=IdentifyOptions(
                           fit_time_shift=False, fixed={'input_offset': 0.0}))
+    cpu = time.process_time() - cpu
     values = {item.name: item.value for item in result.estimates}
     covered = {item.name: item.spread is not None and abs(
         item.value - getattr(case.params, item.name)) <= item.spread
         for item in result.estimates if item.name in NAMES}
+    bounds = []
+    for free in (False, True):
+        sigmas = information_bound(case.params, times, input_times, input_values,
+                                   case.observe, TWELVE_BIT, 3e-4, bound_free=free)
+        bounds.append({n: sigmas[n] / _scale(n, case.params) / TARGET[n] for n in NAMES})
     return {'errors': relative_errors(values, case.params), 'covered': covered,
-            'seconds': result.seconds, 'cpu': time.process_time() - cpu,
+            'bound': bounds[0], 'bound_free': bounds[1], 'seconds': result.seconds, 'cpu': cpu,
             'evaluations': result.evaluations, 'warnings': len(result.warnings)}
 
 
@@ -310,8 +311,8 @@ def _held_model(params: Any, times: Any, input_times: Any, input_values: Any,
     return solution.y[0], solution.y[2]
 
 
-def run_trajectory_baseline(case: TrajectoryCase) -> dict[str, Any]:
-    times, motor, load, input_times, input_values = trajectory_record(case)
+def run_trajectory_baseline(case: TrajectoryCase, speeds: bool = False) -> dict[str, Any]:
+    times, motor, load, input_times, input_values = trajectory_record(case, speeds)
     start = data_start(times, motor, load if case.observe == 'both' else None, input_times,
                        input_values, 0.0)
     x0 = np.array([start.velocity_constant, start.motor_time_constant,
@@ -339,32 +340,48 @@ def run_trajectory_baseline(case: TrajectoryCase) -> dict[str, Any]:
 
 def _trajectory_row(case: TrajectoryCase, outcome: dict[str, Any]) -> str:
     covered = outcome.get('covered')
+    bound = outcome.get('bound')
     errors = ' '.join(f'{SHORT[n]} {outcome["errors"][n]:8.1e}'
                       + ('' if covered is None else ' +' if covered[n] else ' -')
+                      + ('' if bound is None else f' ({bound[n]:5.2g})')
                       for n in NAMES)
+    free = ''
+    if bound is not None and 0.0 in (case.alpha, case.friction):
+        free = '  zeros free: ' + ' '.join(f'{SHORT[n]} {outcome["bound_free"][n]:.2g}'
+                                            for n in NAMES)
     return (f'K={case.gain:<4g} KT={case.product:<4g} a={case.alpha:<5g} C={case.friction:<6g}'
             f'{case.observe:<6} {errors}  {outcome["seconds"]:6.2f} s '
-            f'{outcome["cpu"]:6.2f} s cpu {outcome["evaluations"]:5d} ev')
+            f'{outcome["cpu"]:6.2f} s cpu {outcome["evaluations"]:5d} ev{free}')
 
 
 def _accuracy_line(observe: str, outcomes: list[dict[str, Any]]) -> str:
     """Per parameter: the records within its target, the worst error and the records whose
-    spread covers the error, of ``outcomes`` (one observation's)."""
+    spread covers the error, of ``outcomes`` (one observation's); with the Cramér–Rao bound,
+    of the records off target, those whose bound σ is above the target (no unbiased estimator
+    meets it there): with a parameter whose truth is 0 held at 0 (what ``--fix`` of it
+    reaches), and with it free as well (what a fit that does not know it is 0 faces)."""
     parts = []
     for n in NAMES:
         within = sum(o['errors'][n] <= TARGET[n] for o in outcomes)
         worst = max(o['errors'][n] for o in outcomes)
         cover = sum(o['covered'][n] for o in outcomes)
-        parts.append(f'{SHORT[n]} {within}/{len(outcomes)} (worst {worst:.1e}, covered '
-                     f'{cover}/{len(outcomes)})')
+        part = (f'{SHORT[n]} {within}/{len(outcomes)} (worst {worst:.1e}, covered '
+                f'{cover}/{len(outcomes)}')
+        if all('bound' in o for o in outcomes) and within < len(outcomes):
+            off = [o for o in outcomes if o['errors'][n] > TARGET[n]]
+            held = sum(o['bound'][n] > 1.0 for o in off)
+            free = sum(max(o['bound'][n], o['bound_free'][n]) > 1.0 for o in off)
+            part += (f'; of the {len(off)} off, bound above target on {held} (zeros held), '
+                     f'{free} (zeros free)')
+        parts.append(part + ')')
     return f'  {observe}: ' + ', '.join(parts)
 
 
-def trajectory_main(quick: bool, baseline_cases: int) -> int:
+def trajectory_main(quick: bool, baseline_cases: int, speeds: bool = False) -> int:
     cases = trajectory_cases(quick)
     outcomes = []
     for case in cases:
-        outcome = run_trajectory(case)
+        outcome = run_trajectory(case, speeds)
         outcomes.append((case, outcome))
         print(_trajectory_row(case, outcome), flush=True)
     print()
@@ -386,7 +403,7 @@ def trajectory_main(quick: bool, baseline_cases: int) -> int:
           'input held), least_squares')
     mine_total, theirs_total = 0.0, 0.0
     for case, ours in outcomes[:baseline_cases]:
-        theirs = run_trajectory_baseline(case)
+        theirs = run_trajectory_baseline(case, speeds)
         mine_total += ours['cpu']
         theirs_total += theirs['cpu']
         print('  ours     ' + _trajectory_row(case, ours))
@@ -492,9 +509,12 @@ def main() -> int:
                         'sample)')
     parser.add_argument('--quick', action='store_true',
                         help='with --trajectory: 6 of its records')
+    parser.add_argument('--speeds', action='store_true',
+                        help='with --trajectory: each move at a speed and acceleration of its '
+                        'own (1, 2, 0.5, 0.25 rad/s; 4, 20, 4, 20 rad/s²)')
     args = parser.parse_args()
     if args.trajectory:
-        return trajectory_main(args.quick, args.baseline_cases)
+        return trajectory_main(args.quick, args.baseline_cases, args.speeds)
     if args.mismatch:
         return mismatch_main(args.seeds)
     rng = np.random.default_rng(77)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from stamp_jitter import jittered
+from trapezoid import trapezoidal_input, VARIED_ACCELERATIONS, VARIED_SPEEDS
 
 from servo_backlash.core.identify.identification import identify, IdentifyOptions
 from servo_backlash.core.identify.problem import window_ends
@@ -56,3 +57,46 @@ def test_windows_of_a_long_record_grow_faster() -> None:
     assert window_ends(1.0, 16.0, 2.0) == [3.0, 5.0, 9.0]  # doubling: 15 s, 2 s a period
     ends = window_ends(0.5, 25.0, 0.05)  # 490 periods: three windows
     assert len(ends) == 3 and ends[0] == 0.55 and ends[-1] < 25.0
+
+
+def test_friction_traded_for_gain_is_found() -> None:
+    """A stiff servo without backlash cruises at the following error (v + C)/K, which C ≈ 0
+    and a K 5 % low also give; the fit from the start came to rest there (K 5 % off, C 0,
+    the K spread 0.26 not covering the error) and the friction valley leads on to the truth
+    (the bench's trajectory record: moves of 1, -2, 1.5, -0.5 rad at 1 rad/s, 25 s)."""
+    truth = PlantParams(150.0, 4.0 / 150.0, 0.05, 0.0)
+    times = np.sort(np.clip(jittered(np.random.default_rng(3000), 25_000), 0.0, None))
+    input_times, input_values = trapezoidal_input(25.0)
+    run = simulate_at(truth, input_times.tolist(), input_values.tolist(), times,
+                      encoder=Encoder(TWELVE_BIT, 3e-4, 0))
+    result = identify(times, run.motor_angle, run.load_angle, input_times, input_values,
+                      options=IdentifyOptions(fit_time_shift=False, fixed={'input_offset': 0.0},
+                                              replicas=64))
+    estimates = {item.name: item for item in result.estimates}
+    for name, tolerance in (('velocity_constant', 1e-2), ('coulomb_friction', 0.2)):
+        error = abs(estimates[name].value - getattr(truth, name))
+        assert error <= tolerance * getattr(truth, name), (name, estimates[name])
+        assert estimates[name].spread is not None and error <= estimates[name].spread, (
+            name, estimates[name])
+
+
+@pytest.mark.parametrize('product', [0.5, 4.0])
+def test_moves_at_several_speeds_need_no_restart(product: float) -> None:
+    """Moves at 1, 2, 0.5 and 0.25 rad/s (4 and 20 rad/s²), a stiff servo (K = 150, C = 0,
+    both encoders). K·T_m = 0.5: the regression over the whole record put T_m 100x off, and
+    the start from the following error explains the first window better; K·T_m = 4: the fit
+    of the first move, simulated on, misses the 2 rad/s move by 9 mrad and a window through
+    it comes before the full one. Without either, the full window ended 20-30 noise floors
+    off and the restarts took the fit past 1000 evaluations."""
+    truth = PlantParams(150.0, product / 150.0, 0.0, 0.05)
+    times = np.sort(np.clip(jittered(np.random.default_rng(3000), 25_000), 0.0, None))
+    input_times, input_values = trapezoidal_input(25.0, VARIED_SPEEDS, VARIED_ACCELERATIONS)
+    run = simulate_at(truth, input_times.tolist(), input_values.tolist(), times,
+                      encoder=Encoder(TWELVE_BIT, 3e-4, 0))
+    result = identify(times, run.motor_angle, run.load_angle, input_times, input_values,
+                      options=IdentifyOptions(fit_time_shift=False, fixed={'input_offset': 0.0},
+                                              replicas=32))
+    assert result.evaluations < 500
+    for name in ('velocity_constant', 'motor_time_constant', 'backlash_half_width'):
+        fitted = getattr(result.params, name)
+        assert abs(fitted / getattr(truth, name) - 1.0) < 1e-3, (name, fitted)

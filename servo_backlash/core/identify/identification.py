@@ -47,6 +47,7 @@ from servo_backlash.core.identify.misfit import (
 from servo_backlash.core.identify.problem import (
     bounds,
     candidates,
+    COMPILED_INPUTS,
     Data,
     EVENT_BUDGET,
     FIXABLE,
@@ -106,6 +107,11 @@ _STAGE_ITERATIONS = 25
 # The fraction of its cost below which z with C = 0 replaces z at a window's start
 # (``_friction_start``): a fall from a cliff, not a step a fit would take from there.
 _CLIFF = 0.5
+# Windows ``_predicted_until`` may put into the continuation.
+_INSERTED_WINDOWS = 4
+# Friction over the input's typical speed [rad/s / (rad/s)] tried along the valley the cruise
+# leaves open (``_friction_valley``).
+_VALLEY_FRICTIONS = (0.01, 0.03, 0.1, 0.3)
 # Motion before the first step below this fraction of the angle's motion in the window, though
 # above the record's noise, is a rest that dithers; beyond it the window does not start at rest.
 _DITHER_FRACTION = 0.01
@@ -506,6 +512,93 @@ def _friction_start(problem: Problem, z: FloatArray, count: int,
     return trial if float(np.dot(other, other)) < _CLIFF * float(np.dot(error, error)) else z
 
 
+def _explains(residuals: FloatArray, floors: list[float]) -> bool:
+    """Whether ``residuals`` (one part per observed angle, motor first) are within
+    ``MISFIT_RATIO`` noise floors (``floors``) on every angle."""
+    parts = np.split(np.asarray(residuals, dtype=float), len(floors))
+    return all(math.sqrt(float(np.mean(part ** 2))) <= MISFIT_RATIO * floor
+               for part, floor in zip(parts, floors, strict=True))
+
+
+def _predicted_until(problem: Problem, z: FloatArray, done: int, count: int,
+                     floors: list[float]) -> int | None:
+    """The end (a sample count) of a window to fit before the one of ``count`` samples, or
+    None: z, fitted to the first ``done`` samples, is simulated to ``count`` (one
+    simulation, which the next stage's start reuses). Where a block of one oscillation
+    period of z after ``done`` first leaves more than ``MISFIT_RATIO`` noise floors on an
+    angle, the input has shown something the fit has not seen (a new speed or acceleration
+    that rings the servo); a window through the end of that move of the input (its next
+    hold of one period or more) and two periods of settling comes first. A fit from z over
+    the whole next window would start far off there and can settle in a local minimum (a
+    K = 150, K·T_m = 4 servo on moves at several speeds: 9.2 mrad at the start, 3.5 mrad
+    after, restarts 977 evaluations)."""
+    data = problem.data
+    values = problem.values(z)
+    spacing = float(np.median(np.diff(data.times[:count]))) if count > 1 else 0.0
+    oscillation = period(values['velocity_constant'], values['motor_time_constant'])
+    block = max(MIN_SAMPLES, int(oscillation / spacing) if spacing > 0.0 else MIN_SAMPLES)
+    parts = np.split(problem.residuals(z, count), len(floors))
+    first = None
+    for part, floor in zip(parts, floors, strict=True):
+        after = part[done:count]
+        blocks = after.size // block
+        if blocks == 0:
+            continue
+        rms = np.sqrt(np.mean(after[:blocks * block].reshape(blocks, block) ** 2, axis=1))
+        over = np.flatnonzero(rms > MISFIT_RATIO * floor)
+        if over.size:
+            at = done + int(over[0]) * block
+            first = at if first is None else min(first, at)
+    if first is None:
+        return None
+    changes = data.input_times
+    later = np.flatnonzero(changes >= data.times[first])
+    moved = float(data.times[first])
+    if later.size:
+        gaps = np.diff(changes[later[0]:], append=np.inf)
+        moved = max(moved, float(changes[later[0] + int(np.argmax(gaps >= oscillation))]))
+    end = max(int(np.searchsorted(data.times, moved + 2.0 * oscillation, side='right')),
+              first + 2 * block)
+    return end if done + MIN_SAMPLES <= end < count else None
+
+
+def _friction_valley(problem: Problem, z: FloatArray, count: int,
+                     cost: float) -> FloatArray | None:
+    """A point of lower cost than ``cost`` on the first ``count`` samples along the line
+    the input's cruise leaves open to a fit with C near 0 (a trajectory record), or None.
+
+    At a constant input speed v, eq. (1) holds the motor at the following error
+    θe = (v + C)/K: K and C trade along K/(v + C) = const, and only the input's changes of
+    speed and its holds tell them apart. The cost need not fall along that line from C = 0
+    (a stiff servo, K = 150, K·T_m = 4, α = 0, C = 0.05 on the bench's trajectory: higher at
+    C = 0.0125 than at 0, lower at 0.025 than at the truth), so a fit that came in at C ≈ 0
+    stays there though a larger C explains the record better. Tried:
+    C = f·v for f in ``_VALLEY_FRICTIONS`` (v the median input speed between changes), K
+    moved to keep θe; one simulation each."""
+    if not {'coulomb_friction', 'velocity_constant'} <= set(problem.free):
+        return None
+    data = problem.data
+    if data.input_times.size <= COMPILED_INPUTS:
+        return None
+    values = problem.values(z)
+    speeds = np.abs(np.diff(data.input_values)) / np.maximum(np.diff(data.input_times), 1e-12)
+    speed = float(np.median(speeds[speeds > 0.0])) if np.any(speeds > 0.0) else 0.0
+    friction = values['coulomb_friction']
+    if not speed > 0.0 or friction >= _VALLEY_FRICTIONS[0] * speed:
+        return None
+    best, lowest = None, cost
+    for fraction in _VALLEY_FRICTIONS:
+        trial = {**values, 'coulomb_friction': fraction * speed,
+                 'velocity_constant': values['velocity_constant'] * (speed + fraction * speed)
+                 / (speed + friction)}
+        point = problem.to_z(trial)
+        error = problem.residuals(point, count)
+        trial_cost = 0.5 * float(np.dot(error, error))
+        if trial_cost < lowest:
+            best, lowest = point, trial_cost
+    return best
+
+
 def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, FloatArray],
                 counts: list[int], others: list[dict[str, float]], floors: list[float],
                 first: float, readings: list[FloatArray], zeros: list[float],
@@ -519,6 +612,8 @@ def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, Float
     Appends its notes to ``warnings``; returns the last fit, its z, the deviance tables of the
     likelihood fit (None: least squares), σ [rad] and the trajectory simulated for σ."""
     data, free = problem.data, problem.free
+    counts = list(counts)
+    inserted = 0  # windows put in before one the fit so far does not predict
     low, high = limits
     quantum = max(quanta)
     fit: Any = None
@@ -553,6 +648,15 @@ def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, Float
                 if fit.status in _CONVERGED or previous - fit.cost <= 1e-9 * fit.cost:
                     break
                 previous = fit.cost
+        if (not likely and 0 < stage < len(counts) and inserted < _INSERTED_WINDOWS
+                and fit is not None and _explains(fit.fun, floors)):
+            shorter = _predicted_until(problem, z, counts[stage - 1], count, floors)
+            if shorter is not None:
+                inserted += 1
+                counts.insert(stage, shorter)
+                stages.insert(stage, (shorter, False))
+                planned += 1
+                count = shorter
         if not likely and options.max_evaluations - problem.evaluations > len(free) + 1:
             z = _friction_start(problem, z, count, floors)
         budget = options.max_evaluations - problem.evaluations
@@ -609,6 +713,21 @@ def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, Float
                      f't = {float(data.times[count - 1]):.4g} s, {problem.evaluations} '
                      f'evaluations, {what}')
         if not likely and stage == len(counts) - 1:
+            budget = options.max_evaluations - problem.evaluations
+            valley = _friction_valley(problem, z, count, float(fit.cost))
+            if valley is not None and budget > len(free) + 1:
+                margin = np.where(np.isfinite(high - low), 1e-9 * (high - low), 0.0)
+                again = least_squares(
+                    problem.residuals, np.clip(valley, low + margin, high - margin),
+                    args=(count,), bounds=(low, high), method='trf', tr_solver='exact',
+                    xtol=tol, ftol=tol, gtol=tol,
+                    max_nfev=max(1, min(iterations, budget // (len(free) + 1))))
+                if again.cost < fit.cost:
+                    fit, z = again, again.x
+                    if progress is not None:
+                        rms = math.sqrt(2.0 * fit.cost / fit.fun.size)
+                        progress(f'identify: along the friction valley, {problem.evaluations} '
+                                 f'evaluations, rms {rms:.3g} rad')
             # The least-squares fit of the full window leaves more than the record's noise:
             # the best of it and fits from other starts goes on.
             better = restart(problem, fit, others, (low, high), floors, first,
@@ -736,15 +855,22 @@ def _identify(times: npt.ArrayLike, motor_angle: npt.ArrayLike | None,
     # A stiff servo on a trajectory: the start from its following error (a candidate too).
     tracked = tracking_start(data.times, data.motor, data.load, data.input_times,
                              data.input_values, data.initial_input)
+    following: list[dict[str, float]] = []
     if tracked is not None:
-        others += candidates({**values, **{name: value for name, value in (
+        following = candidates({**values, **{name: value for name, value in (
             ('velocity_constant', tracked.velocity_constant),
             ('motor_time_constant', tracked.motor_time_constant),
             ('coulomb_friction', tracked.coulomb_friction),
             ('backlash_half_width', tracked.backlash_half_width)) if value is not None},
             **fixed}, observed, motor0, load0, span, fixed)
-    if poor(problem, best, counts[0], first):
-        chosen = dict(screen(problem, [best, *others], counts[0])[0])
+        others += following
+    # The data's start, or where it explains little of the motion the best of all starts;
+    # on a trajectory the start from the following error where it explains the first
+    # window better (the regression over a record of moves at several speeds can put T_m
+    # 100x off while K is close).
+    pool = [best, *others] if poor(problem, best, counts[0], first) else [best, *following]
+    if len(pool) > 1:
+        chosen = dict(screen(problem, pool, counts[0])[0])
         if chosen != best:
             best, counts = chosen, windows(data, first, chosen)
     floors = [math.sqrt(n.sigma ** 2 + n.quantum ** 2 / 12.0) for n in noises]
