@@ -279,10 +279,11 @@ def run_trajectory(case: TrajectoryCase, speeds: bool = False) -> dict[str, Any]
         item.value - getattr(case.params, item.name)) <= item.spread
         for item in result.estimates if item.name in NAMES}
     bounds = []
-    for free in (False, True):
+    for free in (False, True) if 0.0 in (case.alpha, case.friction) else (False,):
         sigmas = information_bound(case.params, times, input_times, input_values,
                                    case.observe, TWELVE_BIT, 3e-4, bound_free=free)
         bounds.append({n: sigmas[n] / _scale(n, case.params) / TARGET[n] for n in NAMES})
+    bounds.append(bounds[-1])  # no zero truth: the same bound either way
     return {'errors': relative_errors(values, case.params), 'covered': covered,
             'bound': bounds[0], 'bound_free': bounds[1], 'seconds': result.seconds, 'cpu': cpu,
             'evaluations': result.evaluations, 'warnings': len(result.warnings)}

@@ -1,15 +1,18 @@
 """The Cramér–Rao bound of ``bench/information_bound.py``, judged against what it claims:
 the information of one quantised reading is the variance of its score (a Monte Carlo of the
 encoder model), and it tends to the Gaussian's 1/σ² where the count is far finer than the
-noise."""
+noise; over a record, a second encoder lowers the bound, and where counts are fine it grows
+as the noise does."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from scipy.stats import norm
+from trapezoid import trapezoidal_input
 
-from bench.information_bound import reading_information
+from bench.information_bound import information_bound, PARAMETERS, reading_information
+from servo_backlash.core.model.params import PlantParams
 
 QUANTUM = 2.0 * np.pi / 4096
 
@@ -37,3 +40,27 @@ def test_a_fine_count_carries_the_gaussian_information() -> None:
     information = reading_information(angles, QUANTUM, noise)
     # Sheppard: rounding to q adds q²/12 of variance, a relative loss of ~q²/(12 σ²).
     assert information == pytest.approx(np.full(7, 1.0 / noise ** 2), rel=1e-3)
+
+
+def _record() -> tuple[PlantParams, np.ndarray, np.ndarray, np.ndarray]:
+    params = PlantParams(10.0, 0.15, 0.05, 0.05)
+    input_times, input_values = trapezoidal_input(4.0)
+    return params, np.arange(4000) / 1000.0, input_times, input_values
+
+
+def test_a_second_encoder_tells_more() -> None:
+    params, times, input_times, input_values = _record()
+    both = information_bound(params, times, input_times, input_values, 'both', QUANTUM, 3e-4)
+    motor = information_bound(params, times, input_times, input_values, 'motor', QUANTUM,
+                              3e-4)
+    for name in PARAMETERS:
+        assert 0.0 < both[name] < 0.9 * motor[name], name
+
+
+def test_the_bound_scales_with_the_noise_where_counts_are_fine() -> None:
+    params, times, input_times, input_values = _record()
+    fine = QUANTUM / 64.0
+    one = information_bound(params, times, input_times, input_values, 'both', fine, 2e-4)
+    two = information_bound(params, times, input_times, input_values, 'both', fine, 4e-4)
+    for name in PARAMETERS:
+        assert two[name] == pytest.approx(2.0 * one[name], rel=1e-2), name

@@ -61,9 +61,10 @@ def test_windows_of_a_long_record_grow_faster() -> None:
 
 def test_friction_traded_for_gain_is_found() -> None:
     """A stiff servo without backlash cruises at the following error (v + C)/K, which C ≈ 0
-    and a K 5 % low also give; the fit from the start came to rest there (K 5 % off, C 0,
-    the K spread 0.26 not covering the error) and the friction valley leads on to the truth
-    (the bench's trajectory record: moves of 1, -2, 1.5, -0.5 rad at 1 rad/s, 25 s)."""
+    and a K 5 % low also give. From the data's start the fit came to rest there (K 5 % off,
+    C 0, the K spread 0.26 not covering the error); the start from the following error
+    explains the first window better and leads to the truth (the bench's trajectory
+    record: moves of 1, -2, 1.5, -0.5 rad at 1 rad/s, 25 s)."""
     truth = PlantParams(150.0, 4.0 / 150.0, 0.05, 0.0)
     times = np.sort(np.clip(jittered(np.random.default_rng(3000), 25_000), 0.0, None))
     input_times, input_values = trapezoidal_input(25.0)
@@ -80,19 +81,26 @@ def test_friction_traded_for_gain_is_found() -> None:
             name, estimates[name])
 
 
-@pytest.mark.parametrize('product', [0.5, 4.0])
-def test_moves_at_several_speeds_need_no_restart(product: float) -> None:
+@pytest.mark.parametrize(('product', 'republished'), [(0.5, False), (4.0, False), (4.0, True)])
+def test_moves_at_several_speeds_need_no_restart(product: float, republished: bool) -> None:
     """Moves at 1, 2, 0.5 and 0.25 rad/s (4 and 20 rad/s²), a stiff servo (K = 150, C = 0,
     both encoders). K·T_m = 0.5: the regression over the whole record put T_m 100x off, and
     the start from the following error explains the first window better; K·T_m = 4: the fit
     of the first move, simulated on, misses the 2 rad/s move by 9 mrad and a window through
     it comes before the full one. Without either, the full window ended 20-30 noise floors
-    off and the restarts took the fit past 1000 evaluations."""
+    off and the restarts took the fit past 1000 evaluations. ``republished``: the schedule as
+    read from an input topic that a trajectory controller writes at every 1 ms tick, holds
+    included (the same input: the plant's run is the same)."""
     truth = PlantParams(150.0, product / 150.0, 0.0, 0.05)
     times = np.sort(np.clip(jittered(np.random.default_rng(3000), 25_000), 0.0, None))
     input_times, input_values = trapezoidal_input(25.0, VARIED_SPEEDS, VARIED_ACCELERATIONS)
     run = simulate_at(truth, input_times.tolist(), input_values.tolist(), times,
                       encoder=Encoder(TWELVE_BIT, 3e-4, 0))
+    if republished:
+        ticks = np.arange(25_000) / 1000.0
+        held = np.searchsorted(input_times, ticks, side='right') - 1
+        input_values = np.where(held >= 0, input_values[np.maximum(held, 0)], 0.0)
+        input_times = ticks
     result = identify(times, run.motor_angle, run.load_angle, input_times, input_values,
                       options=IdentifyOptions(fit_time_shift=False, fixed={'input_offset': 0.0},
                                               replicas=32))

@@ -47,7 +47,6 @@ from servo_backlash.core.identify.misfit import (
 from servo_backlash.core.identify.problem import (
     bounds,
     candidates,
-    COMPILED_INPUTS,
     Data,
     EVENT_BUDGET,
     FIXABLE,
@@ -109,9 +108,6 @@ _STAGE_ITERATIONS = 25
 _CLIFF = 0.5
 # Windows ``_predicted_until`` may put into the continuation.
 _INSERTED_WINDOWS = 4
-# Friction over the input's typical speed [rad/s / (rad/s)] tried along the valley the cruise
-# leaves open (``_friction_valley``).
-_VALLEY_FRICTIONS = (0.01, 0.03, 0.1, 0.3)
 # Motion before the first step below this fraction of the angle's motion in the window, though
 # above the record's noise, is a rest that dithers; beyond it the window does not start at rest.
 _DITHER_FRACTION = 0.01
@@ -524,7 +520,8 @@ def _predicted_until(problem: Problem, z: FloatArray, done: int, count: int,
                      floors: list[float]) -> int | None:
     """The end (a sample count) of a window to fit before the one of ``count`` samples, or
     None: z, fitted to the first ``done`` samples, is simulated to ``count`` (one
-    simulation, which the next stage's start reuses). Where a block of one oscillation
+    simulation; where no window is put in, the next stage's start reuses it). Where a block
+    of one oscillation
     period of z after ``done`` first leaves more than ``MISFIT_RATIO`` noise floors on an
     angle, the input has shown something the fit has not seen (a new speed or acceleration
     that rings the servo); a window through the end of that move of the input (its next
@@ -551,7 +548,10 @@ def _predicted_until(problem: Problem, z: FloatArray, done: int, count: int,
             first = at if first is None else min(first, at)
     if first is None:
         return None
-    changes = data.input_times
+    # The instants the input changes value (a schedule from the input topic repeats a held
+    # value at every message).
+    moved_at = np.diff(data.input_values, prepend=data.initial_input) != 0.0
+    changes = data.input_times[moved_at]
     later = np.flatnonzero(changes >= data.times[first])
     moved = float(data.times[first])
     if later.size:
@@ -560,43 +560,6 @@ def _predicted_until(problem: Problem, z: FloatArray, done: int, count: int,
     end = max(int(np.searchsorted(data.times, moved + 2.0 * oscillation, side='right')),
               first + 2 * block)
     return end if done + MIN_SAMPLES <= end < count else None
-
-
-def _friction_valley(problem: Problem, z: FloatArray, count: int,
-                     cost: float) -> FloatArray | None:
-    """A point of lower cost than ``cost`` on the first ``count`` samples along the line
-    the input's cruise leaves open to a fit with C near 0 (a trajectory record), or None.
-
-    At a constant input speed v, eq. (1) holds the motor at the following error
-    θe = (v + C)/K: K and C trade along K/(v + C) = const, and only the input's changes of
-    speed and its holds tell them apart. The cost need not fall along that line from C = 0
-    (a stiff servo, K = 150, K·T_m = 4, α = 0, C = 0.05 on the bench's trajectory: higher at
-    C = 0.0125 than at 0, lower at 0.025 than at the truth), so a fit that came in at C ≈ 0
-    stays there though a larger C explains the record better. Tried:
-    C = f·v for f in ``_VALLEY_FRICTIONS`` (v the median input speed between changes), K
-    moved to keep θe; one simulation each."""
-    if not {'coulomb_friction', 'velocity_constant'} <= set(problem.free):
-        return None
-    data = problem.data
-    if data.input_times.size <= COMPILED_INPUTS:
-        return None
-    values = problem.values(z)
-    speeds = np.abs(np.diff(data.input_values)) / np.maximum(np.diff(data.input_times), 1e-12)
-    speed = float(np.median(speeds[speeds > 0.0])) if np.any(speeds > 0.0) else 0.0
-    friction = values['coulomb_friction']
-    if not speed > 0.0 or friction >= _VALLEY_FRICTIONS[0] * speed:
-        return None
-    best, lowest = None, cost
-    for fraction in _VALLEY_FRICTIONS:
-        trial = {**values, 'coulomb_friction': fraction * speed,
-                 'velocity_constant': values['velocity_constant'] * (speed + fraction * speed)
-                 / (speed + friction)}
-        point = problem.to_z(trial)
-        error = problem.residuals(point, count)
-        trial_cost = 0.5 * float(np.dot(error, error))
-        if trial_cost < lowest:
-            best, lowest = point, trial_cost
-    return best
 
 
 def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, FloatArray],
@@ -649,7 +612,8 @@ def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, Float
                     break
                 previous = fit.cost
         if (not likely and 0 < stage < len(counts) and inserted < _INSERTED_WINDOWS
-                and fit is not None and _explains(fit.fun, floors)):
+                and fit is not None and _explains(fit.fun, floors)
+                and options.max_evaluations - problem.evaluations > len(free) + 2):
             shorter = _predicted_until(problem, z, counts[stage - 1], count, floors)
             if shorter is not None:
                 inserted += 1
@@ -713,21 +677,6 @@ def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, Float
                      f't = {float(data.times[count - 1]):.4g} s, {problem.evaluations} '
                      f'evaluations, {what}')
         if not likely and stage == len(counts) - 1:
-            budget = options.max_evaluations - problem.evaluations
-            valley = _friction_valley(problem, z, count, float(fit.cost))
-            if valley is not None and budget > len(free) + 1:
-                margin = np.where(np.isfinite(high - low), 1e-9 * (high - low), 0.0)
-                again = least_squares(
-                    problem.residuals, np.clip(valley, low + margin, high - margin),
-                    args=(count,), bounds=(low, high), method='trf', tr_solver='exact',
-                    xtol=tol, ftol=tol, gtol=tol,
-                    max_nfev=max(1, min(iterations, budget // (len(free) + 1))))
-                if again.cost < fit.cost:
-                    fit, z = again, again.x
-                    if progress is not None:
-                        rms = math.sqrt(2.0 * fit.cost / fit.fun.size)
-                        progress(f'identify: along the friction valley, {problem.evaluations} '
-                                 f'evaluations, rms {rms:.3g} rad')
             # The least-squares fit of the full window leaves more than the record's noise:
             # the best of it and fits from other starts goes on.
             better = restart(problem, fit, others, (low, high), floors, first,
