@@ -521,11 +521,11 @@ def _predicted_until(problem: Problem, z: FloatArray, done: int, count: int,
     """The end (a sample count) of a window to fit before the one of ``count`` samples, or
     None: z, fitted to the first ``done`` samples, is simulated to ``count`` (one
     simulation; where no window is put in, the next stage's start reuses it). Where a block
-    of one oscillation
-    period of z after ``done`` first leaves more than ``MISFIT_RATIO`` noise floors on an
-    angle, the input has shown something the fit has not seen (a new speed or acceleration
-    that rings the servo); a window through the end of that move of the input (its next
-    hold of one period or more) and two periods of settling comes first. A fit from z over
+    of one oscillation period of z after ``done`` first leaves more than ``MISFIT_RATIO``
+    noise floors on an angle, the input has shown something the fit has not seen (a new
+    speed or acceleration that rings the servo); a window through the end of that move of
+    the input (its next hold of one period or more) and two periods of settling comes
+    first. A fit from z over
     the whole next window would start far off there and can settle in a local minimum (a
     K = 150, K·T_m = 4 servo on moves at several speeds: 9.2 mrad at the start, 3.5 mrad
     after, restarts 977 evaluations)."""
