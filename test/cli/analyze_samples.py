@@ -134,20 +134,17 @@ def write_recording(
     from std_msgs.msg import Float64
 
     from servo_backlash.nodes import messages
-    from servo_backlash.recording.writer import McapRecorder
 
     log_origin_ns = T0_NS + ns(lead_s)
     origin_ns = log_origin_ns + stamp_clock_ns
-    topic = {name: f'{namespace}/{name}' for name in (
-        'joint_states', 'events', 'plant_description', 'input_angle')}
-    records: list[tuple[int, str, bytes]] = [(T0_NS, topic['plant_description'], bytes(
+    records: list[tuple[int, str, bytes]] = [(T0_NS, 'plant_description', bytes(
         serialize_message(messages.description_status(result.params, origin_ns, 0))))]
     for at, value in inputs:
-        records.append((log_origin_ns + ns(at), topic['input_angle'],
+        records.append((log_origin_ns + ns(at), 'input_angle',
                         bytes(serialize_message(Float64(data=value)))))
     if events:
         for event in result.events:
-            records.append((log_origin_ns + ns(event.time) + latency_ns, topic['events'],
+            records.append((log_origin_ns + ns(event.time) + latency_ns, 'events',
                             bytes(serialize_message(messages.event_status(event, origin_ns)))))
     for k in range(result.t.size):
         sample_ns = origin_ns + ns(float(result.t[k]))
@@ -156,23 +153,37 @@ def write_recording(
         message.name = ['motor', 'load']
         message.position = [float(result.motor_angle[k]), float(result.load_angle[k])]
         message.velocity = [float(result.motor_velocity[k]), 0.0]
-        records.append((sample_ns - stamp_clock_ns + latency_ns, topic['joint_states'],
+        records.append((sample_ns - stamp_clock_ns + latency_ns, 'joint_states',
                         bytes(serialize_message(message))))
-    records.sort(key=lambda record: record[0])
-    types = {'joint_states': 'sensor_msgs/msg/JointState',
-             'events': 'diagnostic_msgs/msg/DiagnosticStatus',
-             'plant_description': 'diagnostic_msgs/msg/DiagnosticStatus',
-             'input_angle': 'std_msgs/msg/Float64'}
+    write_records(path, namespace, records, [name for name in TOPIC_TYPES
+                                             if events or name != 'events'],
+                  chunk_size=chunk_size, metadata=metadata)
+    return path
+
+
+# The message type of each topic the analysis node records, by its name under the namespace.
+TOPIC_TYPES = {'joint_states': 'sensor_msgs/msg/JointState',
+               'events': 'diagnostic_msgs/msg/DiagnosticStatus',
+               'plant_description': 'diagnostic_msgs/msg/DiagnosticStatus',
+               'input_angle': 'std_msgs/msg/Float64'}
+
+
+def write_records(path: Path, namespace: str, records: list[tuple[int, str, bytes]],
+                  topics: Sequence[str], *, chunk_size: int = 1 << 20,
+                  metadata: Mapping[str, Mapping[str, str]] | None = None) -> None:
+    """``records`` ((log time [ns], topic name under ``namespace``, CDR)) written in log-time
+    order (a stable sort: records of one log time keep their order) by our McapRecorder, a
+    channel for each of ``topics`` (names of ``TOPIC_TYPES``) and the ``metadata``."""
+    from servo_backlash.recording.writer import McapRecorder
+
     with McapRecorder(path, chunk_size=chunk_size, fsync=False,
                       clock=lambda: 0.0) as recorder:
-        for name, msgtype in types.items():
-            if events or name != 'events':
-                recorder.add_channel(topic[name], msgtype)
+        for name in topics:
+            recorder.add_channel(f'{namespace}/{name}', TOPIC_TYPES[name])
         for name, values in (metadata or {}).items():
             recorder.add_metadata(name, dict(values))
-        for log_ns, name, data in records:
-            recorder.write(name, data, log_ns)
-    return path
+        for log_ns, name, data in sorted(records, key=lambda record: record[0]):
+            recorder.write(f'{namespace}/{name}', data, log_ns)
 
 
 JOINT_STATE_DEF = """std_msgs/Header header

@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from analyze_samples import TOPIC_TYPES, write_records
 import numpy as np
 
 from servo_backlash.core.model.params import PlantParams
@@ -72,7 +73,6 @@ def write(path: Path, run: Run, join_s: float | None = None, old_format: bool = 
     from sensor_msgs.msg import JointState
 
     from servo_backlash.nodes import messages
-    from servo_backlash.recording.writer import McapRecorder
 
     def ns(t: float) -> int:
         return T0_NS + round((t + LATENCY_S) * 1e9)
@@ -93,12 +93,5 @@ def write(path: Path, run: Run, join_s: float | None = None, old_format: bool = 
             message = JointState(name=['motor', 'load'], position=[motor, load])
             message.header.stamp = messages.stamp(T0_NS + round(t * 1e9))
             records.append((ns(t), 'joint_states', bytes(serialize_message(message))))
-    records.sort(key=lambda record: record[0])  # stable: the history keeps its order
-    with McapRecorder(path, fsync=False, clock=lambda: 0.0) as recorder:
-        recorder.add_channel('/servo/joint_states', 'sensor_msgs/msg/JointState')
-        recorder.add_channel('/servo/events', 'diagnostic_msgs/msg/DiagnosticStatus')
-        recorder.add_channel('/servo/plant_description', 'diagnostic_msgs/msg/DiagnosticStatus')
-        recorder.add_channel('/servo/input_angle', 'std_msgs/msg/Float64')
-        for log_ns, topic, data in records:
-            recorder.write(f'/servo/{topic}', data, log_ns)
+    write_records(path, '/servo', records, list(TOPIC_TYPES))  # the history keeps its order
     return path

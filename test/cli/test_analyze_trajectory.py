@@ -18,6 +18,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from analyze_samples import write_records
 import numpy as np
 import pytest
 
@@ -76,7 +77,6 @@ def write(path: Path, encoder: Any = None) -> dict[str, tuple[list[Event], set[i
     from servo_backlash.core.model.trajectory import event_values, points_text, TRAJECTORY_KIND
     from servo_backlash.nodes import messages
     from servo_backlash.nodes.cdr_encode import encode_diagnostic_status
-    from servo_backlash.recording.writer import McapRecorder
 
     records: list[tuple[int, str, bytes]] = []
     runs: dict[str, tuple[list[Event], set[int]]] = {}
@@ -114,13 +114,7 @@ def write(path: Path, encoder: Any = None) -> dict[str, tuple[list[Event], set[i
         message.header.stamp = messages.stamp(T0_NS + row[0][0])
         records.append((T0_NS + row[0][0] + LATENCY_NS, 'joint_states',
                         bytes(serialize_message(message))))
-    records.sort(key=lambda record: record[0])
-    with McapRecorder(path, fsync=False, clock=lambda: 0.0) as recorder:
-        recorder.add_channel('/arm/joint_states', 'sensor_msgs/msg/JointState')
-        recorder.add_channel('/arm/events', 'diagnostic_msgs/msg/DiagnosticStatus')
-        recorder.add_channel('/arm/plant_description', 'diagnostic_msgs/msg/DiagnosticStatus')
-        for log_ns, topic, data in records:
-            recorder.write(f'/arm/{topic}', data, log_ns)
+    write_records(path, '/arm', records, ['joint_states', 'events', 'plant_description'])
     return runs
 
 
