@@ -37,6 +37,7 @@ from servo_backlash.core.identify.likelihood import DevianceTable, MIN_NOISE_FRA
 from servo_backlash.core.identify.misfit import (
     angle_fit,
     AngleFit,
+    explains,
     MISFIT_RATIO,
     misfit_warning,
     phase_misfits,
@@ -496,9 +497,7 @@ def _friction_start(problem: Problem, z: FloatArray, count: int,
     if 'coulomb_friction' not in problem.free:
         return z
     error = problem.residuals(z, count)
-    parts = np.split(error, len(floors))
-    if all(math.sqrt(float(np.mean(part ** 2))) <= MISFIT_RATIO * floor
-           for part, floor in zip(parts, floors, strict=True)):
+    if explains(error, floors):
         return z
     trial = np.array(z, dtype=float)
     trial[problem.free.index('coulomb_friction')] = 0.0
@@ -506,14 +505,6 @@ def _friction_start(problem: Problem, z: FloatArray, count: int,
         return z
     other = problem.residuals(trial, count)
     return trial if float(np.dot(other, other)) < _CLIFF * float(np.dot(error, error)) else z
-
-
-def _explains(residuals: FloatArray, floors: list[float]) -> bool:
-    """Whether ``residuals`` (one part per observed angle, motor first) are within
-    ``MISFIT_RATIO`` noise floors (``floors``) on every angle."""
-    parts = np.split(np.asarray(residuals, dtype=float), len(floors))
-    return all(math.sqrt(float(np.mean(part ** 2))) <= MISFIT_RATIO * floor
-               for part, floor in zip(parts, floors, strict=True))
 
 
 def _predicted_until(problem: Problem, z: FloatArray, done: int, count: int,
@@ -525,10 +516,9 @@ def _predicted_until(problem: Problem, z: FloatArray, done: int, count: int,
     noise floors on an angle, the input has shown something the fit has not seen (a new
     speed or acceleration that rings the servo); a window through the end of that move of
     the input (its next hold of one period or more) and two periods of settling comes
-    first. A fit from z over
-    the whole next window would start far off there and can settle in a local minimum (a
-    K = 150, K·T_m = 4 servo on moves at several speeds: 9.2 mrad at the start, 3.5 mrad
-    after, restarts 977 evaluations)."""
+    first. A fit from z over the whole next window would start far off there and can settle
+    in a local minimum (a K = 150, K·T_m = 4 servo on moves at several speeds: 9.2 mrad at
+    the start, 3.5 mrad after, restarts 977 evaluations)."""
     data = problem.data
     values = problem.values(z)
     spacing = float(np.median(np.diff(data.times[:count]))) if count > 1 else 0.0
@@ -612,7 +602,7 @@ def _fit_stages(problem: Problem, z: FloatArray, limits: tuple[FloatArray, Float
                     break
                 previous = fit.cost
         if (not likely and 0 < stage < len(counts) and inserted < _INSERTED_WINDOWS
-                and fit is not None and _explains(fit.fun, floors)
+                and fit is not None and explains(fit.fun, floors)
                 and options.max_evaluations - problem.evaluations > len(free) + 2):
             shorter = _predicted_until(problem, z, counts[stage - 1], count, floors)
             if shorter is not None:

@@ -23,6 +23,7 @@ floors when the residual rms of an angle is.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 import math
 
@@ -32,7 +33,8 @@ import numpy.typing as npt
 from servo_backlash.core.halfcycles.samples.noise import estimate_noise, NoiseEstimate
 
 __all__ = ['AngleFit', 'PhaseMisfit', 'record_noise', 'fit_percent', 'angle_fit', 'phases',
-           'phase_misfits', 'misfit_warning', 'MISFIT_RATIO', 'CONTACT_FRACTION', 'PHASES']
+           'phase_misfits', 'misfit_warning', 'explains', 'MISFIT_RATIO', 'CONTACT_FRACTION',
+           'PHASES']
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -175,6 +177,15 @@ def phase_misfits(residuals: list[FloatArray], fits: list[AngleFit],
         out.append(PhaseMisfit(phase, count, math.sqrt(float(np.mean(squares))),
                                math.sqrt(float(np.mean(scaled)))))
     return tuple(out)
+
+
+def explains(residuals: FloatArray, floors: Sequence[float]) -> bool:
+    """Whether ``residuals`` (model - reading, one equal part per observed angle, motor
+    first) have an rms within ``MISFIT_RATIO`` noise floors (``floors`` [rad]) on every
+    angle."""
+    parts = np.split(np.asarray(residuals, dtype=float), len(floors))
+    return all(math.sqrt(float(np.mean(part ** 2))) <= MISFIT_RATIO * floor
+               for part, floor in zip(parts, floors, strict=True))
 
 
 def misfit_warning(fits: list[AngleFit], misfits: tuple[PhaseMisfit, ...]) -> str | None:

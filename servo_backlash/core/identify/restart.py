@@ -20,14 +20,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 import itertools
-import math
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 from scipy.optimize import least_squares
 
-from servo_backlash.core.identify.misfit import MISFIT_RATIO
+from servo_backlash.core.identify.misfit import explains
 from servo_backlash.core.identify.problem import Data, period, Problem, window_ends
 from servo_backlash.core.identify.start import input_at
 from servo_backlash.core.model.params import LIMITS
@@ -158,10 +157,7 @@ def restart(problem: Problem, fit: Any, starts: Sequence[Mapping[str, float]],
     per free quantity)."""
     data = problem.data
     full = data.times.size
-    parts = np.split(np.asarray(fit.fun, dtype=float), len(floors))
-    if fit.fun.size != full * len(floors) or all(
-            math.sqrt(float(np.mean(part ** 2))) <= MISFIT_RATIO * floor
-            for part, floor in zip(parts, floors, strict=True)):
+    if fit.fun.size != full * len(floors) or explains(fit.fun, floors):
         return None
     low, high = bounds
     width = len(problem.free) + 1
