@@ -124,15 +124,17 @@ def make_record(case: Case) -> tuple[Any, Any, Any]:
     return times, motor, load
 
 
+def _scale(name: str, truth: PlantParams) -> float:
+    """What ``relative_errors`` divides the error of ``name`` by [its unit]."""
+    true = getattr(truth, name)
+    if name == 'coulomb_friction' or true == 0.0:
+        return max(truth.coulomb_friction, truth.backlash_half_width)
+    return float(true)
+
+
 def relative_errors(values: dict[str, float], truth: PlantParams) -> dict[str, float]:
-    out = {}
-    for name in NAMES:
-        true = getattr(truth, name)
-        scale = max(truth.coulomb_friction, truth.backlash_half_width) if (
-            name in ('coulomb_friction', 'backlash_half_width') and true == 0.0
-            or name == 'coulomb_friction') else true
-        out[name] = abs(values[name] - true) / scale
-    return out
+    return {name: abs(values[name] - getattr(truth, name)) / _scale(name, truth)
+            for name in NAMES}
 
 
 def run_identify(case: Case) -> dict[str, Any]:
@@ -255,14 +257,6 @@ def trajectory_cases(quick: bool) -> list[TrajectoryCase]:
                 for i, (k, kt) in enumerate(grid)]
     return [TrajectoryCase(k, kt, a, c, observe) for observe in ('both', 'motor')
             for k in (2.0, 10.0, 150.0) for kt in (0.5, 1.5, 4.0) for a, c in pairs]
-
-
-def _scale(name: str, truth: PlantParams) -> float:
-    """What ``relative_errors`` divides the error of ``name`` by [its unit]."""
-    true = getattr(truth, name)
-    if name == 'coulomb_friction' or true == 0.0:
-        return max(truth.coulomb_friction, truth.backlash_half_width)
-    return float(true)
 
 
 def run_trajectory(case: TrajectoryCase, speeds: bool = False) -> dict[str, Any]:
