@@ -67,7 +67,7 @@ from information_bound import information_bound  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 from scipy.optimize import least_squares  # noqa: E402
 from stamp_jitter import jittered  # noqa: E402
-from trapezoid import trapezoidal_input, VARIED_ACCELERATIONS, VARIED_SPEEDS  # noqa: E402
+from trapezoid import trapezoid_record  # noqa: E402
 
 from servo_backlash.core.identify.identification import identify, IdentifyOptions  # noqa: E402
 from servo_backlash.core.identify.start import data_start  # noqa: E402
@@ -239,14 +239,7 @@ class TrajectoryCase:
 def trajectory_record(case: TrajectoryCase, speeds: bool = False) -> tuple[
         Any, Any, Any, Any, Any]:
     """(stamps, θm, θo readings, input times, input values) of a trajectory record."""
-    rng = np.random.default_rng(3000 + case.seed)
-    count = int(TRAJECTORY_DURATION * 1000.0)
-    times = np.sort(np.clip(jittered(rng, count), 0.0, None))
-    input_times, input_values = trapezoidal_input(TRAJECTORY_DURATION, *(
-        (VARIED_SPEEDS, VARIED_ACCELERATIONS) if speeds else ()))
-    run = simulate_at(case.params, input_times.tolist(), input_values.tolist(), times,
-                      encoder=Encoder(TWELVE_BIT, 3e-4, case.seed))
-    return times, run.motor_angle, run.load_angle, input_times, input_values
+    return trapezoid_record(case.params, TRAJECTORY_DURATION, speeds, case.seed)
 
 
 def trajectory_cases(quick: bool) -> list[TrajectoryCase]:

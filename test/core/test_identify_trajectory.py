@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from stamp_jitter import jittered
-from trapezoid import trapezoidal_input, VARIED_ACCELERATIONS, VARIED_SPEEDS
+from trapezoid import trapezoid_record
 
 from servo_backlash.core.identify.identification import identify, IdentifyOptions
 from servo_backlash.core.identify.problem import window_ends
@@ -66,11 +66,8 @@ def test_friction_traded_for_gain_is_found() -> None:
     explains the first window better and leads to the truth (the bench's trajectory
     record: moves of 1, -2, 1.5, -0.5 rad at 1 rad/s, 25 s)."""
     truth = PlantParams(150.0, 4.0 / 150.0, 0.05, 0.0)
-    times = np.sort(np.clip(jittered(np.random.default_rng(3000), 25_000), 0.0, None))
-    input_times, input_values = trapezoidal_input(25.0)
-    run = simulate_at(truth, input_times.tolist(), input_values.tolist(), times,
-                      encoder=Encoder(TWELVE_BIT, 3e-4, 0))
-    result = identify(times, run.motor_angle, run.load_angle, input_times, input_values,
+    times, motor, load, input_times, input_values = trapezoid_record(truth, 25.0)
+    result = identify(times, motor, load, input_times, input_values,
                       options=IdentifyOptions(fit_time_shift=False, fixed={'input_offset': 0.0},
                                               replicas=64))
     estimates = {item.name: item for item in result.estimates}
@@ -92,16 +89,13 @@ def test_moves_at_several_speeds_need_no_restart(product: float, republished: bo
     read from an input topic that a trajectory controller writes at every 1 ms tick, holds
     included (the same input: the plant's run is the same)."""
     truth = PlantParams(150.0, product / 150.0, 0.0, 0.05)
-    times = np.sort(np.clip(jittered(np.random.default_rng(3000), 25_000), 0.0, None))
-    input_times, input_values = trapezoidal_input(25.0, VARIED_SPEEDS, VARIED_ACCELERATIONS)
-    run = simulate_at(truth, input_times.tolist(), input_values.tolist(), times,
-                      encoder=Encoder(TWELVE_BIT, 3e-4, 0))
+    times, motor, load, input_times, input_values = trapezoid_record(truth, 25.0, varied=True)
     if republished:
         ticks = np.arange(25_000) / 1000.0
         held = np.searchsorted(input_times, ticks, side='right') - 1
         input_values = np.where(held >= 0, input_values[np.maximum(held, 0)], 0.0)
         input_times = ticks
-    result = identify(times, run.motor_angle, run.load_angle, input_times, input_values,
+    result = identify(times, motor, load, input_times, input_values,
                       options=IdentifyOptions(fit_time_shift=False, fixed={'input_offset': 0.0},
                                               replicas=32))
     assert result.evaluations < 500

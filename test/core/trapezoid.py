@@ -1,6 +1,7 @@
 """The trapezoidal-velocity trajectory the trajectory benches and tests command: moves in
 turn, each ramped at its acceleration to its speed, cruising, ramped down, then held; the
-input held for each 1 ms tick, a new value at every tick it moves."""
+input held for each 1 ms tick, a new value at every tick it moves. ``trapezoid_record``: a
+record of a servo driven by it, as ``bench_identify --trajectory`` makes them."""
 
 from __future__ import annotations
 
@@ -8,6 +9,11 @@ import math
 
 import numpy as np
 import numpy.typing as npt
+from stamp_jitter import jittered
+
+from servo_backlash.core.model.params import PlantParams
+from servo_backlash.core.model.sensor import Encoder, TWELVE_BIT
+from servo_backlash.core.model.simulate import simulate_at
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -48,3 +54,19 @@ def trapezoidal_input(duration: float, speeds: tuple[float, ...] = SPEEDS,
         index += 1
     changes = np.flatnonzero(np.diff(values, prepend=0.0) != 0.0)
     return ticks[changes], values[changes]
+
+
+def trapezoid_record(params: PlantParams, duration: float, varied: bool = False,
+                     seed: int = 0) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray,
+                                             FloatArray]:
+    """(stamps, θm, θo readings, input times, input values) of ``params`` driven by
+    ``trapezoidal_input`` (``varied``: at ``VARIED_SPEEDS``) from rest at 0, read at 1 kHz
+    stamps jittered by ±0.2 ms by the project's 12-bit encoder, σ = 0.3 mrad (noise seed
+    ``seed``, stamps seed 3000 + ``seed``)."""
+    rng = np.random.default_rng(3000 + seed)
+    times = np.sort(np.clip(jittered(rng, int(duration * 1000.0)), 0.0, None))
+    input_times, input_values = trapezoidal_input(duration, *(
+        (VARIED_SPEEDS, VARIED_ACCELERATIONS) if varied else ()))
+    run = simulate_at(params, input_times.tolist(), input_values.tolist(), times,
+                      encoder=Encoder(TWELVE_BIT, 3e-4, seed))
+    return times, run.motor_angle, run.load_angle, input_times, input_values
