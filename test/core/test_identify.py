@@ -130,6 +130,20 @@ def test_exact_samples_give_the_parameters_to_the_fit_tolerance() -> None:
     assert result.quantum == 0.0
 
 
+@pytest.mark.parametrize('truth', [PlantParams(4.0, 1.0, 2.5, 1.0),
+                                   PlantParams(4.0, 1.0, 0.0, 1.0)])
+def test_readings_without_an_encoder_are_explained(truth: PlantParams) -> None:
+    """Readings without an encoder (a plant run with its encoder off, as the demo records)
+    agree with the fit to rounding: no misfit warning, no restarts (the load's readings at
+    rest showed no noise at all, a floor of 0: the residual of 1e-15 rad was 'inf noise
+    floors', and the restarts took 954 evaluations on the demo's C/α = 2.5 record)."""
+    times, motor, load = record(truth, ((0.5, 10.0),), 20.0, seed=1, encoder=False)
+    result = identify(times, motor, load, [0.5], [10.0])
+    assert not [w for w in result.warnings if 'does not explain' in w], result.warnings
+    assert all(fit.ratio < 1.0 for fit in result.fits)
+    assert result.evaluations < 200
+
+
 def test_a_time_shift_of_the_schedule_is_found() -> None:
     truth = PlantParams(4.0, 1.0, 1.0, 1.0)
     times, motor, load = record(truth, ((0.52, 4.0),), 8.0, seed=2)

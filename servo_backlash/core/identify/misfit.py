@@ -41,6 +41,9 @@ BoolArray = npt.NDArray[np.bool_]
 
 # Residual rms beyond this many noise floors: the model does not explain the record.
 MISFIT_RATIO = 3.0
+# How closely [rad per rad of the angle] the exact simulation reproduces readings of the same
+# model taken without an encoder (the project holds its closed forms to 1e-12).
+EXACT_AGREEMENT = 1e-12
 # The half-width of the neighbourhood of a contact or a reversal, in oscillation periods.
 CONTACT_FRACTION = 0.025
 PHASES = ('contacts', 'reversals', 'rests', 'motion')
@@ -100,9 +103,13 @@ class PhaseMisfit:
 
 def record_noise(times: FloatArray, angle: FloatArray, quantum: float) -> NoiseEstimate:
     """σ [rad] of an angle's readings and their count ``quantum`` [rad] (the count
-    ``identify`` found; ``estimate_noise`` finds σ)."""
+    ``identify`` found; ``estimate_noise`` finds σ), σ at least ``EXACT_AGREEMENT`` of the
+    angle's largest magnitude (1 rad at least): readings without an encoder agree with the
+    exact simulation to rounding, and a floor of 0 would call a 1e-15 rad residual a
+    misfit."""
     found = estimate_noise(angle, times)
-    return NoiseEstimate(found.sigma, quantum)
+    largest = float(np.max(np.abs(angle))) if angle.size else 0.0
+    return NoiseEstimate(max(found.sigma, EXACT_AGREEMENT * max(1.0, largest)), quantum)
 
 
 def fit_percent(measured: FloatArray, fitted: FloatArray) -> float:
